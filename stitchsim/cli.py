@@ -75,6 +75,11 @@ def _setup_run(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", metavar="OUT.json", help="write the result as JSON")
     p.add_argument("--save-result", metavar="OUT.npz",
                    help="store the full result (fields per step) for render/feasibility")
+    p.add_argument("--tol-mm", type=float, default=None,
+                   help="plan tolerance on the exit error (default 0.05 mm; iterative 0.001 mm)"
+                        "; a plan that misses it exits 1")
+    p.add_argument("--max-runs", type=int, default=4,
+                   help="iterative: at most this many simulations (default 4)")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
 
 
@@ -82,7 +87,7 @@ def _setup_run(p: argparse.ArgumentParser) -> None:
          _setup_run)
 def cmd_run(args: argparse.Namespace) -> int:
     from stitchsim.results import check_writable, save_result, write_json
-    from stitchsim.runner import run_plan
+    from stitchsim.runner import ITERATIVE_TOL_MM, PLAN_TOL_MM, plan_failure_message, run_plan
     from stitchsim.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
@@ -90,9 +95,16 @@ def cmd_run(args: argparse.Namespace) -> int:
     for out in (args.json, args.save_result):
         if out:
             check_writable(out)
+    if args.tol_mm is not None and not args.tol_mm > 0:
+        raise InputError(f"--tol-mm: must be > 0, got {args.tol_mm}")
+    if args.max_runs < 1:
+        raise InputError(f"--max-runs: must be >= 1, got {args.max_runs}")
     with _bar(f"{scenario.name} [{args.plan}]", args.quiet) as bar:
         result = run_plan(scenario, args.plan, progress=bar, true_tissue=true,
-                          noise_mm=args.noise_mm, log=None if args.quiet else print)
+                          noise_mm=args.noise_mm, log=None if args.quiet else print,
+                          iterative_max_runs=args.max_runs,
+                          plan_tol_mm=args.tol_mm or PLAN_TOL_MM,
+                          iterative_tol_mm=args.tol_mm or ITERATIVE_TOL_MM)
     if args.json:
         write_json(args.json, result.to_dict())
     if args.save_result:
@@ -111,10 +123,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         if "nominal_exit_error_mm" in result.extra:
             nominal = result.extra["nominal_exit_error_mm"]
             print(f"  on the nominal model the plan gave {nominal:.4f} mm")
-    if result.extra.get("iterative_converged") is False:
-        print(f"stitchsim: iterative plan did not reach its tolerance after "
-              f"{len(result.extra['iterative_errors_mm'])} runs (error "
-              f"{result.exit_error_mm:.4f} mm)", file=sys.stderr)
+    failure = plan_failure_message(result)
+    if failure:
+        print(f"stitchsim: {failure}", file=sys.stderr)
         return 1
     return 0
 

@@ -90,6 +90,16 @@ class OpenLoopPlanner:
     name: str = "open-loop"
     #: history of the fixed-point iterations per step (implicit mode)
     iterations: list[int] = field(default_factory=list)
+    #: per step, how far (mm) the chosen centre's circle misses the exit point (aim mode)
+    aim_miss_mm: list[float] = field(default_factory=list)
+    aim_steps: list[int] = field(default_factory=list)  # the insertion step of each entry
+
+    def worst_aim_miss(self) -> tuple[float, int] | None:
+        """(largest miss in mm, its insertion step) over the stitch; None before any step."""
+        if not self.aim_miss_mm:
+            return None
+        k = int(np.argmax(self.aim_miss_mm))
+        return float(self.aim_miss_mm[k]), int(self.aim_steps[k])
 
     def __post_init__(self):
         if self.mode not in OPEN_LOOP_MODES:
@@ -130,19 +140,22 @@ class OpenLoopPlanner:
         """Centre on the line from the desired exit point whose circle passes through it."""
         target = ctx.desired_exit_mm + self.target_offset_mm
         radius = np.linalg.norm(ctx.initial_centre_mm - ctx.desired_exit_mm)
+        self.aim_steps.append(ctx.step)
         return aim_centre(lambda c: target + ctx.solve_with_centre(c)(target[None, :])[0],
                           ctx.previous_centre_mm, radius, self.tol_mm, self.max_iterations,
                           f"open-loop planner, step {ctx.step}", self.iterations,
-                          self.max_move_mm, self._slope)
+                          self.max_move_mm, self._slope, self.aim_miss_mm)
 
 
 def aim_centre(exit_position: Callable[[np.ndarray], np.ndarray], start: np.ndarray,
                radius: float, tol: float, max_iterations: int, where: str,
                counter: list[int] | None = None, max_move: float = np.inf,
-               slope_memory: list[float] | None = None) -> np.ndarray:
+               slope_memory: list[float] | None = None,
+               misses: list[float] | None = None) -> np.ndarray:
     """Solve |x_e(O) - O| = R for O on the line through ``start`` toward x_e (secant in the
     signed distance t along it), moving at most ``max_move`` mm. ``exit_position(O)`` is
-    the deformed exit point with the needle centre at O.
+    the deformed exit point with the needle centre at O. ``misses`` collects |gap| (mm)
+    of the centre returned.
 
     Where the exit point follows the centre almost exactly (the track already passes next
     to it, at the end of the stitch) the gap cannot be changed: the best centre found is
@@ -192,6 +205,8 @@ def aim_centre(exit_position: Callable[[np.ndarray], np.ndarray], start: np.ndar
     t_best, g_best = min(samples, key=lambda tg: abs(tg[1]))
     if not np.isfinite(g_best):
         raise ConvergenceError(f"{where}: aiming the needle produced a non-finite gap")
+    if misses is not None:
+        misses.append(abs(g_best))
     return o0 + t_best * direction
 
 
@@ -259,9 +274,10 @@ class ClosedLoopPlanner(OpenLoopPlanner):
         def marker(centre: np.ndarray) -> np.ndarray:
             return target + self.measure(ctx.solve_with_centre(centre)(target[None, :])[0])
 
+        self.aim_steps.append(ctx.step)
         return aim_centre(marker, ctx.previous_centre_mm, radius, tol, self.max_iterations,
                           f"closed-loop planner, step {ctx.step}", self.iterations,
-                          self.max_move_mm, self._slope)
+                          self.max_move_mm, self._slope, self.aim_miss_mm)
 
 
 def open_loop_plan(nominal: Scenario, progress=None, mode: str = "implicit",

@@ -28,6 +28,12 @@ from stitchsim.scenario import Scenario
 
 PLANS = ("none", "open-loop", "iterative", "closed-loop")
 
+#: default tolerance (mm) on the exit error of the model a plan was computed (open-loop) or
+#: servoed (closed-loop) on: the paper's planned errors are 0.01-0.05 mm. Iterative plans
+#: use their own, tighter tolerance (``iterative_tol_mm``).
+PLAN_TOL_MM = 0.05
+ITERATIVE_TOL_MM = 1e-3
+
 #: --perturb names -> scenario fields (relative changes of the true tissue)
 PERTURBABLE = {
     "lam": "tissue.lam_MPa",
@@ -75,37 +81,53 @@ def perturbed(scenario: Scenario, changes: dict[str, float], name: str | None = 
 def run_plan(scenario: Scenario, plan: str = "none",
              progress: Callable[[int, int, str], None] | None = None,
              true_tissue: Scenario | None = None, noise_mm: float = 0.0,
-             iterative_tol_mm: float = 1e-3, iterative_max_runs: int = 4,
-             log: Callable[[str], None] | None = None) -> InsertionResult:
-    """Simulate ``scenario`` under ``plan`` (one of PLANS); see the module docstring."""
+             iterative_tol_mm: float = ITERATIVE_TOL_MM, iterative_max_runs: int = 4,
+             log: Callable[[str], None] | None = None,
+             plan_tol_mm: float = PLAN_TOL_MM) -> InsertionResult:
+    """Simulate ``scenario`` under ``plan`` (one of PLANS); see the module docstring.
+
+    Planned results carry ``extra["plan_converged"]``: whether the plan met its tolerance
+    (``plan_tol_mm`` on the exit error of the model it was computed or servoed on;
+    ``iterative_tol_mm`` for ``iterative``). ``plan_failure_message`` words a miss.
+    """
     if plan not in PLANS:
         raise InputError(f"--plan: unknown plan {plan!r} (choose from {', '.join(PLANS)})")
     if noise_mm < 0:
         raise InputError(f"--noise-mm: must be >= 0, got {noise_mm}")
+    if not plan_tol_mm > 0 or not iterative_tol_mm > 0:
+        raise InputError("--tol-mm: must be > 0")
+    if iterative_max_runs < 1:
+        raise InputError(f"--max-runs: must be >= 1, got {iterative_max_runs}")
     true = true_tissue or scenario
     if plan == "none":
         result = simulate(true, progress=progress)
     elif plan == "open-loop":
-        nominal = simulate(scenario, OpenLoopPlanner(), progress=progress)
+        planner = OpenLoopPlanner()
+        nominal = simulate(scenario, planner, progress=progress)
+        _record_convergence(nominal, nominal.exit_error_mm, plan_tol_mm, planner)
         if true_tissue is None:
             result = nominal
         else:
             result = simulate(true, TrajectoryPlanner.from_result(nominal), progress=progress)
             result.extra["nominal_exit_error_mm"] = nominal.exit_error_mm
+            result.extra.update({k: v for k, v in nominal.extra.items()
+                                 if k.startswith(("plan_", "aim_"))})
     elif plan == "iterative":
         it = iterative_plan(scenario, tol_mm=iterative_tol_mm, max_runs=iterative_max_runs,
                             progress=progress, log=log)
         result = it.result
+        _record_convergence(result, result.exit_error_mm, iterative_tol_mm)
         if true_tissue is not None:
             replay = simulate(true, TrajectoryPlanner.from_result(result, "iterative"),
                               progress=progress)
             replay.extra.update({k: v for k, v in result.extra.items()
-                                 if k.startswith("iterative")})
+                                 if k.startswith(("iterative", "plan_"))})
             replay.extra["nominal_exit_error_mm"] = result.exit_error_mm
             result = replay
     else:
         planner = ClosedLoopPlanner(noise_mm=noise_mm)
         result = simulate(true, planner, progress=progress)
+        _record_convergence(result, result.exit_error_mm, plan_tol_mm, planner)
         result.extra["closed_loop_measurements"] = int(sum(planner.measurements))
         result.extra["measurement_noise_mm"] = noise_mm
     result.plan = plan
@@ -113,3 +135,30 @@ def run_plan(scenario: Scenario, plan: str = "none",
         result.extra["true_tissue"] = true_tissue.to_dict()
         result.extra["nominal_scenario"] = scenario.name
     return result
+
+
+def _record_convergence(result: InsertionResult, error_mm: float, tol_mm: float,
+                        planner: OpenLoopPlanner | None = None) -> None:
+    result.extra["plan_converged"] = bool(error_mm <= tol_mm)
+    result.extra["plan_tol_mm"] = tol_mm
+    result.extra["plan_error_mm"] = error_mm  # on the model the plan was made on
+    worst = planner.worst_aim_miss() if planner is not None else None
+    if worst is not None:
+        result.extra["aim_miss_max_mm"], result.extra["aim_miss_step"] = worst
+
+
+def plan_failure_message(result: InsertionResult) -> str | None:
+    """One line saying how a plan missed its tolerance, or None if it met it (or no plan)."""
+    if result.extra.get("plan_converged", True):
+        return None
+    name = result.plan
+    model = "the nominal model" if name in ("open-loop", "iterative") else "the tissue"
+    text = (f"{name} plan did not converge: exit error {result.extra['plan_error_mm']:.4f} mm "
+            f"on {model} > tolerance {result.extra['plan_tol_mm']:g} mm after "
+            f"{len(result.steps)} steps")
+    if "iterative_errors_mm" in result.extra:
+        text += f" and {len(result.extra['iterative_errors_mm'])} runs"
+    if "aim_miss_max_mm" in result.extra:
+        text += (f"; the needle circle missed the exit point by up to "
+                 f"{result.extra['aim_miss_max_mm']:.3f} mm (step {result.extra['aim_miss_step']})")
+    return text

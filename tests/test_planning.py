@@ -135,3 +135,34 @@ def test_bad_cli_inputs_exit_2_with_one_line(argv, fragment):
     assert out.returncode == 2, out.stderr
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and fragment in lines[0]
+
+
+SMALL_BLOCK_TOML = """
+name = "small"
+[tissue]
+width_mm = 50.0
+height_mm = 25.0
+thickness_mm = 8.0
+needle_spacing_mm = 1.25
+[needle]
+step_rad = 0.16
+"""
+
+
+def test_a_plan_that_misses_its_tolerance_says_so_and_exits_1(tmp_path):
+    spec = tmp_path / "small.toml"
+    spec.write_text(SMALL_BLOCK_TOML)
+    out = {}
+    for tol in ("0.05", "1e-12"):
+        path = tmp_path / f"tol{tol}.json"
+        out[tol] = subprocess.run([sys.executable, "-m", "stitchsim.cli", "run", str(spec),
+                                   "--plan", "open-loop", "--tol-mm", tol, "--json", str(path),
+                                   "--quiet"], capture_output=True, text=True, cwd=ROOT)
+        out[tol].json = json.loads(path.read_text())
+    met, missed = out["0.05"], out["1e-12"]
+    assert met.returncode == 0 and met.json["plan_converged"] is True, met.stderr
+    assert met.json["plan_error_mm"] == met.json["exit_error_mm"] <= 0.05
+    assert missed.returncode == 1 and missed.json["plan_converged"] is False
+    lines = missed.stderr.strip().splitlines()
+    assert len(lines) == 1 and "did not converge" in lines[0] and "steps" in lines[0]
+    assert f"{missed.json['exit_error_mm']:.4f} mm" in lines[0]

@@ -326,18 +326,22 @@ def validate(s: Scenario, source: str) -> None:
     positive("solver.constraint_tol_mm", so.constraint_tol_mm)
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario TOML file (InputError with a one-line message)."""
-    path = Path(path)
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """The parsed TOML file ``path``; InputError naming the file if it cannot be read."""
     source = str(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = Path(path).read_text(encoding="utf-8")
     except FileNotFoundError:
         raise InputError(f"{source}: file not found") from None
     except (IsADirectoryError, PermissionError, UnicodeDecodeError, OSError) as exc:
         raise InputError(f"{source}: cannot read ({exc.__class__.__name__})") from None
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{source}: TOML syntax error: {exc}") from None
-    return scenario_from_dict(data, source, default_name=path.stem)
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario TOML file (InputError with a one-line message)."""
+    path = Path(path)
+    return scenario_from_dict(read_toml(path), str(path), default_name=path.stem)

@@ -14,6 +14,7 @@ from stitchsim.planning import ClosedLoopPlanner, OpenLoopPlanner, TrajectoryPla
 from stitchsim.runner import parse_perturbation, perturbed, run_plan
 from stitchsim.scenario import load_scenario, scenario_from_dict
 from stitchsim.table1 import Table1Row, format_markdown, format_table
+from tests.sweep_support import CHEAP_BASE
 
 ROOT = Path(__file__).resolve().parents[1]
 OPEN_LOOP_TARGET_MM = 0.05
@@ -137,21 +138,11 @@ def test_bad_cli_inputs_exit_2_with_one_line(argv, fragment):
     assert len(lines) == 1 and fragment in lines[0]
 
 
-SMALL_BLOCK_TOML = """
-name = "small"
-[tissue]
-width_mm = 50.0
-height_mm = 25.0
-thickness_mm = 8.0
-needle_spacing_mm = 1.25
-[needle]
-step_rad = 0.16
-"""
 
 
 def test_a_plan_that_misses_its_tolerance_says_so_and_exits_1(tmp_path):
     spec = tmp_path / "small.toml"
-    spec.write_text(SMALL_BLOCK_TOML)
+    spec.write_text(CHEAP_BASE)  # = small_block()
     out = {}
     for tol in ("0.05", "1e-12"):
         path = tmp_path / f"tol{tol}.json"

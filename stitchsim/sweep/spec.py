@@ -52,7 +52,6 @@ import hashlib
 import itertools
 import json
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -62,7 +61,7 @@ from scipy.stats import qmc
 
 from stitchsim.errors import InputError
 from stitchsim.runner import PLANS
-from stitchsim.scenario import Scenario, load_scenario, scenario_from_dict
+from stitchsim.scenario import Scenario, load_scenario, read_toml, scenario_from_dict
 
 COMBINE_MODES = ("product", "zip")
 AXIS_KINDS = ("values", "range", "uniform")
@@ -461,15 +460,4 @@ def _combine(source: str, combine: str, axes: list[Axis]) -> list[dict[str, Any]
 def load_sweep_spec(path: str | Path) -> SweepSpec:
     """Read and validate a sweep spec TOML file (InputError with a one-line message)."""
     path = Path(path)
-    source = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError(f"{source}: file not found") from None
-    except (IsADirectoryError, PermissionError, UnicodeDecodeError, OSError) as exc:
-        raise InputError(f"{source}: cannot read ({exc.__class__.__name__})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{source}: TOML syntax error: {exc}") from None
-    return sweep_spec_from_dict(data, source, path.parent)
+    return sweep_spec_from_dict(read_toml(path), str(path), path.parent)

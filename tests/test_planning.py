@@ -157,3 +157,14 @@ def test_a_plan_that_misses_its_tolerance_says_so_and_exits_1(tmp_path):
     lines = missed.stderr.strip().splitlines()
     assert len(lines) == 1 and "did not converge" in lines[0] and "steps" in lines[0]
     assert f"{missed.json['exit_error_mm']:.4f} mm" in lines[0]
+
+
+def test_table2_scan_rows_and_bad_errors():
+    from stitchsim.table2 import main, mismatch_scan
+
+    (row,) = mismatch_scan(small_block(), [0.4], log=lambda _: None)
+    assert row.failure is None
+    assert row.open_loop_mm < row.unplanned_mm and row.closed_loop_mm < row.open_loop_mm
+    assert 0 < row.reduction_pct < 100
+    assert main(["scenarios/block_10x10.toml", "--errors", "0.3,x"]) == 2
+    assert main(["scenarios/block_10x10.toml", "--errors", "-1"]) == 2

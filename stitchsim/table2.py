@@ -1,0 +1,102 @@
+"""The shape of the paper's Table 2: how wrong must the model be for the open-loop plan to
+give the experiments' reductions (52-71 %), and what would closed loop have given there?
+
+The paper's experiments executed the plan computed on the model on real objects whose
+parameters the model only approximates. Here the "real" tissue is the scenario with its
+stiffness (lambda and mu together) scaled by (1 + s), s the model error, for a list of s:
+per s the unplanned error on the true tissue, the nominal open-loop plan replayed on it,
+and the closed-loop servo on it, and the open-loop reduction 1 - planned / unplanned.
+
+    python -m stitchsim.table2 [SCENARIO.toml] [--errors 0.3,0.45,0.6,0.8] [--json OUT]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import asdict, dataclass
+
+from stitchsim.errors import ConvergenceError, InputError
+from stitchsim.insertion import simulate
+from stitchsim.planning import ClosedLoopPlanner, OpenLoopPlanner, TrajectoryPlanner
+from stitchsim.results import write_json
+from stitchsim.runner import perturbed
+from stitchsim.scenario import Scenario, load_scenario
+
+#: the paper's Table 2 (experiments): object -> (unplanned, planned) exit error, mm
+PAPER_TABLE2_MM = {"10x10": (0.80, 0.35), "5x10": (1.47, 0.43), "4x10": (2.69, 1.18),
+                   "3x10": (5.20, 2.47)}
+
+
+@dataclass(frozen=True)
+class MismatchRow:
+    stiffness_error: float  # s: true lambda, mu = (1 + s) x the model's
+    unplanned_mm: float | None
+    open_loop_mm: float | None
+    closed_loop_mm: float | None
+    failure: str | None = None
+
+    @property
+    def reduction_pct(self) -> float | None:
+        if self.unplanned_mm is None or self.open_loop_mm is None:
+            return None
+        return 100.0 * (1.0 - self.open_loop_mm / self.unplanned_mm)
+
+
+def mismatch_scan(nominal: Scenario, errors: list[float], log=print) -> list[MismatchRow]:
+    """One row per stiffness error s (see the module docstring)."""
+    plan = simulate(nominal, OpenLoopPlanner())
+    log(f"{nominal.name}: nominal open-loop plan {plan.exit_error_mm:.4f} mm")
+    rows = []
+    for s in errors:
+        true = perturbed(nominal, {"lam": s, "mu": s})
+        try:
+            none = simulate(true).exit_error_mm
+            replay = simulate(true, TrajectoryPlanner.from_result(plan)).exit_error_mm
+            closed = simulate(true, ClosedLoopPlanner()).exit_error_mm
+            row = MismatchRow(s, none, replay, closed)
+        except ConvergenceError as exc:
+            row = MismatchRow(s, None, None, None, failure=str(exc))
+        rows.append(row)
+        log(format_row(row))
+    return rows
+
+
+def format_row(row: MismatchRow) -> str:
+    if row.failure:
+        return f"  s = {row.stiffness_error:+.2f}: failed: {row.failure}"
+    return (f"  s = {row.stiffness_error:+.2f}: unplanned {row.unplanned_mm:.3f} mm, open-loop "
+            f"{row.open_loop_mm:.3f} mm ({row.reduction_pct:.0f} % reduction), closed-loop "
+            f"{row.closed_loop_mm:.4f} mm")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("scenario", nargs="?", default="scenarios/block_10x10.toml")
+    parser.add_argument("--errors", default="0.3,0.45,0.6,0.8",
+                        help="stiffness errors s, comma-separated (each > -1)")
+    parser.add_argument("--json", metavar="OUT.json")
+    args = parser.parse_args(argv)
+    try:
+        errors = [float(x) for x in args.errors.split(",")]
+        if not errors or any(not e > -1 for e in errors):
+            raise ValueError
+    except ValueError:
+        print(f"--errors: expected numbers > -1 separated by commas, got {args.errors!r}",
+              file=sys.stderr)
+        return 2
+    try:
+        scenario = load_scenario(args.scenario)
+    except InputError as exc:
+        print(exc, file=sys.stderr)
+        return 2
+    rows = mismatch_scan(scenario, errors)
+    if args.json:
+        write_json(args.json, {"scenario": scenario.name, "paper_table2_mm": PAPER_TABLE2_MM,
+                               "rows": [asdict(r) | {"reduction_pct": r.reduction_pct}
+                                        for r in rows]})
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

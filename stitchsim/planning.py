@@ -94,12 +94,15 @@ class OpenLoopPlanner:
     aim_miss_mm: list[float] = field(default_factory=list)
     aim_steps: list[int] = field(default_factory=list)  # the insertion step of each entry
 
-    def worst_aim_miss(self) -> tuple[float, int] | None:
-        """(largest miss in mm, its insertion step) over the stitch; None before any step."""
+    def aim_miss_summary(self) -> dict[str, float | int]:
+        """The last and the largest miss (mm) of the stitch and the step of the largest;
+        empty before any step."""
         if not self.aim_miss_mm:
-            return None
+            return {}
         k = int(np.argmax(self.aim_miss_mm))
-        return float(self.aim_miss_mm[k]), int(self.aim_steps[k])
+        return {"aim_miss_last_mm": float(self.aim_miss_mm[-1]),
+                "aim_miss_max_mm": float(self.aim_miss_mm[k]),
+                "aim_miss_max_step": int(self.aim_steps[k])}
 
     def __post_init__(self):
         if self.mode not in OPEN_LOOP_MODES:

@@ -142,9 +142,8 @@ def _record_convergence(result: InsertionResult, error_mm: float, tol_mm: float,
     result.extra["plan_converged"] = bool(error_mm <= tol_mm)
     result.extra["plan_tol_mm"] = tol_mm
     result.extra["plan_error_mm"] = error_mm  # on the model the plan was made on
-    worst = planner.worst_aim_miss() if planner is not None else None
-    if worst is not None:
-        result.extra["aim_miss_max_mm"], result.extra["aim_miss_step"] = worst
+    if planner is not None:
+        result.extra.update(planner.aim_miss_summary())
 
 
 def plan_failure_message(result: InsertionResult) -> str | None:
@@ -158,7 +157,9 @@ def plan_failure_message(result: InsertionResult) -> str | None:
             f"{len(result.steps)} steps")
     if "iterative_errors_mm" in result.extra:
         text += f" and {len(result.extra['iterative_errors_mm'])} runs"
-    if "aim_miss_max_mm" in result.extra:
-        text += (f"; the needle circle missed the exit point by up to "
-                 f"{result.extra['aim_miss_max_mm']:.3f} mm (step {result.extra['aim_miss_step']})")
+    if "aim_miss_last_mm" in result.extra:
+        text += (f"; at the last step the needle circle still missed the desired exit point by "
+                 f"{result.extra['aim_miss_last_mm']:.3f} mm (most: "
+                 f"{result.extra['aim_miss_max_mm']:.3f} mm at step "
+                 f"{result.extra['aim_miss_max_step']})")
     return text

@@ -53,6 +53,8 @@ from stitchsim.insertion import InsertionResult, PlannerContext, simulate
 from stitchsim.scenario import Scenario
 
 OPEN_LOOP_MODES = ("aim", "implicit", "literal", "relaxed")
+#: iterative shooting stops when the exit moves less than this per mm of target shift
+MIN_SHOOTING_SLOPE = 0.05
 
 
 def _solve_fixed_point(residual: Callable[[np.ndarray], np.ndarray], start: np.ndarray,
@@ -298,11 +300,15 @@ class IterativeResult:
 
 def iterative_plan(scenario: Scenario, tol_mm: float = 1e-3, max_runs: int = 4,
                    progress=None, log: Callable[[str], None] | None = None) -> IterativeResult:
-    """Shooting on the whole insertion: Algorithm 2 (implicit) with the target point shifted
-    along the surface by p; a secant step on the signed under-bite e(p) per re-simulation.
+    """Shooting on the whole insertion: Algorithm 2 ("aim", the default open-loop rule) with
+    the target point shifted along the surface by p; a secant step on the signed under-bite
+    e(p) per re-simulation.
 
     Run 1 is the open-loop plan (p = 0); run 2 shifts by -e(0) (the exit follows the
-    target one-to-one to first order); later runs take secant steps.
+    target one-to-one to first order); later runs take secant steps. The shooting stops
+    early, keeping the best run and saying why in ``extra["iterative_stopped"]``, when the
+    exit does not follow the target (|de/dp| < MIN_SHOOTING_SLOPE, where a secant step
+    would throw the target far off) or when a re-simulation does not converge.
     """
     if max_runs < 1:
         raise ValueError("max_runs must be >= 1")
@@ -311,10 +317,17 @@ def iterative_plan(scenario: Scenario, tol_mm: float = 1e-3, max_runs: int = 4,
     errors: list[float] = []
     signed: list[float] = []
     best = None
+    stopped = None
     p = 0.0
     for run in range(max_runs):
         planner = OpenLoopPlanner(target_offset_mm=np.array([p, 0.0]))
-        r = simulate(scenario, planner, progress=progress)
+        try:
+            r = simulate(scenario, planner, progress=progress)
+        except ConvergenceError as exc:
+            if best is None:
+                raise
+            stopped = f"run {run + 1} (target offset {p:+.4f} mm) failed: {exc}"
+            break
         offsets.append(p)
         errors.append(r.exit_error_mm)
         signed.append(r.underbite_mm * direction)  # exit x minus desired x
@@ -329,12 +342,16 @@ def iterative_plan(scenario: Scenario, tol_mm: float = 1e-3, max_runs: int = 4,
             p = p - signed[-1]
         else:
             slope = (signed[-1] - signed[-2]) / (offsets[-1] - offsets[-2])
-            if not np.isfinite(slope) or abs(slope) < 1e-6:
+            if not np.isfinite(slope) or abs(slope) < MIN_SHOOTING_SLOPE:
+                stopped = (f"the exit does not follow the aim target (d exit / d target = "
+                           f"{slope:.3g} after run {run + 1})")
                 break
             p = p - signed[-1] / slope
     best.plan = "iterative"
     best.extra["iterative_errors_mm"] = errors
     best.extra["iterative_offsets_mm"] = offsets
+    if stopped:
+        best.extra["iterative_stopped"] = stopped
     if best.exit_error_mm > tol_mm:
         best.extra["iterative_converged"] = False
     return IterativeResult(best, errors, offsets)

@@ -157,6 +157,8 @@ def plan_failure_message(result: InsertionResult) -> str | None:
             f"{len(result.steps)} steps")
     if "iterative_errors_mm" in result.extra:
         text += f" and {len(result.extra['iterative_errors_mm'])} runs"
+    if "iterative_stopped" in result.extra:
+        text += f"; stopped: {result.extra['iterative_stopped']}"
     if "aim_miss_last_mm" in result.extra:
         text += (f"; at the last step the needle circle still missed the desired exit point by "
                  f"{result.extra['aim_miss_last_mm']:.3f} mm (most: "

@@ -168,3 +168,26 @@ def test_table2_scan_rows_and_bad_errors():
     assert 0 < row.reduction_pct < 100
     assert main(["scenarios/block_10x10.toml", "--errors", "0.3,x"]) == 2
     assert main(["scenarios/block_10x10.toml", "--errors", "-1"]) == 2
+
+
+def test_iterative_keeps_its_best_run_and_says_why_it_stopped(monkeypatch):
+    import stitchsim.planning
+    from stitchsim.errors import ConvergenceError
+    from stitchsim.runner import plan_failure_message
+
+    calls = []
+
+    def flaky(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 2:
+            raise ConvergenceError("step 3: line search failed")
+        return simulate(*args, **kwargs)
+
+    monkeypatch.setattr(stitchsim.planning, "simulate", flaky)
+    r = run_plan(small_block(), "iterative", iterative_tol_mm=1e-12, iterative_max_runs=4)
+    assert len(calls) == 2 and len(r.extra["iterative_errors_mm"]) == 1
+    assert r.extra["plan_converged"] is False
+    assert "run 2" in r.extra["iterative_stopped"] and "line search" in r.extra["iterative_stopped"]
+    message = plan_failure_message(r)
+    assert "iterative plan did not converge" in message and "stopped: run 2" in message
+    assert np.isfinite(r.exit_error_mm)

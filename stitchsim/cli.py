@@ -95,16 +95,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     for out in (args.json, args.save_result):
         if out:
             check_writable(out)
-    if args.tol_mm is not None and not args.tol_mm > 0:
-        raise InputError(f"--tol-mm: must be > 0, got {args.tol_mm}")
-    if args.max_runs < 1:
-        raise InputError(f"--max-runs: must be >= 1, got {args.max_runs}")
     with _bar(f"{scenario.name} [{args.plan}]", args.quiet) as bar:
         result = run_plan(scenario, args.plan, progress=bar, true_tissue=true,
                           noise_mm=args.noise_mm, log=None if args.quiet else print,
                           iterative_max_runs=args.max_runs,
-                          plan_tol_mm=args.tol_mm or PLAN_TOL_MM,
-                          iterative_tol_mm=args.tol_mm or ITERATIVE_TOL_MM)
+                          plan_tol_mm=PLAN_TOL_MM if args.tol_mm is None else args.tol_mm,
+                          iterative_tol_mm=ITERATIVE_TOL_MM if args.tol_mm is None
+                          else args.tol_mm)
     if args.json:
         write_json(args.json, result.to_dict())
     if args.save_result:
@@ -206,6 +203,33 @@ def run_table1(args: argparse.Namespace):
 def cmd_table1(args: argparse.Namespace) -> int:
     rows = run_table1(args)
     return 1 if any(r.failure for r in rows) else 0
+
+
+# --------------------------------------------------------------------- table2
+def _setup_table2(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", nargs="?", default="scenarios/block_10x10.toml",
+                   help="nominal scenario (default scenarios/block_10x10.toml)")
+    p.add_argument("--errors", default="0.3,0.45,0.6,0.8",
+                   help="stiffness errors s of the true tissue, comma-separated (each > -1)")
+    p.add_argument("--json", metavar="OUT.json")
+
+
+@command("table2", "the shape of the paper's Table 2: open-loop reduction vs model error",
+         _setup_table2)
+def cmd_table2(args: argparse.Namespace) -> int:
+    from stitchsim.results import check_writable, write_json
+    from stitchsim.scenario import load_scenario
+    from stitchsim.table2 import PAPER_TABLE2_MM, mismatch_scan, parse_errors
+
+    errors = parse_errors(args.errors)
+    scenario = load_scenario(args.scenario)
+    if args.json:
+        check_writable(args.json)
+    rows = mismatch_scan(scenario, errors)
+    if args.json:
+        write_json(args.json, {"scenario": scenario.name, "paper_table2_mm": PAPER_TABLE2_MM,
+                               "rows": [r.to_dict() for r in rows]})
+    return 0
 
 
 # ----------------------------------------------------------------- robustness

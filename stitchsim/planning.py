@@ -92,19 +92,17 @@ class OpenLoopPlanner:
     name: str = "open-loop"
     #: history of the fixed-point iterations per step (implicit mode)
     iterations: list[int] = field(default_factory=list)
-    #: per step, how far (mm) the chosen centre's circle misses the exit point (aim mode)
-    aim_miss_mm: list[float] = field(default_factory=list)
-    aim_steps: list[int] = field(default_factory=list)  # the insertion step of each entry
+    #: (insertion step, how far in mm the chosen centre's circle misses the exit point)
+    aim_misses: list[tuple[int, float]] = field(default_factory=list)
 
     def aim_miss_summary(self) -> dict[str, float | int]:
         """The last and the largest miss (mm) of the stitch and the step of the largest;
         empty before any step."""
-        if not self.aim_miss_mm:
+        if not self.aim_misses:
             return {}
-        k = int(np.argmax(self.aim_miss_mm))
-        return {"aim_miss_last_mm": float(self.aim_miss_mm[-1]),
-                "aim_miss_max_mm": float(self.aim_miss_mm[k]),
-                "aim_miss_max_step": int(self.aim_steps[k])}
+        step, worst = max(self.aim_misses, key=lambda sm: sm[1])
+        return {"aim_miss_last_mm": self.aim_misses[-1][1], "aim_miss_max_mm": worst,
+                "aim_miss_max_step": step}
 
     def __post_init__(self):
         if self.mode not in OPEN_LOOP_MODES:
@@ -145,22 +143,23 @@ class OpenLoopPlanner:
         """Centre on the line from the desired exit point whose circle passes through it."""
         target = ctx.desired_exit_mm + self.target_offset_mm
         radius = np.linalg.norm(ctx.initial_centre_mm - ctx.desired_exit_mm)
-        self.aim_steps.append(ctx.step)
-        return aim_centre(lambda c: target + ctx.solve_with_centre(c)(target[None, :])[0],
-                          ctx.previous_centre_mm, radius, self.tol_mm, self.max_iterations,
-                          f"open-loop planner, step {ctx.step}", self.iterations,
-                          self.max_move_mm, self._slope, self.aim_miss_mm)
+        centre, miss = aim_centre(
+            lambda c: target + ctx.solve_with_centre(c)(target[None, :])[0],
+            ctx.previous_centre_mm, radius, self.tol_mm, self.max_iterations,
+            f"open-loop planner, step {ctx.step}", self.iterations, self.max_move_mm,
+            self._slope)
+        self.aim_misses.append((ctx.step, miss))
+        return centre
 
 
 def aim_centre(exit_position: Callable[[np.ndarray], np.ndarray], start: np.ndarray,
                radius: float, tol: float, max_iterations: int, where: str,
                counter: list[int] | None = None, max_move: float = np.inf,
-               slope_memory: list[float] | None = None,
-               misses: list[float] | None = None) -> np.ndarray:
+               slope_memory: list[float] | None = None) -> tuple[np.ndarray, float]:
     """Solve |x_e(O) - O| = R for O on the line through ``start`` toward x_e (secant in the
     signed distance t along it), moving at most ``max_move`` mm. ``exit_position(O)`` is
-    the deformed exit point with the needle centre at O. ``misses`` collects |gap| (mm)
-    of the centre returned.
+    the deformed exit point with the needle centre at O. Returns the centre and its |gap|
+    (mm), how far its circle misses the exit point.
 
     Where the exit point follows the centre almost exactly (the track already passes next
     to it, at the end of the stitch) the gap cannot be changed: the best centre found is
@@ -210,9 +209,7 @@ def aim_centre(exit_position: Callable[[np.ndarray], np.ndarray], start: np.ndar
     t_best, g_best = min(samples, key=lambda tg: abs(tg[1]))
     if not np.isfinite(g_best):
         raise ConvergenceError(f"{where}: aiming the needle produced a non-finite gap")
-    if misses is not None:
-        misses.append(abs(g_best))
-    return o0 + t_best * direction
+    return o0 + t_best * direction, abs(g_best)
 
 
 @dataclass
@@ -279,10 +276,11 @@ class ClosedLoopPlanner(OpenLoopPlanner):
         def marker(centre: np.ndarray) -> np.ndarray:
             return target + self.measure(ctx.solve_with_centre(centre)(target[None, :])[0])
 
-        self.aim_steps.append(ctx.step)
-        return aim_centre(marker, ctx.previous_centre_mm, radius, tol, self.max_iterations,
-                          f"closed-loop planner, step {ctx.step}", self.iterations,
-                          self.max_move_mm, self._slope, self.aim_miss_mm)
+        centre, miss = aim_centre(marker, ctx.previous_centre_mm, radius, tol,
+                                  self.max_iterations, f"closed-loop planner, step {ctx.step}",
+                                  self.iterations, self.max_move_mm, self._slope)
+        self.aim_misses.append((ctx.step, miss))
+        return centre
 
 
 def open_loop_plan(nominal: Scenario, progress=None, mode: str = "implicit",

@@ -94,8 +94,9 @@ def run_plan(scenario: Scenario, plan: str = "none",
         raise InputError(f"--plan: unknown plan {plan!r} (choose from {', '.join(PLANS)})")
     if noise_mm < 0:
         raise InputError(f"--noise-mm: must be >= 0, got {noise_mm}")
-    if not plan_tol_mm > 0 or not iterative_tol_mm > 0:
-        raise InputError("--tol-mm: must be > 0")
+    for tol in (plan_tol_mm, iterative_tol_mm):
+        if not tol > 0:  # also rejects NaN
+            raise InputError(f"--tol-mm: must be > 0, got {tol}")
     if iterative_max_runs < 1:
         raise InputError(f"--max-runs: must be >= 1, got {iterative_max_runs}")
     true = true_tissue or scenario
@@ -104,7 +105,7 @@ def run_plan(scenario: Scenario, plan: str = "none",
     elif plan == "open-loop":
         planner = OpenLoopPlanner()
         nominal = simulate(scenario, planner, progress=progress)
-        _record_convergence(nominal, nominal.exit_error_mm, plan_tol_mm, planner)
+        _record_convergence(nominal, plan_tol_mm, planner)
         if true_tissue is None:
             result = nominal
         else:
@@ -116,7 +117,7 @@ def run_plan(scenario: Scenario, plan: str = "none",
         it = iterative_plan(scenario, tol_mm=iterative_tol_mm, max_runs=iterative_max_runs,
                             progress=progress, log=log)
         result = it.result
-        _record_convergence(result, result.exit_error_mm, iterative_tol_mm)
+        _record_convergence(result, iterative_tol_mm)
         if true_tissue is not None:
             replay = simulate(true, TrajectoryPlanner.from_result(result, "iterative"),
                               progress=progress)
@@ -127,7 +128,7 @@ def run_plan(scenario: Scenario, plan: str = "none",
     else:
         planner = ClosedLoopPlanner(noise_mm=noise_mm)
         result = simulate(true, planner, progress=progress)
-        _record_convergence(result, result.exit_error_mm, plan_tol_mm, planner)
+        _record_convergence(result, plan_tol_mm, planner)
         result.extra["closed_loop_measurements"] = int(sum(planner.measurements))
         result.extra["measurement_noise_mm"] = noise_mm
     result.plan = plan
@@ -137,11 +138,12 @@ def run_plan(scenario: Scenario, plan: str = "none",
     return result
 
 
-def _record_convergence(result: InsertionResult, error_mm: float, tol_mm: float,
+def _record_convergence(result: InsertionResult, tol_mm: float,
                         planner: OpenLoopPlanner | None = None) -> None:
-    result.extra["plan_converged"] = bool(error_mm <= tol_mm)
+    """Mark ``result``, the run on the model the plan was made on, converged or not."""
+    result.extra["plan_converged"] = bool(result.exit_error_mm <= tol_mm)
     result.extra["plan_tol_mm"] = tol_mm
-    result.extra["plan_error_mm"] = error_mm  # on the model the plan was made on
+    result.extra["plan_error_mm"] = result.exit_error_mm
     if planner is not None:
         result.extra.update(planner.aim_miss_summary())
 

@@ -7,21 +7,19 @@ stiffness (lambda and mu together) scaled by (1 + s), s the model error, for a l
 per s the unplanned error on the true tissue, the nominal open-loop plan replayed on it,
 and the closed-loop servo on it, and the open-loop reduction 1 - planned / unplanned.
 
-    python -m stitchsim.table2 [SCENARIO.toml] [--errors 0.3,0.45,0.6,0.8] [--json OUT]
+    stitchsim table2 [SCENARIO.toml] [--errors 0.3,0.45,0.6,0.8] [--json OUT]
 """
 
 from __future__ import annotations
 
-import argparse
 import sys
 from dataclasses import asdict, dataclass
 
 from stitchsim.errors import ConvergenceError, InputError
 from stitchsim.insertion import simulate
 from stitchsim.planning import ClosedLoopPlanner, OpenLoopPlanner, TrajectoryPlanner
-from stitchsim.results import write_json
 from stitchsim.runner import perturbed
-from stitchsim.scenario import Scenario, load_scenario
+from stitchsim.scenario import Scenario
 
 #: the paper's Table 2 (experiments): object -> (unplanned, planned) exit error, mm
 PAPER_TABLE2_MM = {"10x10": (0.80, 0.35), "5x10": (1.47, 0.43), "4x10": (2.69, 1.18),
@@ -41,6 +39,9 @@ class MismatchRow:
         if self.unplanned_mm is None or self.open_loop_mm is None:
             return None
         return 100.0 * (1.0 - self.open_loop_mm / self.unplanned_mm)
+
+    def to_dict(self) -> dict:
+        return asdict(self) | {"reduction_pct": self.reduction_pct}
 
 
 def mismatch_scan(nominal: Scenario, errors: list[float], log=print) -> list[MismatchRow]:
@@ -70,32 +71,22 @@ def format_row(row: MismatchRow) -> str:
             f"{row.closed_loop_mm:.4f} mm")
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("scenario", nargs="?", default="scenarios/block_10x10.toml")
-    parser.add_argument("--errors", default="0.3,0.45,0.6,0.8",
-                        help="stiffness errors s, comma-separated (each > -1)")
-    parser.add_argument("--json", metavar="OUT.json")
-    args = parser.parse_args(argv)
+def parse_errors(text: str) -> list[float]:
+    """``"0.3,0.45"`` -> [0.3, 0.45]; InputError unless each is a number > -1."""
     try:
-        errors = [float(x) for x in args.errors.split(",")]
-        if not errors or any(not e > -1 for e in errors):
-            raise ValueError
+        errors = [float(x) for x in text.split(",")]
     except ValueError:
-        print(f"--errors: expected numbers > -1 separated by commas, got {args.errors!r}",
-              file=sys.stderr)
-        return 2
-    try:
-        scenario = load_scenario(args.scenario)
-    except InputError as exc:
-        print(exc, file=sys.stderr)
-        return 2
-    rows = mismatch_scan(scenario, errors)
-    if args.json:
-        write_json(args.json, {"scenario": scenario.name, "paper_table2_mm": PAPER_TABLE2_MM,
-                               "rows": [asdict(r) | {"reduction_pct": r.reduction_pct}
-                                        for r in rows]})
-    return 0
+        errors = []
+    if not errors or not all(e > -1 for e in errors):
+        raise InputError(f"--errors: expected numbers > -1 separated by commas, got {text!r}")
+    return errors
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m stitchsim.table2 ...`` = ``stitchsim table2 ...``."""
+    from stitchsim.cli import main as cli_main
+
+    return cli_main(["table2", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":

@@ -129,6 +129,10 @@ def test_bad_perturbation(text, message):
     (["run", "scenarios/block_3x10.toml", "--perturb", "young=0.1"], "unknown parameter"),
     (["robustness", "scenarios/block_3x10.toml", "--spread", "-0.1"], "--spread"),
     (["robustness", "scenarios/block_3x10.toml", "--samples", "0"], "--samples"),
+    (["run", "scenarios/block_3x10.toml", "--plan", "open-loop", "--tol-mm", "0"], "--tol-mm"),
+    (["run", "scenarios/block_3x10.toml", "--plan", "iterative", "--max-runs", "0"],
+     "--max-runs"),
+    (["table2", "scenarios/block_3x10.toml", "--errors", "0.3,x"], "--errors"),
 ])
 def test_bad_cli_inputs_exit_2_with_one_line(argv, fragment):
     out = subprocess.run([sys.executable, "-m", "stitchsim.cli", *argv], capture_output=True,

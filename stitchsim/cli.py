@@ -379,9 +379,7 @@ def _setup_feasibility(p: argparse.ArgumentParser) -> None:
 def cmd_feasibility(args: argparse.Namespace) -> int:
     from stitchsim.results import check_writable, load_result, write_json
     from stitchsim.robot.config import RobotConfig
-    from stitchsim.robot.feasibility import check_feasibility, feasibility_report_lines
-    from stitchsim.robot.scene import TissueBlock
-    from stitchsim.robot.stitch import stitch_from_result
+    from stitchsim.robot.feasibility import check_result_feasibility, feasibility_report_lines
     from stitchsim.runner import run_plan
     from stitchsim.scenario import load_scenario
 
@@ -398,10 +396,7 @@ def cmd_feasibility(args: argparse.Namespace) -> int:
         with _bar(f"{scenario.name} [{args.plan}]", args.quiet) as bar:
             result = run_plan(scenario, args.plan, progress=bar, true_tissue=true,
                               noise_mm=args.noise_mm)
-    t = result.scenario.tissue
-    block = TissueBlock(t.width_mm, t.height_mm, t.thickness_mm)
-    report, trajectory = check_feasibility(stitch_from_result(result, with_loads=True), block,
-                                           scenario.robot or RobotConfig())
+    report, trajectory = check_result_feasibility(result, scenario.robot or RobotConfig())
     if args.json:
         write_json(args.json, {"scenario": scenario.name, "plan": result.plan,
                                "exit_error_mm": result.exit_error_mm, **report.to_dict()})

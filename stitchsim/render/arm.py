@@ -36,7 +36,7 @@ def build_render_scene(result, edit_spec: Callable[[mujoco.MjSpec], None] | None
     direction = stitch_from_result(result).direction
     bite = (sc.bite.centre_x_mm,
             t.height_mm - CLOSEUP_DEPTH_FRACTION * sc.needle.radius_mm)
-    return build_scene(TissueBlock(t.width_mm, t.height_mm, t.thickness_mm),
+    return build_scene(TissueBlock.of(t),
                        sc.robot or RobotConfig(), direction=direction, bite_point_mm=bite,
                        edit_spec=edit_spec)
 

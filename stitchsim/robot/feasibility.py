@@ -443,6 +443,17 @@ def check_feasibility(
     return report, trajectory
 
 
+def check_result_feasibility(
+    result, config: RobotConfig | None = None
+) -> tuple[FeasibilityReport, JointTrajectory]:
+    """check_feasibility of an insertion result's stitch (with its needle loads for the
+    replay) on the block of the result's tissue."""
+    from stitchsim.robot.stitch import stitch_from_result
+
+    return check_feasibility(stitch_from_result(result, with_loads=True),
+                             TissueBlock.of(result.scenario.tissue), config)
+
+
 def feasibility_from_arrays(
     theta_rad: ArrayLike,
     centre_mm: ArrayLike,

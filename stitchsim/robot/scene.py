@@ -86,6 +86,11 @@ class TissueBlock:
             if not (math.isfinite(value) and value > 0.0):
                 raise InputError(f"tissue block: {name} must be > 0, got {value!r}")
 
+    @classmethod
+    def of(cls, tissue) -> TissueBlock:
+        """The block of a scenario's ``tissue`` section (width, height, thickness)."""
+        return cls(tissue.width_mm, tissue.height_mm, tissue.thickness_mm)
+
 
 @dataclass(frozen=True)
 class RobotScene:

@@ -69,13 +69,8 @@ def run_variant(task: dict[str, Any]) -> dict[str, Any]:
 def _feasibility(scenario, result) -> dict[str, Any]:
     """Robot check of the stitch (mink IK + MuJoCo replay): verdict, reason, waypoint."""
     from stitchsim.robot.config import RobotConfig
-    from stitchsim.robot.feasibility import check_feasibility
-    from stitchsim.robot.scene import TissueBlock
-    from stitchsim.robot.stitch import stitch_from_result
+    from stitchsim.robot.feasibility import check_result_feasibility
 
-    t = result.scenario.tissue
-    report, _ = check_feasibility(stitch_from_result(result, with_loads=True),
-                                  TissueBlock(t.width_mm, t.height_mm, t.thickness_mm),
-                                  scenario.robot or RobotConfig())
+    report, _ = check_result_feasibility(result, scenario.robot or RobotConfig())
     return {"feasibility": report.verdict, "feasibility_reason": report.reason or "",
             "first_failing_waypoint": report.first_failing_waypoint}

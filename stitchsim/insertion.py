@@ -303,7 +303,7 @@ def build_tissue(scenario: Scenario) -> RKPMModel:
                                         needle_zones(scenario))
     model = RKPMModel(t.width_mm, t.height_mm, t.spacing_mm, t.lam_MPa, t.mu_MPa,
                       dilation_factor=t.dilation_factor, particles=particles,
-                      particle_spacing=local)
+                      particle_spacing=local, material=t.material)
     model.clamp_edge(t.clamped_edge)
     if t.supported_edge != "none":
         model.support_edge(t.supported_edge, t.support_stiffness_MPa_per_mm)

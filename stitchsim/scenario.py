@@ -19,6 +19,8 @@ Layout (defaults in brackets; ``width_mm`` and ``height_mm`` are required)::
     spacing_mm = 2.5                     # [2.5] particle spacing h away from the needle
     needle_spacing_mm = 0.625            # [0.625] spacing around the bite (h / 2^k)
     dilation_factor = 1.5                # [DEFAULT_DILATION_FACTOR] kernel a = c h
+    material = "svk"                     # ["svk"] Saint Venant-Kirchhoff (the paper's) |
+                                         # neo-hookean (same moduli, stable in compression)
     clamped_edge = "right"               # ["right"] left | right | bottom
     supported_edge = "none"              # ["none"] | bottom: a frictionless elastic
                                          # support (the table) under that edge; the
@@ -85,6 +87,7 @@ class TissueSpec:
     spacing_mm: float = 2.5
     needle_spacing_mm: float = 0.625
     dilation_factor: float = DEFAULT_DILATION_FACTOR
+    material: str = "svk"
     clamped_edge: str = "right"
     supported_edge: str = "none"
     support_stiffness_MPa_per_mm: float = 1.0
@@ -169,6 +172,7 @@ _SECTIONS: dict[str, type] = {"tissue": TissueSpec, "needle": NeedleSpec, "bite"
                               "solver": SolverSpec}
 _REQUIRED = {("tissue", "width_mm"), ("tissue", "height_mm")}
 _CHOICES = {("tissue", "clamped_edge"): ("left", "right", "bottom"),
+            ("tissue", "material"): ("svk", "neo-hookean"),
             ("tissue", "supported_edge"): ("none", "left", "right", "bottom"),
             ("bite", "direction"): ("clockwise", "counterclockwise")}
 

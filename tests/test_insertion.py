@@ -96,3 +96,18 @@ def test_halving_h_changes_the_10x10_error_by_less_than_10_percent():
     fine = simulate(s.with_values(**{"tissue.spacing_mm": s.tissue.spacing_mm / 2})
                     ).exit_error_mm
     assert abs(fine - coarse) < 0.1 * coarse, (coarse, fine)
+
+
+def test_neo_hookean_matches_svk_on_the_thick_block_and_stiffens_the_sagging_strip(result_3x10):
+    """Same Lamé parameters: where strains stay small (10x10) the exit agrees within 1 %;
+    on the 3x10 strip, compressed strongly under the tip, neo-Hookean (which stiffens in
+    compression where SVK softens) sags less and falls less short."""
+    s = paper("block_10x10")
+    svk = simulate(s).exit_error_mm
+    neo = simulate(s.with_values(**{"tissue.material": "neo-hookean"})).exit_error_mm
+    assert abs(neo - svk) < 0.01 * svk, (svk, neo)
+    strip = simulate(paper("block_3x10").with_values(**{"tissue.material": "neo-hookean"}))
+    assert strip.exit_error_mm < 0.85 * result_3x10.exit_error_mm, (
+        result_3x10.exit_error_mm, strip.exit_error_mm)
+    sag = [r.displacement(r.desired_exit_mm[None, :])[0, 1] for r in (result_3x10, strip)]
+    assert sag[1] > sag[0], sag  # less downward displacement of the exit point

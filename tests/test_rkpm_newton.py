@@ -8,18 +8,24 @@ from stitchsim.rkpm import RKPMModel
 
 from .conftest import LAM, MU
 
+MATERIALS = pytest.mark.parametrize("material", ["svk", "neo-hookean"])
 
-def _model() -> RKPMModel:
-    m = RKPMModel(40.0, 20.0, 2.5, LAM, MU)
+
+def _model(material: str = "svk") -> RKPMModel:
+    m = RKPMModel(40.0, 20.0, 2.5, LAM, MU, material=material)
     m.clamp_edge("right")
     m.add_edge_traction("top", x_range=(5, 15), traction=(0.02, 0.0))
     m.add_edge_traction("left", y_range=(5, 15), traction=(-0.01, 0.005))
     return m
 
 
-def test_tangent_matches_directional_finite_difference(rng):
-    disc = _model().discretization
-    d_free = rng.normal(scale=0.8, size=(disc.n_free, 2))  # a strongly deformed state
+@MATERIALS
+def test_tangent_matches_directional_finite_difference(rng, material):
+    disc = _model(material).discretization
+    # a strongly deformed state (not inverted: neo-Hookean is undefined for det F <= 0)
+    d_free = rng.normal(scale=0.8 if material == "svk" else 0.3, size=(disc.n_free, 2))
+    if material != "svk":
+        assert disc.assemble(disc.expand(d_free), False).min_jacobian > 0.2
     K = disc.assemble(disc.expand(d_free)).stiffness
     for _ in range(3):
         direction = rng.normal(size=d_free.shape)
@@ -31,14 +37,15 @@ def test_tangent_matches_directional_finite_difference(rng):
         assert np.linalg.norm(fd - exact) < 1e-6 * np.linalg.norm(exact)
 
 
-def test_internal_force_is_energy_gradient(rng):
-    disc = _model().discretization
+@MATERIALS
+def test_internal_force_is_energy_gradient(rng, material):
+    disc = _model(material).discretization
     # without fixed edges test = trial gradients and f_int = dW/dd exactly
     from stitchsim.rkpm.discretization import Discretization
 
     free_disc = Discretization(disc.particles, 40.0, 20.0, disc.shape.dilation[0],
                                disc.material, {})
-    d = rng.normal(scale=0.5, size=(len(disc.particles), 2))
+    d = rng.normal(scale=0.5 if material == "svk" else 0.3, size=(len(disc.particles), 2))
     v = rng.normal(size=d.shape)
     eps = 1e-6
     dW = (free_disc.strain_energy(d + eps * v) - free_disc.strain_energy(d - eps * v)) / (2 * eps)
@@ -46,13 +53,15 @@ def test_internal_force_is_energy_gradient(rng):
     assert dW == pytest.approx(float((f * v).sum()), rel=1e-7)
 
 
-def test_newton_converges_quadratically():
-    sol = _model().solve(load_steps=4)
+@MATERIALS
+def test_newton_converges_quadratically(material):
+    sol = _model(material).solve(load_steps=4)
     history = np.array(sol.residual_histories[-1])
     # e.g. [8.0e-02, 1.2e-03, 1.0e-06, 3.5e-12] N: the number of correct digits doubles
     rel = history / history[0]
     assert len(rel) >= 4 and rel[-1] < 1e-9, history
-    tail = [k for k in range(len(rel) - 1) if rel[k] < 0.1 and rel[k + 1] > 1e-14]
+    # pairs above the round-off floor (a relative residual of ~1e-14 is summation noise)
+    tail = [k for k in range(len(rel) - 1) if rel[k] < 0.1 and rel[k + 1] > 1e-12]
     assert len(tail) >= 2, history
     for k in tail:
         assert rel[k + 1] <= rel[k] ** 2, history  # quadratic: |r_k+1| <= C |r_k|^2, C = 1
@@ -74,6 +83,7 @@ def test_non_convergence_raises_with_location():
         (dict(spacing_mm=200.0), "spacing_mm"),
         (dict(lam="soft"), "lam"),
         (dict(mu=0.0), "mu"),
+        (dict(material="rubber"), "material"),
     ],
 )
 def test_bad_constructor_arguments(kwargs, name):

@@ -67,6 +67,8 @@ def test_counterclockwise_bite_mirrors(tmp_path):
         (VALID.replace("50.0", "-3.0"), "tissue.height_mm", "must be > 0"),
         (VALID + "[needle]\nfriction_N_per_mm = -0.1\n", "needle.friction_N_per_mm", ">= 0"),
         (VALID + "[bite]\ndirection = 'sideways'\n", "bite.direction", "must be one of"),
+        (VALID.replace("[tissue]", "[tissue]\nmaterial = 'rubber'"), "tissue.material",
+         "must be one of"),
         (VALID + "[bite]\ncentre_x_mm = 95.0\n", "bite.centre_x_mm", "leaves the top edge"),
         (VALID.replace("50.0", "8.0"), "needle.radius_mm", "bottom of a"),
         (VALID + "[needle]\nradius_mm = 60.0\n", "needle.radius_mm", ""),

@@ -1,6 +1,8 @@
-"""Saint Venant-Kirchhoff hyperelasticity, plane strain, total Lagrangian.
+"""Hyperelastic laws, plane strain, total Lagrangian: Saint Venant-Kirchhoff (the paper's)
+and compressible neo-Hookean (``NeoHookean``, below); ``MATERIALS`` maps the scenario's
+``tissue.material`` names to them.
 
-With F = I + grad_X u (2x2 in plane strain, F_33 = 1) and E = (F^T F - I) / 2:
+Saint Venant-Kirchhoff: with F = I + grad_X u (2x2 in plane strain, F_33 = 1) and E = (F^T F - I) / 2:
 
     W(E) = lam / 2 (tr E)^2 + mu E:E           strain energy density (N mm / mm^3 = MPa)
     S    = lam tr(E) I + 2 mu E                2nd Piola-Kirchhoff stress (MPa)
@@ -56,3 +58,68 @@ class SaintVenantKirchhoff:
         A += self.mu * np.einsum("nik,JL->niJkL", FFt, eye)
         A += self.mu * np.einsum("niL,nkJ->niJkL", F, F)
         return A
+
+
+@dataclass(frozen=True)
+class NeoHookean:
+    """Compressible neo-Hookean hyperelasticity, plane strain, total Lagrangian.
+
+    With C = F^T F (C_33 = 1), J = det F and the same Lamé parameters lam, mu (MPa):
+
+        W = mu / 2 (tr C - 3) - mu ln J + lam / 2 (ln J)^2
+        S = mu (I - C^-1) + lam ln(J) C^-1,        P = F S
+        A_iJkL = mu delta_ik delta_JL + lam (F^-T)_iJ (F^-T)_kL
+                 + (mu - lam ln J) (F^-T)_iL (F^-T)_kJ
+
+    It agrees with SVK to first order (same small-strain moduli) but its energy grows
+    without bound as J -> 0: it stiffens under compression where SVK softens and loses
+    ellipticity (SVK's uniaxial stress falls to zero at a stretch of 1/sqrt(3)).
+    Admissible only for J > 0 (the solver's line search rejects inverted states).
+    """
+
+    lam: float
+    mu: float
+
+    @staticmethod
+    def _invariants(grad_u: NDArray[np.float64]):
+        F = grad_u + np.eye(2)
+        J = F[:, 0, 0] * F[:, 1, 1] - F[:, 0, 1] * F[:, 1, 0]
+        # F^-T for 2x2: cofactor / det
+        FinvT = np.empty_like(F)
+        FinvT[:, 0, 0] = F[:, 1, 1]
+        FinvT[:, 0, 1] = -F[:, 1, 0]
+        FinvT[:, 1, 0] = -F[:, 0, 1]
+        FinvT[:, 1, 1] = F[:, 0, 0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            FinvT /= J[:, None, None]
+            logJ = np.log(np.where(J > 0, J, np.nan))
+        return F, J, FinvT, logJ
+
+    def stress(self, grad_u: NDArray[np.float64]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(F, S, P) for displacement gradients grad_u (n, 2, 2); NaN where det F <= 0."""
+        F, _, FinvT, logJ = self._invariants(grad_u)
+        P = self.mu * (F - FinvT) + (self.lam * logJ)[:, None, None] * FinvT
+        Finv = np.transpose(FinvT, (0, 2, 1))
+        S = np.einsum("nIi,niJ->nIJ", Finv, P)
+        return F, S, P
+
+    def energy_density(self, grad_u: NDArray[np.float64]) -> NDArray[np.float64]:
+        """W per integration point (MPa); +inf where det F <= 0."""
+        F, J, _, logJ = self._invariants(grad_u)
+        trC = np.einsum("nij,nij->n", F, F) + 1.0
+        W = 0.5 * self.mu * (trC - 3.0) - self.mu * logJ + 0.5 * self.lam * logJ**2
+        return np.where(J > 0, W, np.inf)
+
+    def tangent(self, F: NDArray[np.float64], S: NDArray[np.float64]) -> NDArray[np.float64]:
+        """First elasticity tensor A[n, i, J, k, L] (MPa) from F of ``stress`` (S unused)."""
+        _, _, FinvT, logJ = self._invariants(F - np.eye(2))
+        eye = np.eye(2)
+        A = np.broadcast_to(self.mu * np.einsum("ik,JL->iJkL", eye, eye),
+                            (F.shape[0], 2, 2, 2, 2)).copy()
+        A += self.lam * np.einsum("niJ,nkL->niJkL", FinvT, FinvT)
+        A += (self.mu - self.lam * logJ)[:, None, None, None, None] * np.einsum(
+            "niL,nkJ->niJkL", FinvT, FinvT)
+        return A
+
+
+MATERIALS = {"svk": SaintVenantKirchhoff, "neo-hookean": NeoHookean}

@@ -22,7 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 from stitchsim.rkpm.discretization import EDGES, Discretization
 from stitchsim.rkpm.integration import gauss_1d
 from stitchsim.rkpm.linalg import SparseSolver
-from stitchsim.rkpm.material import SaintVenantKirchhoff
+from stitchsim.rkpm.material import MATERIALS
 from stitchsim.rkpm.solver import (
     Linearization,
     NewtonSettings,
@@ -179,13 +179,14 @@ class RKPMSolution:
 
 
 class RKPMModel:
-    """Hyperelastic (SVK, plane strain) RKPM tissue on the rectangle [0, W] x [0, H] mm.
+    """Hyperelastic (SVK or neo-Hookean, plane strain) RKPM tissue on the rectangle [0, W] x [0, H] mm.
 
     Parameters
     ----------
     width_mm, height_mm : body size (mm).
     spacing_mm : particle spacing h (mm); the grid uses the nearest spacing that divides W, H.
     lam, mu : Lamé parameters (MPa).
+    material : "svk" (Saint Venant-Kirchhoff, default) or "neo-hookean" (``material.py``).
     dilation_factor : kernel half-width a = c * h (tensor-product cubic B-spline).
     particles : optional (N, 2) custom layout (e.g. ``jittered_particles``) instead of the grid.
     particle_spacing : optional (N,) local spacing of a custom layout (default ``spacing_mm``
@@ -196,15 +197,17 @@ class RKPMModel:
                  mu: float, *, dilation_factor: float = DEFAULT_DILATION_FACTOR,
                  particles: ArrayLike | None = None,
                  particle_spacing: ArrayLike | None = None,
-                 stabilization: float = DEFAULT_STABILIZATION):
+                 stabilization: float = DEFAULT_STABILIZATION, material: str = "svk"):
         self.width = _finite_positive("width_mm", width_mm)
         self.height = _finite_positive("height_mm", height_mm)
         self.spacing = _finite_positive("spacing_mm", spacing_mm)
         if self.spacing > min(self.width, self.height):
             raise ValueError(f"spacing_mm={spacing_mm} is larger than the body "
                              f"({self.width} x {self.height} mm)")
-        self.material = SaintVenantKirchhoff(_finite_positive("lam", lam),
-                                             _finite_positive("mu", mu))
+        if material not in MATERIALS:
+            raise ValueError(f"material must be one of {sorted(MATERIALS)}, got {material!r}")
+        self.material = MATERIALS[material](_finite_positive("lam", lam),
+                                            _finite_positive("mu", mu))
         self.dilation_factor = _finite_positive("dilation_factor", dilation_factor)
         try:
             self.stabilization = float(stabilization)

@@ -31,9 +31,10 @@ def small_block():
                                "needle": {"step_rad": 0.16}}, "small")
 
 
-THIN_LIMIT = ("on the thin objects the planned centre must follow a strip that sags 6-9 mm; "
-              "the SVK tissue between the needle and the surface folds before the plan "
-              "completes, so the exit error stays at 0.4-2.3 mm (see README, Planning)")
+THIN_LIMIT = ("on the thin, cantilevered objects the strip sags under the needle and then "
+              "moves with it (du(X_exit)/dO about 0.85-1), so moving the centre barely moves "
+              "the needle through the tissue: the exit error stays at 0.4-2.3 mm "
+              "(see README, Limitations)")
 
 
 @pytest.mark.parametrize("name", [
@@ -49,6 +50,16 @@ def test_open_loop_beats_unplanned_and_meets_the_target(name):
     planned = run_plan(s, "open-loop").exit_error_mm
     assert planned < unplanned
     assert planned <= OPEN_LOOP_TARGET_MM, (unplanned, planned)
+
+
+@pytest.mark.slow
+def test_open_loop_meets_the_target_on_the_thinnest_object_resting_on_a_foundation():
+    """The same planner on scenarios/foundation/block_3x10.toml (neo-Hookean tissue on a soft
+    foundation, README Limitations): once the strip cannot ride along with the needle, the
+    aim rule reaches the exit point (measured 0.0023 mm, unplanned 3.74 mm)."""
+    s = load_scenario(ROOT / "scenarios" / "foundation" / "block_3x10.toml")
+    planned = run_plan(s, "open-loop").exit_error_mm
+    assert planned <= OPEN_LOOP_TARGET_MM < simulate(s).exit_error_mm, planned
 
 
 def test_open_loop_beats_unplanned_on_the_thinnest_object():

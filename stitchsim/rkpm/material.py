@@ -2,7 +2,8 @@
 and compressible neo-Hookean (``NeoHookean``, below); ``MATERIALS`` maps the scenario's
 ``tissue.material`` names to them.
 
-Saint Venant-Kirchhoff: with F = I + grad_X u (2x2 in plane strain, F_33 = 1) and E = (F^T F - I) / 2:
+Saint Venant-Kirchhoff: with F = I + grad_X u (2x2 in plane strain, F_33 = 1) and
+E = (F^T F - I) / 2:
 
     W(E) = lam / 2 (tr E)^2 + mu E:E           strain energy density (N mm / mm^3 = MPa)
     S    = lam tr(E) I + 2 mu E                2nd Piola-Kirchhoff stress (MPa)

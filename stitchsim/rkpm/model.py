@@ -179,7 +179,7 @@ class RKPMSolution:
 
 
 class RKPMModel:
-    """Hyperelastic (SVK or neo-Hookean, plane strain) RKPM tissue on the rectangle [0, W] x [0, H] mm.
+    """Hyperelastic (SVK or neo-Hookean, plane strain) RKPM tissue on [0, W] x [0, H] mm.
 
     Parameters
     ----------

@@ -60,6 +60,7 @@ from pathlib import Path
 from typing import Any
 
 from stitchsim.errors import InputError
+from stitchsim.rkpm.material import MATERIALS
 from stitchsim.rkpm.model import DEFAULT_DILATION_FACTOR
 
 #: Paper values (Heydari Khabbaz & Patriciu 2011).
@@ -172,7 +173,7 @@ _SECTIONS: dict[str, type] = {"tissue": TissueSpec, "needle": NeedleSpec, "bite"
                               "solver": SolverSpec}
 _REQUIRED = {("tissue", "width_mm"), ("tissue", "height_mm")}
 _CHOICES = {("tissue", "clamped_edge"): ("left", "right", "bottom"),
-            ("tissue", "material"): ("svk", "neo-hookean"),
+            ("tissue", "material"): tuple(MATERIALS),
             ("tissue", "supported_edge"): ("none", "left", "right", "bottom"),
             ("bite", "direction"): ("clockwise", "counterclockwise")}
 

@@ -115,9 +115,8 @@ class NeoHookean:
         """First elasticity tensor A[n, i, J, k, L] (MPa) from F of ``stress`` (S unused)."""
         _, _, FinvT, logJ = self._invariants(F - np.eye(2))
         eye = np.eye(2)
-        A = np.broadcast_to(self.mu * np.einsum("ik,JL->iJkL", eye, eye),
-                            (F.shape[0], 2, 2, 2, 2)).copy()
-        A += self.lam * np.einsum("niJ,nkL->niJkL", FinvT, FinvT)
+        A = self.lam * np.einsum("niJ,nkL->niJkL", FinvT, FinvT)
+        A += self.mu * np.einsum("ik,JL->iJkL", eye, eye)
         A += (self.mu - self.lam * logJ)[:, None, None, None, None] * np.einsum(
             "niL,nkJ->niJkL", FinvT, FinvT)
         return A

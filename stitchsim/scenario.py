@@ -60,13 +60,14 @@ from pathlib import Path
 from typing import Any
 
 from stitchsim.errors import InputError
+from stitchsim.needles import DEFAULT_NEEDLE, NEEDLE_PRESETS
 from stitchsim.rkpm.material import MATERIALS
 from stitchsim.rkpm.model import DEFAULT_DILATION_FACTOR
 
 #: Paper values (Heydari Khabbaz & Patriciu 2011).
 PAPER_LAM_MPA = 0.189151
 PAPER_MU_MPA = 0.147688
-SH_RADIUS_MM = 8.88
+SH_RADIUS_MM = NEEDLE_PRESETS["SH"].radius_mm
 PAPER_STEP_RAD = 0.08
 PAPER_FRICTION_N_PER_MM = 0.0602
 PAPER_CUTTING_FORCE_N = 0.7
@@ -96,7 +97,12 @@ class TissueSpec:
 
 @dataclass(frozen=True)
 class NeedleSpec:
+    #: a name from ``stitchsim.needles.NEEDLE_PRESETS``; it sets radius_mm, arc_rad and
+    #: wire_diameter_mm unless the file gives them
+    preset: str = DEFAULT_NEEDLE
     radius_mm: float = SH_RADIUS_MM
+    arc_rad: float = math.pi
+    wire_diameter_mm: float = NEEDLE_PRESETS[DEFAULT_NEEDLE].wire_diameter_mm
     step_rad: float = PAPER_STEP_RAD
     friction_N_per_mm: float = PAPER_FRICTION_N_PER_MM
     cutting_force_N: float = PAPER_CUTTING_FORCE_N

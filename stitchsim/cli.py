@@ -114,12 +114,12 @@ def cmd_run(args: argparse.Namespace) -> int:
               f"{result.desired_exit_mm[0]:.3f} mm)")
         print(f"  exit error   {result.exit_error_mm:.4f} mm reference (under-bite "
               f"{result.underbite_mm:+.4f} mm), {result.exit_error_deformed_mm:.4f} mm deformed")
-        if "iterative_errors_mm" in result.extra:
+        report = result.report
+        if report is not None and report.iterative_errors_mm is not None:
             print("  iterative    " + ", ".join(f"{e:.5f}" for e in
-                                               result.extra["iterative_errors_mm"]) + " mm")
-        if "nominal_exit_error_mm" in result.extra:
-            nominal = result.extra["nominal_exit_error_mm"]
-            print(f"  on the nominal model the plan gave {nominal:.4f} mm")
+                                               report.iterative_errors_mm) + " mm")
+        if report is not None and report.nominal_exit_error_mm is not None:
+            print(f"  on the nominal model the plan gave {report.nominal_exit_error_mm:.4f} mm")
     failure = plan_failure_message(result)
     if failure:
         print(f"stitchsim: {failure}", file=sys.stderr)

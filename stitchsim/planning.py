@@ -36,20 +36,24 @@ Formulations (``OpenLoopPlanner(mode=...)``):
 of trajectories (the aim target shifted along the surface) by secant steps on the signed
 exit error (shooting). ``ClosedLoopPlanner`` servos the centre on a measured displacement
 of the desired exit point of the *true* tissue (a tracked surface marker, optionally
-noisy). ``TrajectoryPlanner`` replays a centre trajectory O(theta), e.g. an open-loop plan
-executed on a tissue other than the one it was planned on.
+noisy). A plan is what a robot executes: the planned run's ``path`` (needle centre and
+angle per step, ``NeedlePath``); ``stitchsim.insertion.execute(path, tissue)`` drives an
+insertion by those poses, e.g. an open-loop plan on a tissue other than the one it was
+planned on.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from stitchsim.errors import ConvergenceError
-from stitchsim.insertion import InsertionResult, PlannerContext, simulate
+from stitchsim.insertion import InsertionResult, Planner, PlannerContext, PlanReport, simulate
+from stitchsim.insertion.loop import Progress
 from stitchsim.scenario import Scenario
 
 OPEN_LOOP_MODES = ("aim", "implicit", "literal", "relaxed")
@@ -79,75 +83,91 @@ def _solve_fixed_point(residual: Callable[[np.ndarray], np.ndarray], start: np.n
                            f"iterations (residual {np.max(np.abs(r)):.3e} mm)")
 
 
-@dataclass
+@dataclass(frozen=True)
 class OpenLoopPlanner:
-    """Algorithm 2 on the model the insertion runs on (see the module docstring)."""
+    """Algorithm 2 on the model the insertion runs on (see the module docstring).
+
+    A planner is configuration only: ``start`` gives each insertion a fresh run, so the
+    same planner gives the same plan every time."""
 
     mode: str = "aim"
     alpha: float = 0.3  # under-relaxation of mode "relaxed"
-    target_offset_mm: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    target_offset_mm: tuple[float, float] = (0.0, 0.0)
     max_move_mm: float = 1.0  # per step ("aim": a rate limit; large jumps tear the entry)
     tol_mm: float = 1e-6
     max_iterations: int = 20
     name: str = "open-loop"
-    #: history of the fixed-point iterations per step (implicit mode)
-    iterations: list[int] = field(default_factory=list)
-    #: (insertion step, how far in mm the chosen centre's circle misses the exit point)
-    aim_misses: list[tuple[int, float]] = field(default_factory=list)
-
-    def aim_miss_summary(self) -> dict[str, float | int]:
-        """The last and the largest miss (mm) of the stitch and the step of the largest;
-        empty before any step."""
-        if not self.aim_misses:
-            return {}
-        step, worst = max(self.aim_misses, key=lambda sm: sm[1])
-        return {"aim_miss_last_mm": self.aim_misses[-1][1], "aim_miss_max_mm": worst,
-                "aim_miss_max_step": step}
 
     def __post_init__(self):
         if self.mode not in OPEN_LOOP_MODES:
             raise ValueError(f"mode must be one of {OPEN_LOOP_MODES}, got {self.mode!r}")
         if not 0 < self.alpha <= 1:
             raise ValueError(f"alpha must be in (0, 1], got {self.alpha}")
-        self._jacobian = -np.eye(2)
-        self._slope: list[float] = []
+
+    def start(self, scenario: Scenario | None = None) -> _AimRun:
+        return _AimRun(self)
+
+
+class _AimRun:
+    """One insertion's run of an ``OpenLoopPlanner`` (or ``ClosedLoopPlanner``)."""
+
+    def __init__(self, planner: OpenLoopPlanner):
+        self.planner = planner
+        self.offset = np.asarray(planner.target_offset_mm, dtype=float)
+        self.jacobian = -np.eye(2)
+        self.slope: list[float] = []
+        #: fixed-point iterations / measurements per step
+        self.iterations: list[int] = []
+        #: (insertion step, how far in mm the chosen centre's circle misses the exit point)
+        self.aim_misses: list[tuple[int, float]] = []
+
+    def report(self) -> PlanReport:
+        report = PlanReport(plan=self.planner.name)
+        if self.aim_misses:
+            step, worst = max(self.aim_misses, key=lambda sm: sm[1])
+            report.aim_miss_last_mm = self.aim_misses[-1][1]
+            report.aim_miss_max_mm = worst
+            report.aim_miss_max_step = step
+        return report
 
     def target(self, ctx: PlannerContext, u_exit: np.ndarray) -> np.ndarray:
         """Algorithm 2's centre for a displacement u of the desired exit point."""
-        return ctx.initial_centre_mm + u_exit + self.target_offset_mm
+        return ctx.initial_centre_mm + u_exit + self.offset
 
     def next_centre(self, ctx: PlannerContext) -> np.ndarray:
+        p = self.planner
         exit_point = ctx.desired_exit_mm[None, :]
-        if self.mode == "literal":
+        if p.mode == "literal":
             return self.target(ctx, ctx.displacement(exit_point)[0])
-        if self.mode == "relaxed":
+        if p.mode == "relaxed":
             goal = self.target(ctx, ctx.displacement(exit_point)[0])
-            return ctx.previous_centre_mm + self.alpha * (goal - ctx.previous_centre_mm)
-
-        if self.mode == "aim":
-            return self._aim(ctx)
+            return ctx.previous_centre_mm + p.alpha * (goal - ctx.previous_centre_mm)
+        if p.mode == "aim":
+            return self._aim(ctx, lambda c: ctx.solve_with_centre(c)(
+                (ctx.desired_exit_mm + self.offset)[None, :])[0], p.tol_mm,
+                f"open-loop planner, step {ctx.step}")
 
         def residual(centre: np.ndarray) -> np.ndarray:
             u = ctx.solve_with_centre(centre)(exit_point)[0]
             return self.target(ctx, u) - centre
 
         start = self.target(ctx, ctx.displacement(exit_point)[0])
-        centre, self._jacobian, k = _solve_fixed_point(
-            residual, start, self._jacobian, self.tol_mm, self.max_iterations,
+        centre, self.jacobian, k = _solve_fixed_point(
+            residual, start, self.jacobian, p.tol_mm, p.max_iterations,
             f"open-loop planner, step {ctx.step}")
         self.iterations.append(k)
         return centre
 
-
-    def _aim(self, ctx: PlannerContext) -> np.ndarray:
-        """Centre on the line from the desired exit point whose circle passes through it."""
-        target = ctx.desired_exit_mm + self.target_offset_mm
+    def _aim(self, ctx: PlannerContext, displacement_of_target, tol: float,
+             where: str) -> np.ndarray:
+        """Centre on the line from the desired exit point whose circle passes through it;
+        ``displacement_of_target(centre)`` is u at the target with the needle there."""
+        target = ctx.desired_exit_mm + self.offset
         radius = np.linalg.norm(ctx.initial_centre_mm - ctx.desired_exit_mm)
-        centre, miss = aim_centre(
-            lambda c: target + ctx.solve_with_centre(c)(target[None, :])[0],
-            ctx.previous_centre_mm, radius, self.tol_mm, self.max_iterations,
-            f"open-loop planner, step {ctx.step}", self.iterations, self.max_move_mm,
-            self._slope)
+        centre, miss = aim_centre(lambda c: target + displacement_of_target(c),
+                                  ctx.previous_centre_mm, radius, tol,
+                                  self.planner.max_iterations, where, self.iterations,
+                                  self.planner.max_move_mm, self.slope)
         self.aim_misses.append((ctx.step, miss))
         return centre
 
@@ -212,32 +232,7 @@ def aim_centre(exit_position: Callable[[np.ndarray], np.ndarray], start: np.ndar
     return o0 + t_best * direction, abs(g_best)
 
 
-@dataclass
-class TrajectoryPlanner:
-    """Replays a centre trajectory O(theta), interpolated in the nominal needle rotation
-    (``StepRecord.turn_rad``, which is also ``PlannerContext.theta_rad``)."""
-
-    theta_rad: np.ndarray
-    centre_mm: np.ndarray
-    name: str = "open-loop"
-
-    def __post_init__(self):
-        order = np.argsort(self.theta_rad)
-        self._theta = np.asarray(self.theta_rad, dtype=float)[order]
-        self._centre = np.asarray(self.centre_mm, dtype=float)[order]
-
-    def next_centre(self, ctx: PlannerContext) -> np.ndarray:
-        return np.array([np.interp(ctx.theta_rad, self._theta, self._centre[:, k])
-                         for k in range(2)])
-
-    @classmethod
-    def from_result(cls, result: InsertionResult, name: str = "open-loop") -> TrajectoryPlanner:
-        theta = np.array([s.turn_rad for s in result.steps])
-        centre = np.array([s.centre_mm for s in result.steps])
-        return cls(theta, centre, name)
-
-
-@dataclass
+@dataclass(frozen=True)
 class ClosedLoopPlanner(OpenLoopPlanner):
     """Servo the centre on measurements of the true displacement of the desired exit point.
 
@@ -245,8 +240,9 @@ class ClosedLoopPlanner(OpenLoopPlanner):
     circle, at most ``max_move_mm`` per step), but each evaluation moves the centre on the
     *true* tissue and reads the marker's position there (a camera tracking a surface marker)
     instead of predicting it with the nominal model. Measurements carry Gaussian noise of
-    ``noise_mm`` per component (seeded: deterministic); with noise the servo stops at the
-    noise level. With a perfect model and no noise this is the open-loop plan exactly.
+    ``noise_mm`` per component (seeded: deterministic, the same for every run); with noise
+    the servo stops at the noise level. With a perfect model and no noise this is the
+    open-loop plan exactly.
     """
 
     noise_mm: float = 0.0
@@ -255,32 +251,41 @@ class ClosedLoopPlanner(OpenLoopPlanner):
 
     def __post_init__(self):
         super().__post_init__()
-        if self.noise_mm < 0:
+        if not self.noise_mm >= 0:
             raise ValueError("noise_mm must be >= 0")
-        self._rng = np.random.default_rng(self.seed)
 
-    @property
-    def measurements(self) -> list[int]:
-        return self.iterations
+    def start(self, scenario: Scenario | None = None) -> _ServoRun:
+        return _ServoRun(self)
+
+
+class _ServoRun(_AimRun):
+    def __init__(self, planner: ClosedLoopPlanner):
+        super().__init__(planner)
+        self.rng = np.random.default_rng(planner.seed)
 
     def measure(self, u: np.ndarray) -> np.ndarray:
-        if self.noise_mm == 0:
+        if self.planner.noise_mm == 0:
             return u
-        return u + self._rng.normal(0.0, self.noise_mm, size=2)
+        return u + self.rng.normal(0.0, self.planner.noise_mm, size=2)
+
+    def report(self) -> PlanReport:
+        report = super().report()
+        report.closed_loop_measurements = int(sum(self.iterations))
+        report.measurement_noise_mm = self.planner.noise_mm
+        return report
 
     def next_centre(self, ctx: PlannerContext) -> np.ndarray:
-        target = ctx.desired_exit_mm + self.target_offset_mm
-        radius = np.linalg.norm(ctx.initial_centre_mm - ctx.desired_exit_mm)
-        tol = max(self.tol_mm, self.noise_mm)
+        target = (ctx.desired_exit_mm + self.offset)[None, :]
+        return self._aim(ctx, lambda c: self.measure(ctx.solve_with_centre(c)(target)[0]),
+                         max(self.planner.tol_mm, self.planner.noise_mm),
+                         f"closed-loop planner, step {ctx.step}")
 
-        def marker(centre: np.ndarray) -> np.ndarray:
-            return target + self.measure(ctx.solve_with_centre(centre)(target[None, :])[0])
 
-        centre, miss = aim_centre(marker, ctx.previous_centre_mm, radius, tol,
-                                  self.max_iterations, f"closed-loop planner, step {ctx.step}",
-                                  self.iterations, self.max_move_mm, self._slope)
-        self.aim_misses.append((ctx.step, miss))
-        return centre
+def make_plan(nominal: Scenario, planner: Planner | None = None,
+              progress: Progress | None = None) -> InsertionResult:
+    """Plan on the nominal model: the planned insertion, whose ``path`` (needle poses per
+    step) is the plan a robot executes (``execute(result.path, tissue)``)."""
+    return simulate(nominal, planner or OpenLoopPlanner(), progress=progress)
 
 
 def open_loop_plan(nominal: Scenario, progress=None, mode: str = "implicit",
@@ -289,24 +294,18 @@ def open_loop_plan(nominal: Scenario, progress=None, mode: str = "implicit",
     return simulate(nominal, OpenLoopPlanner(mode=mode, alpha=alpha), progress=progress)
 
 
-@dataclass
-class IterativeResult:
-    result: InsertionResult
-    errors_mm: list[float]  # exit error after each simulation
-    offsets_mm: list[float]
-
-
 def iterative_plan(scenario: Scenario, tol_mm: float = 1e-3, max_runs: int = 4,
-                   progress=None, log: Callable[[str], None] | None = None) -> IterativeResult:
+                   progress=None, log: Callable[[str], None] | None = None) -> InsertionResult:
     """Shooting on the whole insertion: Algorithm 2 ("aim", the default open-loop rule) with
     the target point shifted along the surface by p; a secant step on the signed under-bite
     e(p) per re-simulation.
 
     Run 1 is the open-loop plan (p = 0); run 2 shifts by -e(0) (the exit follows the
     target one-to-one to first order); later runs take secant steps. The shooting stops
-    early, keeping the best run and saying why in ``extra["iterative_stopped"]``, when the
-    exit does not follow the target (|de/dp| < MIN_SHOOTING_SLOPE, where a secant step
-    would throw the target far off) or when a re-simulation does not converge.
+    early, keeping the best run and saying why in its report's ``iterative_stopped``, when
+    the exit does not follow the target (|de/dp| < MIN_SHOOTING_SLOPE, where a secant step
+    would throw the target far off) or when a re-simulation does not converge. The best
+    run is returned; its report lists every run's error and offset.
     """
     if max_runs < 1:
         raise ValueError("max_runs must be >= 1")
@@ -318,7 +317,7 @@ def iterative_plan(scenario: Scenario, tol_mm: float = 1e-3, max_runs: int = 4,
     stopped = None
     p = 0.0
     for run in range(max_runs):
-        planner = OpenLoopPlanner(target_offset_mm=np.array([p, 0.0]))
+        planner = OpenLoopPlanner(target_offset_mm=(p, 0.0))
         try:
             r = simulate(scenario, planner, progress=progress)
         except ConvergenceError as exc:
@@ -346,10 +345,7 @@ def iterative_plan(scenario: Scenario, tol_mm: float = 1e-3, max_runs: int = 4,
                 break
             p = p - signed[-1] / slope
     best.plan = "iterative"
-    best.extra["iterative_errors_mm"] = errors
-    best.extra["iterative_offsets_mm"] = offsets
-    if stopped:
-        best.extra["iterative_stopped"] = stopped
-    if best.exit_error_mm > tol_mm:
-        best.extra["iterative_converged"] = False
-    return IterativeResult(best, errors, offsets)
+    report = best.report or PlanReport(plan="iterative")
+    best.report = dataclasses.replace(report, plan="iterative", iterative_errors_mm=errors,
+                                      iterative_offsets_mm=offsets, iterative_stopped=stopped)
+    return best

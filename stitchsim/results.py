@@ -19,7 +19,7 @@ import numpy as np
 
 from stitchsim.errors import InputError
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: the displacement field and the needle path; no model rebuild
 
 
 def _check_finite(obj: Any, where: str = "") -> None:
@@ -85,7 +85,9 @@ def check_writable(path: str | Path, what: str = "output") -> Path:
 
 # ------------------------------------------------------------- stored results
 def save_result(result, path: str | Path) -> None:
-    """Store an InsertionResult as a compressed .npz (atomically)."""
+    """Store an InsertionResult as a compressed .npz (atomically): the JSON result, the
+    needle path, and the displacement field (particles, kernel dilations, coefficients per
+    step), so that loading it does not rebuild the tissue model."""
     import io
 
     meta = {
@@ -93,12 +95,16 @@ def save_result(result, path: str | Path) -> None:
         "scenario": result.scenario.to_dict(),
         "scenario_source": result.scenario.source,
         "result": result.to_dict(),
+        "report": None if result.report is None else result.report.to_dict(),
     }
+    field = result.displacement_field
     buffer = io.BytesIO()
     np.savez_compressed(
         buffer,
         meta=np.frombuffer(json.dumps(meta, default=_json_default).encode(), dtype=np.uint8),
-        coefficients=np.stack(result.coefficients),
+        particles=field.particles,
+        dilation=field.dilation,
+        coefficients=field.coefficients,
         track_reference_mm=result.track_reference_mm,
         track_deformed_mm=result.track_deformed_mm,
     )
@@ -107,13 +113,16 @@ def save_result(result, path: str | Path) -> None:
 
 def load_result(path: str | Path):
     """Read a result stored by ``save_result``; InputError for a missing or foreign file."""
-    from stitchsim.insertion import InsertionResult, StepRecord, build_tissue
+    from stitchsim.insertion import DisplacementField, InsertionResult, PlanReport, StepRecord
+    from stitchsim.needle_path import NeedlePath
     from stitchsim.scenario import scenario_from_dict
 
     path = Path(path)
     try:
         with np.load(path) as data:
             meta = json.loads(bytes(data["meta"]).decode())
+            particles = data["particles"]
+            dilation = data["dilation"]
             coefficients = data["coefficients"]
             track_ref = data["track_reference_mm"]
             track_def = data["track_deformed_mm"]
@@ -123,38 +132,27 @@ def load_result(path: str | Path):
         raise InputError(
             f"{path}: not a stitchsim result file ({exc.__class__.__name__})") from None
     if meta.get("format") != FORMAT_VERSION:
-        raise InputError(f"{path}: result format {meta.get('format')!r} is not supported")
+        raise InputError(f"{path}: result format {meta.get('format')!r} is not supported "
+                         f"(expected {FORMAT_VERSION}; re-run the insertion)")
     scenario = scenario_from_dict(meta["scenario"], meta.get("scenario_source", str(path)))
     r = meta["result"]
-    disc = build_tissue(scenario).discretization
-    if coefficients.shape[1:] != (len(disc.particles), 2):
-        raise InputError(f"{path}: coefficients do not match the scenario's discretisation")
-    steps = [
-        StepRecord(step=s["step"], theta_rad=s["theta_rad"], centre_mm=np.array(s["centre_mm"]),
-                   tip_reference_mm=np.array(s["tip_mm"]),
-                   tip_deformed_mm=np.array(s["tip_deformed_mm"]),
-                   insertion_force_N=s["insertion_force_N"],
-                   needle_force_N=np.array(s["needle_force_N"]),
-                   needle_moment_Nmm=s["needle_moment_Nmm"],
-                   newton_iterations=s["newton_iterations"],
-                   constraint_violation_mm=s["constraint_violation_mm"],
-                   turn_rad=s.get("turn_rad", s["theta_rad"]))
-        for s in r["steps"]
-    ]
-    known = {"scenario", "scenario_file", "plan", "exit_error_mm", "underbite_mm",
-             "exit_error_deformed_mm", "exit_point_mm", "exit_point_deformed_mm",
-             "desired_exit_mm", "desired_exit_deformed_mm", "exit_theta_rad", "n_steps",
-             "newton_iterations", "centre_trajectory_mm", "steps", "clamp_reaction_N",
-             "needle_force_on_tissue_N", "wall_time_s", "timing_s", "thickness_mm"}
+    try:
+        field = DisplacementField(particles, dilation, coefficients)
+    except ValueError as exc:
+        raise InputError(f"{path}: {exc}") from None
     return InsertionResult(
-        scenario=scenario, plan=r["plan"], steps=steps, track_reference_mm=track_ref,
+        scenario=scenario, plan=r["plan"], steps=[StepRecord.from_dict(s) for s in r["steps"]],
+        path=NeedlePath.from_dict(r["path"]), track_reference_mm=track_ref,
         track_deformed_mm=track_def, exit_point_mm=np.array(r["exit_point_mm"]),
         exit_point_deformed_mm=np.array(r["exit_point_deformed_mm"]),
         desired_exit_mm=np.array(r["desired_exit_mm"]),
         desired_exit_deformed_mm=np.array(r["desired_exit_deformed_mm"]),
         exit_error_mm=r["exit_error_mm"], underbite_mm=r["underbite_mm"],
         exit_error_deformed_mm=r["exit_error_deformed_mm"], exit_theta_rad=r["exit_theta_rad"],
-        discretization=disc, coefficients=list(coefficients), wall_time_s=r["wall_time_s"],
-        timing_s=r["timing_s"], clamp_reaction_N=np.array(r["clamp_reaction_N"]),
+        displacement_field=field, wall_time_s=r["wall_time_s"], timing_s=r["timing_s"],
+        clamp_reaction_N=np.array(r["clamp_reaction_N"]),
         needle_force_on_tissue_N=np.array(r["needle_force_on_tissue_N"]),
-        extra={k: v for k, v in r.items() if k not in known})
+        exit_crossing_check_mm=r["exit_crossing_check_mm"], exit_on_arc=r["exit_on_arc"],
+        pose_miss_max_rad=r["pose_miss_max_rad"],
+        report=None if meta.get("report") is None else PlanReport.from_dict(r["plan"],
+                                                                            meta["report"]))

@@ -2,8 +2,9 @@
 
 True tissues are drawn by Latin hypercube sampling (``scipy.stats.qmc``, fixed seed) with
 lambda, mu, friction, cutting force and thickness each off by up to +-spread (relative).
-On each: ``none`` (unplanned), ``open-loop`` (the nominal plan replayed on the true tissue,
-as in the paper's experiments) and ``closed-loop`` (servo on the measured exit marker).
+On each: ``none`` (unplanned), ``open-loop`` (the nominal plan's needle poses executed on
+the true tissue, as in the paper's experiments) and ``closed-loop`` (servo on the measured
+exit marker).
 Runs are independent and go to a process pool on the local cores.
 """
 
@@ -18,8 +19,9 @@ import numpy as np
 from scipy.stats import qmc
 
 from stitchsim.errors import ConvergenceError, InputError
-from stitchsim.insertion import simulate
-from stitchsim.planning import ClosedLoopPlanner, OpenLoopPlanner, TrajectoryPlanner
+from stitchsim.insertion import execute, simulate
+from stitchsim.needle_path import NeedlePath
+from stitchsim.planning import ClosedLoopPlanner, OpenLoopPlanner
 from stitchsim.runner import PERTURBABLE, perturbed
 from stitchsim.scenario import Scenario
 
@@ -46,18 +48,18 @@ class SampleResult:
 
 
 def _run_sample(args) -> SampleResult:
-    index, nominal, plan_theta, plan_centre, changes, noise_mm = args
+    index, nominal, path, changes, noise_mm = args
     true = perturbed(nominal, changes)
     errors: dict[str, float | None] = {}
     failures: dict[str, str] = {}
-    planners = {
-        "none": None,
-        "open-loop": TrajectoryPlanner(plan_theta, plan_centre),
-        "closed-loop": ClosedLoopPlanner(noise_mm=noise_mm, seed=index),
+    runs = {
+        "none": lambda: simulate(true),
+        "open-loop": lambda: execute(path, true, name="open-loop"),
+        "closed-loop": lambda: simulate(true, ClosedLoopPlanner(noise_mm=noise_mm, seed=index)),
     }
-    for name, planner in planners.items():
+    for name, run in runs.items():
         try:
-            errors[name] = simulate(true, planner).exit_error_mm
+            errors[name] = run().exit_error_mm
         except ConvergenceError as exc:
             errors[name] = None
             failures[name] = str(exc)
@@ -105,9 +107,8 @@ def robustness(scenario: Scenario, samples: int = 16, spread: float = 0.3, seed:
     """Exit-error distribution of the three strategies over perturbed true tissues."""
     changes = sample_perturbations(samples, spread, seed)
     plan = simulate(scenario, OpenLoopPlanner())
-    theta = np.array([s.turn_rad for s in plan.steps])
-    centre = np.array([s.centre_mm for s in plan.steps])
-    jobs = [(i, scenario, theta, centre, dict(zip(PARAMETERS, map(float, row), strict=True)),
+    path: NeedlePath = plan.path
+    jobs = [(i, scenario, path, dict(zip(PARAMETERS, map(float, row), strict=True)),
              noise_mm) for i, row in enumerate(changes)]
     workers = workers or os.cpu_count() or 1
     results: list[SampleResult] = []

@@ -4,8 +4,9 @@ Plans:
 
 * ``none``: the needle turns about a fixed centre (the paper's unplanned insertion).
 * ``open-loop``: the paper's Algorithm 2 (our convergent "aim" form, ``planning``) computed
-  on the scenario's (nominal) model; on a different true tissue the planned centre
-  trajectory is replayed unchanged, as in the paper's experiments.
+  on the scenario's (nominal) model; on a different true tissue the plan's needle poses
+  (centre and needle angle per step) are executed unchanged, as in the paper's
+  experiments.
 * ``iterative``: shooting on the nominal model (re-simulations until the exit error is
   below ``tol_mm``), then replayed on the true tissue if one is given.
 * ``closed-loop``: the centre is servoed on the true tissue's measured displacement of the
@@ -22,8 +23,8 @@ import re
 from collections.abc import Callable
 
 from stitchsim.errors import InputError
-from stitchsim.insertion import InsertionResult, simulate
-from stitchsim.planning import ClosedLoopPlanner, OpenLoopPlanner, TrajectoryPlanner, iterative_plan
+from stitchsim.insertion import InsertionResult, PlanReport, execute, simulate
+from stitchsim.planning import ClosedLoopPlanner, OpenLoopPlanner, iterative_plan
 from stitchsim.scenario import Scenario
 
 PLANS = ("none", "open-loop", "iterative", "closed-loop")
@@ -86,9 +87,9 @@ def run_plan(scenario: Scenario, plan: str = "none",
              plan_tol_mm: float = PLAN_TOL_MM) -> InsertionResult:
     """Simulate ``scenario`` under ``plan`` (one of PLANS); see the module docstring.
 
-    Planned results carry ``extra["plan_converged"]``: whether the plan met its tolerance
-    (``plan_tol_mm`` on the exit error of the model it was computed or servoed on;
-    ``iterative_tol_mm`` for ``iterative``). ``plan_failure_message`` words a miss.
+    Planned results carry a ``PlanReport`` (``result.report``): whether the plan met its
+    tolerance (``plan_tol_mm`` on the exit error of the model it was computed or servoed
+    on; ``iterative_tol_mm`` for ``iterative``). ``plan_failure_message`` words a miss.
     """
     if plan not in PLANS:
         raise InputError(f"--plan: unknown plan {plan!r} (choose from {', '.join(PLANS)})")
@@ -101,69 +102,54 @@ def run_plan(scenario: Scenario, plan: str = "none",
         raise InputError(f"--max-runs: must be >= 1, got {iterative_max_runs}")
     true = true_tissue or scenario
     if plan == "none":
-        result = simulate(true, progress=progress)
-    elif plan == "open-loop":
-        planner = OpenLoopPlanner()
-        nominal = simulate(scenario, planner, progress=progress)
-        _record_convergence(nominal, plan_tol_mm, planner)
+        return simulate(true, progress=progress)
+    if plan == "closed-loop":
+        result = simulate(true, ClosedLoopPlanner(noise_mm=noise_mm), progress=progress)
+        _mark_convergence(result, plan_tol_mm)
+    else:
+        if plan == "open-loop":
+            nominal = simulate(scenario, OpenLoopPlanner(), progress=progress)
+            _mark_convergence(nominal, plan_tol_mm)
+        else:
+            nominal = iterative_plan(scenario, tol_mm=iterative_tol_mm,
+                                     max_runs=iterative_max_runs, progress=progress, log=log)
+            _mark_convergence(nominal, iterative_tol_mm)
         if true_tissue is None:
             result = nominal
         else:
-            result = simulate(true, TrajectoryPlanner.from_result(nominal), progress=progress)
-            result.extra["nominal_exit_error_mm"] = nominal.exit_error_mm
-            result.extra.update({k: v for k, v in nominal.extra.items()
-                                 if k.startswith(("plan_", "aim_"))})
-    elif plan == "iterative":
-        it = iterative_plan(scenario, tol_mm=iterative_tol_mm, max_runs=iterative_max_runs,
-                            progress=progress, log=log)
-        result = it.result
-        _record_convergence(result, iterative_tol_mm)
-        if true_tissue is not None:
-            replay = simulate(true, TrajectoryPlanner.from_result(result, "iterative"),
-                              progress=progress)
-            replay.extra.update({k: v for k, v in result.extra.items()
-                                 if k.startswith(("iterative", "plan_"))})
-            replay.extra["nominal_exit_error_mm"] = result.exit_error_mm
-            result = replay
-    else:
-        planner = ClosedLoopPlanner(noise_mm=noise_mm)
-        result = simulate(true, planner, progress=progress)
-        _record_convergence(result, plan_tol_mm, planner)
-        result.extra["closed_loop_measurements"] = int(sum(planner.measurements))
-        result.extra["measurement_noise_mm"] = noise_mm
+            # the robot executes the plan's needle poses on the true tissue
+            result = execute(nominal.path, true, progress=progress, name=plan)
+            result.report = dataclasses.replace(
+                nominal.report, nominal_exit_error_mm=nominal.exit_error_mm)
     result.plan = plan
     if true_tissue is not None:
-        result.extra["true_tissue"] = true_tissue.to_dict()
-        result.extra["nominal_scenario"] = scenario.name
+        result.report = dataclasses.replace(result.report, true_tissue=true_tissue.to_dict(),
+                                            nominal_scenario=scenario.name)
     return result
 
 
-def _record_convergence(result: InsertionResult, tol_mm: float,
-                        planner: OpenLoopPlanner | None = None) -> None:
+def _mark_convergence(result: InsertionResult, tol_mm: float) -> None:
     """Mark ``result``, the run on the model the plan was made on, converged or not."""
-    result.extra["plan_converged"] = bool(result.exit_error_mm <= tol_mm)
-    result.extra["plan_tol_mm"] = tol_mm
-    result.extra["plan_error_mm"] = result.exit_error_mm
-    if planner is not None:
-        result.extra.update(planner.aim_miss_summary())
+    report = result.report or PlanReport(plan=result.plan)
+    result.report = dataclasses.replace(report, converged=bool(result.exit_error_mm <= tol_mm),
+                                        tol_mm=tol_mm, error_mm=result.exit_error_mm)
 
 
 def plan_failure_message(result: InsertionResult) -> str | None:
     """One line saying how a plan missed its tolerance, or None if it met it (or no plan)."""
-    if result.extra.get("plan_converged", True):
+    r = result.report
+    if r is None or r.converged is None or r.converged:
         return None
     name = result.plan
     model = "the nominal model" if name in ("open-loop", "iterative") else "the tissue"
-    text = (f"{name} plan did not converge: exit error {result.extra['plan_error_mm']:.4f} mm "
-            f"on {model} > tolerance {result.extra['plan_tol_mm']:g} mm after "
-            f"{len(result.steps)} steps")
-    if "iterative_errors_mm" in result.extra:
-        text += f" and {len(result.extra['iterative_errors_mm'])} runs"
-    if "iterative_stopped" in result.extra:
-        text += f"; stopped: {result.extra['iterative_stopped']}"
-    if "aim_miss_last_mm" in result.extra:
+    text = (f"{name} plan did not converge: exit error {r.error_mm:.4f} mm "
+            f"on {model} > tolerance {r.tol_mm:g} mm after {len(result.steps)} steps")
+    if r.iterative_errors_mm is not None:
+        text += f" and {len(r.iterative_errors_mm)} runs"
+    if r.iterative_stopped:
+        text += f"; stopped: {r.iterative_stopped}"
+    if r.aim_miss_last_mm is not None:
         text += (f"; at the last step the needle circle still missed the desired exit point by "
-                 f"{result.extra['aim_miss_last_mm']:.3f} mm (most: "
-                 f"{result.extra['aim_miss_max_mm']:.3f} mm at step "
-                 f"{result.extra['aim_miss_max_step']})")
+                 f"{r.aim_miss_last_mm:.3f} mm (most: {r.aim_miss_max_mm:.3f} mm at step "
+                 f"{r.aim_miss_max_step})")
     return text

@@ -4,8 +4,9 @@ give the experiments' reductions (52-71 %), and what would closed loop have give
 The paper's experiments executed the plan computed on the model on real objects whose
 parameters the model only approximates. Here the "real" tissue is the scenario with its
 stiffness (lambda and mu together) scaled by (1 + s), s the model error, for a list of s:
-per s the unplanned error on the true tissue, the nominal open-loop plan replayed on it,
-and the closed-loop servo on it, and the open-loop reduction 1 - planned / unplanned.
+per s the unplanned error on the true tissue, the nominal open-loop plan's needle poses
+executed on it, and the closed-loop servo on it, and the open-loop reduction
+1 - planned / unplanned.
 
     stitchsim table2 [SCENARIO.toml] [--errors 0.3,0.45,0.6,0.8] [--json OUT]
 """
@@ -16,8 +17,8 @@ import sys
 from dataclasses import asdict, dataclass
 
 from stitchsim.errors import ConvergenceError, InputError
-from stitchsim.insertion import simulate
-from stitchsim.planning import ClosedLoopPlanner, OpenLoopPlanner, TrajectoryPlanner
+from stitchsim.insertion import execute, simulate
+from stitchsim.planning import ClosedLoopPlanner, OpenLoopPlanner
 from stitchsim.runner import perturbed
 from stitchsim.scenario import Scenario
 
@@ -53,7 +54,7 @@ def mismatch_scan(nominal: Scenario, errors: list[float], log=print) -> list[Mis
         true = perturbed(nominal, {"lam": s, "mu": s})
         try:
             none = simulate(true).exit_error_mm
-            replay = simulate(true, TrajectoryPlanner.from_result(plan)).exit_error_mm
+            replay = execute(plan.path, true).exit_error_mm
             closed = simulate(true, ClosedLoopPlanner()).exit_error_mm
             row = MismatchRow(s, none, replay, closed)
         except ConvergenceError as exc:

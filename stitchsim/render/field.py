@@ -19,18 +19,14 @@ def displacement_history(result, points_mm: ArrayLike) -> NDArray[np.float64]:
 
     Equal to ``result.displacement(points_mm, step=k)`` for every k, from one evaluation of
     the shape functions."""
-    points = np.atleast_2d(np.asarray(points_mm, dtype=float))
-    coefficients = np.stack(result.coefficients, axis=1)  # (n_particles, N+1, 2)
-    n_particles, n_states, _ = coefficients.shape
-    u, _ = result.discretization.evaluate(points, coefficients.reshape(n_particles, -1))
-    return np.asarray(u).reshape(len(points), n_states, 2).transpose(1, 0, 2)
+    return result.displacement_field.displacement_all_steps(points_mm)
 
 
 class FieldHistory:
     """u at fixed reference points after every step, and between steps.
 
     Args:
-        result: an InsertionResult (its coefficients and discretisation).
+        result: an InsertionResult (its displacement field).
         points_mm: (n, 2) reference points, mm.
     """
 

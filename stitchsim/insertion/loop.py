@@ -1,0 +1,498 @@
+"""The insertion loop (the paper's Algorithm 1): the step, creep, tear and exit policy.
+
+Each cut step n = 1, 2, ...:
+
+1. the needle turns: the cut length is IS = R * step_rad (a nominal run), or the length
+   that brings the tip to the commanded needle angle (executing a ``NeedlePath``: a 1-D
+   secant solve per step, each trial a new tip point and an equilibrium);
+2. the new tip material point (eq. 10, ``tip.find_new_tip``);
+3. the driver (a planner, a path, or a fixed centre) chooses the needle centre;
+4. the equilibrium with every track point on the needle's arc (``problem``), warm-started
+   by linear extrapolation of the last two steps.
+
+The cut steps end when the next tip point would lie within ``needle.breakthrough_mm`` of
+the top edge. A step that fails with its tip that close to the surface (within
+``TEAR_DEPTH_FACTOR`` breakthrough depths) is the layer tearing. Then the tip creeps on in
+sub-steps (each replacing the last step) until it meets the surface, and the exit point
+is solved exactly as the crossing of the needle circle with the deformed top surface and
+held on the arc in a last equilibrium without the cutting force.
+
+The loop holds no tissue state of its own: every step makes a new immutable
+``InsertionState`` from the previous one; undoing a step is going back to it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from stitchsim.errors import ConvergenceError
+from stitchsim.insertion.problem import Equilibrium, NeedleTissue, solve_equilibrium
+from stitchsim.insertion.result import InsertionResult, PlanReport, StepRecord
+from stitchsim.insertion.state import InsertionState
+from stitchsim.insertion.summary import exit_crossing, needle_track, summarise
+from stitchsim.insertion.tip import find_new_tip
+from stitchsim.needle import friction_magnitudes
+from stitchsim.needle_path import NeedlePath
+from stitchsim.scenario import Scenario
+
+#: A step that fails with its tip within this many breakthrough depths of the surface is
+#: taken as the tear (the exit) rather than a failure.
+TEAR_DEPTH_FACTOR = 4.0
+#: Executing a path: a commanded needle angle counts as reached within this (rad).
+POSE_ANGLE_TOL_RAD = 1e-9
+#: ... with at most this many trial cut lengths per step, each in [0.1, 4] x IS.
+POSE_MAX_TRIALS = 12
+
+Progress = Callable[[int, int, str], None]
+
+
+# ----------------------------------------------------------------- drivers
+@dataclass
+class PlannerContext:
+    """What the insertion tells a planner after each new tip point (step ``step``).
+
+    ``kind``: "cut" (a cut step), "creep" (the tip creeping to the surface, replacing the
+    last step) or "exit" (the tip at the surface, no cutting force). ``turn_rad`` is the
+    step's rotation count; ``previous_theta_rad`` the needle angle at the last
+    equilibrium."""
+
+    step: int
+    kind: str
+    #: creep steps: 1, 2, ... in the order the tip creeps; otherwise 0
+    creep_index: int
+    turn_rad: float
+    previous_theta_rad: float
+    initial_centre_mm: np.ndarray
+    previous_centre_mm: np.ndarray
+    desired_exit_mm: np.ndarray
+    tip_reference_mm: np.ndarray
+    #: u (n, 2) mm at reference points in the current state (the last equilibrium).
+    displacement: Callable[[np.ndarray], np.ndarray]
+    #: solve this step's equilibrium with a trial centre; returns its u(points) function.
+    solve_with_centre: Callable[[np.ndarray], Callable[[np.ndarray], np.ndarray]]
+
+
+class PlanRun(Protocol):
+    """One run of a planner: moves the needle centre; holds that run's state only."""
+
+    def next_centre(self, context: PlannerContext) -> np.ndarray: ...
+
+    def report(self) -> PlanReport: ...
+
+
+class Planner(Protocol):
+    """A reusable planner: ``start`` gives a fresh run, so two runs never differ."""
+
+    name: str
+
+    def start(self, scenario: Scenario) -> PlanRun: ...
+
+
+class _Driver(Protocol):
+    name: str
+    #: sample the current centre (full Newton settings) before asking for a new one
+    samples_current_centre: bool
+
+    def target_theta_rad(self, step: int, turn_rad: float) -> float | None: ...
+
+    def next_centre(self, context: PlannerContext) -> np.ndarray: ...
+
+    def report(self) -> PlanReport | None: ...
+
+
+class _FixedCentre:
+    name = "none"
+    samples_current_centre = False
+
+    def target_theta_rad(self, step, turn_rad):
+        return None
+
+    def next_centre(self, context):
+        return context.previous_centre_mm
+
+    def report(self):
+        return None
+
+
+class _PlannerDriver:
+    samples_current_centre = True
+
+    def __init__(self, planner: Planner, scenario: Scenario):
+        self.name = planner.name
+        self.run = planner.start(scenario)
+
+    def target_theta_rad(self, step, turn_rad):
+        return None
+
+    def next_centre(self, context):
+        return self.run.next_centre(context)
+
+    def report(self):
+        return self.run.report()
+
+
+class PathFollower:
+    """Drives the insertion by a ``NeedlePath``: cut step n goes to cut pose n (centre and
+    needle angle); beyond the path the needle keeps turning by ``step_rad`` about the last
+    cut pose's centre; the j-th creep step takes the j-th creep pose's centre (beyond
+    them, the last one's, or the last cut pose's); the exit step the exit pose's."""
+
+    samples_current_centre = False
+
+    def __init__(self, path: NeedlePath, turn_sign: int, name: str = "path"):
+        self.name = name
+        self.path = path
+        self.turn = turn_sign
+        self.centres, self.angles = path.poses("cut")
+        self.creep_centres, _ = path.poses("creep")
+        if len(self.angles) == 0:
+            raise ValueError("the needle path has no cut pose")
+
+    def target_theta_rad(self, step: int, turn_rad: float) -> float:
+        if step <= len(self.angles):
+            return float(self.angles[step - 1])
+        return float(self.angles[-1] + self.turn * self.path.step_rad
+                     * (step - len(self.angles)))
+
+    def next_centre(self, context: PlannerContext) -> np.ndarray:
+        if context.kind == "exit" and self.path.exit_pose is not None:
+            return self.path.exit_pose[0].copy()
+        if context.kind == "creep" and len(self.creep_centres):
+            return self.creep_centres[min(context.creep_index, len(self.creep_centres)) - 1
+                                      ].copy()
+        return self.centres[min(context.step, len(self.centres)) - 1].copy()
+
+    def report(self):
+        return None
+
+
+# -------------------------------------------------------------------- loop
+@dataclass(frozen=True)
+class _Step:
+    state: InsertionState
+    raw_theta: float  # the needle angle before the never-turn-back rule
+
+
+class InsertionLoop:
+    """Runs one insertion on ``tissue`` driven by ``driver`` (see the module docstring)."""
+
+    def __init__(self, tissue: NeedleTissue, driver: _Driver, progress: Progress | None,
+                 started: float):
+        self.tissue = tissue
+        self.driver = driver
+        self.progress = progress
+        self.started = started
+        #: every accepted step's (step, kind, centre, needle angle): what the needle did
+        self.commands: list[tuple[int, str, np.ndarray, float]] = []
+        self.pose_miss_max_rad = 0.0
+        self.trial_tip: np.ndarray | None = None  # the tip of the step being tried
+
+    # ------------------------------------------------------------ one step
+    def advance(self, state: InsertionState, n: int, tip: np.ndarray, turn_new: float,
+                kind: str = "cut", creep_index: int = 0) -> _Step:
+        """Add the tip point, let the driver choose the centre, solve the equilibrium.
+
+        ``kind="exit"``: the tip has broken through the surface, no cutting force."""
+        tissue, sc = self.tissue, self.tissue.scenario
+        track = state.track.with_point(tissue.disc, tip)
+        forces = friction_magnitudes(track.points, tissue.friction)
+        tip_load = tissue.tip_load(tip, len(track) - 1)
+        if kind == "exit":
+            tip_load = tip_load.scaled(0.0)
+        history = state.history
+        guess = history[-1] if len(history) < 2 else 2.0 * history[-1] - history[-2]
+        where = f"{sc.source}: insertion step {n}"
+        cache: dict[tuple, Equilibrium] = {}
+
+        def solve_with_centre(centre, trial: bool = False) -> Equilibrium:
+            key = tuple(np.round(np.asarray(centre, dtype=float), 15))
+            if key not in cache:
+                # a planner's later trials start from the previous trial's solution
+                start = cache[next(reversed(cache))].d_free if cache else guess
+                cache[key] = solve_equilibrium(tissue, state, track,
+                                               np.asarray(centre, dtype=float), forces,
+                                               tip_load, start, where, trial)
+            return cache[key]
+
+        if self.driver.samples_current_centre:
+            solve_with_centre(state.centre)  # the planner's first sample, full settings
+        ctx = PlannerContext(
+            step=n, kind=kind, creep_index=creep_index, turn_rad=turn_new,
+            previous_theta_rad=state.theta_rad,
+            initial_centre_mm=tissue.centre0.copy(), previous_centre_mm=state.centre.copy(),
+            desired_exit_mm=np.array(sc.desired_exit_mm), tip_reference_mm=tip.copy(),
+            displacement=tissue.displacement_function(state.d_free),
+            solve_with_centre=lambda c: tissue.displacement_function(
+                solve_with_centre(c, trial=True).d_free))
+        centre = np.asarray(self.driver.next_centre(ctx), dtype=float)
+        if centre.shape != (2,) or not np.all(np.isfinite(centre)):
+            raise ConvergenceError(f"{where}: planner {self.driver.name!r} returned an "
+                                   f"invalid centre {centre!r}")
+        eq = solve_with_centre(centre)
+        return self._record(state, n, turn_new, centre, track, forces, (tip_load,), eq)
+
+    def _record(self, previous: InsertionState, n: int, turn: float, centre: np.ndarray,
+                track, forces, tip_loads, eq: Equilibrium) -> _Step:
+        tissue = self.tissue
+        on_track, cutting, ts = needle_track(tissue, _partial(previous, track, eq, centre,
+                                                              forces, tip_loads)
+                                             ).needle_forces_on_tissue(eq.d_free,
+                                                                       eq.multipliers)
+        on_needle = -on_track * tissue.thickness
+        on_needle[-1] -= cutting * tissue.thickness  # the cutting reaction acts at the tip
+        arm = ts.deformed - centre
+        moment = float(np.sum(arm[:, 0] * on_needle[:, 1] - arm[:, 1] * on_needle[:, 0]))
+        tip_angle = float(math.atan2(arm[-1, 1], arm[-1, 0]))
+        raw = tip_angle
+        if previous.records:  # continuous angle (no jump across +-pi) ...
+            last = previous.records[-1].theta_rad
+            tip_angle += 2 * math.pi * round((last - tip_angle) / (2 * math.pi))
+            raw = tip_angle
+            # ... that never turns back: the exit point can lie a little behind the last tip
+            # on the circle (the surface tents over the tip), but the needle does not return
+            if tissue.turn * (tip_angle - last) < 0:
+                tip_angle = last
+        else:
+            raw += 2 * math.pi * round((tissue.theta0 - raw) / (2 * math.pi))
+            tip_angle = raw
+        record = StepRecord(
+            step=n, theta_rad=tip_angle, turn_rad=turn, centre_mm=centre.copy(),
+            tip_reference_mm=track.points[-1].copy(), tip_deformed_mm=ts.deformed[-1].copy(),
+            insertion_force_N=float((forces.sum() + sum(tl.magnitude for tl in tip_loads))
+                                    * tissue.thickness),
+            needle_force_N=on_needle.sum(axis=0), needle_moment_Nmm=moment,
+            newton_iterations=eq.iterations,
+            constraint_violation_mm=float(np.max(np.abs(ts.rho - tissue.radius))))
+        state = InsertionState(
+            track=track, d_free=eq.d_free, multipliers=eq.multipliers, centre=centre.copy(),
+            forces=forces, tip_loads=tip_loads, turn_rad=turn, theta_rad=tip_angle,
+            records=previous.records + (record,), history=previous.history + (eq.d_free,),
+            previous=previous)
+        return _Step(state, raw)
+
+    def _accept(self, step: _Step, kind: str) -> InsertionState:
+        s = step.state
+        self.commands.append((s.records[-1].step, kind, s.centre.copy(), step.raw_theta))
+        return s
+
+    def cut_to_angle(self, state: InsertionState, n: int, target: float, surface: float
+                     ) -> tuple[_Step | None, np.ndarray]:
+        """Cut step n to the commanded needle angle ``target``: secant on the cut length.
+
+        Returns (the step, its tip), or (None, tip) when a trial tip reaches the surface
+        (the tip breaks through: the cut steps end)."""
+        tissue = self.tissue
+        R, turn = tissue.radius, tissue.turn
+        W = tissue.scenario.tissue.width_mm
+        s_min, s_max = 0.1 * tissue.segment, 4.0 * tissue.segment
+        best: tuple[float, _Step, np.ndarray] | None = None
+        previous: tuple[float, float] | None = None
+        length = tissue.segment
+        for trial in range(POSE_MAX_TRIALS):
+            # the first trial is exactly a nominal step (so a plan replays bit for bit)
+            turn_new = state.turn_rad + turn * (tissue.step_angle if trial == 0
+                                                else length / R)
+            tip = find_new_tip(tissue, state, turn_new)
+            if tip[1] >= surface:
+                if best is None:
+                    return None, tip
+                break  # a longer cut breaks through: keep the best shorter one
+            _check_inside(tip, W, n, tissue.scenario.source)
+            self.trial_tip = tip
+            try:
+                step = self.advance(state, n, tip, turn_new)
+            except ConvergenceError:
+                if best is None:
+                    raise
+                break  # this cut length is too much for the tissue: keep the best so far
+            miss = turn * (step.raw_theta - target)
+            if best is None or abs(miss) < abs(best[0]):
+                best = (miss, step, tip)
+            if abs(miss) <= POSE_ANGLE_TOL_RAD:
+                break
+            slope = 1.0 / R if previous is None else (miss - previous[1]) / (length
+                                                                              - previous[0])
+            if not np.isfinite(slope) or slope <= 1e-3 / R:
+                slope = 1e-3 / R
+            previous = (length, miss)
+            new_length = float(np.clip(length - miss / slope, s_min, s_max))
+            if new_length == length:
+                break
+            length = new_length
+        assert best is not None
+        self.pose_miss_max_rad = max(self.pose_miss_max_rad, abs(best[0]))
+        return best[1], best[2]
+
+    # ----------------------------------------------------------------- run
+    def run(self, max_steps: int | None = None) -> InsertionResult:
+        tissue, sc = self.tissue, self.tissue.scenario
+        W, H = sc.tissue.width_mm, sc.tissue.height_mm
+        expected_steps = int(math.ceil(math.pi / tissue.step_angle))
+        limit = max_steps or 2 * expected_steps + 5
+        state = tissue.initial_state()
+        # Cut steps until the next tip (eq. 10) lies beyond the top edge. The final track
+        # point is where that last candidate segment meets the top edge: added and
+        # constrained to the arc, it is exactly where the arc leaves the deformed surface.
+        # Where the deformed surface meets the needle circle at a grazing angle (thin,
+        # sagging objects) the track runs just under the surface and the exit point is
+        # ill-conditioned: a small change of a parameter can move it by a fraction of a mm.
+        # The tip breaks through when less than needle.breakthrough_mm of material is left
+        # above it (the thin layer tears; SVK would otherwise fold it flat under the load).
+        surface = H - sc.needle.breakthrough_mm
+        n = 0
+        while True:
+            last = state.track.points[-1]
+            target = self.driver.target_theta_rad(n + 1, state.turn_rad)
+            turn_new = state.turn_rad + tissue.turn * tissue.step_angle
+            if target is None:
+                tip = find_new_tip(tissue, state, turn_new)
+                if tip[1] >= surface:
+                    break
+                _check_inside(tip, W, n + 1, sc.source)
+            n += 1
+            if n > limit:
+                raise ConvergenceError(f"{sc.source}: the needle did not exit the tissue "
+                                       f"within {limit} steps")
+            try:
+                if target is None:
+                    step = self.advance(state, n, tip, turn_new)
+                else:
+                    self.trial_tip = None
+                    step, tip = self.cut_to_angle(state, n, target, surface)
+                    if step is None:
+                        break
+            except ConvergenceError:
+                if target is not None:
+                    tip = self.trial_tip
+                # the thin layer over a tip this close to the surface folds: it tears (not at
+                # the entry, where the layer over the first tip points is the wound itself)
+                if n == 1 or H - tip[1] > TEAR_DEPTH_FACTOR * max(sc.needle.breakthrough_mm,
+                                                                  0.05):
+                    raise
+                break
+            state = self._accept(step, "cut")
+            if self.progress:
+                self.progress(min(n, expected_steps), expected_steps,
+                              f"theta {state.theta_rad:+.2f} rad")
+        if not state.records:
+            raise ConvergenceError(f"{sc.source}: the needle left the tissue at the first step")
+        # constraint points closer than this make the track constraints nearly dependent
+        min_separation = 0.5 * sc.tissue.needle_spacing_mm
+        # Creep: the tip advances toward the surface in sub-steps of min_separation / 2,
+        # each replacing the last tip (whose segment grows), so the state in which the tip
+        # meets the surface does not jump when a parameter changes the number of full steps.
+        creep = 0.5 * min_separation
+        creep_index = 0
+        while len(state.track) >= 2:
+            base = state.track.points[-2]
+            length = np.linalg.norm(last - base) + creep
+            direction = (last - base) / np.linalg.norm(last - base)
+            back = state.previous
+            candidate = find_new_tip(tissue, state, state.turn_rad, base=base, segment=length,
+                                     guess=last + creep * direction)
+            if candidate[1] >= surface or not 0.0 <= candidate[0] <= W:
+                tip = candidate
+                break
+            turn_new = back.turn_rad + tissue.turn * length / tissue.radius
+            creep_index += 1
+            try:
+                step = self.advance(back, state.n_steps, candidate, turn_new, kind="creep",
+                                    creep_index=creep_index)
+            except ConvergenceError:
+                tip = candidate  # the layer tears here: keep the last tip
+                break
+            state = self._accept(step, "creep")
+            last = candidate
+        n = state.n_steps
+        if tip[1] > last[1]:
+            fraction = min(1.0, (H - last[1]) / (tip[1] - last[1]))
+            exit_point = last + fraction * (tip - last)
+        else:
+            exit_point = last.copy()
+        exit_point[1] = H
+        # where the arc actually leaves the deformed surface, next to that point (so the
+        # final constraint starts satisfied); on a grazing exit the arc may not cross
+        # nearby, and the surface point above the tear is taken
+        crossing = exit_crossing(tissue, state, near=float(exit_point[0]),
+                                 window=2 * tissue.segment)
+        if crossing is not None:
+            exit_point[0] = crossing[0]
+        if not 0.0 <= exit_point[0] <= W:
+            raise ConvergenceError(f"{sc.source}: the needle reaches the top edge outside the "
+                                   f"block at X = {exit_point[0]:.3f} mm")
+        rel = exit_point + tissue.displacement_function(state.d_free)(
+            exit_point[None, :])[0] - state.centre
+        exit_theta = float(math.atan2(rel[1], rel[0]))
+        base_state = state
+        if np.linalg.norm(exit_point - last) < min_separation and n >= 1:
+            # too close to the last tip for a constraint of its own: the tip moves there
+            base_state = state.previous
+            n -= 1
+        try:
+            final = self._accept(self.advance(base_state, n + 1, exit_point, exit_theta,
+                                              kind="exit"), "exit")
+            constrained = True
+        except ConvergenceError:
+            # the final equilibrium with the exit point on the arc fails (a torn, folded
+            # layer): report the exit from the last equilibrium
+            final = state
+            self.commands.append((n + 1, "exit", state.centre.copy(), exit_theta))
+            constrained = False
+        if self.progress:
+            self.progress(expected_steps, expected_steps, "exit")
+        return summarise(tissue, final, exit_point, constrained, self.path(), self.driver.name,
+                         self.started, self.driver.report(), self.pose_miss_max_rad)
+
+    def path(self) -> NeedlePath:
+        """The poses the needle went through, in order: every accepted cut and creep step
+        (a creep replaces its step in the tissue, but the needle did move there), then the
+        exit pose."""
+        return NeedlePath(np.array([c for _, _, c, _ in self.commands]).reshape(-1, 2),
+                          np.array([t for _, _, _, t in self.commands]),
+                          tuple(k for _, k, _, _ in self.commands), self.tissue.step_angle)
+
+
+def _check_inside(tip: np.ndarray, width: float, step: int, source: str) -> None:
+    if not (0.0 <= tip[0] <= width and tip[1] >= 0.0):
+        raise ConvergenceError(
+            f"{source}: step {step}: the needle tip left the tissue through a side "
+            f"or the bottom at X = {tip.round(3).tolist()}")
+
+
+def _partial(previous, track, eq, centre, forces, tip_loads) -> InsertionState:
+    """A state for evaluating forces before it is recorded."""
+    return InsertionState(track=track, d_free=eq.d_free, multipliers=eq.multipliers,
+                          centre=centre, forces=forces, tip_loads=tip_loads,
+                          turn_rad=previous.turn_rad, theta_rad=previous.theta_rad)
+
+
+def simulate(scenario: Scenario, planner: Planner | None = None,
+             progress: Progress | None = None, max_steps: int | None = None
+             ) -> InsertionResult:
+    """Run the insertion of ``scenario`` to the exit; ``planner`` moves the centre (None: the
+    centre stays fixed, the paper's unplanned insertion).
+
+    Raises ``ConvergenceError`` (naming the step and the residual) if an equilibrium or a
+    new tip point cannot be found.
+    """
+    started = time.perf_counter()  # wall_time_s counts the model's set-up too
+    tissue = NeedleTissue(scenario)
+    driver: _Driver = _FixedCentre() if planner is None else _PlannerDriver(planner, scenario)
+    return InsertionLoop(tissue, driver, progress, started).run(max_steps)
+
+
+def execute(path: NeedlePath, scenario: Scenario, progress: Progress | None = None,
+            name: str = "path") -> InsertionResult:
+    """Execute a needle path on the tissue of ``scenario``: each cut step brings the needle
+    to the commanded angle about the commanded centre (see ``PathFollower``). On the
+    tissue the path was planned on, this reproduces the planning run."""
+    started = time.perf_counter()
+    tissue = NeedleTissue(scenario)
+    driver = PathFollower(path, scenario.bite.turn_sign, name)
+    return InsertionLoop(tissue, driver, progress, started).run()

@@ -1,0 +1,347 @@
+"""The equilibrium of the tissue with the needle in it (paper eqs. 4-9), as pure functions.
+
+Given the tissue (``NeedleTissue``: the RKPM model, the needle's constants, the solver)
+and a set of constraints on material points, ``equilibrium_problem`` returns the Newton
+problem (x, lam) -> ``Linearization``; ``solve_equilibrium`` solves it for a needle
+centre and loads from a previous state, with load stepping as the fallback. Nothing
+here changes a state.
+
+Constraints are a composable tuple: ``NeedleTrack`` (track points held on the needle's
+arc, friction along it, the cutting force at the tip) and ``PointHold`` (material points
+held at given deformed positions, e.g. by a grasper's jaws). Their multipliers are
+stacked in order; each set linearises itself and adds its terms.
+
+Units: the 2D model carries forces per mm of thickness (N/mm), lengths in mm; the
+residual is in N per mm of thickness, the stiffness in N/mm per mm of thickness.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from stitchsim.insertion.state import InsertionState, TipLoad, Track
+from stitchsim.needle import TrackState, tip_load_points, track_state
+from stitchsim.rkpm.discretization import Discretization
+from stitchsim.rkpm.linalg import SparseSolver
+from stitchsim.rkpm.model import RKPMModel, graded_particles, inversion_message
+from stitchsim.rkpm.solver import Linearization, NewtonSettings, Problem, continuation, newton
+from stitchsim.scenario import Scenario
+
+#: Refined particles reach this far (mm) beyond the needle circle's lower half.
+NEEDLE_ZONE_MARGIN_MM = 2.5
+
+
+def needle_zones(scenario: Scenario) -> list[tuple[float, float, float, float]]:
+    """Nested refinement rectangles around the bite, coarse to fine (for ``graded_particles``).
+
+    The finest covers the lower half-disc of the needle circle plus a margin, where the
+    track can go; each coarser level extends two of its own spacings further."""
+    t, r = scenario.tissue, scenario.needle.radius_mm
+    levels = int(round(math.log2(t.spacing_mm / t.needle_spacing_mm)))
+    cx, H = scenario.bite.centre_x_mm, t.height_mm
+    zones = []
+    for level in range(1, levels + 1):
+        grow = NEEDLE_ZONE_MARGIN_MM + sum(2 * t.spacing_mm / 2 ** (j - 1)
+                                           for j in range(level + 1, levels + 1))
+        zones.append((cx - r - grow, cx + r + grow, H - r - grow, H))
+    return zones
+
+
+def build_tissue(scenario: Scenario) -> RKPMModel:
+    """The RKPM tissue of a scenario: graded particles (``spacing_mm`` far from the needle,
+    ``needle_spacing_mm`` around the bite), the clamp, and the optional table support."""
+    t = scenario.tissue
+    particles, local = graded_particles(t.width_mm, t.height_mm, t.spacing_mm,
+                                        needle_zones(scenario))
+    model = RKPMModel(t.width_mm, t.height_mm, t.spacing_mm, t.lam_MPa, t.mu_MPa,
+                      dilation_factor=t.dilation_factor, particles=particles,
+                      particle_spacing=local, material=t.material)
+    model.clamp_edge(t.clamped_edge)
+    if t.supported_edge != "none":
+        model.support_edge(t.supported_edge, t.support_stiffness_MPa_per_mm)
+    return model
+
+
+class Timer:
+    """Wall time (s) accumulated per phase: assembly, linear_solve, lm."""
+
+    def __init__(self) -> None:
+        self.totals: dict[str, float] = {"assembly": 0.0, "linear_solve": 0.0, "lm": 0.0}
+
+    def wrap(self, key: str, fn):
+        def timed(*args, **kwargs):
+            t = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                self.totals[key] += time.perf_counter() - t
+        return timed
+
+
+class _TimedSolver:
+    """A SparseSolver whose factorize/solve time is accumulated."""
+
+    def __init__(self, solver: SparseSolver, timer: Timer):
+        self.factorize = timer.wrap("linear_solve", solver.factorize)
+        self.solve = timer.wrap("linear_solve", solver.solve)
+
+
+class NeedleTissue:
+    """A scenario's tissue model and the needle's constants, built once per insertion.
+
+    Forces are per mm of thickness: the paper's per-object friction (N/mm) and cutting
+    force (N) divided by ``tissue.thickness_mm``."""
+
+    def __init__(self, scenario: Scenario):
+        self.scenario = scenario
+        self.timer = Timer()
+        self.model = build_tissue(scenario)
+        self.disc: Discretization = self.model.discretization
+        self.assemble = self.timer.wrap("assembly", self.disc.assemble)
+        self.solver = _TimedSolver(SparseSolver(symmetric=self.disc.symmetric), self.timer)
+        n, t = scenario.needle, scenario.tissue
+        self.radius = n.radius_mm
+        self.step_angle = n.step_rad
+        self.segment = n.radius_mm * n.step_rad  # IS
+        self.turn = scenario.bite.turn_sign
+        self.thickness = t.thickness_mm
+        self.friction = n.friction_N_per_mm / t.thickness_mm  # N/mm per mm thickness
+        self.cutting = n.cutting_force_N / t.thickness_mm  # N per mm thickness
+        self.settings = NewtonSettings(max_iterations=scenario.solver.max_newton_iterations,
+                                       constraint_tol=scenario.solver.constraint_tol_mm)
+        self.centre0 = np.array([scenario.bite.centre_x_mm, t.height_mm])
+        self.theta0 = 0.0 if self.turn < 0 else math.pi
+        self.entry = np.array(scenario.entry_point_mm)
+
+    def initial_state(self) -> InsertionState:
+        """Step 0: the undeformed tissue, the entry point as the only track point."""
+        track = Track.empty(self.disc).with_point(self.disc, self.entry)
+        zero = np.zeros((self.disc.n_free, 2))
+        return InsertionState(track=track, d_free=zero, multipliers=np.zeros(1),
+                              centre=self.centre0.copy(), forces=np.zeros(1), tip_loads=(),
+                              turn_rad=self.theta0, theta_rad=self.theta0, history=(zero,))
+
+    def displacement_function(self, d_free: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+        """u(points) (n, 2) mm for free coefficients ``d_free``."""
+        d_full = self.disc.expand(d_free)
+
+        def displacement(points: np.ndarray) -> np.ndarray:
+            u, _ = self.disc.evaluate(np.atleast_2d(points), d_full)
+            return u
+        return displacement
+
+    def tip_load(self, tip: np.ndarray, index: int) -> TipLoad:
+        """The cutting force at track point ``index`` (the tip ``tip``), spread over
+        ``needle.cutting_radius_mm`` of material."""
+        t = self.scenario.tissue
+        pts, weights = tip_load_points(tip, self.scenario.needle.cutting_radius_mm, t.width_mm,
+                                       t.height_mm)
+        spread_full = self.disc.shape.evaluate(pts).values.T @ weights
+        spread = self.disc.reduce(np.column_stack([spread_full, spread_full]))[:, 0]
+        return TipLoad(spread, spread_full, index, self.cutting)
+
+
+# ------------------------------------------------------------------ constraints
+@dataclass(frozen=True)
+class ConstraintTerms:
+    """One constraint set's part of a linearisation (k constraints, n free unknowns)."""
+
+    gradient: np.ndarray  # U (n, k)
+    value: np.ndarray  # g (k,) mm
+    coupling: np.ndarray  # C (k, n): its non-symmetric tangent along U
+    low_rank_columns: list[np.ndarray]  # P columns (n,)
+    low_rank_rows: list[np.ndarray]  # Q rows (n,)
+
+
+@dataclass(frozen=True)
+class NeedleTrack:
+    """Track points on the needle's arc (eq. 5), friction along it (eq. 4) and the cutting
+    force at the tip (eqs. 8-9).
+
+    g_i = |x_i - O| - R; the force of the needle on the tissue at q_i is F_i t_i - lam_i n_i
+    (t_i = turn_sign tau_i), the cutting load magnitude * w t(x_tip). See ``needle`` for the
+    linearisation: constraint curvature lam_i / rho_i v_i v_i^T, follower friction
+    turn F_i / rho_i u_i v_i^T (into C), follower cutting (low-rank P Q)."""
+
+    track: Track
+    centre: np.ndarray
+    radius: float
+    turn: int
+    forces: np.ndarray  # F_i (m,) per mm thickness
+    tip_loads: tuple[TipLoad, ...]
+
+    @property
+    def size(self) -> int:
+        return len(self.track)
+
+    @property
+    def force_scale(self) -> float:
+        return float(self.forces.sum()) + sum(tl.magnitude for tl in self.tip_loads)
+
+    def state(self, d_free: np.ndarray) -> TrackState:
+        return track_state(self.track.rows, self.track.points, d_free, self.centre)
+
+    def add_terms(self, residual: np.ndarray, stiffness: sp.csr_matrix | None,
+                  d_free: np.ndarray, lam: np.ndarray) -> tuple[np.ndarray, ConstraintTerms]:
+        """(residual + this set's forces, its terms); adds its curvature to ``stiffness``."""
+        turn = self.turn
+        ts = self.state(d_free)
+        residual = residual - ts.V @ (turn * self.forces) + ts.U @ lam
+        cols, rows = [], []
+        for tl in self.tip_loads:
+            direction = turn * ts.tangent[tl.point]
+            residual -= tl.magnitude * np.outer(tl.spread, direction).ravel()
+            cols.append(np.outer(tl.spread, ts.normal[tl.point]).ravel())
+            rows.append(turn * tl.magnitude / ts.rho[tl.point] * ts.V[:, tl.point])
+        if stiffness is not None:
+            self.track.add_curvature(stiffness, ts.V, lam / ts.rho)
+        return residual, ConstraintTerms(ts.U, ts.rho - self.radius,
+                                          (turn * self.forces / ts.rho)[:, None] * ts.V.T,
+                                          cols, rows)
+
+    def needle_forces_on_tissue(self, d_free: np.ndarray, lam: np.ndarray
+                                ) -> tuple[np.ndarray, np.ndarray, TrackState]:
+        """(per track point (m, 2), cutting (2,)) forces of the needle on the tissue (N per
+        mm thickness), and the track state."""
+        ts = self.state(d_free)
+        on_track = (self.forces[:, None] * ts.tangent * self.turn - lam[:, None] * ts.normal)
+        cutting = sum((tl.magnitude * self.turn * ts.tangent[tl.point] for tl in self.tip_loads),
+                      np.zeros(2))
+        return on_track, cutting, ts
+
+
+@dataclass(frozen=True)
+class PointHold:
+    """Material points X_j held at deformed positions y_j: g = X_j + u(X_j) - y_j (2 per
+    point, x then y), e.g. tissue held by a grasper's jaws. Linear in the unknowns: no
+    curvature, no coupling. Its multipliers are the holding forces on the tissue (N per mm
+    thickness, minus the multiplier per component); their sum is the grasp force."""
+
+    points: np.ndarray  # (j, 2) reference
+    rows: sp.csr_matrix  # (j, n_free)
+    targets: np.ndarray  # (j, 2) deformed positions
+
+    @classmethod
+    def of(cls, disc: Discretization, points: np.ndarray, targets: np.ndarray) -> PointHold:
+        points = np.atleast_2d(np.asarray(points, dtype=float))
+        rows = disc.reduce_rows(disc.shape.evaluate(points).values).tocsr()
+        return cls(points, rows, np.atleast_2d(np.asarray(targets, dtype=float)))
+
+    @property
+    def size(self) -> int:
+        return 2 * len(self.points)
+
+    @property
+    def force_scale(self) -> float:
+        return 0.0
+
+    def add_terms(self, residual: np.ndarray, stiffness: sp.csr_matrix | None,
+                  d_free: np.ndarray, lam: np.ndarray) -> tuple[np.ndarray, ConstraintTerms]:
+        n_dof = 2 * self.rows.shape[1]
+        coo = self.rows.tocoo()
+        U = np.zeros((n_dof, self.size))
+        for a in range(2):  # constraint 2j + a is component a of point j
+            np.add.at(U, (2 * coo.col + a, 2 * coo.row + a), coo.data)
+        g = (self.points + self.rows @ d_free - self.targets).ravel()
+        return residual + U @ lam, ConstraintTerms(U, g, np.zeros((self.size, n_dof)), [], [])
+
+    def holding_forces(self, lam: np.ndarray) -> np.ndarray:
+        """(j, 2) forces of the holder on the tissue, N per mm thickness."""
+        return -np.asarray(lam).reshape(-1, 2)
+
+
+Constraint = NeedleTrack | PointHold
+
+
+def equilibrium_problem(tissue: NeedleTissue, constraints: tuple[Constraint, ...]) -> Problem:
+    """The Newton problem of the tissue's equilibrium under ``constraints`` (multipliers
+    stacked in their order): R = f_int - f_ext + U lam, g, K + curvature, C, P Q."""
+    disc = tissue.disc
+    force_scale = sum(c.force_scale for c in constraints)
+
+    def linearize(x: np.ndarray, lam: np.ndarray, tangent: bool = True) -> Linearization:
+        d_free = x.reshape(-1, 2)
+        asm = tissue.assemble(disc.expand(d_free), tangent)
+        residual = asm.internal_force.ravel()
+        K = asm.stiffness
+        terms = []
+        start = 0
+        for c in constraints:
+            residual, t = c.add_terms(residual, K, d_free, lam[start:start + c.size])
+            terms.append(t)
+            start += c.size
+        one = len(terms) == 1
+        cols = [col for t in terms for col in t.low_rank_columns]
+        rows = [row for t in terms for row in t.low_rank_rows]
+        return Linearization(
+            residual=residual, stiffness=K,
+            constraint_gradient=terms[0].gradient if one else np.hstack(
+                [t.gradient for t in terms]),
+            constraint_value=terms[0].value if one else np.concatenate(
+                [t.value for t in terms]),
+            coupling=terms[0].coupling if one else np.vstack([t.coupling for t in terms]),
+            low_rank_columns=np.column_stack(cols) if cols else None,
+            low_rank_rows=np.vstack(rows) if rows else None,
+            force_scale=max(force_scale, 1e-12), invalid=inversion_message(asm))
+    return linearize
+
+
+@dataclass(frozen=True)
+class Equilibrium:
+    """A solved equilibrium: free coefficients, multipliers, Newton iterations used."""
+
+    d_free: np.ndarray
+    multipliers: np.ndarray
+    iterations: int
+
+
+def solve_equilibrium(tissue: NeedleTissue, previous: InsertionState, track: Track,
+                      centre: np.ndarray, forces: np.ndarray, tip_load: TipLoad,
+                      guess: np.ndarray | None, where: str, trial: bool = False,
+                      holds: tuple[PointHold, ...] = ()) -> Equilibrium:
+    """Equilibrium with ``track`` (the previous track plus new points), ``centre`` and the
+    friction ``forces`` and cutting ``tip_load``, starting from ``guess`` (then, if Newton
+    fails, load stepping from ``previous``: centre, friction and cutting ramped together).
+
+    ``trial``: a planner's trial centre: fewer Newton iterations and load-step halvings,
+    so a centre the tissue cannot take is rejected quickly. Raises ConvergenceError (from
+    ``continuation``) naming ``where``."""
+    settings = tissue.settings if not trial else dataclasses.replace(
+        tissue.settings, max_iterations=min(8, tissue.settings.max_iterations))
+    min_increment = 1.0 / 8 if trial else 1.0 / 1024
+    m = len(track)
+    n_hold = sum(h.size for h in holds)
+    prev_lam = previous.multipliers[:len(previous.track)]
+    lam0 = np.concatenate([prev_lam, np.zeros(m - len(prev_lam)), np.zeros(n_hold)])
+    f_prev = np.concatenate([previous.forces, np.zeros(m - len(previous.forces))])
+    x_prev = previous.d_free.ravel()
+    length = tissue.scenario.tissue.needle_spacing_mm
+    iterations = 0
+
+    def constraints(c: np.ndarray, f: np.ndarray, loads: tuple[TipLoad, ...]):
+        return (NeedleTrack(track, c, tissue.radius, tissue.turn, f, loads), *holds)
+
+    if guess is not None:
+        res = newton(equilibrium_problem(tissue, constraints(centre, forces, (tip_load,))),
+                     guess.ravel(), lam0, settings, tissue.solver, length_scale=length)
+        iterations += res.iterations
+        if res.converged:
+            return Equilibrium(res.x.reshape(-1, 2), res.multipliers, iterations)
+
+    def problem_at(s: float):
+        loads = tuple(tl.scaled(1 - s) for tl in previous.tip_loads) + (tip_load.scaled(s),)
+        return equilibrium_problem(tissue, constraints((1 - s) * previous.centre + s * centre,
+                                                       (1 - s) * f_prev + s * forces, loads))
+
+    res = continuation(problem_at, x_prev, lam0, load_steps=2, settings=settings,
+                       solver=tissue.solver, where=where, length_scale=length,
+                       min_increment=min_increment)
+    iterations += res.newton_iterations
+    return Equilibrium(res.x.reshape(-1, 2), res.multipliers, iterations)

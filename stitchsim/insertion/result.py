@@ -1,0 +1,231 @@
+"""Typed results of an insertion: per-step records, the displacement field, the plan report.
+
+Units: mm, N (whole object: the 2D model's per-mm-of-thickness forces times
+``tissue.thickness_mm``), rad. A result never holds NaN.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from stitchsim.needle_path import NeedlePath
+from stitchsim.rkpm.shape import RKShapeFunctions
+from stitchsim.scenario import Scenario
+
+
+@dataclass
+class StepRecord:
+    """One insertion step.
+
+    ``theta_rad`` is the needle's pose angle: the polar angle (rad, CCW from +x, about the
+    centre) of the deformed tip point, i.e. where the needle tip is, what a robot commands.
+    ``turn_rad`` is the rotation count theta_0 + turn_sign * (cut length so far) / R that
+    sets the track growth (eq. 10). They differ by how far the tissue has moved along the
+    needle (about 25 degrees on the sagging 3x10 object)."""
+
+    step: int
+    theta_rad: float
+    turn_rad: float
+    centre_mm: np.ndarray
+    tip_reference_mm: np.ndarray
+    tip_deformed_mm: np.ndarray
+    insertion_force_N: float  # friction + cutting along the needle, whole object
+    needle_force_N: np.ndarray  # force of the tissue on the needle, whole object (2,)
+    needle_moment_Nmm: float  # its moment about the centre (CCW positive)
+    newton_iterations: int
+    constraint_violation_mm: float  # max | |x_i - O| - R | over the track
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "step": self.step,
+            "theta_rad": self.theta_rad,
+            "turn_rad": self.turn_rad,
+            "centre_mm": self.centre_mm.tolist(),
+            "tip_reference_mm": self.tip_reference_mm.tolist(),
+            "tip_deformed_mm": self.tip_deformed_mm.tolist(),
+            "insertion_force_N": self.insertion_force_N,
+            "needle_force_N": self.needle_force_N.tolist(),
+            "needle_moment_Nmm": self.needle_moment_Nmm,
+            "newton_iterations": self.newton_iterations,
+            "constraint_violation_mm": self.constraint_violation_mm,
+        }
+
+    @classmethod
+    def from_dict(cls, s: dict[str, Any]) -> StepRecord:
+        return cls(step=int(s["step"]), theta_rad=float(s["theta_rad"]),
+                   turn_rad=float(s["turn_rad"]), centre_mm=np.array(s["centre_mm"]),
+                   tip_reference_mm=np.array(s["tip_reference_mm"]),
+                   tip_deformed_mm=np.array(s["tip_deformed_mm"]),
+                   insertion_force_N=float(s["insertion_force_N"]),
+                   needle_force_N=np.array(s["needle_force_N"]),
+                   needle_moment_Nmm=float(s["needle_moment_Nmm"]),
+                   newton_iterations=int(s["newton_iterations"]),
+                   constraint_violation_mm=float(s["constraint_violation_mm"]))
+
+
+class DisplacementField:
+    """u(X, step): the tissue's displacement (mm) at reference points X after each step.
+
+    u(X) = sum_I Psi_I(X) d_I with the RK shape functions Psi_I of the particles and the
+    full coefficients d (step 0: the undeformed tissue). Evaluating it needs only the
+    particles and their kernel dilations, not the tissue model (no quadrature, no
+    stiffness), so a stored result loads without rebuilding the model.
+    """
+
+    def __init__(self, particles: np.ndarray, dilation: np.ndarray,
+                 coefficients: list[np.ndarray] | np.ndarray):
+        self.particles = np.asarray(particles, dtype=float)
+        self.dilation = np.asarray(dilation, dtype=float)
+        self.coefficients = np.asarray(coefficients, dtype=float)  # (steps + 1, N, 2)
+        if self.coefficients.shape[1:] != (len(self.particles), 2):
+            raise ValueError("coefficients do not match the particles")
+        self._shape: RKShapeFunctions | None = None
+
+    @property
+    def shape(self) -> RKShapeFunctions:
+        if self._shape is None:
+            self._shape = RKShapeFunctions(self.particles, self.dilation)
+        return self._shape
+
+    @property
+    def n_steps(self) -> int:
+        return len(self.coefficients) - 1
+
+    def displacement(self, points: np.ndarray, step: int = -1) -> np.ndarray:
+        """u (n, 2) mm at reference points (n, 2) after ``step`` (default: the end)."""
+        values = self.shape.evaluate(np.atleast_2d(np.asarray(points, dtype=float))).values
+        return values @ self.coefficients[step]
+
+    def displacement_all_steps(self, points: np.ndarray) -> np.ndarray:
+        """u (steps + 1, n, 2) mm at reference points after every step, one evaluation."""
+        values = self.shape.evaluate(np.atleast_2d(np.asarray(points, dtype=float))).values
+        n_particles = len(self.particles)
+        stacked = np.moveaxis(self.coefficients, 0, 1).reshape(n_particles, -1)
+        u = values @ stacked  # (n, (steps + 1) * 2)
+        return np.moveaxis(u.reshape(len(u), -1, 2), 1, 0)
+
+
+@dataclass
+class PlanReport:
+    """What a planner did and whether its plan met its tolerance (``None`` fields: n/a).
+
+    ``error_mm`` is the exit error on the model the plan was computed (open-loop,
+    iterative) or servoed (closed-loop) on; ``converged`` compares it with ``tol_mm``."""
+
+    plan: str
+    converged: bool | None = None
+    tol_mm: float | None = None
+    error_mm: float | None = None
+    #: how far the needle circle missed the desired exit point: at the last step, most, where
+    aim_miss_last_mm: float | None = None
+    aim_miss_max_mm: float | None = None
+    aim_miss_max_step: int | None = None
+    #: closed loop: marker measurements, and their noise (std, mm)
+    closed_loop_measurements: int | None = None
+    measurement_noise_mm: float | None = None
+    #: iterative shooting: exit error and target offset per run, why it stopped early
+    iterative_errors_mm: list[float] | None = None
+    iterative_offsets_mm: list[float] | None = None
+    iterative_stopped: str | None = None
+    #: a plan executed on another (true) tissue: the plan's error on its own model
+    nominal_exit_error_mm: float | None = None
+    nominal_scenario: str | None = None
+    true_tissue: dict[str, Any] | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON keys: ``plan_converged``, ``plan_tol_mm``, ``plan_error_mm`` and the other
+        fields by name; fields that do not apply are left out."""
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if value is None or f.name == "plan":
+                continue
+            key = f"plan_{f.name}" if f.name in ("converged", "tol_mm", "error_mm") else f.name
+            out[key] = value
+        return out
+
+    @classmethod
+    def from_dict(cls, plan: str, data: dict[str, Any]) -> PlanReport:
+        names = {f.name for f in dataclasses.fields(cls)}
+        values = {}
+        for key, value in data.items():
+            name = key[len("plan_"):] if key in ("plan_converged", "plan_tol_mm",
+                                                 "plan_error_mm") else key
+            if name in names and name != "plan":
+                values[name] = value
+        return cls(plan=plan, **values)
+
+
+@dataclass
+class InsertionResult:
+    scenario: Scenario
+    plan: str
+    steps: list[StepRecord]
+    path: NeedlePath  # the poses the needle went through (what a robot executes)
+    track_reference_mm: np.ndarray  # (m, 2) q_0 ... q_n
+    track_deformed_mm: np.ndarray  # (m, 2) at the end
+    exit_point_mm: np.ndarray  # reference (s*, H)
+    exit_point_deformed_mm: np.ndarray
+    desired_exit_mm: np.ndarray
+    desired_exit_deformed_mm: np.ndarray
+    exit_error_mm: float  # reference distance to the desired exit
+    underbite_mm: float  # signed: > 0 when the exit falls short toward the entry
+    exit_error_deformed_mm: float
+    exit_theta_rad: float  # polar angle of the exit point about the final centre
+    displacement_field: DisplacementField
+    wall_time_s: float
+    timing_s: dict[str, float]
+    clamp_reaction_N: np.ndarray  # resultant force of the clamp on the tissue, whole object
+    needle_force_on_tissue_N: np.ndarray  # resultant of friction, cutting, contact, whole object
+    #: |s* - s_check|: the exit abscissa against an independent crossing search; -1: none
+    exit_crossing_check_mm: float = -1.0
+    #: whether the final equilibrium holds the exit point on the needle arc
+    exit_on_arc: bool = True
+    #: the largest miss (rad) of a commanded needle angle (pose-driven execution), else 0
+    pose_miss_max_rad: float = 0.0
+    report: PlanReport | None = None
+
+    def displacement(self, points: np.ndarray, step: int = -1) -> np.ndarray:
+        """u (n, 2) mm at reference points after ``step`` (default: the end)."""
+        return self.displacement_field.displacement(points, step)
+
+    @property
+    def centre_trajectory_mm(self) -> np.ndarray:
+        return np.array([s.centre_mm for s in self.steps])
+
+    def to_dict(self) -> dict[str, Any]:
+        out = {
+            "scenario": self.scenario.name,
+            "scenario_file": self.scenario.source,
+            "plan": self.plan,
+            "exit_error_mm": self.exit_error_mm,
+            "underbite_mm": self.underbite_mm,
+            "exit_error_deformed_mm": self.exit_error_deformed_mm,
+            "exit_point_mm": self.exit_point_mm.tolist(),
+            "exit_point_deformed_mm": self.exit_point_deformed_mm.tolist(),
+            "desired_exit_mm": self.desired_exit_mm.tolist(),
+            "desired_exit_deformed_mm": self.desired_exit_deformed_mm.tolist(),
+            "exit_theta_rad": self.exit_theta_rad,
+            "n_steps": len(self.steps),
+            "newton_iterations": int(sum(s.newton_iterations for s in self.steps)),
+            "centre_trajectory_mm": self.centre_trajectory_mm.tolist(),
+            "steps": [s.to_dict() for s in self.steps],
+            "path": self.path.to_dict(),
+            "clamp_reaction_N": self.clamp_reaction_N.tolist(),
+            "needle_force_on_tissue_N": self.needle_force_on_tissue_N.tolist(),
+            "wall_time_s": self.wall_time_s,
+            "timing_s": self.timing_s,
+            "thickness_mm": self.scenario.tissue.thickness_mm,
+            "exit_crossing_check_mm": self.exit_crossing_check_mm,
+            "exit_on_arc": self.exit_on_arc,
+            "pose_miss_max_rad": self.pose_miss_max_rad,
+        }
+        if self.report is not None:
+            out.update(self.report.to_dict())
+        return out
+
+

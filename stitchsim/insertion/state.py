@@ -1,0 +1,98 @@
+"""The immutable state of an insertion: the track, the tissue's coefficients and
+multipliers, the needle pose and the records so far.
+
+Nothing here is changed in place: a step makes a new ``InsertionState`` whose
+``previous`` is the state it started from, so undoing a step is keeping the previous
+state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from stitchsim.insertion.result import StepRecord
+from stitchsim.rkpm.discretization import Discretization
+
+
+@dataclass(frozen=True)
+class Track:
+    """Material points q_0 (entry) ... q_n (tip) of the needle track (reference, mm), their
+    shape-function rows on the free unknowns (m, n_free), and where the entries of their
+    constraint-curvature terms v_i v_i^T fall in the stiffness's fixed pattern."""
+
+    points: np.ndarray
+    rows: sp.csr_matrix
+    pair_pos: np.ndarray
+    pair_i: np.ndarray
+    pair_p: np.ndarray
+    pair_q: np.ndarray
+
+    @classmethod
+    def empty(cls, disc: Discretization) -> Track:
+        none = np.zeros(0, dtype=np.int64)
+        return cls(np.zeros((0, 2)), sp.csr_matrix((0, disc.n_free)), none, none, none, none)
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+    def with_point(self, disc: Discretization, point: np.ndarray) -> Track:
+        """The track with ``point`` added as its new tip."""
+        row = disc.reduce_rows(disc.shape.evaluate(point[None, :]).values)
+        dofs = (2 * row.indices[:, None] + np.arange(2)).ravel()
+        p, q = np.meshgrid(dofs, dofs, indexing="ij")
+        i = len(self.points)
+        return Track(np.vstack([self.points, point]), sp.vstack([self.rows, row]).tocsr(),
+                     np.concatenate([self.pair_pos, disc.locate(p.ravel(), q.ravel())]),
+                     np.concatenate([self.pair_i, np.full(p.size, i)]),
+                     np.concatenate([self.pair_p, p.ravel()]),
+                     np.concatenate([self.pair_q, q.ravel()]))
+
+    def add_curvature(self, K: sp.csr_matrix, V: np.ndarray, weights: np.ndarray) -> None:
+        """K += sum_i weights_i v_i v_i^T in place on K's fixed pattern (v_i = V[:, i]).
+
+        (K is the Newton iteration's freshly assembled stiffness, not part of any state.)"""
+        values = weights[self.pair_i] * V[self.pair_p, self.pair_i] * V[self.pair_q,
+                                                                        self.pair_i]
+        K.data += np.bincount(self.pair_pos, weights=values, minlength=K.nnz)
+
+
+@dataclass(frozen=True)
+class TipLoad:
+    """The cutting force spread around a tip point: f = magnitude * w (x) t(x_tip)."""
+
+    spread: np.ndarray  # w on the free unknowns (n_free,)
+    spread_full: np.ndarray  # w in the full space (N,), sums to 1
+    point: int  # index of the tip in the track
+    magnitude: float  # N per mm thickness
+
+    def scaled(self, factor: float) -> TipLoad:
+        return TipLoad(self.spread, self.spread_full, self.point, self.magnitude * factor)
+
+
+@dataclass(frozen=True)
+class InsertionState:
+    """One equilibrium of the insertion (step 0: the undeformed tissue, needle at the entry).
+
+    ``turn_rad``: the rotation count (sets the track growth, eq. 10); ``theta_rad``: the
+    needle pose angle recorded at this step (continuous, never turning back; at step 0 the
+    entry angle)."""
+
+    track: Track
+    d_free: np.ndarray  # (n_free, 2) mm
+    multipliers: np.ndarray  # (m,) normal contact forces, N per mm thickness
+    centre: np.ndarray  # needle centre O (2,) mm
+    forces: np.ndarray  # friction F_i per mm thickness (m,)
+    tip_loads: tuple[TipLoad, ...]
+    turn_rad: float
+    theta_rad: float
+    records: tuple[StepRecord, ...] = ()
+    #: d_free after each step, step 0 first (the displacement field of the result)
+    history: tuple[np.ndarray, ...] = ()
+    previous: InsertionState | None = None
+
+    @property
+    def n_steps(self) -> int:
+        return len(self.records)

@@ -1,0 +1,114 @@
+"""From the final insertion state to the ``InsertionResult``: the exit point and error,
+forces, the clamp reaction and the displacement field."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from scipy.optimize import brentq
+
+from stitchsim.errors import ConvergenceError
+from stitchsim.insertion.problem import NeedleTissue, NeedleTrack
+from stitchsim.insertion.result import DisplacementField, InsertionResult, PlanReport
+from stitchsim.insertion.state import InsertionState
+from stitchsim.needle_path import NeedlePath
+
+
+def needle_track(tissue: NeedleTissue, state: InsertionState) -> NeedleTrack:
+    """The needle-track constraint set of ``state``."""
+    return NeedleTrack(state.track, state.centre, tissue.radius, tissue.turn, state.forces,
+                       state.tip_loads)
+
+
+def exit_crossing(tissue: NeedleTissue, state: InsertionState, near: float | None = None,
+                  window: float | None = None) -> tuple[float, np.ndarray] | None:
+    """Reference abscissa s* of a top-edge point where the needle circle crosses the
+    deformed surface of ``state``, and its deformed position.
+
+    Without ``near``: the first crossing from the centre toward the exit side. With it:
+    the crossing closest to ``near`` within ``near +- window`` mm, or None if none.
+    """
+    sc = tissue.scenario
+    H, W = sc.tissue.height_mm, sc.tissue.width_mm
+    centre = state.centre
+    disp = tissue.displacement_function(state.d_free)
+
+    def gap(s):
+        p = np.column_stack([np.atleast_1d(s), np.full(np.size(s), H)])
+        return np.linalg.norm(p + disp(p) - centre, axis=1) - tissue.radius
+
+    if near is None:
+        cx = sc.bite.centre_x_mm
+        # scan from the centre (inside the circle) toward the exit side, past the exit
+        end = min(max(cx + tissue.turn * 2.5 * tissue.radius, 0.0), W)
+        s_grid = np.linspace(cx, end, 401)
+    else:
+        s_grid = np.linspace(max(near - window, 0.0), min(near + window, W), 201)
+    g = gap(s_grid)
+    crossings = np.flatnonzero(np.sign(g[:-1]) != np.sign(g[1:]))
+    if near is None:
+        crossings = crossings[g[crossings] < 0]
+    if len(crossings) == 0:
+        if near is not None:
+            return None
+        raise ConvergenceError(f"{sc.source}: the needle circle does not cross the deformed "
+                               "top surface on the exit side")
+    roots = [brentq(lambda s: gap(s)[0], s_grid[k], s_grid[k + 1], xtol=1e-13, rtol=1e-14)
+             for k in crossings]
+    s_star = roots[0] if near is None else min(roots, key=lambda r: abs(r - near))
+    point = np.array([s_star, H])
+    return s_star, point + disp(point[None, :])[0]
+
+
+def summarise(tissue: NeedleTissue, state: InsertionState, exit_point: np.ndarray,
+              constrained: bool, path: NeedlePath, plan: str, started: float,
+              report: PlanReport | None = None, pose_miss_max_rad: float = 0.0
+              ) -> InsertionResult:
+    """The result of an insertion that ended in ``state`` with the tip leaving the surface at
+    the reference point ``exit_point``; ``constrained``: the final equilibrium holds it on
+    the arc. ``started``: perf_counter() when the tissue model's set-up began."""
+    sc = tissue.scenario
+    exit_ref = np.asarray(exit_point, dtype=float).copy()
+    s_star = float(exit_ref[0])
+    # independent check: the arc's crossing of the deformed top surface next to the exit
+    check = exit_crossing(tissue, state, near=s_star, window=2 * tissue.segment)
+    s_check = check[0] if check is not None else math.nan
+    disp = tissue.displacement_function(state.d_free)
+    exit_deformed = exit_ref + disp(exit_ref[None, :])[0]
+    desired = np.array(sc.desired_exit_mm)
+    desired_def = desired + disp(desired[None, :])[0]
+    entry_side = -tissue.turn  # +1: entry lies at larger x than the exit
+    underbite = float((s_star - desired[0]) * entry_side)
+    rel = exit_deformed - state.centre
+    on_track, cutting, ts = needle_track(tissue, state).needle_forces_on_tissue(
+        state.d_free, state.multipliers)
+    on_tissue = (on_track.sum(axis=0) + cutting) * tissue.thickness
+    disc = tissue.disc
+    d_full = disc.expand(state.d_free)
+    f_int = disc.internal_force_full(d_full)
+    # full-space external force of the needle, for the clamp reaction
+    full_rows = disc.shape.evaluate(state.track.points).values
+    f_needle = full_rows.T @ on_track
+    for tl in state.tip_loads:
+        f_needle += np.outer(tl.spread_full, tl.magnitude * tissue.turn * ts.tangent[tl.point])
+    _, reactions = disc.support_reactions(d_full, f_int - f_needle)
+    wall = time.perf_counter() - started
+    timing = dict(tissue.timer.totals)
+    timing["other"] = max(0.0, wall - sum(timing.values()))
+    field = DisplacementField(disc.particles, disc.shape.dilation,
+                              [disc.expand(d) for d in state.history])
+    return InsertionResult(
+        scenario=sc, plan=plan, steps=list(state.records), path=path,
+        track_reference_mm=state.track.points.copy(), track_deformed_mm=ts.deformed.copy(),
+        exit_point_mm=exit_ref, exit_point_deformed_mm=exit_deformed, desired_exit_mm=desired,
+        desired_exit_deformed_mm=desired_def,
+        exit_error_mm=float(abs(s_star - desired[0])), underbite_mm=underbite,
+        exit_error_deformed_mm=float(np.linalg.norm(exit_deformed - desired_def)),
+        exit_theta_rad=float(math.atan2(rel[1], rel[0])), displacement_field=field,
+        wall_time_s=wall, timing_s=timing,
+        clamp_reaction_N=reactions.sum(axis=0) * tissue.thickness,
+        needle_force_on_tissue_N=on_tissue,
+        exit_crossing_check_mm=abs(s_check - s_star) if check else -1.0,
+        exit_on_arc=constrained, pose_miss_max_rad=pose_miss_max_rad, report=report)

@@ -1,0 +1,67 @@
+"""The new tip point (the paper's eq. 10), found by Levenberg-Marquardt.
+
+    C(X) = (|X + u(X) - O| - R)^2 + (|X - X_prev| - IS)^2
+
+X (reference, mm) is the material point at reference distance IS (the cut length of
+the step) from the previous tip X_prev whose deformed position lies on the needle
+circle (centre O, radius R) of the current state. ``scipy.optimize.least_squares``
+(``method="lm"``) with the exact Jacobian from the deformation gradient, started from
+eq. 11 (``needle.initial_tip_guess``).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from stitchsim.errors import ConvergenceError
+from stitchsim.insertion.problem import NeedleTissue
+from stitchsim.insertion.state import InsertionState
+from stitchsim.needle import initial_tip_guess
+
+
+def find_new_tip(tissue: NeedleTissue, state: InsertionState, turn_new: float,
+                 base: np.ndarray | None = None, segment: float | None = None,
+                 guess: np.ndarray | None = None) -> np.ndarray:
+    """The point at reference distance R |turn_new - turn| (or ``segment``) from the last
+    tip (or ``base``) whose deformed position lies on the needle circle of ``state``.
+
+    Returns the start point unchanged when it lies outside every particle's support
+    (outside the tissue); raises ConvergenceError if LM ends with a residual > 1e-8 mm."""
+    disc = tissue.disc
+    prev_tip = base if base is not None else state.track.points[-1]
+    if guess is None:
+        guess = initial_tip_guess(prev_tip, state.turn_rad, turn_new, tissue.radius)
+    d_full = disc.expand(state.d_free)
+    centre = state.centre
+    radius = tissue.radius
+    if segment is None:
+        segment = radius * abs(turn_new - state.turn_rad)
+
+    def residual(X):
+        u, _ = disc.evaluate(X[None, :], d_full)
+        return np.array([np.linalg.norm(X + u[0] - centre) - radius,
+                         np.linalg.norm(X - prev_tip) - segment])
+
+    def jacobian(X):
+        u, F = disc.evaluate(X[None, :], d_full, gradients=True)
+        rel = X + u[0] - centre
+        d = X - prev_tip
+        return np.vstack([rel @ F[0] / np.linalg.norm(rel), d / np.linalg.norm(d)])
+
+    t = time.perf_counter()
+    try:
+        sol = least_squares(residual, guess, jac=jacobian, method="lm", xtol=1e-14,
+                            ftol=1e-14, gtol=1e-14)
+    except ValueError:  # the candidate left every particle's support: it is outside
+        tissue.timer.totals["lm"] += time.perf_counter() - t
+        return guess
+    tissue.timer.totals["lm"] += time.perf_counter() - t
+    if np.max(np.abs(sol.fun)) > 1e-8:
+        raise ConvergenceError(
+            f"{tissue.scenario.source}: step {len(state.track)}: new tip point "
+            f"(eq. 10) not found by Levenberg-Marquardt, residual "
+            f"{np.abs(sol.fun).max():.3e} mm")
+    return sol.x

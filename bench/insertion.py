@@ -33,8 +33,8 @@ def main() -> None:
         r = simulate(scenario)
         runs.append(r)
     best = min(runs, key=lambda r: r.wall_time_s)
-    d = best.discretization
-    print(f"{scenario.name}: {len(d.particles)} particles, {2 * d.n_free} unknowns, "
+    particles = best.displacement_field.particles
+    print(f"{scenario.name}: {len(particles)} particles, "
           f"solver {default_backend()}, {len(best.steps)} steps, exit error "
           f"{best.exit_error_mm:.4f} mm")
     walls = [r.wall_time_s for r in runs]

@@ -45,7 +45,7 @@ def test_exit_point_is_on_the_arc_and_the_surface(result_3x10):
     R = r.scenario.needle.radius_mm
     assert np.linalg.norm(r.exit_point_deformed_mm - r.steps[-1].centre_mm) == pytest.approx(
         R, abs=1e-6)
-    assert r.extra["exit_crossing_check_mm"] < 1e-6
+    assert 0 <= r.exit_crossing_check_mm < 1e-6
 
 
 def test_near_rigid_tissue_exits_where_intended():
@@ -61,7 +61,7 @@ def test_no_friction_no_cutting_no_motion():
                                            "needle.cutting_force_N": 0.0})
     r = simulate(s)
     assert r.exit_error_mm < 0.01
-    assert np.abs(r.coefficients[-1]).max() < 1e-6
+    assert np.abs(r.displacement_field.coefficients[-1]).max() < 1e-6
 
 
 def test_underbite_sign_flips_with_the_turning_direction():

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from stitchsim.errors import InputError
-from stitchsim.insertion import simulate
-from stitchsim.planning import ClosedLoopPlanner, OpenLoopPlanner, TrajectoryPlanner
+from stitchsim.insertion import execute, simulate
+from stitchsim.planning import ClosedLoopPlanner, OpenLoopPlanner
 from stitchsim.runner import parse_perturbation, perturbed, run_plan
 from stitchsim.scenario import load_scenario, scenario_from_dict
 from stitchsim.table1 import Table1Row, format_markdown, format_table
@@ -82,19 +82,27 @@ def test_closed_loop_beats_open_loop_on_a_wrong_model():
     nominal = small_block()
     true = perturbed(nominal, {"mu": -0.3, "friction": 0.3, "thickness": -0.2})
     plan = simulate(nominal, OpenLoopPlanner())
-    open_loop = simulate(true, TrajectoryPlanner.from_result(plan))
+    open_loop = execute(plan.path, true)
     closed = simulate(true, ClosedLoopPlanner())
     assert closed.exit_error_mm < open_loop.exit_error_mm
     assert closed.exit_error_mm < 0.5 * open_loop.exit_error_mm, (open_loop.exit_error_mm,
                                                                 closed.exit_error_mm)
 
 
-def test_iterative_shooting_reports_each_run():
-    r = run_plan(small_block(), "iterative", iterative_tol_mm=1e-4, iterative_max_runs=4)
-    errors = r.extra["iterative_errors_mm"]
-    assert 1 <= len(errors) <= 4
+def test_iterative_shooting_takes_secant_steps_on_the_exit_error():
+    """Run 2 shifts the aim target by minus run 1's signed exit error (the exit follows the
+    target one-to-one to first order), and the shooting improves on run 1."""
+    s = small_block()
+    first = run_plan(s, "open-loop")
+    r = run_plan(s, "iterative", iterative_tol_mm=1e-12, iterative_max_runs=2)
+    errors, offsets = r.report.iterative_errors_mm, r.report.iterative_offsets_mm
+    assert len(errors) == 2 and offsets[0] == 0.0
+    assert errors[0] == pytest.approx(first.exit_error_mm, abs=1e-12)
+    signed_first = first.underbite_mm * -s.bite.turn_sign  # exit x minus desired x
+    assert offsets[1] == pytest.approx(-signed_first, rel=1e-12)
+    assert errors[1] < errors[0]
     assert r.exit_error_mm == min(errors)
-    assert r.exit_error_mm <= 1e-3
+    assert r.report.converged is False  # 1e-12 mm is out of reach: said, not hidden
 
 
 def test_literal_paper_rule_is_available_and_helps_on_a_mild_case():
@@ -200,9 +208,9 @@ def test_iterative_keeps_its_best_run_and_says_why_it_stopped(monkeypatch):
 
     monkeypatch.setattr(stitchsim.planning, "simulate", flaky)
     r = run_plan(small_block(), "iterative", iterative_tol_mm=1e-12, iterative_max_runs=4)
-    assert len(calls) == 2 and len(r.extra["iterative_errors_mm"]) == 1
-    assert r.extra["plan_converged"] is False
-    assert "run 2" in r.extra["iterative_stopped"] and "line search" in r.extra["iterative_stopped"]
+    assert len(calls) == 2 and len(r.report.iterative_errors_mm) == 1
+    assert r.report.converged is False
+    assert "run 2" in r.report.iterative_stopped and "line search" in r.report.iterative_stopped
     message = plan_failure_message(r)
     assert "iterative plan did not converge" in message and "stopped: run 2" in message
     assert np.isfinite(r.exit_error_mm)

@@ -79,7 +79,7 @@ def test_colormap_texture_and_bounds():
 def test_displacement_history_matches_result(result):
     points = np.array([[10.0, 30.0], [25.0, 20.0], [60.0, 5.0], [0.0, 0.0]])
     history = displacement_history(result, points)
-    assert history.shape == (len(result.coefficients), len(points), 2)
+    assert history.shape == (result.displacement_field.n_steps + 1, len(points), 2)
     for step in (0, 1, len(result.steps) // 2, len(result.steps)):
         assert np.allclose(history[step], result.displacement(points, step=step), atol=1e-12)
     assert np.all(history[0] == 0.0)

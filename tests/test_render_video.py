@@ -127,11 +127,15 @@ def test_side_by_side_video(tmp_path, stored, capsys, monkeypatch):
     import dataclasses
 
     import stitchsim.runner
+    from stitchsim.insertion import DisplacementField
 
     base = unplanned_3x10()
     short = len(base.steps) - 5
     planned = dataclasses.replace(base, plan="stand-in", steps=base.steps[:short],
-                                  coefficients=base.coefficients[:short + 1],
+                                  displacement_field=DisplacementField(
+                                      base.displacement_field.particles,
+                                      base.displacement_field.dilation,
+                                      base.displacement_field.coefficients[:short + 1]),
                                   track_reference_mm=base.track_reference_mm[:short + 1])
     monkeypatch.setattr(stitchsim.runner, "PLANS", ("none", "stand-in"))
     monkeypatch.setattr(stitchsim.runner, "run_plan", lambda scenario, plan, progress=None:

@@ -1,0 +1,180 @@
+"""The insertion's core: the coupled tangent against finite differences, composable
+constraint sets, immutable states, plans as needle poses executed pose by pose, reusable
+planners, results that load without the tissue model."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+import stitchsim
+from stitchsim.insertion import NeedleTissue, execute, simulate
+from stitchsim.insertion.loop import InsertionLoop, _FixedCentre
+from stitchsim.insertion.problem import NeedleTrack, PointHold, equilibrium_problem
+from stitchsim.planning import ClosedLoopPlanner, OpenLoopPlanner, make_plan
+from stitchsim.results import load_result, save_result
+from stitchsim.runner import perturbed
+from stitchsim.scenario import scenario_from_dict
+
+
+def small_block(**needle):
+    return scenario_from_dict({"tissue": {"width_mm": 50.0, "height_mm": 25.0,
+                                          "thickness_mm": 8.0, "needle_spacing_mm": 1.25},
+                               "needle": {"step_rad": 0.16, **needle}}, "small")
+
+
+@pytest.fixture(scope="module")
+def mid_insertion():
+    """The tissue and its state after 6 unplanned steps of the small block."""
+    tissue = NeedleTissue(small_block())
+    loop = InsertionLoop(tissue, _FixedCentre(), None, 0.0)
+    state = tissue.initial_state()
+    for n in range(1, 7):
+        from stitchsim.insertion.tip import find_new_tip
+
+        turn = state.turn_rad + tissue.turn * tissue.step_angle
+        tip = find_new_tip(tissue, state, turn)
+        state = loop.advance(state, n, tip, turn).state
+    return tissue, state
+
+
+def _fd_check(problem, x, lam, rng, eps=1e-6):
+    lin = problem(x, lam, True)
+    K = lin.stiffness.toarray()
+    for _ in range(3):
+        v = rng.standard_normal(x.shape) * 1e-2
+        plus, minus = problem(x + eps * v, lam, False), problem(x - eps * v, lam, False)
+        fd = (plus.residual - minus.residual) / (2 * eps)
+        # dR/dx = K + U C + P Q (the solver's bordered form)
+        tangent = K @ v + lin.constraint_gradient @ (lin.coupling @ v)
+        if lin.low_rank_columns is not None:
+            tangent += lin.low_rank_columns @ (lin.low_rank_rows @ v)
+        assert np.linalg.norm(fd - tangent) <= 1e-6 * np.linalg.norm(fd), (
+            np.linalg.norm(fd - tangent) / np.linalg.norm(fd))
+        # dg/dx = U^T (a larger step: g = rho - R cancels 9 mm to ~1e-3 mm)
+        big = 100 * eps
+        fd_g = (problem(x + big * v, lam, False).constraint_value
+                - problem(x - big * v, lam, False).constraint_value) / (2 * big)
+        assert np.allclose(fd_g, lin.constraint_gradient.T @ v, rtol=1e-6, atol=1e-12)
+    # dR/dlam = U
+    w = rng.standard_normal(lam.shape)
+    fd_lam = (problem(x, lam + eps * w, False).residual
+              - problem(x, lam - eps * w, False).residual) / (2 * eps)
+    assert np.allclose(fd_lam, lin.constraint_gradient @ w, rtol=1e-6, atol=1e-12)
+    return lin
+
+
+def test_needle_track_tangent_matches_finite_differences(mid_insertion):
+    """Material + geometric stiffness, the constraint curvature lam_i / rho_i v v^T, the
+    follower friction (into C) and the follower cutting load (low rank P Q) together are
+    the exact derivative of the residual: Newton on the coupled problem is quadratic."""
+    tissue, state = mid_insertion
+    track = NeedleTrack(state.track, state.centre + np.array([0.3, -0.2]), tissue.radius,
+                        tissue.turn, state.forces, state.tip_loads)
+    problem = equilibrium_problem(tissue, (track,))
+    assert np.abs(state.multipliers).max() > 1e-3  # the curvature term is exercised
+    lin = _fd_check(problem, state.d_free.ravel(), state.multipliers,
+                    np.random.default_rng(0))
+    assert lin.low_rank_columns is not None and np.abs(lin.coupling).max() > 0
+
+
+def test_point_hold_composes_with_the_track_and_holds_its_points(mid_insertion):
+    """A second constraint set (material points held by a grasper) stacks its multipliers
+    after the track's; its tangent is exact and the equilibrium holds the points there."""
+    from stitchsim.insertion.problem import solve_equilibrium
+
+    tissue, state = mid_insertion
+    H = tissue.scenario.tissue.height_mm
+    points = np.array([[5.0, H], [6.0, H], [7.0, H]])
+    hold = PointHold.of(tissue.disc, points, points + np.array([-0.5, 0.2]))
+    track = NeedleTrack(state.track, state.centre, tissue.radius, tissue.turn, state.forces,
+                        state.tip_loads)
+    lam = np.concatenate([state.multipliers, 0.01 * np.ones(hold.size)])
+    _fd_check(equilibrium_problem(tissue, (track, hold)), state.d_free.ravel(), lam,
+              np.random.default_rng(1))
+    eq = solve_equilibrium(tissue, state, state.track, state.centre, state.forces,
+                           state.tip_loads[0], state.d_free, "test", holds=(hold,))
+    u = tissue.displacement_function(eq.d_free)(points)
+    assert np.abs(points + u - hold.targets).max() < 1e-8
+    # the holder pulls: its force has the direction of the imposed move
+    assert hold.holding_forces(eq.multipliers[len(state.track):]).sum(axis=0)[0] < 0
+
+
+def test_states_are_immutable_and_undo_is_the_previous_state(mid_insertion):
+    tissue, state = mid_insertion
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        state.centre = np.zeros(2)
+    assert state.previous.n_steps == state.n_steps - 1
+    assert len(state.previous.track) == len(state.track) - 1
+    assert len(state.history) == state.n_steps + 1
+
+
+@pytest.fixture(scope="module")
+def plan():
+    return make_plan(small_block())
+
+
+def test_executing_the_plan_on_its_tissue_reproduces_the_planning_run(plan):
+    replay = execute(plan.path, small_block())
+    assert len(replay.steps) == len(plan.steps)
+    assert abs(replay.exit_error_mm - plan.exit_error_mm) < 1e-6
+    assert np.abs(replay.centre_trajectory_mm - plan.centre_trajectory_mm).max() < 1e-9
+    assert np.abs(replay.track_reference_mm - plan.track_reference_mm).max() < 1e-6
+    assert replay.pose_miss_max_rad < 1e-8
+
+
+def test_a_plan_executed_on_another_tissue_reaches_its_needle_angles(plan):
+    """Pose-driven: each cut step ends with the needle at the commanded angle (the cut
+    length is solved for), not after a fixed rotation count."""
+    true = perturbed(small_block(), {"mu": -0.3, "cutting": 0.3})
+    replay = execute(plan.path, true)
+    commanded = plan.path.poses("cut")[1]
+    reached = np.array([s.theta_rad for s in replay.steps[:len(commanded) - 1]])
+    assert np.abs(reached - commanded[:len(reached)]).max() < 1e-6
+    assert replay.pose_miss_max_rad < 1e-6
+    # the rotation counts differ from the plan's: the softer tissue moves along the needle
+    turns = np.array([s.turn_rad for s in replay.steps[:len(reached)]])
+    planned_turns = np.array([s.turn_rad for s in plan.steps[:len(reached)]])
+    assert np.abs(turns - planned_turns).max() > 1e-4
+
+
+def test_planners_are_reusable():
+    s = small_block()
+    for planner in (OpenLoopPlanner(), ClosedLoopPlanner(noise_mm=0.02, seed=3)):
+        first, second = simulate(s, planner), simulate(s, planner)
+        assert np.array_equal(first.centre_trajectory_mm, second.centre_trajectory_mm)
+        assert first.exit_error_mm == second.exit_error_mm
+        assert first.report == second.report
+
+
+def test_a_stored_result_loads_without_the_tissue_model(plan, tmp_path, monkeypatch):
+    path = tmp_path / "r.npz"
+    save_result(plan, path)
+    import stitchsim.insertion.problem
+
+    def no_model(*args, **kwargs):
+        raise AssertionError("the tissue model was rebuilt")
+
+    monkeypatch.setattr(stitchsim.insertion.problem, "build_tissue", no_model)
+    loaded = load_result(path)
+    points = plan.track_reference_mm
+    assert np.allclose(loaded.displacement(points), plan.displacement(points), atol=1e-12)
+    assert loaded.report == plan.report
+    assert np.array_equal(loaded.path.centre_mm, plan.path.centre_mm)
+    assert not hasattr(loaded, "discretization")
+
+
+def test_json_names_one_per_quantity(plan):
+    data = json.loads(json.dumps(plan.to_dict()))
+    step = data["steps"][0]
+    assert "tip_reference_mm" in step and "tip_mm" not in step
+    assert {"theta_rad", "turn_rad", "needle_force_N"} <= set(step)
+    assert "plan_converged" not in data or isinstance(data["plan_converged"], bool)
+    assert data["path"]["kind"][-1] == "exit"
+
+
+def test_the_library_front_door():
+    r = stitchsim.simulate(small_block())
+    assert r.exit_error_mm > 0 and r.steps
+    assert stitchsim.load_scenario is not None and stitchsim.execute is execute

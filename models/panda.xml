@@ -1,6 +1,8 @@
 <!--
   stitchsim arm: a 7-DOF arm with the Franka Emika Panda's kinematics, carrying a needle
-  driver that holds an Ethicon SH-type 1/2-circle needle (R = 8.88 mm).
+  driver. The needle itself is built by stitchsim.robot.scene from the scenario's needle
+  (radius, arc, wire diameter; default the Ethicon SH 1/2 circle, R = 8.88 mm) and attached
+  to the driver's jaws; models/scene.xml shows the default as built.
 
   Hand-written, primitives only (capsules, cylinders, boxes); no meshes.
 
@@ -13,8 +15,8 @@
           link masses, centres of mass and inertia tensors (link frames = the DH frames of
           [FCI], so the values are used unchanged), joint armature and damping, and the
           position-servo gains kp / kv of its actuators.
-  [EST]   Own geometric estimate (stated where used): link collision primitives, the needle
-          driver and the needle.
+  [EST]   Own geometric estimate (stated where used): link collision primitives and the
+          needle driver.
 
   Kinematics [FCI], modified DH: frame i is frame i-1 moved by
       Rot_x(alpha_{i-1}) Trans_x(a_{i-1}) Rot_z(theta_i) Trans_z(d_i)
@@ -39,9 +41,12 @@
 
   Contract used by stitchsim.robot (a different arm file given as robot.arm_file must keep it):
   root body "base"; hinge joints driven by one <position> actuator each; numeric
-  "joint_velocity_limit" (one value per actuated joint, rad/s); bodies "jaws" and "needle"
-  (the needle welded to the jaws); sites "flange", "needle_centre", "needle_tip",
-  "needle_grasp"; shaft geoms named "driver_shaft_*"; keyframe "home".
+  "joint_velocity_limit" (one value per actuated joint, rad/s); body "jaws" (origin at the
+  grasp point on the wire, x = the needle's radial direction there, z = the needle axis;
+  stitchsim adds the body "needle", welded to it, with the sites "needle_centre",
+  "needle_tip", "needle_grasp", "needle_swage"; a "needle" body already there is replaced);
+  optional jaw geoms "jaw_upper" / "jaw_lower" (moved to close on the wire); site
+  "flange"; shaft geoms named "driver_shaft_*"; keyframe "home".
 
   Contact bits: arm and proximal driver geoms contype=2 conaffinity=1, environment geoms
   (scene.xml) contype=1 conaffinity=2, so the arm touches the environment but not itself;
@@ -86,11 +91,6 @@
         <geom type="box" size="0.0005 0.001 0.006" contype="0" conaffinity="0"
               rgba="0.55 0.57 0.6 1"/>
       </default>
-    </default>
-    <default class="needle_wire">
-      <!-- [EST] needle wire ~0.5 mm thick (radius 0.25 mm), surgical steel -->
-      <geom type="capsule" size="0.00025" density="7850" contype="0" conaffinity="0"
-            group="1" rgba="0.85 0.85 0.9 1"/>
     </default>
   </default>
 
@@ -206,46 +206,10 @@
                           <geom name="jaw_upper" class="driver_jaw" pos="0.00075 0 -0.004"/>
                           <geom name="jaw_lower" class="driver_jaw" pos="-0.00075 0 -0.004"/>
 
-                          <!-- Needle: Ethicon SH 1/2 circle, R = 8.88 mm, arc length pi R.
-                               Body frame = site needle_centre: origin at the needle centre,
-                               z = rotation axis (= shaft axis), x = toward the tip.
-                               Default (clockwise stitch): the body trails the tip over local
-                               angles [0, pi], swage at pi; grasped at 0.35 rad from the
-                               swage, i.e. at local angle phi = pi - 0.35. The jaws' x axis is
-                               the needle's radial direction at phi, so the needle sits at
-                               pos = (-R, 0, 0), quat = rot_z(-phi) in the jaws frame.
-                               Grasping near the swage keeps the back of the needle out of the
-                               tissue: the grasp point is above the tissue surface for most of
-                               the stitch (for a tip angle theta in (-pi + 0.35, 0.35)).
-                               stitchsim rebuilds this body with MjSpec for another grasp angle
-                               (robot.grasp_from_swage_rad) or a counter-clockwise stitch
-                               (mirrored needle). -->
-                          <body name="needle" pos="-0.00888 0 0" quat="0.17410814 0 0 -0.98472654"
-                                gravcomp="1">
-                            <site name="needle_centre" size="0.001" rgba="0 1 0 1"/>
-                            <site name="needle_tip" pos="0.00888 0 0" size="0.0006" rgba="1 0 0 1"/>
-                            <site name="needle_grasp" pos="-0.00834163 0.00304493 0" size="0.0006"
-                                  rgba="0 0 1 1"/>
-                            <site name="needle_swage" pos="-0.00888 0 0" size="0.0006" rgba="1 1 0 1"/>
-                            <geom name="needle_wire_00" class="needle_wire" fromto="0.008880 0.000000 0 0.008745 0.001542 0"/>
-                            <geom name="needle_wire_01" class="needle_wire" fromto="0.008745 0.001542 0 0.008344 0.003037 0"/>
-                            <geom name="needle_wire_02" class="needle_wire" fromto="0.008344 0.003037 0 0.007690 0.004440 0"/>
-                            <geom name="needle_wire_03" class="needle_wire" fromto="0.007690 0.004440 0 0.006802 0.005708 0"/>
-                            <geom name="needle_wire_04" class="needle_wire" fromto="0.006802 0.005708 0 0.005708 0.006802 0"/>
-                            <geom name="needle_wire_05" class="needle_wire" fromto="0.005708 0.006802 0 0.004440 0.007690 0"/>
-                            <geom name="needle_wire_06" class="needle_wire" fromto="0.004440 0.007690 0 0.003037 0.008344 0"/>
-                            <geom name="needle_wire_07" class="needle_wire" fromto="0.003037 0.008344 0 0.001542 0.008745 0"/>
-                            <geom name="needle_wire_08" class="needle_wire" fromto="0.001542 0.008745 0 0.000000 0.008880 0"/>
-                            <geom name="needle_wire_09" class="needle_wire" fromto="0.000000 0.008880 0 -0.001542 0.008745 0"/>
-                            <geom name="needle_wire_10" class="needle_wire" fromto="-0.001542 0.008745 0 -0.003037 0.008344 0"/>
-                            <geom name="needle_wire_11" class="needle_wire" fromto="-0.003037 0.008344 0 -0.004440 0.007690 0"/>
-                            <geom name="needle_wire_12" class="needle_wire" fromto="-0.004440 0.007690 0 -0.005708 0.006802 0"/>
-                            <geom name="needle_wire_13" class="needle_wire" fromto="-0.005708 0.006802 0 -0.006802 0.005708 0"/>
-                            <geom name="needle_wire_14" class="needle_wire" fromto="-0.006802 0.005708 0 -0.007690 0.004440 0"/>
-                            <geom name="needle_wire_15" class="needle_wire" fromto="-0.007690 0.004440 0 -0.008344 0.003037 0"/>
-                            <geom name="needle_wire_16" class="needle_wire" fromto="-0.008344 0.003037 0 -0.008745 0.001542 0"/>
-                            <geom name="needle_wire_17" class="needle_wire" fromto="-0.008745 0.001542 0 -0.008880 0.000000 0"/>
-                          </body>
+                          <!-- The needle is not in this file: stitchsim.robot.scene builds it with
+                               MjSpec from the scenario's [needle] (radius, arc, wire diameter)
+                               as a child body "needle" of the jaws; see models/scene.xml for
+                               the default (SH) needle as built. -->
                         </body>
                       </body>
                     </body>

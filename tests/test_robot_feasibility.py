@@ -19,7 +19,7 @@ from stitchsim.robot.feasibility import (
 )
 from stitchsim.robot.ik import solve_stitch_ik
 from stitchsim.robot.replay import replay_trajectory
-from stitchsim.robot.scene import TissueBlock, build_scene
+from stitchsim.robot.scene import NeedleGeometry, TissueBlock, build_scene
 from stitchsim.robot.stitch import synthetic_stitch
 
 
@@ -86,6 +86,27 @@ def test_hundred_times_faster_is_velocity() -> None:
     assert report.first_failing_waypoint == 1
     assert "joint7" in report.detail and "rad/s" in report.detail
     assert report.waypoints[1].velocity_ratio > 10.0
+
+
+def test_ct1_needle_is_checked_as_itself() -> None:
+    # The check builds the stitch's needle: the trajectory's tip sites are R_CT1 from the
+    # centre, where the stitch puts the CT-1 tip, not where an SH tip would be.
+    radius_mm = 36.0 / np.pi
+    needle = NeedleGeometry(radius_mm=radius_mm, wire_diameter_mm=0.97)
+    stitch = synthetic_stitch(100.0, radius_mm=radius_mm)
+    report, trajectory = check_feasibility(stitch, TissueBlock(), needle=needle)
+    assert report.verdict == "feasible", report.detail
+    frame = build_scene(needle=needle).frame
+    tips_mm = trajectory.centre_mm + radius_mm * np.column_stack(
+        [np.cos(trajectory.theta_rad), np.sin(trajectory.theta_rad)])
+    tip_error = np.linalg.norm(trajectory.needle_tip_world_m - frame.points_to_world(tips_mm),
+                               axis=1)
+    assert tip_error.max() < 2e-5  # the IK tolerance (0.01 mm, 0.1 mrad x R)
+    np.testing.assert_allclose(
+        np.linalg.norm(trajectory.needle_tip_world_m - trajectory.needle_centre_world_m, axis=1),
+        radius_mm * 1e-3, atol=1e-12)
+    with pytest.raises(ValueError, match="radius"):
+        check_feasibility(synthetic_stitch(100.0), TissueBlock(), needle=needle)
 
 
 @pytest.fixture(scope="module")

@@ -139,3 +139,64 @@ def test_interpolation_is_linear_between_steps() -> None:
     middle = 0.4 * stitch.theta_rad[1] + 0.6 * stitch.theta_rad[2]
     assert waypoints.theta_rad[5 + 3] == pytest.approx(middle)
     np.testing.assert_allclose(waypoints.centre_mm[::5], stitch.centre_mm)
+
+
+SH_RADIUS_MM = 8.88
+CT1_RADIUS_MM = 36.0 / np.pi
+
+
+def test_stitch_timing_follows_the_needle_radius() -> None:
+    # A pure turn takes one step_time_s per step_rad whatever the radius ...
+    turn = {r: interpolate_stitch(synthetic_stitch(30.0, radius_mm=r), 0.1).time_s
+            for r in (SH_RADIUS_MM, CT1_RADIUS_MM)}
+    np.testing.assert_allclose(turn[SH_RADIUS_MM], turn[CT1_RADIUS_MM], rtol=0, atol=1e-12)
+    # ... a centre motion is measured in steps of R * step_rad of travel: 60 mm over the 39
+    # steps is 2.17 steps per step for SH (R 8.88 mm), 1.68 for CT-1 (R 11.46 mm).
+    shift = (60.0, 0.0)
+    moving = {r: interpolate_stitch(synthetic_stitch(30.0, centre_shift_mm=shift, radius_mm=r),
+                                    0.1, waypoints_per_step=1).time_s
+              for r in (SH_RADIUS_MM, CT1_RADIUS_MM)}
+    steps = 39
+    for radius, time_s in moving.items():
+        per_step = np.hypot(*shift) / steps / (radius * 0.08)
+        np.testing.assert_allclose(np.diff(time_s), 0.1 * per_step, rtol=1e-12)
+    assert moving[SH_RADIUS_MM][-1] / moving[CT1_RADIUS_MM][-1] == pytest.approx(
+        CT1_RADIUS_MM / SH_RADIUS_MM, rel=1e-12)
+    # The default (and the scenario default) is the SH radius.
+    default = interpolate_stitch(synthetic_stitch(30.0, centre_shift_mm=shift), 0.1, 1)
+    np.testing.assert_array_equal(default.time_s, moving[SH_RADIUS_MM])
+
+
+def test_stitch_from_result_takes_the_scenarios_needle() -> None:
+    from types import SimpleNamespace
+
+    from stitchsim.robot.stitch import stitch_from_result
+    from stitchsim.scenario import load_scenario
+
+    root = Path(__file__).resolve().parents[1]
+    scenario = load_scenario(root / "scenarios" / "block_3x10.toml").with_values(
+        **{"needle.radius_mm": CT1_RADIUS_MM, "needle.step_rad": 0.1})
+    centre = np.array([scenario.bite.centre_x_mm, scenario.tissue.height_mm])
+    steps = [SimpleNamespace(theta_rad=-0.1 * k, centre_mm=centre) for k in range(1, 4)]
+    result = SimpleNamespace(scenario=scenario, steps=steps,
+                             track_reference_mm=[centre + [CT1_RADIUS_MM, 0.0]])
+    stitch = stitch_from_result(result)
+    assert stitch.radius_mm == CT1_RADIUS_MM and stitch.nominal_step_rad == 0.1
+
+
+def test_stitch_radius_must_match_the_scene_needle() -> None:
+    with pytest.raises(ValueError, match="radius"):
+        solve_stitch_ik(build_scene(), synthetic_stitch(100.0, radius_mm=CT1_RADIUS_MM))
+
+
+def test_trajectory_json_has_the_tip(solved: tuple[RobotScene, JointTrajectory]) -> None:
+    scene, trajectory = solved
+    waypoint = trajectory.to_dict()["waypoints"][7]
+    tip = np.array(waypoint["needle_tip_world_m"])
+    centre = np.array(waypoint["needle_centre_world_m"])
+    assert np.linalg.norm(tip - centre) == pytest.approx(scene.needle_radius_m, abs=1e-12)
+    expected_tip = scene.frame.points_to_world(np.array([
+        trajectory.centre_mm[7]
+        + SH_RADIUS_MM * np.array([np.cos(trajectory.theta_rad[7]),
+                                   np.sin(trajectory.theta_rad[7])])]))[0]
+    assert np.linalg.norm(tip - expected_tip) < 2e-5  # within the IK tolerance

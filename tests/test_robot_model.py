@@ -1,8 +1,10 @@
-"""The MJCF arm against the Franka datasheet, the needle driver geometry, the scene builder."""
+"""The MJCF arm against the Franka datasheet, the needle driver geometry, the scene builder,
+and the needle built from the scenario."""
 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -10,7 +12,15 @@ import pytest
 
 from stitchsim.errors import InputError
 from stitchsim.robot.config import RobotConfig
-from stitchsim.robot.scene import ARM_FILE, SCENE_FILE, TissueBlock, build_scene
+from stitchsim.robot.scene import (
+    ARM_FILE,
+    SCENE_FILE,
+    NeedleGeometry,
+    TissueBlock,
+    build_scenario_scene,
+    build_scene,
+)
+from stitchsim.scenario import load_scenario
 
 # Franka Control Interface docs, "Robot and interface specifications"
 # (frankaemika.github.io/docs/control_parameters.html): DH table (Craig), Limits for Panda.
@@ -28,7 +38,9 @@ Q_MIN = [-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973]
 Q_MAX = [2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973]
 DQ_MAX = [2.1750, 2.1750, 2.1750, 2.1750, 2.6100, 2.6100, 2.6100]
 TAU_MAX = [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]
-NEEDLE_RADIUS_M = 0.00888
+ROOT = Path(__file__).resolve().parents[1]
+SH = NeedleGeometry()  # the scenario default: R 8.88 mm, 1/2 circle, 0.66 mm wire
+CT1 = NeedleGeometry(radius_mm=36.0 / math.pi, arc_rad=math.pi, wire_diameter_mm=0.97)
 LINKS = [f"link{i}" for i in range(1, 8)]
 
 
@@ -107,16 +119,28 @@ def test_link_masses_from_menagerie(arm: mujoco.MjModel) -> None:
     )
 
 
-def test_needle_is_held_like_a_needle_driver(arm: mujoco.MjModel) -> None:
-    data = mujoco.MjData(arm)
-    mujoco.mj_resetDataKeyframe(arm, data, arm.key("home").id)
-    mujoco.mj_kinematics(arm, data)
-    site = {
-        name: data.site_xpos[arm.site(name).id]
-        for name in ("flange", "needle_centre", "needle_tip", "needle_grasp", "needle_swage")
-    }
-    shaft_axis = data.site_xmat[arm.site("flange").id].reshape(3, 3)[:, 2]
-    needle_axis = data.site_xmat[arm.site("needle_centre").id].reshape(3, 3)[:, 2]
+def _home_sites(model: mujoco.MjModel, names) -> tuple[mujoco.MjData, dict[str, np.ndarray]]:
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
+    mujoco.mj_kinematics(model, data)
+    return data, {name: data.site_xpos[model.site(name).id].copy() for name in names}
+
+
+NEEDLE_SITES = ("flange", "needle_centre", "needle_tip", "needle_grasp", "needle_swage")
+
+
+def test_arm_file_has_jaws_but_no_needle(arm: mujoco.MjModel) -> None:
+    arm.body("jaws")
+    assert mujoco.mj_name2id(arm, mujoco.mjtObj.mjOBJ_BODY, "needle") == -1
+
+
+@pytest.mark.parametrize("needle", [SH, CT1], ids=["SH", "CT-1"])
+def test_needle_is_held_like_a_needle_driver(needle: NeedleGeometry) -> None:
+    model = build_scene(needle=needle).model
+    radius = needle.radius_mm * 1e-3
+    data, site = _home_sites(model, NEEDLE_SITES)
+    shaft_axis = data.site_xmat[model.site("flange").id].reshape(3, 3)[:, 2]
+    needle_axis = data.site_xmat[model.site("needle_centre").id].reshape(3, 3)[:, 2]
     np.testing.assert_allclose(needle_axis, shaft_axis, atol=1e-9)  # plane perpendicular to shaft
     # The shaft axis passes through the grasp point; the centre is R off the axis.
     to_grasp = site["needle_grasp"] - site["flange"]
@@ -124,25 +148,121 @@ def test_needle_is_held_like_a_needle_driver(arm: mujoco.MjModel) -> None:
     assert 0.15 <= to_grasp @ shaft_axis <= 0.2
     to_centre = site["needle_centre"] - site["flange"]
     off_axis = np.linalg.norm(to_centre - (to_centre @ shaft_axis) * shaft_axis)
-    assert off_axis == pytest.approx(NEEDLE_RADIUS_M, abs=1e-8)
+    assert off_axis == pytest.approx(radius, abs=1e-8)
     for name in ("needle_tip", "needle_grasp", "needle_swage"):
         assert np.linalg.norm(site[name] - site["needle_centre"]) == pytest.approx(
-            NEEDLE_RADIUS_M, abs=1e-9
+            radius, abs=1e-9
         )
     grasp_dir = site["needle_grasp"] - site["needle_centre"]
     swage_dir = site["needle_swage"] - site["needle_centre"]
-    angle = math.acos(grasp_dir @ swage_dir / NEEDLE_RADIUS_M**2)
+    angle = math.acos(np.clip(grasp_dir @ swage_dir / radius**2, -1.0, 1.0))
     assert angle == pytest.approx(0.35, abs=1e-6)
     # x axis of needle_centre points at the tip
-    x_axis = data.site_xmat[arm.site("needle_centre").id].reshape(3, 3)[:, 0]
-    np.testing.assert_allclose(site["needle_tip"] - site["needle_centre"], NEEDLE_RADIUS_M * x_axis)
-    needle = arm.body("needle").id
-    capsules = [
-        g
-        for g in range(arm.ngeom)
-        if arm.geom_bodyid[g] == needle and arm.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE
-    ]
-    assert len(capsules) >= 16
+    x_axis = data.site_xmat[model.site("needle_centre").id].reshape(3, 3)[:, 0]
+    np.testing.assert_allclose(site["needle_tip"] - site["needle_centre"], radius * x_axis)
+    # The jaws close on the wire: their inner faces touch its surface.
+    for name in ("jaw_upper", "jaw_lower"):
+        jaw = model.geom(name)
+        assert abs(jaw.pos[0]) - jaw.size[0] == pytest.approx(0.5e-3 * needle.wire_diameter_mm)
+
+
+# Today's (before the needle was built from the scenario) models/panda.xml needle, in the
+# jaws frame: body pos / quat and its sites, as written in the file.
+OLD_NEEDLE_POS = np.array([-0.00888, 0.0, 0.0])
+OLD_NEEDLE_QUAT = np.array([0.17410814, 0.0, 0.0, -0.98472654])
+OLD_NEEDLE_SITES = {
+    "needle_centre": ([0.0, 0.0, 0.0], 1e-9),
+    "needle_tip": ([0.00888, 0.0, 0.0], 1e-9),
+    "needle_swage": ([-0.00888, 0.0, 0.0], 1e-9),
+    "needle_grasp": ([-0.00834163, 0.00304493, 0.0], 1e-8),  # printed to 1e-8 m
+}
+# The same sites in the world, home posture, as build_scene() (100 x 100 x 40 mm block,
+# default placement, clockwise) compiled them before the change, m.
+OLD_DEFAULT_WORLD_SITES = {
+    "needle_centre": [0.024301561995671517, 0.0010850461129586458, 0.8158471294903269],
+    "needle_tip": [0.02404063724045259, 0.001079570022016755, 0.8069709654379593],
+    "needle_grasp": [0.027590275004367445, 0.001082191132663808, 0.8240956904918303],
+    "needle_swage": [0.024562486750890445, 0.0010905222039005367, 0.8247232935426945],
+}
+
+
+def test_sh_needle_is_where_the_old_mjcf_put_it() -> None:
+    model = build_scene().model
+    data, site = _home_sites(model, OLD_DEFAULT_WORLD_SITES)
+    for name, expected in OLD_DEFAULT_WORLD_SITES.items():
+        np.testing.assert_allclose(site[name], expected, rtol=0, atol=1e-9, err_msg=name)
+    jaws = model.body("jaws").id
+    jaws_pos, jaws_rot = data.xpos[jaws], data.xmat[jaws].reshape(3, 3)
+    old_rot = np.empty(9)
+    mujoco.mju_quat2Mat(old_rot, OLD_NEEDLE_QUAT / np.linalg.norm(OLD_NEEDLE_QUAT))
+    for name, (local, tol) in OLD_NEEDLE_SITES.items():
+        in_jaws = jaws_rot.T @ (site[name] - jaws_pos)
+        old = OLD_NEEDLE_POS + old_rot.reshape(3, 3) @ np.array(local)
+        np.testing.assert_allclose(in_jaws, old, rtol=0, atol=tol, err_msg=name)
+
+
+def _wire_ends(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Start and end points (needle frame, m) and radii of the needle's capsules."""
+    needle = model.body("needle").id
+    wires = [g for g in range(model.ngeom) if model.geom_bodyid[g] == needle]
+    assert all(model.geom(g).name == f"needle_wire_{i:02d}" for i, g in enumerate(wires))
+    assert all(model.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE for g in wires)
+    starts, ends = [], []
+    for g in wires:
+        axis = np.empty(9)
+        mujoco.mju_quat2Mat(axis, model.geom_quat[g])
+        half = model.geom_size[g, 1] * axis.reshape(3, 3)[:, 2]
+        ends_g = sorted([model.geom_pos[g] - half, model.geom_pos[g] + half],
+                        key=lambda p: math.atan2(abs(p[1]), p[0]))
+        starts.append(ends_g[0])
+        ends.append(ends_g[1])
+    return np.array(starts), np.array(ends), model.geom_size[wires, 0]
+
+
+def test_ct1_needle_is_built_on_its_circle() -> None:
+    scenario = load_scenario(ROOT / "scenarios" / "block_10x10.toml").with_values(
+        **{"needle.radius_mm": CT1.radius_mm, "needle.wire_diameter_mm": CT1.wire_diameter_mm}
+    )
+    scene = build_scenario_scene(scenario)
+    model = scene.model
+    assert scene.needle == CT1
+    radius = CT1.radius_mm * 1e-3
+    assert scene.needle_radius_m == pytest.approx(radius, abs=1e-12)
+    _, site = _home_sites(model, NEEDLE_SITES)
+    # Tip and swage of a 1/2 circle are a diameter apart: 2 R = 72 / pi = 22.92 mm.
+    tip_to_swage = np.linalg.norm(site["needle_tip"] - site["needle_swage"])
+    assert tip_to_swage == pytest.approx(72e-3 / math.pi, abs=1e-9)
+    assert tip_to_swage == pytest.approx(22.92e-3, abs=5e-6)
+    np.testing.assert_allclose(model.site("needle_tip").pos, [radius, 0.0, 0.0], atol=1e-15)
+    starts, ends, wire_radii = _wire_ends(model)
+    assert len(starts) == 18
+    np.testing.assert_allclose(wire_radii, 0.5 * 0.97e-3)
+    # Every capsule end lies on the radius-R circle in the needle plane (z = 0) ...
+    for points in (starts, ends):
+        np.testing.assert_allclose(np.linalg.norm(points[:, :2], axis=1), radius, atol=1e-12)
+        np.testing.assert_allclose(points[:, 2], 0.0, atol=1e-12)
+    # ... the capsules join up, from the tip (angle 0) to the swage (angle pi).
+    np.testing.assert_allclose(starts[1:], ends[:-1], atol=1e-12)
+    np.testing.assert_allclose(starts[0], [radius, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(ends[-1], [-radius, 0.0, 0.0], atol=1e-12)
+    assert np.all(starts[:, 1] >= -1e-12) and np.all(ends[:, 1] >= -1e-12)
+    sh_starts, _, _ = _wire_ends(build_scene().model)
+    np.testing.assert_allclose(
+        np.linalg.norm(sh_starts[:, :2], axis=1), SH.radius_mm * 1e-3, atol=1e-12
+    )
+
+
+def test_needle_arc_and_grasp_are_checked() -> None:
+    quarter = NeedleGeometry(radius_mm=10.0, arc_rad=math.pi / 2)
+    model = build_scene(needle=quarter).model
+    starts, ends, _ = _wire_ends(model)
+    assert len(starts) == 9
+    np.testing.assert_allclose(ends[-1], [0.0, 0.01, 0.0], atol=1e-12)
+    np.testing.assert_allclose(model.site("needle_swage").pos, [0.0, 0.01, 0.0], atol=1e-12)
+    with pytest.raises(InputError, match="grasp_from_swage_rad"):
+        build_scene(needle=NeedleGeometry(arc_rad=0.3))
+    with pytest.raises(InputError, match="wire_diameter_mm"):
+        NeedleGeometry(radius_mm=1.0, wire_diameter_mm=1.0)
 
 
 def test_scene_has_named_parts() -> None:
@@ -151,7 +271,7 @@ def test_scene_has_named_parts() -> None:
         assert model.geom(name).type == mujoco.mjtGeom.mjGEOM_BOX
     for name in ("overview", "closeup"):
         model.camera(name)
-    for name in ("tissue_origin", "needle_centre", "needle_tip", "needle_grasp", "flange"):
+    for name in ("tissue_origin", "flange"):
         model.site(name)
     assert model.nlight >= 1
 
@@ -181,17 +301,6 @@ def test_build_scene_resizes_block_and_places_base() -> None:
     table = model.geom("table").id
     near_edge_nt = model.geom_pos[table][2] - model.geom_size[table][2]
     assert near_edge_nt == pytest.approx(-0.025 - 0.005)
-
-
-def test_default_regrasp_reproduces_the_mjcf_needle() -> None:
-    raw = mujoco.MjModel.from_xml_path(str(SCENE_FILE))
-    built = build_scene().model
-    needle_raw, needle_built = raw.body("needle"), built.body("needle")
-    np.testing.assert_allclose(needle_built.pos, needle_raw.pos, atol=1e-12)
-    np.testing.assert_allclose(needle_built.quat, needle_raw.quat, atol=1e-7)
-    np.testing.assert_allclose(
-        built.site("needle_grasp").pos, raw.site("needle_grasp").pos, atol=1e-7
-    )
 
 
 def test_counter_clockwise_needle_is_mirrored() -> None:

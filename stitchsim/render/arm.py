@@ -17,9 +17,8 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from stitchsim.robot.config import RobotConfig
 from stitchsim.robot.ik import solve_stitch_ik
-from stitchsim.robot.scene import RobotScene, TissueBlock, build_scene
+from stitchsim.robot.scene import RobotScene, build_scenario_scene
 from stitchsim.robot.stitch import stitch_from_result
 from stitchsim.robot.trajectory import JointTrajectory
 
@@ -29,16 +28,14 @@ CLOSEUP_DEPTH_FRACTION = 0.4
 
 def build_render_scene(result, edit_spec: Callable[[mujoco.MjSpec], None] | None = None
                        ) -> RobotScene:
-    """The robot scene of a result's scenario (block, placement, direction), with the
-    close-up camera aimed at the bite; ``edit_spec`` adds the renderer's elements."""
+    """The robot scene of a result's scenario (block, placement, direction, needle), with
+    the close-up camera aimed at the bite; ``edit_spec`` adds the renderer's elements."""
     sc = result.scenario
-    t = sc.tissue
     direction = stitch_from_result(result).direction
     bite = (sc.bite.centre_x_mm,
-            t.height_mm - CLOSEUP_DEPTH_FRACTION * sc.needle.radius_mm)
-    return build_scene(TissueBlock.of(t),
-                       sc.robot or RobotConfig(), direction=direction, bite_point_mm=bite,
-                       edit_spec=edit_spec)
+            sc.tissue.height_mm - CLOSEUP_DEPTH_FRACTION * sc.needle.radius_mm)
+    return build_scenario_scene(sc, direction=direction, bite_point_mm=bite,
+                                edit_spec=edit_spec)
 
 
 @dataclass(frozen=True)

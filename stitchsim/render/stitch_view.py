@@ -25,10 +25,12 @@ from stitchsim.render.tissue_mesh import TissueMesh
 from stitchsim.robot.frames import TissueFrame
 
 #: Decorations lie in front of the cut face n_t = 0 (toward the cameras) but their front
-#: stays at DECORATION_FRONT_MM, behind the front of the needle wire (its radius, 0.25 mm),
-#: so they never hide the needle: where the needle lies in the track it covers it, and
-#: beyond the needle's tip the track shows.
+#: stays at DECORATION_FRONT_MM, or at 3/4 of the needle wire's radius if that is less, so
+#: behind the front of the wire (its radius: 0.33 mm for SH, 0.485 mm for CT-1): they never
+#: hide the needle: where the needle lies in the track it covers it, and beyond the needle's
+#: tip the track shows.
 DECORATION_FRONT_MM = 0.2
+WIRE_FRONT_FRACTION = 0.75
 MARKER_LIFT_MM = 0.3
 """The entry and exit spheres rest this far above their point (which stays visible)."""
 
@@ -46,9 +48,9 @@ TRACK_RADIUS_MM = 0.08
 OUTLINE_RADIUS_MM = 0.07
 
 
-def _depth(radius_mm: float) -> float:
-    """n_t (mm) of a decoration's centre line so that its front is at DECORATION_FRONT_MM."""
-    return DECORATION_FRONT_MM - radius_mm
+def decoration_front_mm(wire_diameter_mm: float) -> float:
+    """n_t (mm) of the decorations' front for a needle wire of this diameter (mm)."""
+    return min(DECORATION_FRONT_MM, WIRE_FRONT_FRACTION * 0.5 * wire_diameter_mm)
 
 
 @dataclass(frozen=True)
@@ -109,6 +111,7 @@ class StitchView:
         self.data = mujoco.MjData(model)
         sc = result.scenario
         self.radius_mm = sc.needle.radius_mm
+        self.front_mm = decoration_front_mm(sc.needle.wire_diameter_mm)
         self.n_steps = len(result.steps)
         stitch = stitch_from_result(result)
         self.theta_rad = stitch.theta_rad
@@ -177,9 +180,14 @@ class StitchView:
         return self.frame.points3_to_world(
             np.column_stack([points, np.full(len(points), offset_mm)]))
 
+    def _depth(self, radius_mm: float) -> float:
+        """n_t (mm) of a decoration's centre line so that its front is at self.front_mm."""
+        return self.front_mm - radius_mm
+
     def decorate(self, state: FrameState, scene: mujoco.MjvScene) -> None:
         """Add the undeformed outline, the track and the markers to a scene (after
         mjv_updateScene)."""
+        _depth = self._depth
         mm = self.frame.offsets_to_world(np.eye(3))  # world vector of 1 mm along each axis
         mm_to_m = float(np.linalg.norm(mm[0]))
         add_polyline(scene, self._world(self.outline_mm, _depth(OUTLINE_RADIUS_MM)),

@@ -39,7 +39,13 @@ from numpy.typing import ArrayLike, NDArray
 from stitchsim.robot.config import RobotConfig
 from stitchsim.robot.ik import IkSettings, NeedleIk, solve_stitch_ik
 from stitchsim.robot.replay import ReplayResult, ReplaySettings, replay_trajectory
-from stitchsim.robot.scene import RobotScene, TissueBlock, build_scene
+from stitchsim.robot.scene import (
+    NeedleGeometry,
+    RobotScene,
+    TissueBlock,
+    build_scenario_scene,
+    build_scene,
+)
 from stitchsim.robot.stitch import Stitch
 from stitchsim.robot.trajectory import JointTrajectory
 
@@ -245,6 +251,7 @@ def _diagnose_ik_failure(
         position_error_m=trajectory.position_error_m[index : index + 1],
         orientation_error_rad=trajectory.orientation_error_rad[index : index + 1],
         converged=trajectory.converged[index : index + 1],
+        needle_tip_world_m=None,
     )
     distance, closest, _, _ = _kinematic_checks(scene, probe, FeasibilityThresholds())
     if distance[0] < 0.0:
@@ -424,6 +431,24 @@ def _describe(
     )
 
 
+def feasibility_scene(
+    stitch: Stitch,
+    block: TissueBlock,
+    config: RobotConfig | None = None,
+    needle: NeedleGeometry | None = None,
+) -> RobotScene:
+    """The scene check_feasibility builds for a stitch: its direction, the close-up camera on
+    its first centre, and ``needle`` (default: the SH needle's arc and wire at the stitch's
+    radius)."""
+    return build_scene(
+        block,
+        config or RobotConfig(),
+        direction=stitch.direction,
+        bite_point_mm=tuple(stitch.centre_mm[0]),
+        needle=needle or NeedleGeometry(radius_mm=stitch.radius_mm),
+    )
+
+
 def check_feasibility(
     stitch: Stitch,
     block: TissueBlock,
@@ -431,27 +456,47 @@ def check_feasibility(
     ik_settings: IkSettings | None = None,
     thresholds: FeasibilityThresholds | None = None,
     replay_settings: ReplaySettings | None = None,
+    needle: NeedleGeometry | None = None,
+    scene: RobotScene | None = None,
 ) -> tuple[FeasibilityReport, JointTrajectory]:
-    """Build the scene, solve the IK, replay it and check every waypoint."""
-    config = config or RobotConfig()
-    scene = build_scene(
-        block, config, direction=stitch.direction, bite_point_mm=tuple(stitch.centre_mm[0])
-    )
+    """Build the scene, solve the IK, replay it and check every waypoint.
+
+    ``scene``: an already built scene to check on (e.g. from feasibility_scene or
+    build_scenario_scene, to write it out afterwards); then ``block``, ``config`` and
+    ``needle`` are not used. Its needle's radius must be the stitch's.
+    """
+    if scene is None:
+        scene = feasibility_scene(stitch, block, config, needle)
     trajectory = solve_stitch_ik(scene, stitch, ik_settings)
     replay = replay_trajectory(scene, trajectory, stitch, replay_settings)
     report = check_trajectory(scene, trajectory, replay, ik_settings, thresholds)
     return report, trajectory
 
 
-def check_result_feasibility(
-    result, config: RobotConfig | None = None
-) -> tuple[FeasibilityReport, JointTrajectory]:
-    """check_feasibility of an insertion result's stitch (with its needle loads for the
-    replay) on the block of the result's tissue."""
+def result_scene(result, config: RobotConfig | None = None) -> RobotScene:
+    """The scene check_result_feasibility checks a result on: the result's scenario (block,
+    needle, bite), the stitch's direction, ``config`` (None: the scenario's [robot])."""
     from stitchsim.robot.stitch import stitch_from_result
 
-    return check_feasibility(stitch_from_result(result, with_loads=True),
-                             TissueBlock.of(result.scenario.tissue), config)
+    stitch = stitch_from_result(result)
+    return build_scenario_scene(
+        result.scenario,
+        config,
+        direction=stitch.direction,
+        bite_point_mm=tuple(stitch.centre_mm[0]),
+    )
+
+
+def check_result_feasibility(
+    result, config: RobotConfig | None = None, scene: RobotScene | None = None
+) -> tuple[FeasibilityReport, JointTrajectory]:
+    """check_feasibility of an insertion result's stitch (with its needle loads for the
+    replay) on result_scene(result, config), or on ``scene`` if given."""
+    from stitchsim.robot.stitch import stitch_from_result
+
+    stitch = stitch_from_result(result, with_loads=True)
+    scene = scene or result_scene(result, config)
+    return check_feasibility(stitch, scene.block, scene.config, scene=scene)
 
 
 def feasibility_from_arrays(
@@ -461,15 +506,19 @@ def feasibility_from_arrays(
     config: RobotConfig | None = None,
     needle_force_n: ArrayLike | None = None,
     needle_moment_nmm: ArrayLike | None = None,
+    needle: NeedleGeometry | None = None,
 ) -> FeasibilityReport:
-    """check_feasibility from the insertion simulation's arrays and (W, H, thickness) in mm."""
+    """check_feasibility from the insertion simulation's arrays and (W, H, thickness) in mm;
+    ``needle`` default: the SH needle."""
+    needle = needle or NeedleGeometry()
     stitch = Stitch(
         np.asarray(theta_rad, dtype=float),
         np.asarray(centre_mm, dtype=float),
         None if needle_force_n is None else np.asarray(needle_force_n, dtype=float),
         None if needle_moment_nmm is None else np.asarray(needle_moment_nmm, dtype=float),
+        radius_mm=needle.radius_mm,
     )
-    report, _ = check_feasibility(stitch, TissueBlock(*tissue_size_mm), config)
+    report, _ = check_feasibility(stitch, TissueBlock(*tissue_size_mm), config, needle=needle)
     return report
 
 

@@ -28,6 +28,7 @@ within the joint ranges). The result is deterministic: same inputs, same floatin
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mink
@@ -239,10 +240,19 @@ def needle_site_poses(
     scene: RobotScene, q_rows: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """mj_kinematics of each row of q (actuated joints): needle_centre position and quat."""
+    positions, quats, _ = needle_site_poses_and_tips(scene, q_rows)
+    return positions, quats
+
+
+def needle_site_poses_and_tips(
+    scene: RobotScene, q_rows: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """needle_site_poses and the (M, 3) world position (m) of the needle_tip site."""
     model = scene.model
     data = mujoco.MjData(model)
     positions = np.empty((len(q_rows), 3))
     rotations = np.empty((len(q_rows), 3, 3))
+    tips = np.empty((len(q_rows), 3))
     qpos = scene.home_q.copy()
     for index, q in enumerate(q_rows):
         qpos[scene.qpos_indices] = q
@@ -250,7 +260,8 @@ def needle_site_poses(
         mujoco.mj_kinematics(model, data)
         positions[index] = data.site_xpos[scene.needle_centre_site]
         rotations[index] = data.site_xmat[scene.needle_centre_site].reshape(3, 3)
-    return positions, rotations_to_quats(rotations)
+        tips[index] = data.site_xpos[scene.needle_tip_site]
+    return positions, rotations_to_quats(rotations), tips
 
 
 def solve_stitch_ik(
@@ -258,15 +269,20 @@ def solve_stitch_ik(
 ) -> JointTrajectory:
     """Solve the IK along a stitch resampled at settings.waypoints_per_step per step.
 
-    The stitch's direction must match the scene's needle (build_scene(direction=...)).
-    Waypoints that do not converge keep the best configuration found (flagged in
-    ``converged``); the next waypoint warm-starts from it.
+    The stitch's direction and needle radius must match the scene's needle
+    (build_scene(direction=..., needle=...)). Waypoints that do not converge keep the best
+    configuration found (flagged in ``converged``); the next waypoint warm-starts from it.
     """
     settings = settings or IkSettings()
     if stitch.direction != scene.direction:
         raise ValueError(
             f"stitch turns with direction {stitch.direction:+d} but the scene's needle is "
             f"built for {scene.direction:+d}"
+        )
+    if not math.isclose(stitch.radius_mm, scene.needle.radius_mm, rel_tol=1e-12):
+        raise ValueError(
+            f"stitch's needle radius {stitch.radius_mm:g} mm differs from the scene's needle "
+            f"({scene.needle.radius_mm:g} mm)"
         )
     waypoints = interpolate_stitch(stitch, scene.config.step_time_s, settings.waypoints_per_step)
     target_positions, _ = scene.frame.needle_pose_to_world(waypoints.centre_mm, waypoints.theta_rad)
@@ -296,7 +312,7 @@ def solve_stitch_ik(
         orientation_errors[index] = solution.orientation_error_rad
         converged[index] = solution.converged
     q = q_full[:, scene.qpos_indices]
-    positions, quats = needle_site_poses(scene, q)
+    positions, quats, tips = needle_site_poses_and_tips(scene, q)
     return JointTrajectory(
         joint_names=scene.joint_names,
         step_time_s=scene.config.step_time_s,
@@ -311,4 +327,5 @@ def solve_stitch_ik(
         position_error_m=position_errors,
         orientation_error_rad=orientation_errors,
         converged=converged,
+        needle_tip_world_m=tips,
     )

@@ -1,4 +1,4 @@
-"""Build the compiled MuJoCo scene for one scenario: block size, arm placement, needle grasp.
+"""Build the compiled MuJoCo scene for one scenario: block size, arm placement, needle.
 
 ``models/scene.xml`` (which includes ``models/panda.xml``) is edited with ``mujoco.MjSpec``
 before compiling:
@@ -7,9 +7,11 @@ before compiling:
   front of the block's near face) and the cameras follow it;
 * the arm's ``base`` body is placed at ``RobotConfig.base_offset_mm`` / ``base_yaw_deg``
   relative to the tissue frame, on a pedestal that reaches the floor;
-* the needle is re-attached to the jaws for ``RobotConfig.grasp_from_swage_rad`` and the
-  stitch direction (clockwise: body over local angles [0, pi]; counter-clockwise: the
-  mirrored needle, body over [-pi, 0], so that the site frame's z axis stays +n_t).
+* the needle is built from the scenario's ``[needle]`` (``NeedleGeometry``: radius R, arc,
+  wire diameter) as capsule segments on the radius-R circle, with its sites, and attached to
+  the jaws for ``RobotConfig.grasp_from_swage_rad`` and the stitch direction (clockwise:
+  body over local angles [0, arc]; counter-clockwise: the mirrored needle, body over
+  [-arc, 0], so that the site frame's z axis stays +n_t).
 
 Why the arm stands beside the table: the driver shaft is parallel to the needle axis n_t and
 passes through the grasp point, a few millimetres above the tissue surface, so the flange
@@ -28,12 +30,14 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
 from stitchsim.errors import InputError
+from stitchsim.needles import DEFAULT_NEEDLE, NEEDLE_PRESETS
 from stitchsim.robot.config import RobotConfig
 from stitchsim.robot.frames import MM_TO_M, TissueFrame
 
@@ -60,6 +64,16 @@ TABLE_LEG_INSET_MM = 50.0
 PEDESTAL_HALF_WIDTH_M = 0.12
 CLOSEUP_DISTANCE_MM = 100.0
 OVERVIEW_DISTANCE_M = 2.0
+
+NEEDLE_SEGMENT_RAD = math.pi / 18.0
+"""Largest arc per capsule segment of the needle wire (rad): 18 segments for a 1/2 circle."""
+
+NEEDLE_DENSITY_KG_M3 = 7850.0
+"""Surgical steel [EST]; the needle's mass and inertia come from its capsules."""
+
+NEEDLE_RGBA = (0.85, 0.85, 0.9, 1.0)
+NEEDLE_CENTRE_SITE_SIZE_M = 0.001
+NEEDLE_SITE_SIZE_M = 0.0006
 
 ENVIRONMENT_GEOMS = (
     "table",
@@ -92,6 +106,61 @@ class TissueBlock:
         return cls(tissue.width_mm, tissue.height_mm, tissue.thickness_mm)
 
 
+_SH = NEEDLE_PRESETS[DEFAULT_NEEDLE]
+
+
+@dataclass(frozen=True)
+class NeedleGeometry:
+    """The rigid circular needle the driver holds (the scenario's ``[needle]``).
+
+    Attributes:
+        radius_mm: radius R of the needle's circle (wire centre line), mm.
+        arc_rad: angle the needle spans about its centre, rad (pi: a 1/2 circle).
+        wire_diameter_mm: diameter of the wire (the capsules), mm.
+    """
+
+    radius_mm: float = _SH.radius_mm
+    arc_rad: float = _SH.arc_rad
+    wire_diameter_mm: float = _SH.wire_diameter_mm
+
+    def __post_init__(self) -> None:
+        for name in ("radius_mm", "arc_rad", "wire_diameter_mm"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise InputError(f"needle: {name} must be > 0, got {value!r}")
+        if self.arc_rad > 2.0 * math.pi:
+            raise InputError(f"needle: arc_rad must be <= 2 pi, got {self.arc_rad!r}")
+        if self.wire_diameter_mm >= self.radius_mm:
+            raise InputError(
+                f"needle: wire_diameter_mm ({self.wire_diameter_mm:g}) must be less than "
+                f"radius_mm ({self.radius_mm:g})"
+            )
+
+    @classmethod
+    def of(cls, needle: Any) -> NeedleGeometry:
+        """The needle of a scenario's ``needle`` section (radius, arc, wire diameter)."""
+        return cls(
+            float(needle.radius_mm),
+            float(getattr(needle, "arc_rad", _SH.arc_rad)),
+            float(getattr(needle, "wire_diameter_mm", _SH.wire_diameter_mm)),
+        )
+
+    @property
+    def radius_m(self) -> float:
+        """R in metres."""
+        return self.radius_mm * MM_TO_M
+
+    @property
+    def wire_radius_m(self) -> float:
+        """Half the wire diameter, metres."""
+        return 0.5 * self.wire_diameter_mm * MM_TO_M
+
+    @property
+    def segments(self) -> int:
+        """Number of capsules along the arc (each at most NEEDLE_SEGMENT_RAD)."""
+        return max(1, math.ceil(self.arc_rad / NEEDLE_SEGMENT_RAD - 1e-9))
+
+
 @dataclass(frozen=True)
 class RobotScene:
     """A compiled scene and what the robot modules need to know about it.
@@ -113,6 +182,8 @@ class RobotScene:
         needle_centre_site: site id; also needle_tip_site, needle_grasp_site, flange_site.
         needle_body: body id of the needle (for xfrc_applied).
         needle_radius_m: needle radius R (|needle_tip - needle_centre|).
+        needle: the needle the scene was built with.
+        spec: the edited MjSpec that ``model`` was compiled from.
     """
 
     model: mujoco.MjModel
@@ -134,6 +205,8 @@ class RobotScene:
     flange_site: int
     needle_body: int
     needle_radius_m: float
+    needle: NeedleGeometry
+    spec: mujoco.MjSpec
 
     @property
     def collision_geom_names(self) -> list[tuple[str, str]]:
@@ -224,30 +297,81 @@ def _place_base(spec: mujoco.MjSpec, frame: TissueFrame, config: RobotConfig) ->
     return position
 
 
-def _regrasp_needle(spec: mujoco.MjSpec, grasp_from_swage_rad: float, direction: int) -> None:
-    """Re-attach the needle to the jaws for the grasp angle and stitch direction.
+def _z_rotation_quat(angle_rad: float) -> NDArray[np.float64]:
+    """Quaternion (w, x, y, z) of a rotation by angle_rad about z."""
+    return np.array([math.cos(angle_rad / 2), 0.0, 0.0, math.sin(angle_rad / 2)])
 
-    Needle frame (= site needle_centre): x toward the tip, z = rotation axis. The body spans
-    local angles s * [0, pi] (s = +1 clockwise stitch, -1 counter-clockwise) and the grasp
-    is at phi = s * (pi - grasp_from_swage_rad). The jaws frame has x along the needle's
-    radial direction at the grasp, so the needle sits at (-R, 0, 0), rotated by -phi.
+
+def _build_needle(
+    spec: mujoco.MjSpec, needle: NeedleGeometry, grasp_from_swage_rad: float, direction: int
+) -> None:
+    """Build the needle body on the jaws for the grasp angle and stitch direction.
+
+    Needle frame (= site needle_centre): origin at the needle centre, z = rotation axis
+    (= shaft axis), x toward the tip. The body spans local angles s * [0, arc] (s = +1
+    clockwise stitch, -1 counter-clockwise: the mirrored needle), tip at 0, swage at s arc;
+    the grasp is at phi = s * (arc - grasp_from_swage_rad). The jaws frame has x along the
+    needle's radial direction at the grasp, so the needle sits at pos = (-R, 0, 0), rotated
+    by -phi about z. Grasping near the swage keeps the back of the needle out of the tissue:
+    for the default grasp (0.35 rad) the grasp point is above the tissue surface for most of
+    a 1/2-circle stitch (tip angle theta in (-pi + 0.35, 0.35)).
+
+    The wire is ``needle.segments`` capsules of the wire's radius whose ends lie on the
+    radius-R circle. The jaw geoms (``jaw_upper`` / ``jaw_lower``, if the arm has them) are
+    moved to close on the wire: their inner faces touch its surface. A ``needle`` body
+    already in the arm file is replaced.
     """
-    needle = spec.body("needle")
-    radius = float(np.linalg.norm(spec.site("needle_tip").pos))
+    jaws = spec.body("jaws")
+    if jaws is None:
+        raise InputError("the arm has no body 'jaws' to hold the needle")
+    old = spec.body("needle")
+    if old is not None:
+        spec.delete(old)
+    radius = needle.radius_m
+    wire_radius = needle.wire_radius_m
     side = 1.0 if direction == CLOCKWISE else -1.0
-    grasp_angle = side * (math.pi - grasp_from_swage_rad)
-    needle.pos = [-radius, 0.0, 0.0]
-    _set_quat(needle, np.array([math.cos(-grasp_angle / 2), 0.0, 0.0, math.sin(-grasp_angle / 2)]))
-    spec.site("needle_grasp").pos = [
-        radius * math.cos(grasp_angle),
-        radius * math.sin(grasp_angle),
-        0.0,
-    ]
-    wires = [geom for geom in needle.geoms if geom.name.startswith("needle_wire_")]
-    angles = side * np.linspace(0.0, math.pi, len(wires) + 1)
+    if not 0.0 < grasp_from_swage_rad < needle.arc_rad:
+        raise InputError(
+            f"robot.grasp_from_swage_rad: {grasp_from_swage_rad:g} rad is not on the needle "
+            f"(arc {needle.arc_rad:g} rad)"
+        )
+    grasp_angle = side * (needle.arc_rad - grasp_from_swage_rad)
+    swage_angle = side * needle.arc_rad
+    body = jaws.add_body(
+        name="needle", pos=[-radius, 0.0, 0.0], quat=_z_rotation_quat(-grasp_angle), gravcomp=1.0
+    )
+    body.add_site(
+        name="needle_centre", size=[NEEDLE_CENTRE_SITE_SIZE_M, 0, 0], rgba=[0.0, 1.0, 0.0, 1.0]
+    )
+    for name, angle, rgba in (
+        ("needle_tip", 0.0, [1.0, 0.0, 0.0, 1.0]),
+        ("needle_grasp", grasp_angle, [0.0, 0.0, 1.0, 1.0]),
+        ("needle_swage", swage_angle, [1.0, 1.0, 0.0, 1.0]),
+    ):
+        body.add_site(
+            name=name,
+            pos=[radius * math.cos(angle), radius * math.sin(angle), 0.0],
+            size=[NEEDLE_SITE_SIZE_M, 0, 0],
+            rgba=rgba,
+        )
+    angles = side * np.linspace(0.0, needle.arc_rad, needle.segments + 1)
     points = radius * np.column_stack([np.cos(angles), np.sin(angles)])
-    for wire, start, end in zip(wires, points[:-1], points[1:], strict=True):
-        wire.fromto = [start[0], start[1], 0.0, end[0], end[1], 0.0]
+    for index, (start, end) in enumerate(zip(points[:-1], points[1:], strict=True)):
+        body.add_geom(
+            name=f"needle_wire_{index:02d}",
+            type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+            fromto=[start[0], start[1], 0.0, end[0], end[1], 0.0],
+            size=[wire_radius, 0.0, 0.0],
+            density=NEEDLE_DENSITY_KG_M3,
+            contype=0,
+            conaffinity=0,
+            group=1,
+            rgba=list(NEEDLE_RGBA),
+        )
+    for name, sign in (("jaw_upper", 1.0), ("jaw_lower", -1.0)):
+        jaw = spec.geom(name)
+        if jaw is not None:
+            jaw.pos = [sign * (wire_radius + jaw.size[0]), jaw.pos[1], jaw.pos[2]]
 
 
 def _look_at_quat(
@@ -341,6 +465,7 @@ def build_scene(
     direction: int = CLOCKWISE,
     bite_point_mm: tuple[float, float] | None = None,
     edit_spec: Callable[[mujoco.MjSpec], None] | None = None,
+    needle: NeedleGeometry | None = None,
 ) -> RobotScene:
     """Compile the scene for a block size, a robot configuration and a stitch direction.
 
@@ -351,9 +476,11 @@ def build_scene(
         bite_point_mm: tissue-plane point the close-up camera looks at (default (W/4, H)).
         edit_spec: called with the edited spec just before it is compiled, to add elements
             that do not change the arm or the environment (e.g. the renderer's tissue mesh).
+        needle: the needle the driver holds (default NeedleGeometry(): the SH 1/2 circle).
     """
     block = block or TissueBlock()
     config = config or RobotConfig()
+    needle = needle or NeedleGeometry()
     if direction not in (CLOCKWISE, COUNTER_CLOCKWISE):
         raise ValueError(f"direction must be -1 or +1, got {direction}")
     spec = load_scene_spec(config.arm_file)
@@ -363,7 +490,7 @@ def build_scene(
     )
     _resize_environment(spec, block)
     base_position = _place_base(spec, frame, config)
-    _regrasp_needle(spec, config.grasp_from_swage_rad, direction)
+    _build_needle(spec, needle, config.grasp_from_swage_rad, direction)
     bite = bite_point_mm or (0.25 * block.width_mm, block.height_mm)
     _aim_cameras(spec, frame, block, bite, base_position)
     if edit_spec is not None:
@@ -405,4 +532,35 @@ def build_scene(
                 data.site_xpos[model.site("needle_tip").id] - data.site_xpos[needle_centre_site]
             )
         ),
+        needle=needle,
+        spec=spec,
+    )
+
+
+def build_scenario_scene(
+    scenario: Any,
+    config: RobotConfig | None = None,
+    direction: int | None = None,
+    bite_point_mm: tuple[float, float] | None = None,
+    edit_spec: Callable[[mujoco.MjSpec], None] | None = None,
+) -> RobotScene:
+    """build_scene for a Scenario: its block, its [robot] (or ``config``), its needle.
+
+    Args:
+        scenario: a stitchsim.scenario.Scenario.
+        config: robot placement overriding ``scenario.robot`` (None: scenario.robot, else
+            the default RobotConfig()).
+        direction: stitch direction (None: the scenario's bite direction).
+        bite_point_mm: close-up camera aim (None: the bite centre on the top surface,
+            (bite.centre_x_mm, H), as the feasibility check uses).
+        edit_spec: see build_scene.
+    """
+    tissue = scenario.tissue
+    return build_scene(
+        TissueBlock.of(tissue),
+        config or scenario.robot or RobotConfig(),
+        direction=scenario.bite.turn_sign if direction is None else direction,
+        bite_point_mm=bite_point_mm or (scenario.bite.centre_x_mm, tissue.height_mm),
+        edit_spec=edit_spec,
+        needle=NeedleGeometry.of(scenario.needle),
     )

@@ -3,7 +3,9 @@
 The insertion simulation gives, per step n = 0..N, the tip angle ``theta_rad[n]`` (radians,
 counter-clockwise from +x_t about the tissue normal n_t), the needle centre ``centre_mm[n]``
 (tissue plane, mm) and optionally the force (N) and moment (N mm, about n_t, at the centre)
-that the tissue exerts on the needle. Each step n -> n+1 lasts ``step_time_s``.
+that the tissue exerts on the needle. Each step n -> n+1 lasts ``step_time_s``; the needle's
+radius R (mm, the scenario's ``needle.radius_mm``) sets how far a centre motion is, in
+insertion steps of R * step_rad of tip travel.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from stitchsim.errors import InputError
+from stitchsim.needles import DEFAULT_NEEDLE, NEEDLE_PRESETS
 
 NOMINAL_STEP_RAD = 0.08
 """Nominal needle rotation per insertion step (rad)."""
@@ -21,9 +24,8 @@ NOMINAL_STEP_RAD = 0.08
 DEFAULT_WAYPOINTS_PER_STEP = 5
 """IK sub-waypoints per insertion step (the brief asks for at least 5)."""
 
-
-NOMINAL_RADIUS_MM = 8.88
-"""Needle radius (mm) used to turn a centre motion into an equivalent tip travel."""
+DEFAULT_RADIUS_MM = NEEDLE_PRESETS[DEFAULT_NEEDLE].radius_mm
+"""Needle radius (mm) of a Stitch that does not give one: the SH needle's 8.88 mm."""
 
 
 @dataclass(frozen=True)
@@ -36,13 +38,17 @@ class Stitch:
         needle_force_n: (N+1, 2) force of the tissue on the needle, tissue plane, N; or None.
         needle_moment_nmm: (N+1,) moment of the tissue on the needle about its centre and
             n_t, N mm; or None.
+        nominal_step_rad: the insertion's step_rad (rad; sets the needle's turn rate).
+        radius_mm: the needle's radius R, mm (a centre motion of R * nominal_step_rad takes
+            one step's time).
     """
 
     theta_rad: NDArray[np.float64]
     centre_mm: NDArray[np.float64]
     needle_force_n: NDArray[np.float64] | None = None
     needle_moment_nmm: NDArray[np.float64] | None = None
-    nominal_step_rad: float = 0.08  # the insertion's step_rad (sets the needle's turn rate)
+    nominal_step_rad: float = NOMINAL_STEP_RAD
+    radius_mm: float = DEFAULT_RADIUS_MM
 
     def __post_init__(self) -> None:
         theta = np.asarray(self.theta_rad, dtype=float).reshape(-1)
@@ -57,6 +63,10 @@ class Stitch:
             raise InputError("stitch: theta_rad and centre_mm must be finite")
         if theta[-1] == theta[0]:
             raise InputError("stitch: the needle does not turn (theta_rad[-1] == theta_rad[0])")
+        for name in ("nominal_step_rad", "radius_mm"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0.0):
+                raise InputError(f"stitch: {name} must be > 0, got {value!r}")
         object.__setattr__(self, "theta_rad", theta)
         object.__setattr__(self, "centre_mm", centre)
         if self.needle_force_n is not None:
@@ -94,6 +104,7 @@ def synthetic_stitch(
     centre_shift_mm: ArrayLike = (0.0, 0.0),
     direction: int = -1,
     with_loads: bool = False,
+    radius_mm: float = DEFAULT_RADIUS_MM,
 ) -> Stitch:
     """A test stitch: the tip turns from 0 to -pi (clockwise) in equal steps of ~``step_rad``.
 
@@ -105,7 +116,7 @@ def synthetic_stitch(
     (counter-clockwise, entering at centre - R and leaving at centre + R). With
     ``with_loads`` a smooth synthetic tissue load is attached: 0.5 N sin(pi s) against the
     tip's direction of motion and a moment of -direction * 2 N mm sin(pi s), s in [0, 1]
-    the stitch progress.
+    the stitch progress. ``radius_mm`` is the needle's radius R (the Stitch's radius_mm).
     """
     start = 0.0 if direction == -1 else np.pi
     n_steps = max(1, round(np.pi / step_rad))
@@ -113,12 +124,12 @@ def synthetic_stitch(
     progress = (theta - theta[0]) / (theta[-1] - theta[0])
     centre = np.array([centre_x_mm, height_mm]) + np.outer(progress, centre_shift_mm)
     if not with_loads:
-        return Stitch(theta, centre)
+        return Stitch(theta, centre, radius_mm=radius_mm)
     tip_velocity_dir = direction * np.column_stack([-np.sin(theta), np.cos(theta)])
     envelope = np.sin(np.pi * progress)
     force = -0.5 * envelope[:, None] * tip_velocity_dir
     moment = -direction * 2.0 * envelope
-    return Stitch(theta, centre, force, moment)
+    return Stitch(theta, centre, force, moment, radius_mm=radius_mm)
 
 
 @dataclass(frozen=True)
@@ -154,10 +165,10 @@ def interpolate_stitch(
 
     Waypoint m is at fractional step s_m = m / K; every quantity is interpolated linearly
     in s between the insertion steps. Time: the needle tip moves at a constant speed, one
-    nominal step (R step_rad of arc) per step_time_s: a step lasts step_time_s times the
-    larger of its turn / step_rad and its centre motion / (R step_rad), at least a tenth of
-    step_time_s. So a step in which the tip runs ahead on a sagging tissue takes longer, and
-    the short last step to the exit point is short in time (no sudden stop).
+    nominal step (R step_rad of arc, R = stitch.radius_mm) per step_time_s: a step lasts
+    step_time_s times the larger of its turn / step_rad and its centre motion / (R step_rad),
+    at least a tenth of step_time_s. So a step in which the tip runs ahead on a sagging tissue
+    takes longer, and the short last step to the exit point is short in time (no sudden stop).
     """
     if waypoints_per_step < 1:
         raise ValueError(f"waypoints_per_step must be >= 1, got {waypoints_per_step}")
@@ -170,7 +181,7 @@ def interpolate_stitch(
         return np.column_stack([np.interp(steps, knots, column) for column in values.T])
 
     turn = np.abs(np.diff(stitch.theta_rad)) / stitch.nominal_step_rad
-    radius_step = NOMINAL_RADIUS_MM * stitch.nominal_step_rad
+    radius_step = stitch.radius_mm * stitch.nominal_step_rad
     shift = np.linalg.norm(np.diff(stitch.centre_mm, axis=0), axis=1) / radius_step
     duration = step_time_s * np.maximum(np.maximum(turn, shift), 0.1)
     knot_time = np.concatenate([[0.0], np.cumsum(duration)])
@@ -189,7 +200,7 @@ def interpolate_stitch(
 def stitch_from_result(result, with_loads: bool = False) -> Stitch:
     """The needle poses of an insertion result: step 0 (centre on the surface, tip at the
     entry point) then the pose after each step; optionally the tissue's load on the needle
-    (zero before the first step)."""
+    (zero before the first step). The step and radius are the scenario's needle's."""
     sc = result.scenario
     centre0 = np.array([sc.bite.centre_x_mm, sc.tissue.height_mm])
     entry = np.asarray(result.track_reference_mm[0], dtype=float)
@@ -197,8 +208,9 @@ def stitch_from_result(result, with_loads: bool = False) -> Stitch:
     theta = np.array([theta0] + [s.theta_rad for s in result.steps])
     centre = np.vstack([centre0] + [np.asarray(s.centre_mm, dtype=float) for s in result.steps])
     step = sc.needle.step_rad
+    radius = sc.needle.radius_mm
     if not with_loads:
-        return Stitch(theta, centre, nominal_step_rad=step)
+        return Stitch(theta, centre, nominal_step_rad=step, radius_mm=radius)
     force = np.vstack([np.zeros(2)] + [np.asarray(s.needle_force_N) for s in result.steps])
     moment = np.array([0.0] + [s.needle_moment_Nmm for s in result.steps])
-    return Stitch(theta, centre, force, moment, nominal_step_rad=step)
+    return Stitch(theta, centre, force, moment, nominal_step_rad=step, radius_mm=radius)

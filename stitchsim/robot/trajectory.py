@@ -33,6 +33,7 @@ class JointTrajectory:
         position_error_m: (M,) |p_site - p_target| after the IK, m.
         orientation_error_rad: (M,) angle of R_target^T R_site after the IK, rad.
         converged: (M,) both errors within the IK tolerances.
+        needle_tip_world_m: (M, 3) position of site needle_tip for q, m; or None.
     """
 
     joint_names: tuple[str, ...]
@@ -48,6 +49,7 @@ class JointTrajectory:
     position_error_m: NDArray[np.float64]
     orientation_error_rad: NDArray[np.float64]
     converged: NDArray[np.bool_]
+    needle_tip_world_m: NDArray[np.float64] | None = None
 
     def __len__(self) -> int:
         return self.step.size
@@ -55,7 +57,7 @@ class JointTrajectory:
     @property
     def waypoints(self) -> list[dict[str, Any]]:
         """One plain dict per waypoint (the JSON ``waypoints`` list)."""
-        return [
+        rows = [
             {
                 "step": float(self.step[i]),
                 "time_s": float(self.time_s[i]),
@@ -71,6 +73,10 @@ class JointTrajectory:
             }
             for i in range(len(self))
         ]
+        if self.needle_tip_world_m is not None:
+            for row, tip in zip(rows, self.needle_tip_world_m, strict=True):
+                row["needle_tip_world_m"] = tip.tolist()
+        return rows
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary: joint_names, step_time_s, waypoints."""

@@ -371,6 +371,9 @@ def _setup_feasibility(p: argparse.ArgumentParser) -> None:
     p.add_argument("--from-result", metavar="R.npz", help="a stored insertion result")
     p.add_argument("--json", metavar="OUT.json", help="the report, per waypoint")
     p.add_argument("--trajectory", metavar="OUT.csv|OUT.json", help="the joint trajectory")
+    p.add_argument("--scene-out", metavar="OUT.xml",
+                   help="the MJCF scene the check was made in (arm base, tissue block, needle "
+                        "as built for this scenario), one self-contained file")
     p.add_argument("--quiet", action="store_true")
 
 
@@ -379,24 +382,32 @@ def _setup_feasibility(p: argparse.ArgumentParser) -> None:
 def cmd_feasibility(args: argparse.Namespace) -> int:
     from stitchsim.results import check_writable, load_result, write_json
     from stitchsim.robot.config import RobotConfig
-    from stitchsim.robot.feasibility import check_result_feasibility, feasibility_report_lines
+    from stitchsim.robot.feasibility import (
+        check_result_feasibility,
+        feasibility_report_lines,
+        result_scene,
+    )
+    from stitchsim.robot.scene import write_scene_xml
     from stitchsim.runner import run_plan
     from stitchsim.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     true = _true_tissue(args, scenario)
-    for out in (args.json, args.trajectory):
+    for out in (args.json, args.trajectory, args.scene_out):
         if out:
             check_writable(out)
     if args.trajectory and Path(args.trajectory).suffix.lower() not in (".csv", ".json"):
         raise InputError(f"--trajectory: {args.trajectory}: use a .csv or .json file")
+    if args.scene_out and Path(args.scene_out).suffix.lower() != ".xml":
+        raise InputError(f"--scene-out: {args.scene_out}: use a .xml file")
     if args.from_result:
         result = load_result(args.from_result)
     else:
         with _bar(f"{scenario.name} [{args.plan}]", args.quiet) as bar:
             result = run_plan(scenario, args.plan, progress=bar, true_tissue=true,
                               noise_mm=args.noise_mm)
-    report, trajectory = check_result_feasibility(result, scenario.robot or RobotConfig())
+    scene = result_scene(result, scenario.robot or RobotConfig())
+    report, trajectory = check_result_feasibility(result, scene=scene)
     if args.json:
         write_json(args.json, {"scenario": scenario.name, "plan": result.plan,
                                "exit_error_mm": result.exit_error_mm, **report.to_dict()})
@@ -405,6 +416,12 @@ def cmd_feasibility(args: argparse.Namespace) -> int:
             trajectory.write_csv(args.trajectory)
         else:
             trajectory.write_json(args.trajectory)
+    if args.scene_out:
+        write_scene_xml(scene, args.scene_out,
+                        f"stitchsim feasibility scene: scenario {result.scenario.name}, "
+                        f"plan {result.plan}.\n"
+                        "Set the joints of a waypoint of the trajectory file and run "
+                        "mj_kinematics:\nthe needle_centre site is where the check put it.")
     if not args.quiet:
         print("\n".join(feasibility_report_lines(report)))
     return 0 if report.feasible else 1

@@ -1,5 +1,5 @@
 """The MJCF arm against the Franka datasheet, the needle driver geometry, the scene builder,
-and the needle built from the scenario."""
+the needle built from the scenario, and the shipped / written MJCF scenes."""
 
 from __future__ import annotations
 
@@ -19,6 +19,7 @@ from stitchsim.robot.scene import (
     TissueBlock,
     build_scenario_scene,
     build_scene,
+    write_scene_xml,
 )
 from stitchsim.scenario import load_scenario
 
@@ -274,6 +275,64 @@ def test_scene_has_named_parts() -> None:
     for name in ("tissue_origin", "flange"):
         model.site(name)
     assert model.nlight >= 1
+
+
+def _assert_same_model(shipped: mujoco.MjModel, built: mujoco.MjModel, atol: float) -> None:
+    """Same named elements at the same places (model arrays and home-posture kinematics)."""
+    for kind, count in (
+        (mujoco.mjtObj.mjOBJ_BODY, "nbody"),
+        (mujoco.mjtObj.mjOBJ_GEOM, "ngeom"),
+        (mujoco.mjtObj.mjOBJ_SITE, "nsite"),
+        (mujoco.mjtObj.mjOBJ_CAMERA, "ncam"),
+        (mujoco.mjtObj.mjOBJ_JOINT, "njnt"),
+        (mujoco.mjtObj.mjOBJ_ACTUATOR, "nu"),
+    ):
+        names = [mujoco.mj_id2name(built, kind, i) for i in range(getattr(built, count))]
+        assert [mujoco.mj_id2name(shipped, kind, i) for i in range(getattr(shipped, count))] \
+            == names
+    for field in ("body_pos", "body_quat", "body_ipos", "site_pos", "site_quat", "geom_pos",
+                  "geom_quat", "geom_size", "cam_pos", "cam_quat", "jnt_range", "key_qpos"):
+        np.testing.assert_allclose(getattr(shipped, field), getattr(built, field), rtol=0,
+                                   atol=atol, err_msg=field)
+    np.testing.assert_allclose(shipped.body_mass, built.body_mass, rtol=1e-9)
+    np.testing.assert_allclose(shipped.body_inertia, built.body_inertia, rtol=1e-9, atol=1e-15)
+    data = {}
+    for label, model in (("shipped", shipped), ("built", built)):
+        data[label] = mujoco.MjData(model)
+        mujoco.mj_resetDataKeyframe(model, data[label], model.key("home").id)
+        mujoco.mj_kinematics(model, data[label])
+    for field in ("xpos", "xmat", "site_xpos", "geom_xpos", "cam_xpos"):
+        np.testing.assert_allclose(getattr(data["shipped"], field),
+                                   getattr(data["built"], field), rtol=0, atol=atol,
+                                   err_msg=field)
+
+
+def test_written_scene_loads_elsewhere_with_its_meshes(tmp_path, monkeypatch) -> None:
+    # An arm file with a mesh given relative to its folder: the written scene still finds it.
+    arm_dir = tmp_path / "arm"
+    arm_dir.mkdir()
+    (arm_dir / "marker.obj").write_text(
+        "v 0 0 0\nv 0.01 0 0\nv 0 0.01 0\nv 0 0 0.01\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n"
+    )
+    text = ARM_FILE.read_text().replace(
+        "  <worldbody>", '  <asset>\n    <mesh name="marker" file="marker.obj"/>\n  </asset>\n'
+        "  <worldbody>", 1).replace(
+        '<site name="flange" size="0.005" rgba="1 0 0 1"/>',
+        '<site name="flange" size="0.005" rgba="1 0 0 1"/>'
+        '<geom name="marker" type="mesh" mesh="marker" contype="0" conaffinity="0"/>', 1)
+    (arm_dir / "my_arm.xml").write_text(text)
+    scene = build_scene(TissueBlock(100.0, 30.0, 4.5506),
+                        RobotConfig(arm_file=str(arm_dir / "my_arm.xml")), needle=CT1)
+    out = tmp_path / "out" / "scene.xml"
+    out.parent.mkdir()
+    write_scene_xml(scene, out, header="test -- scene")
+    assert [p.name for p in out.parent.iterdir()] == ["scene.xml"]  # no temporary file left
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    loaded = mujoco.MjModel.from_xml_path(str(out))
+    assert loaded.nmesh == 1 and loaded.mesh_vertnum[0] == 4
+    _assert_same_model(loaded, scene.model, atol=1e-12)
 
 
 def test_build_scene_resizes_block_and_places_base() -> None:

@@ -13,6 +13,9 @@ before compiling:
   body over local angles [0, arc]; counter-clockwise: the mirrored needle, body over
   [-arc, 0], so that the site frame's z axis stays +n_t).
 
+``write_scene_xml`` writes a built scene (``stitchsim feasibility --scene-out``) as one
+self-contained MJCF file at full float precision.
+
 Why the arm stands beside the table: the driver shaft is parallel to the needle axis n_t and
 passes through the grasp point, a few millimetres above the tissue surface, so the flange
 and the wrist are at the height of the tissue surface. On the table top they would hit it;
@@ -27,6 +30,7 @@ that run over the block (those nearer than thickness/2 + 5 mm to the needle plan
 from __future__ import annotations
 
 import math
+import xml.etree.ElementTree as ElementTree
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -183,7 +187,7 @@ class RobotScene:
         needle_body: body id of the needle (for xfrc_applied).
         needle_radius_m: needle radius R (|needle_tip - needle_centre|).
         needle: the needle the scene was built with.
-        spec: the edited MjSpec that ``model`` was compiled from.
+        spec: the edited MjSpec that ``model`` was compiled from (for ``write_scene_xml``).
     """
 
     model: mujoco.MjModel
@@ -459,6 +463,26 @@ def _collision_pairs(
     return np.array([(a, e) for a in arm_geoms for e in environment], dtype=np.int64)
 
 
+def _absolute_asset_paths(spec: mujoco.MjSpec, base_dir: Path) -> None:
+    """Make the file of every mesh, height field, skin and texture an absolute path.
+
+    A relative file is taken relative to ``base_dir`` (the folder of the arm file, which
+    holds the scene's only file assets) and meshdir or texturedir, so that the compiled
+    scene does not depend on the working folder and a scene written elsewhere by
+    write_scene_xml still loads them.
+    """
+    groups = (
+        (spec.meshes, spec.meshdir),
+        (spec.hfields, spec.meshdir),
+        (spec.skins, spec.meshdir),
+        (spec.textures, spec.texturedir),
+    )
+    for elements, folder in groups:
+        for element in elements:
+            if element.file and not Path(element.file).is_absolute():
+                element.file = str((base_dir / folder / element.file).resolve())
+
+
 def build_scene(
     block: TissueBlock | None = None,
     config: RobotConfig | None = None,
@@ -495,6 +519,8 @@ def build_scene(
     _aim_cameras(spec, frame, block, bite, base_position)
     if edit_spec is not None:
         edit_spec(spec)
+    arm_dir = Path(config.arm_file).resolve().parent if config.arm_file else MODELS_DIR
+    _absolute_asset_paths(spec, arm_dir)
     model = spec.compile()
 
     data = mujoco.MjData(model)
@@ -564,3 +590,86 @@ def build_scenario_scene(
         edit_spec=edit_spec,
         needle=NeedleGeometry.of(scenario.needle),
     )
+
+
+# (tag, attribute) -> compiled-model array (by the element's id) that holds its value.
+_PRECISE_VALUES: dict[str, tuple[mujoco.mjtObj, tuple[tuple[str, str], ...]]] = {
+    "body": (mujoco.mjtObj.mjOBJ_BODY, (("pos", "body_pos"), ("quat", "body_quat"))),
+    "geom": (
+        mujoco.mjtObj.mjOBJ_GEOM,
+        (("pos", "geom_pos"), ("quat", "geom_quat"), ("size", "geom_size")),
+    ),
+    "site": (
+        mujoco.mjtObj.mjOBJ_SITE,
+        (("pos", "site_pos"), ("quat", "site_quat"), ("size", "site_size")),
+    ),
+    "camera": (mujoco.mjtObj.mjOBJ_CAMERA, (("pos", "cam_pos"), ("quat", "cam_quat"))),
+    "light": (mujoco.mjtObj.mjOBJ_LIGHT, (("pos", "light_pos"), ("dir", "light_dir"))),
+}
+_PRECISE_INERTIAL = (
+    ("pos", "body_ipos"),
+    ("quat", "body_iquat"),
+    ("mass", "body_mass"),
+    ("diaginertia", "body_inertia"),
+)
+
+
+def _restore_precision(xml: str, model: mujoco.MjModel) -> str:
+    """MjSpec.to_xml() prints 6 significant digits; put back the compiled model's doubles.
+
+    For every named body, geom, site, camera and light (and each body's inertial), each
+    position / orientation / size attribute that the writer printed is replaced by the
+    model's value (shortest repr that round-trips), if it agrees with the printed one to
+    the printed precision (so a value the writer derived differently is left alone).
+    """
+    root = ElementTree.fromstring(xml)
+
+    def restore(element: ElementTree.Element, pairs, index: int) -> None:
+        for attribute, field in pairs:
+            text = element.get(attribute)
+            if text is None:
+                continue
+            printed = np.array(text.split(), dtype=float)
+            exact = np.atleast_1d(getattr(model, field)[index])[: printed.size]
+            if exact.size == printed.size and np.allclose(
+                printed, exact, rtol=1e-5, atol=1e-12
+            ):
+                element.set(attribute, " ".join(repr(float(v)) for v in exact))
+
+    for tag, (kind, pairs) in _PRECISE_VALUES.items():
+        for element in root.iter(tag):
+            name = element.get("name")
+            if not name:
+                continue
+            index = mujoco.mj_name2id(model, kind, name)
+            if index < 0:
+                continue
+            restore(element, pairs, index)
+            if tag == "body":
+                for inertial in element.findall("inertial"):
+                    restore(inertial, _PRECISE_INERTIAL, index)
+    ElementTree.indent(root, space="  ")
+    return ElementTree.tostring(root, encoding="unicode") + "\n"
+
+
+def scene_xml(scene: RobotScene, header: str | None = None) -> str:
+    """The scene as one self-contained MJCF document (the arm included, full precision).
+
+    ``header`` (if given) goes first, as an XML comment. Loading the text with
+    ``mujoco.MjModel.from_xml_string`` / ``from_xml_path`` gives the scene's model: the same
+    bodies, sites and geoms at the same places (to round-off).
+    """
+    text = _restore_precision(scene.spec.to_xml(), scene.model)
+    if header:
+        comment = "\n".join(f"  {line}".rstrip() for line in header.strip().splitlines())
+        text = f"<!--\n{comment.replace('--', '- -')}\n-->\n{text}"
+    return text
+
+
+def write_scene_xml(scene: RobotScene, path: str | Path, header: str | None = None) -> Path:
+    """Write scene_xml(scene, header) to ``path`` atomically (temporary file + rename)."""
+    from stitchsim.results import atomic_write_bytes
+
+    path = Path(path)
+    atomic_write_bytes(path, scene_xml(scene, header).encode())
+    return path

@@ -14,6 +14,7 @@ from stitchsim.errors import InputError
 from stitchsim.robot.config import RobotConfig
 from stitchsim.robot.scene import (
     ARM_FILE,
+    DEFAULT_SCENARIO_FILE,
     SCENE_FILE,
     NeedleGeometry,
     TissueBlock,
@@ -272,7 +273,7 @@ def test_scene_has_named_parts() -> None:
         assert model.geom(name).type == mujoco.mjtGeom.mjGEOM_BOX
     for name in ("overview", "closeup"):
         model.camera(name)
-    for name in ("tissue_origin", "flange"):
+    for name in ("tissue_origin", "flange", *NEEDLE_SITES[1:]):
         model.site(name)
     assert model.nlight >= 1
 
@@ -305,6 +306,15 @@ def _assert_same_model(shipped: mujoco.MjModel, built: mujoco.MjModel, atol: flo
         np.testing.assert_allclose(getattr(data["shipped"], field),
                                    getattr(data["built"], field), rtol=0, atol=atol,
                                    err_msg=field)
+
+
+def test_shipped_scene_is_what_the_default_scenario_builds(tmp_path, monkeypatch) -> None:
+    built = build_scenario_scene(load_scenario(DEFAULT_SCENARIO_FILE))
+    monkeypatch.chdir(tmp_path)  # the file stands alone (no includes, no relative files)
+    shipped = mujoco.MjModel.from_xml_path(str(SCENE_FILE))
+    _assert_same_model(shipped, built.model, atol=1e-9)
+    tissue = shipped.geom("tissue")
+    np.testing.assert_allclose(tissue.size, [0.05, 0.05, 0.5 * 4.5506e-3], rtol=1e-12)
 
 
 def test_written_scene_loads_elsewhere_with_its_meshes(tmp_path, monkeypatch) -> None:

@@ -1,7 +1,7 @@
 """Build the compiled MuJoCo scene for one scenario: block size, arm placement, needle.
 
-``models/scene.xml`` (which includes ``models/panda.xml``) is edited with ``mujoco.MjSpec``
-before compiling:
+``models/scene_template.xml`` (which includes ``models/panda.xml``) is edited with
+``mujoco.MjSpec`` before compiling:
 
 * the tissue block is resized to W x H x thickness and the clamp, the table edge (5 mm in
   front of the block's near face) and the cameras follow it;
@@ -13,8 +13,10 @@ before compiling:
   body over local angles [0, arc]; counter-clockwise: the mirrored needle, body over
   [-arc, 0], so that the site frame's z axis stays +n_t).
 
-``write_scene_xml`` writes a built scene (``stitchsim feasibility --scene-out``) as one
-self-contained MJCF file at full float precision.
+``models/scene.xml`` is what this module builds for the default scenario
+(``scenarios/block_10x10.toml``), written by ``python -m stitchsim.robot.scene --write
+models/scene.xml``; ``write_scene_xml`` writes any built scene (``stitchsim feasibility
+--scene-out``) as one self-contained MJCF file at full float precision.
 
 Why the arm stands beside the table: the driver shaft is parallel to the needle axis n_t and
 passes through the grasp point, a few millimetres above the tissue surface, so the flange
@@ -29,9 +31,11 @@ that run over the block (those nearer than thickness/2 + 5 mm to the needle plan
 
 from __future__ import annotations
 
+import argparse
 import math
+import sys
 import xml.etree.ElementTree as ElementTree
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -45,9 +49,14 @@ from stitchsim.needles import DEFAULT_NEEDLE, NEEDLE_PRESETS
 from stitchsim.robot.config import RobotConfig
 from stitchsim.robot.frames import MM_TO_M, TissueFrame
 
-MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
+ROOT_DIR = Path(__file__).resolve().parents[2]
+MODELS_DIR = ROOT_DIR / "models"
+SCENE_TEMPLATE_FILE = MODELS_DIR / "scene_template.xml"
+"""The hand-written scene (table, block, clamp, lights, cameras) that includes the arm."""
 SCENE_FILE = MODELS_DIR / "scene.xml"
+"""The scene as built for DEFAULT_SCENARIO_FILE (generated; see the module docstring)."""
 ARM_FILE = MODELS_DIR / "panda.xml"
+DEFAULT_SCENARIO_FILE = ROOT_DIR / "scenarios" / "block_10x10.toml"
 ARM_INCLUDE = '<include file="panda.xml"/>'
 
 CLOCKWISE = -1
@@ -230,15 +239,15 @@ def base_rotation_in_tissue(yaw_deg: float) -> NDArray[np.float64]:
 
 
 def load_scene_spec(arm_file: str | None = None) -> mujoco.MjSpec:
-    """Parse models/scene.xml, including ``arm_file`` instead of panda.xml if given."""
+    """Parse models/scene_template.xml, including ``arm_file`` instead of panda.xml if given."""
     if arm_file is None:
-        return mujoco.MjSpec.from_file(str(SCENE_FILE))
+        return mujoco.MjSpec.from_file(str(SCENE_TEMPLATE_FILE))
     arm_path = Path(arm_file).resolve()
     if not arm_path.is_file():
         raise InputError(f"robot.arm_file: no such file: {arm_path}")
-    text = SCENE_FILE.read_text()
+    text = SCENE_TEMPLATE_FILE.read_text()
     if ARM_INCLUDE not in text:
-        raise RuntimeError(f"{SCENE_FILE} no longer contains {ARM_INCLUDE}")
+        raise RuntimeError(f"{SCENE_TEMPLATE_FILE} no longer contains {ARM_INCLUDE}")
     text = text.replace(ARM_INCLUDE, f'<include file="{arm_path}"/>')
     try:
         return mujoco.MjSpec.from_string(text)
@@ -673,3 +682,46 @@ def write_scene_xml(scene: RobotScene, path: str | Path, header: str | None = No
     path = Path(path)
     atomic_write_bytes(path, scene_xml(scene, header).encode())
     return path
+
+
+def default_scene_header(scenario_file: str | Path) -> str:
+    """The header comment of the shipped models/scene.xml (XML comments cannot hold a
+    double hyphen, so the options are named without theirs)."""
+    return (
+        f"stitchsim scene as built for {Path(scenario_file).name} (generated: do not edit).\n"
+        "Regenerate it with python -m stitchsim.robot.scene, option write models/scene.xml,\n"
+        "from models/scene_template.xml (table, block, clamp, cameras), models/panda.xml\n"
+        "(the arm and needle driver) and the scenario (block size, [robot] placement,\n"
+        "[needle], bite). tests/test_robot_model.py checks that it matches\n"
+        "stitchsim.robot.scene.build_scenario_scene for that scenario. For another\n"
+        "scenario, stitchsim feasibility with option scene-out writes the scene it checks."
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m stitchsim.robot.scene --write FILE.xml [--scenario S.toml]``."""
+    from stitchsim.scenario import load_scenario
+
+    parser = argparse.ArgumentParser(
+        prog="python -m stitchsim.robot.scene",
+        description="write the MJCF scene that stitchsim builds for a scenario",
+    )
+    parser.add_argument("--write", metavar="FILE.xml", required=True, help="output file")
+    parser.add_argument(
+        "--scenario",
+        default=str(DEFAULT_SCENARIO_FILE),
+        help=f"scenario TOML (default {DEFAULT_SCENARIO_FILE.relative_to(ROOT_DIR)})",
+    )
+    args = parser.parse_args(argv)
+    try:
+        scene = build_scenario_scene(load_scenario(args.scenario))
+        write_scene_xml(scene, args.write, default_scene_header(args.scenario))
+    except InputError as exc:
+        print(f"{parser.prog}: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {args.write}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

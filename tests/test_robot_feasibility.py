@@ -117,31 +117,100 @@ def default_run():
     return scene, trajectory, replay_trajectory(scene, trajectory, stitch)
 
 
-@pytest.mark.parametrize(
-    ("change", "reason"),
-    [
-        ({"min_clearance_m": 0.05}, "collision"),
-        ({"min_singular_value_m": 1.0}, "singular"),
-        ({"max_torque_ratio": 0.1}, "force"),
-        ({"min_joint_margin_rad": 2.0}, "joint_limit"),
-    ],
-)
-def test_each_threshold_names_its_reason(default_run, change: dict, reason: str) -> None:
+# (threshold field, measured WaypointCheck field, the check fails when measured < threshold
+# ("min") or > threshold ("max"), reason)
+THRESHOLD_CHECKS = [
+    ("min_joint_margin_rad", "joint_margin_rad", "min", "joint_limit"),
+    ("min_clearance_m", "min_distance_m", "min", "collision"),
+    ("min_singular_value_m", "min_singular_value_m", "min", "singular"),
+    ("max_velocity_ratio", "velocity_ratio", "max", "velocity"),
+    ("max_torque_ratio", "torque_ratio", "max", "force"),
+]
+
+
+@pytest.fixture(scope="module")
+def measured(default_run):
+    """The default run's report (feasible) and each measured quantity per waypoint."""
     scene, trajectory, replay = default_run
-    thresholds = dataclasses.replace(FeasibilityThresholds(), **change)
-    report = check_trajectory(scene, trajectory, replay, thresholds=thresholds)
-    assert report.verdict == "infeasible"
-    assert report.reason == reason
-    first = report.first_failing_waypoint
-    assert reason in report.waypoints[first].failures
+    report = check_trajectory(scene, trajectory, replay)
+    assert report.feasible, report.detail
+    values = {field: np.array([getattr(w, field) for w in report.waypoints])
+              for _, field, _, _ in THRESHOLD_CHECKS}
+    return report, values
+
+
+def _check(default_run, **thresholds):
+    scene, trajectory, replay = default_run
+    return check_trajectory(scene, trajectory, replay,
+                            thresholds=dataclasses.replace(FeasibilityThresholds(), **thresholds))
+
+
+def _fails(values: np.ndarray, threshold: float, sense: str) -> np.ndarray:
+    return values < threshold if sense == "min" else values > threshold
+
+
+@pytest.mark.parametrize(("threshold", "field", "sense", "reason"), THRESHOLD_CHECKS,
+                         ids=[c[3] for c in THRESHOLD_CHECKS])
+def test_each_threshold_fails_exactly_where_its_quantity_crosses_it(
+    default_run, measured, threshold: str, field: str, sense: str, reason: str
+) -> None:
+    _, values = measured
+    values = values[field]
+    assert values.min() < values.max()
+    # A threshold between two measured values, half way along their sorted list.
+    ordered = np.sort(values)
+    middle = 0.5 * (ordered[len(ordered) // 2 - 1] + ordered[len(ordered) // 2])
+    expected = _fails(values, middle, sense)
+    assert 0 < expected.sum() < len(values)
+    report = _check(default_run, **{threshold: middle})
+    assert report.verdict == "infeasible" and report.reason == reason
+    assert report.first_failing_waypoint == int(np.argmax(expected))
+    np.testing.assert_array_equal([reason in w.failures for w in report.waypoints], expected)
+    assert all(w.failures in ((), (reason,)) for w in report.waypoints)
     assert reason in REASONS
+    # At the extreme the check still passes; a hair beyond it, only the extreme waypoint fails.
+    extreme = values.min() if sense == "min" else values.max()
+    assert _check(default_run, **{threshold: extreme}).verdict == "feasible"
+    beyond = np.nextafter(extreme, np.inf if sense == "min" else -np.inf)
+    report = _check(default_run, **{threshold: beyond})
+    worst = int(np.argmin(values) if sense == "min" else np.argmax(values))
+    assert report.first_failing_waypoint == worst and report.reason == reason
+    assert [w.index for w in report.waypoints if w.failures] == list(
+        np.flatnonzero(values == extreme))
 
 
-def test_reason_precedence_at_a_waypoint(default_run) -> None:
-    scene, trajectory, replay = default_run
-    thresholds = FeasibilityThresholds(min_singular_value_m=1.0, max_torque_ratio=0.0)
-    report = check_trajectory(scene, trajectory, replay, thresholds=thresholds)
-    assert report.first_failing_waypoint == 0
-    assert report.waypoints[0].failures == ("singular", "force")
-    assert report.reason == "singular"
+def _records(values: np.ndarray, sense: str) -> set[int]:
+    """Waypoints k > 0 whose value is beyond every earlier one (so a threshold there makes
+    k the first failure)."""
+    if sense == "min":
+        return {k for k in range(1, len(values)) if values[k] < values[:k].min()}
+    return {k for k in range(1, len(values)) if values[k] > values[:k].max()}
+
+
+def test_reason_precedence_at_a_waypoint(default_run, measured) -> None:
+    _, values = measured
+    sigma, torque = values["min_singular_value_m"], values["torque_ratio"]
+    both = sorted(_records(sigma, "min") & _records(torque, "max"))
+    assert both, "no waypoint where sigma_min and the torque both reach a new extreme"
+    k = both[len(both) // 2]
+    # Thresholds a hair inside waypoint k's values: both checks fail first at k.
+    report = _check(default_run, min_singular_value_m=np.nextafter(sigma[k], np.inf),
+                    max_torque_ratio=np.nextafter(torque[k], -np.inf))
+    assert report.first_failing_waypoint == k
+    assert report.waypoints[k].failures == ("singular", "force")
+    assert report.reason == "singular"  # the earlier of the two in REASONS
+    assert all(not w.failures for w in report.waypoints[:k])
     assert np.isfinite(report.summary["min_manipulability"])
+
+
+def test_first_failing_waypoint_wins_over_precedence(default_run, measured) -> None:
+    _, values = measured
+    sigma, torque = values["min_singular_value_m"], values["torque_ratio"]
+    late = max(_records(sigma, "min"))
+    early = min(k for k in _records(torque, "max") if k < late and sigma[k] > sigma[late])
+    report = _check(default_run, min_singular_value_m=np.nextafter(sigma[late], np.inf),
+                    max_torque_ratio=np.nextafter(torque[early], -np.inf))
+    # force (later in REASONS) fails first, singular only further on.
+    assert report.first_failing_waypoint == early and report.reason == "force"
+    assert report.waypoints[early].failures == ("force",)
+    assert "singular" in report.waypoints[late].failures

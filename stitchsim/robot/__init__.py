@@ -4,7 +4,7 @@ Modules, one concept each:
 
 * ``frames``      tissue-plane mm <-> world m (the only place that converts them)
 * ``config``      RobotConfig, the scenario's ``[robot]`` table, and its validation
-* ``scene``       the compiled MuJoCo scene for a block size, placement and grasp
+* ``scene``       the compiled MuJoCo scene for a block size, placement, grasp and needle
 * ``stitch``      the stitch's needle poses per insertion step and their sub-waypoints
 * ``ik``          mink inverse kinematics along the stitch
 * ``trajectory``  JointTrajectory and its JSON / CSV writers

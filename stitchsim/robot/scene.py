@@ -1,15 +1,22 @@
-"""Build the compiled MuJoCo scene for one scenario: block size, arm placement, needle grasp.
+"""Build the compiled MuJoCo scene for one scenario: block size, arm placement, needle.
 
-``models/scene.xml`` (which includes ``models/panda.xml``) is edited with ``mujoco.MjSpec``
-before compiling:
+``models/scene_template.xml`` (which includes ``models/panda.xml``) is edited with
+``mujoco.MjSpec`` before compiling:
 
 * the tissue block is resized to W x H x thickness and the clamp, the table edge (5 mm in
   front of the block's near face) and the cameras follow it;
 * the arm's ``base`` body is placed at ``RobotConfig.base_offset_mm`` / ``base_yaw_deg``
   relative to the tissue frame, on a pedestal that reaches the floor;
-* the needle is re-attached to the jaws for ``RobotConfig.grasp_from_swage_rad`` and the
-  stitch direction (clockwise: body over local angles [0, pi]; counter-clockwise: the
-  mirrored needle, body over [-pi, 0], so that the site frame's z axis stays +n_t).
+* the needle is built from the scenario's ``[needle]`` (``NeedleGeometry``: radius R, arc,
+  wire diameter) as capsule segments on the radius-R circle, with its sites, and attached to
+  the jaws for ``RobotConfig.grasp_from_swage_rad`` and the stitch direction (clockwise:
+  body over local angles [0, arc]; counter-clockwise: the mirrored needle, body over
+  [-arc, 0], so that the site frame's z axis stays +n_t).
+
+``models/scene.xml`` is what this module builds for the default scenario
+(``scenarios/block_10x10.toml``), written by ``python -m stitchsim.robot.scene --write
+models/scene.xml``; ``write_scene_xml`` writes any built scene (``stitchsim feasibility
+--scene-out``) as one self-contained MJCF file at full float precision.
 
 Why the arm stands beside the table: the driver shaft is parallel to the needle axis n_t and
 passes through the grasp point, a few millimetres above the tissue surface, so the flange
@@ -24,22 +31,32 @@ that run over the block (those nearer than thickness/2 + 5 mm to the needle plan
 
 from __future__ import annotations
 
+import argparse
 import math
-from collections.abc import Callable
+import sys
+import xml.etree.ElementTree as ElementTree
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
 from stitchsim.errors import InputError
+from stitchsim.needles import DEFAULT_NEEDLE, NEEDLE_PRESETS
 from stitchsim.robot.config import RobotConfig
 from stitchsim.robot.frames import MM_TO_M, TissueFrame
 
-MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
+ROOT_DIR = Path(__file__).resolve().parents[2]
+MODELS_DIR = ROOT_DIR / "models"
+SCENE_TEMPLATE_FILE = MODELS_DIR / "scene_template.xml"
+"""The hand-written scene (table, block, clamp, lights, cameras) that includes the arm."""
 SCENE_FILE = MODELS_DIR / "scene.xml"
+"""The scene as built for DEFAULT_SCENARIO_FILE (generated; see the module docstring)."""
 ARM_FILE = MODELS_DIR / "panda.xml"
+DEFAULT_SCENARIO_FILE = ROOT_DIR / "scenarios" / "block_10x10.toml"
 ARM_INCLUDE = '<include file="panda.xml"/>'
 
 CLOCKWISE = -1
@@ -60,6 +77,16 @@ TABLE_LEG_INSET_MM = 50.0
 PEDESTAL_HALF_WIDTH_M = 0.12
 CLOSEUP_DISTANCE_MM = 100.0
 OVERVIEW_DISTANCE_M = 2.0
+
+NEEDLE_SEGMENT_RAD = math.pi / 18.0
+"""Largest arc per capsule segment of the needle wire (rad): 18 segments for a 1/2 circle."""
+
+NEEDLE_DENSITY_KG_M3 = 7850.0
+"""Surgical steel [EST]; the needle's mass and inertia come from its capsules."""
+
+NEEDLE_RGBA = (0.85, 0.85, 0.9, 1.0)
+NEEDLE_CENTRE_SITE_SIZE_M = 0.001
+NEEDLE_SITE_SIZE_M = 0.0006
 
 ENVIRONMENT_GEOMS = (
     "table",
@@ -92,6 +119,61 @@ class TissueBlock:
         return cls(tissue.width_mm, tissue.height_mm, tissue.thickness_mm)
 
 
+_SH = NEEDLE_PRESETS[DEFAULT_NEEDLE]
+
+
+@dataclass(frozen=True)
+class NeedleGeometry:
+    """The rigid circular needle the driver holds (the scenario's ``[needle]``).
+
+    Attributes:
+        radius_mm: radius R of the needle's circle (wire centre line), mm.
+        arc_rad: angle the needle spans about its centre, rad (pi: a 1/2 circle).
+        wire_diameter_mm: diameter of the wire (the capsules), mm.
+    """
+
+    radius_mm: float = _SH.radius_mm
+    arc_rad: float = _SH.arc_rad
+    wire_diameter_mm: float = _SH.wire_diameter_mm
+
+    def __post_init__(self) -> None:
+        for name in ("radius_mm", "arc_rad", "wire_diameter_mm"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise InputError(f"needle: {name} must be > 0, got {value!r}")
+        if self.arc_rad > 2.0 * math.pi:
+            raise InputError(f"needle: arc_rad must be <= 2 pi, got {self.arc_rad!r}")
+        if self.wire_diameter_mm >= self.radius_mm:
+            raise InputError(
+                f"needle: wire_diameter_mm ({self.wire_diameter_mm:g}) must be less than "
+                f"radius_mm ({self.radius_mm:g})"
+            )
+
+    @classmethod
+    def of(cls, needle: Any) -> NeedleGeometry:
+        """The needle of a scenario's ``needle`` section (radius, arc, wire diameter)."""
+        return cls(
+            float(needle.radius_mm),
+            float(getattr(needle, "arc_rad", _SH.arc_rad)),
+            float(getattr(needle, "wire_diameter_mm", _SH.wire_diameter_mm)),
+        )
+
+    @property
+    def radius_m(self) -> float:
+        """R in metres."""
+        return self.radius_mm * MM_TO_M
+
+    @property
+    def wire_radius_m(self) -> float:
+        """Half the wire diameter, metres."""
+        return 0.5 * self.wire_diameter_mm * MM_TO_M
+
+    @property
+    def segments(self) -> int:
+        """Number of capsules along the arc (each at most NEEDLE_SEGMENT_RAD)."""
+        return max(1, math.ceil(self.arc_rad / NEEDLE_SEGMENT_RAD - 1e-9))
+
+
 @dataclass(frozen=True)
 class RobotScene:
     """A compiled scene and what the robot modules need to know about it.
@@ -113,6 +195,8 @@ class RobotScene:
         needle_centre_site: site id; also needle_tip_site, needle_grasp_site, flange_site.
         needle_body: body id of the needle (for xfrc_applied).
         needle_radius_m: needle radius R (|needle_tip - needle_centre|).
+        needle: the needle the scene was built with.
+        spec: the edited MjSpec that ``model`` was compiled from (for ``write_scene_xml``).
     """
 
     model: mujoco.MjModel
@@ -134,6 +218,8 @@ class RobotScene:
     flange_site: int
     needle_body: int
     needle_radius_m: float
+    needle: NeedleGeometry
+    spec: mujoco.MjSpec
 
     @property
     def collision_geom_names(self) -> list[tuple[str, str]]:
@@ -153,15 +239,15 @@ def base_rotation_in_tissue(yaw_deg: float) -> NDArray[np.float64]:
 
 
 def load_scene_spec(arm_file: str | None = None) -> mujoco.MjSpec:
-    """Parse models/scene.xml, including ``arm_file`` instead of panda.xml if given."""
+    """Parse models/scene_template.xml, including ``arm_file`` instead of panda.xml if given."""
     if arm_file is None:
-        return mujoco.MjSpec.from_file(str(SCENE_FILE))
+        return mujoco.MjSpec.from_file(str(SCENE_TEMPLATE_FILE))
     arm_path = Path(arm_file).resolve()
     if not arm_path.is_file():
         raise InputError(f"robot.arm_file: no such file: {arm_path}")
-    text = SCENE_FILE.read_text()
+    text = SCENE_TEMPLATE_FILE.read_text()
     if ARM_INCLUDE not in text:
-        raise RuntimeError(f"{SCENE_FILE} no longer contains {ARM_INCLUDE}")
+        raise RuntimeError(f"{SCENE_TEMPLATE_FILE} no longer contains {ARM_INCLUDE}")
     text = text.replace(ARM_INCLUDE, f'<include file="{arm_path}"/>')
     try:
         return mujoco.MjSpec.from_string(text)
@@ -224,30 +310,81 @@ def _place_base(spec: mujoco.MjSpec, frame: TissueFrame, config: RobotConfig) ->
     return position
 
 
-def _regrasp_needle(spec: mujoco.MjSpec, grasp_from_swage_rad: float, direction: int) -> None:
-    """Re-attach the needle to the jaws for the grasp angle and stitch direction.
+def _z_rotation_quat(angle_rad: float) -> NDArray[np.float64]:
+    """Quaternion (w, x, y, z) of a rotation by angle_rad about z."""
+    return np.array([math.cos(angle_rad / 2), 0.0, 0.0, math.sin(angle_rad / 2)])
 
-    Needle frame (= site needle_centre): x toward the tip, z = rotation axis. The body spans
-    local angles s * [0, pi] (s = +1 clockwise stitch, -1 counter-clockwise) and the grasp
-    is at phi = s * (pi - grasp_from_swage_rad). The jaws frame has x along the needle's
-    radial direction at the grasp, so the needle sits at (-R, 0, 0), rotated by -phi.
+
+def _build_needle(
+    spec: mujoco.MjSpec, needle: NeedleGeometry, grasp_from_swage_rad: float, direction: int
+) -> None:
+    """Build the needle body on the jaws for the grasp angle and stitch direction.
+
+    Needle frame (= site needle_centre): origin at the needle centre, z = rotation axis
+    (= shaft axis), x toward the tip. The body spans local angles s * [0, arc] (s = +1
+    clockwise stitch, -1 counter-clockwise: the mirrored needle), tip at 0, swage at s arc;
+    the grasp is at phi = s * (arc - grasp_from_swage_rad). The jaws frame has x along the
+    needle's radial direction at the grasp, so the needle sits at pos = (-R, 0, 0), rotated
+    by -phi about z. Grasping near the swage keeps the back of the needle out of the tissue:
+    for the default grasp (0.35 rad) the grasp point is above the tissue surface for most of
+    a 1/2-circle stitch (tip angle theta in (-pi + 0.35, 0.35)).
+
+    The wire is ``needle.segments`` capsules of the wire's radius whose ends lie on the
+    radius-R circle. The jaw geoms (``jaw_upper`` / ``jaw_lower``, if the arm has them) are
+    moved to close on the wire: their inner faces touch its surface. A ``needle`` body
+    already in the arm file is replaced.
     """
-    needle = spec.body("needle")
-    radius = float(np.linalg.norm(spec.site("needle_tip").pos))
+    jaws = spec.body("jaws")
+    if jaws is None:
+        raise InputError("the arm has no body 'jaws' to hold the needle")
+    old = spec.body("needle")
+    if old is not None:
+        spec.delete(old)
+    radius = needle.radius_m
+    wire_radius = needle.wire_radius_m
     side = 1.0 if direction == CLOCKWISE else -1.0
-    grasp_angle = side * (math.pi - grasp_from_swage_rad)
-    needle.pos = [-radius, 0.0, 0.0]
-    _set_quat(needle, np.array([math.cos(-grasp_angle / 2), 0.0, 0.0, math.sin(-grasp_angle / 2)]))
-    spec.site("needle_grasp").pos = [
-        radius * math.cos(grasp_angle),
-        radius * math.sin(grasp_angle),
-        0.0,
-    ]
-    wires = [geom for geom in needle.geoms if geom.name.startswith("needle_wire_")]
-    angles = side * np.linspace(0.0, math.pi, len(wires) + 1)
+    if not 0.0 < grasp_from_swage_rad < needle.arc_rad:
+        raise InputError(
+            f"robot.grasp_from_swage_rad: {grasp_from_swage_rad:g} rad is not on the needle "
+            f"(arc {needle.arc_rad:g} rad)"
+        )
+    grasp_angle = side * (needle.arc_rad - grasp_from_swage_rad)
+    swage_angle = side * needle.arc_rad
+    body = jaws.add_body(
+        name="needle", pos=[-radius, 0.0, 0.0], quat=_z_rotation_quat(-grasp_angle), gravcomp=1.0
+    )
+    body.add_site(
+        name="needle_centre", size=[NEEDLE_CENTRE_SITE_SIZE_M, 0, 0], rgba=[0.0, 1.0, 0.0, 1.0]
+    )
+    for name, angle, rgba in (
+        ("needle_tip", 0.0, [1.0, 0.0, 0.0, 1.0]),
+        ("needle_grasp", grasp_angle, [0.0, 0.0, 1.0, 1.0]),
+        ("needle_swage", swage_angle, [1.0, 1.0, 0.0, 1.0]),
+    ):
+        body.add_site(
+            name=name,
+            pos=[radius * math.cos(angle), radius * math.sin(angle), 0.0],
+            size=[NEEDLE_SITE_SIZE_M, 0, 0],
+            rgba=rgba,
+        )
+    angles = side * np.linspace(0.0, needle.arc_rad, needle.segments + 1)
     points = radius * np.column_stack([np.cos(angles), np.sin(angles)])
-    for wire, start, end in zip(wires, points[:-1], points[1:], strict=True):
-        wire.fromto = [start[0], start[1], 0.0, end[0], end[1], 0.0]
+    for index, (start, end) in enumerate(zip(points[:-1], points[1:], strict=True)):
+        body.add_geom(
+            name=f"needle_wire_{index:02d}",
+            type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+            fromto=[start[0], start[1], 0.0, end[0], end[1], 0.0],
+            size=[wire_radius, 0.0, 0.0],
+            density=NEEDLE_DENSITY_KG_M3,
+            contype=0,
+            conaffinity=0,
+            group=1,
+            rgba=list(NEEDLE_RGBA),
+        )
+    for name, sign in (("jaw_upper", 1.0), ("jaw_lower", -1.0)):
+        jaw = spec.geom(name)
+        if jaw is not None:
+            jaw.pos = [sign * (wire_radius + jaw.size[0]), jaw.pos[1], jaw.pos[2]]
 
 
 def _look_at_quat(
@@ -335,12 +472,33 @@ def _collision_pairs(
     return np.array([(a, e) for a in arm_geoms for e in environment], dtype=np.int64)
 
 
+def _absolute_asset_paths(spec: mujoco.MjSpec, base_dir: Path) -> None:
+    """Make the file of every mesh, height field, skin and texture an absolute path.
+
+    A relative file is taken relative to ``base_dir`` (the folder of the arm file, which
+    holds the scene's only file assets) and meshdir or texturedir, so that the compiled
+    scene does not depend on the working folder and a scene written elsewhere by
+    write_scene_xml still loads them.
+    """
+    groups = (
+        (spec.meshes, spec.meshdir),
+        (spec.hfields, spec.meshdir),
+        (spec.skins, spec.meshdir),
+        (spec.textures, spec.texturedir),
+    )
+    for elements, folder in groups:
+        for element in elements:
+            if element.file and not Path(element.file).is_absolute():
+                element.file = str((base_dir / folder / element.file).resolve())
+
+
 def build_scene(
     block: TissueBlock | None = None,
     config: RobotConfig | None = None,
     direction: int = CLOCKWISE,
     bite_point_mm: tuple[float, float] | None = None,
     edit_spec: Callable[[mujoco.MjSpec], None] | None = None,
+    needle: NeedleGeometry | None = None,
 ) -> RobotScene:
     """Compile the scene for a block size, a robot configuration and a stitch direction.
 
@@ -351,9 +509,11 @@ def build_scene(
         bite_point_mm: tissue-plane point the close-up camera looks at (default (W/4, H)).
         edit_spec: called with the edited spec just before it is compiled, to add elements
             that do not change the arm or the environment (e.g. the renderer's tissue mesh).
+        needle: the needle the driver holds (default NeedleGeometry(): the SH 1/2 circle).
     """
     block = block or TissueBlock()
     config = config or RobotConfig()
+    needle = needle or NeedleGeometry()
     if direction not in (CLOCKWISE, COUNTER_CLOCKWISE):
         raise ValueError(f"direction must be -1 or +1, got {direction}")
     spec = load_scene_spec(config.arm_file)
@@ -363,11 +523,13 @@ def build_scene(
     )
     _resize_environment(spec, block)
     base_position = _place_base(spec, frame, config)
-    _regrasp_needle(spec, config.grasp_from_swage_rad, direction)
+    _build_needle(spec, needle, config.grasp_from_swage_rad, direction)
     bite = bite_point_mm or (0.25 * block.width_mm, block.height_mm)
     _aim_cameras(spec, frame, block, bite, base_position)
     if edit_spec is not None:
         edit_spec(spec)
+    arm_dir = Path(config.arm_file).resolve().parent if config.arm_file else MODELS_DIR
+    _absolute_asset_paths(spec, arm_dir)
     model = spec.compile()
 
     data = mujoco.MjData(model)
@@ -405,4 +567,161 @@ def build_scene(
                 data.site_xpos[model.site("needle_tip").id] - data.site_xpos[needle_centre_site]
             )
         ),
+        needle=needle,
+        spec=spec,
     )
+
+
+def build_scenario_scene(
+    scenario: Any,
+    config: RobotConfig | None = None,
+    direction: int | None = None,
+    bite_point_mm: tuple[float, float] | None = None,
+    edit_spec: Callable[[mujoco.MjSpec], None] | None = None,
+) -> RobotScene:
+    """build_scene for a Scenario: its block, its [robot] (or ``config``), its needle.
+
+    Args:
+        scenario: a stitchsim.scenario.Scenario.
+        config: robot placement overriding ``scenario.robot`` (None: scenario.robot, else
+            the default RobotConfig()).
+        direction: stitch direction (None: the scenario's bite direction).
+        bite_point_mm: close-up camera aim (None: the bite centre on the top surface,
+            (bite.centre_x_mm, H), as the feasibility check uses).
+        edit_spec: see build_scene.
+    """
+    tissue = scenario.tissue
+    return build_scene(
+        TissueBlock.of(tissue),
+        config or scenario.robot or RobotConfig(),
+        direction=scenario.bite.turn_sign if direction is None else direction,
+        bite_point_mm=bite_point_mm or (scenario.bite.centre_x_mm, tissue.height_mm),
+        edit_spec=edit_spec,
+        needle=NeedleGeometry.of(scenario.needle),
+    )
+
+
+# (tag, attribute) -> compiled-model array (by the element's id) that holds its value.
+_PRECISE_VALUES: dict[str, tuple[mujoco.mjtObj, tuple[tuple[str, str], ...]]] = {
+    "body": (mujoco.mjtObj.mjOBJ_BODY, (("pos", "body_pos"), ("quat", "body_quat"))),
+    "geom": (
+        mujoco.mjtObj.mjOBJ_GEOM,
+        (("pos", "geom_pos"), ("quat", "geom_quat"), ("size", "geom_size")),
+    ),
+    "site": (
+        mujoco.mjtObj.mjOBJ_SITE,
+        (("pos", "site_pos"), ("quat", "site_quat"), ("size", "site_size")),
+    ),
+    "camera": (mujoco.mjtObj.mjOBJ_CAMERA, (("pos", "cam_pos"), ("quat", "cam_quat"))),
+    "light": (mujoco.mjtObj.mjOBJ_LIGHT, (("pos", "light_pos"), ("dir", "light_dir"))),
+}
+_PRECISE_INERTIAL = (
+    ("pos", "body_ipos"),
+    ("quat", "body_iquat"),
+    ("mass", "body_mass"),
+    ("diaginertia", "body_inertia"),
+)
+
+
+def _restore_precision(xml: str, model: mujoco.MjModel) -> str:
+    """MjSpec.to_xml() prints 6 significant digits; put back the compiled model's doubles.
+
+    For every named body, geom, site, camera and light (and each body's inertial), each
+    position / orientation / size attribute that the writer printed is replaced by the
+    model's value (shortest repr that round-trips), if it agrees with the printed one to
+    the printed precision (so a value the writer derived differently is left alone).
+    """
+    root = ElementTree.fromstring(xml)
+
+    def restore(element: ElementTree.Element, pairs, index: int) -> None:
+        for attribute, field in pairs:
+            text = element.get(attribute)
+            if text is None:
+                continue
+            printed = np.array(text.split(), dtype=float)
+            exact = np.atleast_1d(getattr(model, field)[index])[: printed.size]
+            if exact.size == printed.size and np.allclose(
+                printed, exact, rtol=1e-5, atol=1e-12
+            ):
+                element.set(attribute, " ".join(repr(float(v)) for v in exact))
+
+    for tag, (kind, pairs) in _PRECISE_VALUES.items():
+        for element in root.iter(tag):
+            name = element.get("name")
+            if not name:
+                continue
+            index = mujoco.mj_name2id(model, kind, name)
+            if index < 0:
+                continue
+            restore(element, pairs, index)
+            if tag == "body":
+                for inertial in element.findall("inertial"):
+                    restore(inertial, _PRECISE_INERTIAL, index)
+    ElementTree.indent(root, space="  ")
+    return ElementTree.tostring(root, encoding="unicode") + "\n"
+
+
+def scene_xml(scene: RobotScene, header: str | None = None) -> str:
+    """The scene as one self-contained MJCF document (the arm included, full precision).
+
+    ``header`` (if given) goes first, as an XML comment. Loading the text with
+    ``mujoco.MjModel.from_xml_string`` / ``from_xml_path`` gives the scene's model: the same
+    bodies, sites and geoms at the same places (to round-off).
+    """
+    text = _restore_precision(scene.spec.to_xml(), scene.model)
+    if header:
+        comment = "\n".join(f"  {line}".rstrip() for line in header.strip().splitlines())
+        text = f"<!--\n{comment.replace('--', '- -')}\n-->\n{text}"
+    return text
+
+
+def write_scene_xml(scene: RobotScene, path: str | Path, header: str | None = None) -> Path:
+    """Write scene_xml(scene, header) to ``path`` atomically (temporary file + rename)."""
+    from stitchsim.results import atomic_write_bytes
+
+    path = Path(path)
+    atomic_write_bytes(path, scene_xml(scene, header).encode())
+    return path
+
+
+def default_scene_header(scenario_file: str | Path) -> str:
+    """The header comment of the shipped models/scene.xml (XML comments cannot hold a
+    double hyphen, so the options are named without theirs)."""
+    return (
+        f"stitchsim scene as built for {Path(scenario_file).name} (generated: do not edit).\n"
+        "Regenerate it with python -m stitchsim.robot.scene, option write models/scene.xml,\n"
+        "from models/scene_template.xml (table, block, clamp, cameras), models/panda.xml\n"
+        "(the arm and needle driver) and the scenario (block size, [robot] placement,\n"
+        "[needle], bite). tests/test_robot_model.py checks that it matches\n"
+        "stitchsim.robot.scene.build_scenario_scene for that scenario. For another\n"
+        "scenario, stitchsim feasibility with option scene-out writes the scene it checks."
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m stitchsim.robot.scene --write FILE.xml [--scenario S.toml]``."""
+    from stitchsim.scenario import load_scenario
+
+    parser = argparse.ArgumentParser(
+        prog="python -m stitchsim.robot.scene",
+        description="write the MJCF scene that stitchsim builds for a scenario",
+    )
+    parser.add_argument("--write", metavar="FILE.xml", required=True, help="output file")
+    parser.add_argument(
+        "--scenario",
+        default=str(DEFAULT_SCENARIO_FILE),
+        help=f"scenario TOML (default {DEFAULT_SCENARIO_FILE.relative_to(ROOT_DIR)})",
+    )
+    args = parser.parse_args(argv)
+    try:
+        scene = build_scenario_scene(load_scenario(args.scenario))
+        write_scene_xml(scene, args.write, default_scene_header(args.scenario))
+    except InputError as exc:
+        print(f"{parser.prog}: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {args.write}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -21,15 +21,17 @@ are not particles, so they are spread with the shape functions at q_i, never
 snapped to a particle. All forces here are per mm of thickness (the paper's
 per-object forces divided by ``thickness_mm``).
 
-Linearisation (u_i = Ntilde_i^T n_i, v_i = Ntilde_i^T tau_i, Ntilde_i = the
-shape-function row of q_i on the free unknowns):
+Linearisation (the constraint gradient a_i = Ntilde_i^T n_i and b_i = Ntilde_i^T tau_i,
+Ntilde_i = the shape-function row of q_i on the free unknowns; not to be confused with the
+displacement u(q_i)):
 
-    dg_i/dd            = u_i^T
-    d(lam_i n_i)/dd    = lam_i / rho_i * v_i v_i^T       (constraint curvature)
-    -d(F_i t_i)/dd     = turn_sign F_i / rho_i * u_i v_i^T (follower friction)
+    dg_i/dd            = a_i^T
+    d(lam_i n_i)/dd    = lam_i / rho_i * b_i b_i^T       (constraint curvature)
+    -d(F_i t_i)/dd     = turn_sign F_i / rho_i * a_i b_i^T (follower friction)
 
-The last term points along u_i, the constraint gradient: ``solver`` absorbs
-it exactly into the multiplier update.
+The last term points along a_i, the constraint gradient: ``solver`` absorbs
+it exactly into the multiplier update. ``TrackState`` holds the a_i as the columns of
+``U`` and the b_i as those of ``V``.
 """
 
 from __future__ import annotations
@@ -105,8 +107,8 @@ class TrackState:
     rho: np.ndarray  # |x_i - O| (m,) mm
     normal: np.ndarray  # n_i (m, 2)
     tangent: np.ndarray  # tau_i, CCW (m, 2)
-    U: np.ndarray  # (n_dof, m) constraint gradients Ntilde^T n
-    V: np.ndarray  # (n_dof, m) Ntilde^T tau
+    U: np.ndarray  # (n_dof, m) constraint gradients a_i = Ntilde_i^T n_i (columns)
+    V: np.ndarray  # (n_dof, m) b_i = Ntilde_i^T tau_i (columns)
 
 
 def track_state(rows: sp.csr_matrix, reference: np.ndarray, d_free: np.ndarray,

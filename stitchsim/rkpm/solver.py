@@ -3,8 +3,9 @@
 A ``NonlinearProblem`` maps the unknowns x (n,) and the constraint multipliers
 lam (m,) to a ``Linearization``:
 
-    R(x, lam) = f_int(x) - f_ext(x) + U(x) lam        (force residual, n)
-    g(x)                                               (constraint values, m)
+    R(x, lam) = f_int(x) - f_ext(x) + U(x) lam        (force residual, n; N per mm of
+                                                       thickness in the 2D tissue model)
+    g(x)                                               (constraint values, m; mm)
     K = dR/dx less U C,  C = coupling (m, n) with dR/dx = K + U C  (see below)
 
 Each Newton iteration solves the saddle-point system
@@ -46,14 +47,16 @@ from stitchsim.rkpm.linalg import SparseSolver
 
 @dataclass
 class Linearization:
-    residual: np.ndarray  # (n,) N
-    stiffness: sp.csr_matrix | None  # (n, n) symmetric, N/mm
+    residual: np.ndarray  # (n,) N per mm of thickness (plane model)
+    #: (n, n) N/mm per mm of thickness; symmetric without a clamp, non-symmetric (but
+    #: structurally symmetric) with one (the Petrov-Galerkin edge term, ``discretization``)
+    stiffness: sp.csr_matrix | None
     constraint_gradient: np.ndarray | None = None  # U, (n, m)
     constraint_value: np.ndarray | None = None  # g, (m,) mm
     coupling: np.ndarray | None = None  # C, (m, n): dR/dx = K + U C + P Q
     low_rank_columns: np.ndarray | None = None  # P, (n, k)
     low_rank_rows: np.ndarray | None = None  # Q, (k, n)
-    force_scale: float = 1.0  # N, for the relative residual test
+    force_scale: float = 1.0  # N per mm of thickness, for the relative residual test
     invalid: str = ""  # non-empty: the state is inadmissible (e.g. inverted material)
 
 
@@ -61,7 +64,7 @@ class Linearization:
 class NewtonSettings:
     max_iterations: int = 30
     residual_rtol: float = 1e-10  # ||R|| <= rtol * force_scale
-    residual_atol: float = 1e-13  # N
+    residual_atol: float = 1e-13  # N per mm of thickness
     constraint_tol: float = 1e-9  # mm, max |g|
     max_halvings: int = 6
     line_search: bool = True

@@ -1,0 +1,253 @@
+"""One process pool for every study (sweeps, robustness, Table 1, Table 2, ...).
+
+Three calls; ``fn`` must be a module-level function (it is pickled by name), ``jobs`` any
+iterable of picklable arguments, ``workers`` the processes (default: the cores this process
+may use, at most one per job)::
+
+    map_ordered(fn, jobs, workers=None, progress=None)    -> iterator of results, job order
+    map_unordered(fn, jobs, workers=None, progress=None)  -> iterator of (index, result),
+                                                             in completion order
+    with process_pool(workers) as pool: ...               -> a ProcessPoolExecutor (submit,
+                                                             map, as_completed on its futures)
+
+``progress(done, total, "")`` is called after each finished job. ``workers == 1`` runs the
+jobs in this process, one after the other (no pool); results never depend on ``workers``.
+Example::
+
+    from stitchsim.pool import map_ordered
+    results = list(map_ordered(_run_sample, jobs, workers, progress))
+
+What every worker process does (the initializer, before its first job):
+
+* caps its threads at ``threads_per_worker(workers)`` = max(1, cores // workers), so that
+  two workers on two cores never run two MKL or OpenBLAS threads each: it sets
+  ``OMP_NUM_THREADS``, ``MKL_NUM_THREADS`` and ``OPENBLAS_NUM_THREADS`` (read by the
+  libraries it loads later, e.g. pypardiso's MKL) and limits the libraries already loaded
+  with ``threadpoolctl``;
+* dies with its parent: ``prctl(PR_SET_PDEATHSIG, SIGKILL)`` on Linux (the kernel kills it
+  when the thread that started it ends, so use a pool from the thread that created it),
+  a thread polling ``os.getppid()`` elsewhere. A parent killed with SIGKILL leaves no
+  worker holding its files or locks;
+* ignores SIGINT: Ctrl-C reaches the whole process group, and the parent decides.
+
+The parent: within ``process_pool`` and the map calls, SIGTERM raises ``KeyboardInterrupt``
+(main thread only; the previous handler is restored afterwards). Leaving ``process_pool``
+by any exception (Ctrl-C, SIGTERM, a job's error, closing a map iterator early) cancels the
+pending jobs and kills the running workers at once, without waiting for their jobs; a
+normal exit waits for the submitted jobs. A job's exception is raised by the map calls
+(the pool is then torn down). Iterate the map calls to the end, or close them
+(``contextlib.closing``), so that an exception outside them still stops the workers.
+Linux starts workers with ``fork`` (cheap, the parent's imports are inherited), other
+platforms with their default.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import multiprocessing
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
+from contextlib import closing, contextmanager
+from typing import Any, TypeVar
+
+__all__ = ["THREAD_VARIABLES", "InlineExecutor", "WorkerPool", "available_cores",
+           "map_ordered", "map_unordered", "pool_size", "process_pool", "sigterm_as_interrupt",
+           "threads_per_worker"]
+
+J = TypeVar("J")
+R = TypeVar("R")
+Progress = Callable[[int, int, str], None]
+
+#: Environment variables that set the thread count of OpenMP, MKL and OpenBLAS.
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+#: How often a worker without PR_SET_PDEATHSIG checks that its parent is alive (s).
+PARENT_POLL_S = 0.5
+#: How long to wait for killed workers to be reaped (s).
+KILL_WAIT_S = 5.0
+_PR_SET_PDEATHSIG = 1
+
+
+def available_cores() -> int:
+    """The cores this process may use (its CPU affinity where the platform has one)."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return max(1, os.cpu_count() or 1)  # pragma: no cover
+
+
+def threads_per_worker(workers: int) -> int:
+    """BLAS/OpenMP threads each of ``workers`` processes may run: max(1, cores // workers)."""
+    return max(1, available_cores() // max(1, workers))
+
+
+def pool_size(workers: int | None, jobs: int) -> int:
+    """Worker processes for ``jobs`` jobs: ``workers`` (default: the cores), at most ``jobs``."""
+    if workers is not None and workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    return max(1, min(workers or available_cores(), jobs))
+
+
+# ---------------------------------------------------------------- the worker side
+def _watch_parent(parent_pid: int, interval: float = PARENT_POLL_S) -> threading.Thread:
+    """Start a daemon thread that ends this process once its parent is no longer
+    ``parent_pid`` (an orphan is re-parented, so ``os.getppid()`` changes)."""
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(interval)
+        os._exit(1)
+
+    thread = threading.Thread(target=watch, name="stitchsim-parent-watch", daemon=True)
+    thread.start()
+    return thread
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """Make the kernel SIGKILL this process when its parent ends (Linux), else poll."""
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            if libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0:
+                if os.getppid() != parent_pid:  # the parent died before prctl
+                    os._exit(1)
+                return
+        except (OSError, AttributeError):  # pragma: no cover - no prctl in this libc
+            pass
+    _watch_parent(parent_pid)  # pragma: no cover - other platforms
+
+
+def _init_worker(parent_pid: int, threads: int) -> None:
+    """The pool's initializer: signals, parent death, thread caps."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # fork copies the parent's handler
+    _die_with_parent(parent_pid)
+    for name in THREAD_VARIABLES:
+        os.environ[name] = str(threads)
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=threads)
+
+
+# ---------------------------------------------------------------- the parent side
+class WorkerPool(ProcessPoolExecutor):
+    """A ``ProcessPoolExecutor`` of ``workers`` processes initialised as described in the
+    module docstring, with ``kill_workers()``."""
+
+    def __init__(self, workers: int):
+        self.workers = workers
+        self.threads = threads_per_worker(workers)
+        method = "fork" if sys.platform.startswith("linux") else None
+        super().__init__(max_workers=workers, mp_context=multiprocessing.get_context(method),
+                         initializer=_init_worker, initargs=(os.getpid(), self.threads))
+
+    def kill_workers(self) -> None:
+        """Cancel the pending jobs and SIGKILL the workers now; their running jobs are
+        abandoned (their futures fail with ``BrokenProcessPool``)."""
+        processes = list((self._processes or {}).values())
+        manager = self._executor_manager_thread
+        self.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            try:
+                process.kill()
+            except (ProcessLookupError, ValueError):  # already gone, or closed
+                pass
+        deadline = time.monotonic() + KILL_WAIT_S
+        for process in processes:
+            process.join(max(0.0, deadline - time.monotonic()))
+        if manager is not None:
+            manager.join(max(0.0, deadline - time.monotonic()))
+
+
+class InlineExecutor(Executor):
+    """An executor without processes: ``submit`` runs the job at once, in this process."""
+
+    workers = 1
+    threads = None
+
+    def submit(self, fn: Callable[..., R], /, *args: Any, **kwargs: Any) -> Future[R]:
+        future: Future[R] = Future()
+        try:
+            future.set_result(fn(*args, **kwargs))
+        except Exception as exc:
+            future.set_exception(exc)
+        return future
+
+    def kill_workers(self) -> None:
+        """Nothing to kill."""
+
+
+@contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """Within the block, SIGTERM raises KeyboardInterrupt (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+@contextmanager
+def process_pool(workers: int | None = None) -> Iterator[WorkerPool | InlineExecutor]:
+    """A pool of ``workers`` processes (default: the cores), or an ``InlineExecutor`` for
+    one; an exception out of the block kills the workers at once (see the module docs)."""
+    if workers is not None and workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    n = workers or available_cores()
+    pool: WorkerPool | InlineExecutor = InlineExecutor() if n == 1 else WorkerPool(n)
+    try:
+        with sigterm_as_interrupt():
+            yield pool
+    except BaseException:
+        pool.kill_workers()
+        raise
+    pool.shutdown(wait=True)
+
+
+def map_unordered(fn: Callable[[J], R], jobs: Iterable[J], workers: int | None = None,
+                  progress: Progress | None = None) -> Iterator[tuple[int, R]]:
+    """``(index, fn(job))`` for every job, as they finish (in job order with one worker)."""
+    jobs = list(jobs)
+    total = len(jobs)
+    if not jobs:
+        return
+    n = pool_size(workers, total)
+    with sigterm_as_interrupt():
+        if n == 1:
+            for index, job in enumerate(jobs):
+                result = fn(job)
+                if progress is not None:
+                    progress(index + 1, total, "")
+                yield index, result
+            return
+        with process_pool(n) as pool:
+            futures = {pool.submit(fn, job): index for index, job in enumerate(jobs)}
+            for done, future in enumerate(as_completed(futures), start=1):
+                result = future.result()
+                if progress is not None:
+                    progress(done, total, "")
+                yield futures[future], result
+
+
+def map_ordered(fn: Callable[[J], R], jobs: Iterable[J], workers: int | None = None,
+                progress: Progress | None = None) -> Iterator[R]:
+    """``fn(job)`` for every job, in job order (each as soon as it and those before it are
+    done); ``progress`` counts finished jobs."""
+    ready: dict[int, R] = {}
+    following = 0
+    with closing(map_unordered(fn, jobs, workers, progress)) as results:
+        for index, result in results:
+            ready[index] = result
+            while following in ready:
+                yield ready.pop(following)
+                following += 1

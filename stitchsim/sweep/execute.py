@@ -3,7 +3,8 @@
 Two backends run the same module-level worker function (``worker.run_variant``) on the
 same picklable task dicts:
 
-* local: ``concurrent.futures.ProcessPoolExecutor(max_workers=workers)``;
+* local: ``stitchsim.pool.map_unordered`` (``workers`` processes, threads capped per worker,
+  workers that die with the sweep; one worker runs the variants in this process);
 * Dask: ``distributed.Client(address)`` for a running cluster, or a ``LocalCluster``
   (``n_workers=workers``, ``threads_per_worker=1``, worker processes) for ``"local"``.
   Scheduling, worker management and the re-running of tasks whose worker died are Dask's
@@ -16,24 +17,21 @@ worker is a row with ``status = "failed"``. If the backend itself breaks (a loca
 process dies, the Dask scheduler goes away, or a task raises outside the worker function,
 e.g. stitchsim missing on a Dask worker), the sweep stops with ``SweepAborted``: the rows
 written so far stay, and ``--resume`` continues. SIGTERM is handled like Ctrl-C
-(``KeyboardInterrupt``), so a terminated sweep shuts its workers down instead of orphaning
-them.
+(``KeyboardInterrupt``): the pending variants are cancelled and the local workers killed at
+once (the variants they were running write no row, so ``--resume`` runs them again).
 """
 
 from __future__ import annotations
 
-import concurrent.futures
-import os
-import signal
-import threading
 import time
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import closing, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from stitchsim.errors import InputError, StitchsimError
+from stitchsim.pool import available_cores, map_unordered, sigterm_as_interrupt
 from stitchsim.sweep.spec import SweepSpec, Variant
 from stitchsim.sweep.table import ResultsFile
 from stitchsim.sweep.worker import FEASIBILITY_COLUMNS, RESULT_COLUMNS, make_task, run_variant
@@ -96,71 +94,42 @@ class SweepSummary:
 
 def default_workers() -> int:
     """Worker processes by default: the cores this process may use."""
-    if hasattr(os, "sched_getaffinity"):
-        return max(1, len(os.sched_getaffinity(0)))
-    return max(1, os.cpu_count() or 1)  # pragma: no cover
+    return available_cores()
 
 
 # ------------------------------------------------------------------ backends
-class _Backend:
-    """Submit tasks, iterate over finished futures, get results."""
-
-    workers: int | None
-
-    def submit(self, task: dict[str, Any]) -> Any:
-        raise NotImplementedError
-
-    def completed(self, futures: list[Any]) -> Iterator[Any]:
-        raise NotImplementedError
-
-    def is_variant_failure(self, exc: BaseException) -> bool:
-        """Whether an exception from a future belongs to its variant (a failed row) rather
-        than to the backend (abort)."""
-        return False
+# A backend turns the tasks into ``(task index, row)`` pairs as the variants finish; any
+# exception it raises means the backend broke (the sweep stops with SweepAborted).
+Rows = Iterator[tuple[int, dict[str, Any]]]
 
 
-class _LocalBackend(_Backend):
-    def __init__(self, pool: concurrent.futures.ProcessPoolExecutor, workers: int):
-        self.pool, self.workers = pool, workers
-
-    def submit(self, task):
-        return self.pool.submit(run_variant, task)
-
-    def completed(self, futures):
-        return concurrent.futures.as_completed(futures)
+def _local_rows(tasks: list[dict[str, Any]], workers: int) -> Rows:
+    """The local backend: ``stitchsim.pool`` (in this process for one worker)."""
+    return map_unordered(run_variant, tasks, workers)
 
 
-class _DaskBackend(_Backend):
-    def __init__(self, client, workers: int | None):
-        from distributed import as_completed
+def _dask_rows(client, tasks: list[dict[str, Any]]) -> Rows:
+    """The Dask backend; a ``KilledWorker`` is that variant's failed row."""
+    from distributed import KilledWorker, as_completed
 
-        self.client, self.workers, self._as_completed = client, workers, as_completed
-
-    def submit(self, task):
-        # The key names the variant; run_variant is deterministic, so a scheduler that
-        # already holds this key (another client, same variant) may hand back its result.
-        return self.client.submit(run_variant, task, key=f"stitchsim-sweep-{task['variant_id']}")
-
-    def completed(self, futures):
-        return self._as_completed(futures)
-
-    def is_variant_failure(self, exc):
-        from distributed import KilledWorker
-
-        return isinstance(exc, KilledWorker)
-
-
-@contextmanager
-def _local_backend(workers: int) -> Iterator[_Backend]:
-    pool = concurrent.futures.ProcessPoolExecutor(max_workers=workers)
+    # The key names the variant; run_variant is deterministic, so a scheduler that already
+    # holds this key (another client, same variant) may hand back its result.
+    futures = {client.submit(run_variant, task, key=f"stitchsim-sweep-{task['variant_id']}"):
+               index for index, task in enumerate(tasks)}
     try:
-        yield _LocalBackend(pool, workers)
+        for future in as_completed(futures):
+            try:
+                row = future.result()
+            except KilledWorker as exc:
+                row = {"status": "failed", "error": f"{type(exc).__name__}: {exc}"}
+            yield futures[future], row
     finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+        client.cancel(list(futures))
 
 
 @contextmanager
-def _dask_backend(address: str, workers: int | None) -> Iterator[_Backend]:
+def _dask_client(address: str, workers: int | None) -> Iterator[tuple[Any, int | None]]:
+    """``(client, workers)`` for a LocalCluster (``address == "local"``) or a scheduler."""
     try:
         from distributed import Client, LocalCluster
     except ImportError:
@@ -173,33 +142,16 @@ def _dask_backend(address: str, workers: int | None) -> Iterator[_Backend]:
         with LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                           dashboard_address=None, silence_logs=logging.ERROR) as cluster, \
                 Client(cluster) as client:
-            yield _DaskBackend(client, n)
+            yield client, n
         return
     try:
         client = Client(address, timeout=DASK_CONNECT_TIMEOUT_S)
     except (OSError, TimeoutError, ValueError) as exc:
         raise InputError(f"--dask: cannot connect to {address}: {exc}") from None
     try:
-        yield _DaskBackend(client, None)
+        yield client, None
     finally:
         client.close()
-
-
-@contextmanager
-def _sigterm_as_interrupt() -> Iterator[None]:
-    """Within the block, SIGTERM raises KeyboardInterrupt (main thread only)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def handler(signum, frame):
-        raise KeyboardInterrupt
-
-    previous = signal.signal(signal.SIGTERM, handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
 
 
 # --------------------------------------------------------------------- sweep
@@ -239,53 +191,53 @@ def run_sweep(spec: SweepSpec, out: str | Path, workers: int | None = None,
         if not todo:
             return summary
         n = min(workers or default_workers(), len(todo))
+        tasks = [make_task(v.variant_id, v.scenario, v.planner, spec.feasibility, spec.source)
+                 for v in todo]
         start = time.perf_counter()
         try:
-            with _sigterm_as_interrupt():
-                backend = (_local_backend(n) if dask is None
-                           else _dask_backend(dask, n if dask == "local" else None))
-                with backend as b:
-                    summary.workers = b.workers
-                    _run(spec, todo, b, results, summary, start, progress)
+            with sigterm_as_interrupt():
+                if dask is None:
+                    summary.workers = n
+                    _run(todo, _local_rows(tasks, n), results, summary, start, progress)
+                else:
+                    with _dask_client(dask, n if dask == "local" else None) as (client, w):
+                        summary.workers = w
+                        _run(todo, _dask_rows(client, tasks), results, summary, start,
+                             progress)
         except BaseException:
             results.discard_if_unused()  # e.g. an unreachable scheduler: no empty file left
             raise
     return summary
 
 
-def _run(spec: SweepSpec, todo: list[Variant], backend: _Backend, results: ResultsFile,
-         summary: SweepSummary, start: float,
-         progress: Callable[[int, int, str], None] | None) -> None:
-    futures = {}
-    for v in todo:
-        task = make_task(v.variant_id, v.scenario, v.planner, spec.feasibility, spec.source)
-        futures[backend.submit(task)] = v
-    for future in backend.completed(list(futures)):
-        variant = futures[future]
-        try:
-            row = future.result()
-        except Exception as exc:
-            if not backend.is_variant_failure(exc):
-                for f in futures:
-                    f.cancel()
+def _run(todo: list[Variant], rows: Rows, results: ResultsFile, summary: SweepSummary,
+         start: float, progress: Callable[[int, int, str], None] | None) -> None:
+    """Append each finished variant's row; a broken backend raises SweepAborted."""
+    with closing(rows):  # however this ends, the backend stops its workers
+        while True:
+            try:
+                index, row = next(rows)
+            except StopIteration:
+                return
+            except Exception as exc:
                 left = len(todo) - summary.ran
                 raise SweepAborted(f"the workers stopped ({type(exc).__name__}: {exc}); "
                                    f"{left} variants not run; the {summary.ran} finished "
                                    f"ones are in {results.path}: rerun with --resume"
                                    ) from None
-            row = {"status": "failed", "error": f"{type(exc).__name__}: {exc}"}
-        row.update(variant_id=variant.variant_id, planner=variant.planner,
-                   **variant.axis_values)
-        results.append(row)
-        if row["status"] == "ok":
-            summary.ok += 1
-        else:
-            summary.failed += 1
-            summary.failures.append((variant, row.get("error") or ""))
-        summary.insertion_time_s += row.get("wall_time_s") or 0.0
-        summary.task_time_s += row.get("task_time_s") or 0.0
-        summary.elapsed_s = time.perf_counter() - start
-        if progress is not None:
-            left = len(todo) - summary.ran
-            progress(summary.ran, len(todo), f"ok {summary.ok}, failed {summary.failed}, "
-                     f"left {left}, {summary.rate_per_min:.1f} variants/min")
+            variant = todo[index]
+            row.update(variant_id=variant.variant_id, planner=variant.planner,
+                       **variant.axis_values)
+            results.append(row)
+            if row["status"] == "ok":
+                summary.ok += 1
+            else:
+                summary.failed += 1
+                summary.failures.append((variant, row.get("error") or ""))
+            summary.insertion_time_s += row.get("wall_time_s") or 0.0
+            summary.task_time_s += row.get("task_time_s") or 0.0
+            summary.elapsed_s = time.perf_counter() - start
+            if progress is not None:
+                left = len(todo) - summary.ran
+                progress(summary.ran, len(todo), f"ok {summary.ok}, failed {summary.failed}, "
+                         f"left {left}, {summary.rate_per_min:.1f} variants/min")

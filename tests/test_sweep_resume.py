@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import time
 
@@ -103,6 +104,28 @@ def test_resume_refuses_another_specs_file(finished, tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "are not this spec's" in err[0]
     assert out.read_bytes() == contents
+
+
+@pytest.mark.parametrize("content", [
+    b"notes about a sweep\nwritten by hand, no newline at the end",
+    b"\xff\xfe\x00binary",
+    b"variant_id,status\nabc,ok\nde",
+    None,
+], ids=["text", "binary", "other-header", "bad-row"])
+def test_resume_never_changes_a_file_it_did_not_write(finished, tmp_path, capsys, content):
+    spec_path, out, contents = finished
+    if content is None:  # this spec's header, a row of the wrong width, a partial line
+        content = contents.splitlines(keepends=True)[0] + b"a,b\n" + b"c,d,e"
+    foreign = tmp_path / "foreign.csv"
+    foreign.write_bytes(content)
+    os.utime(foreign, ns=(1_500_000_000_000_000_000, 1_500_000_000_000_000_000))
+    assert main(["sweep", str(spec_path), "-o", str(foreign), "--resume"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"stitchsim: error: {foreign}: "), err
+    if content[:10] != contents[:10]:
+        assert "not a sweep results file" in err[0] or "are not this spec's" in err[0]
+    assert foreign.read_bytes() == content
+    assert foreign.stat().st_mtime_ns == 1_500_000_000_000_000_000
 
 
 def test_one_sweep_at_a_time_per_file(finished):

@@ -7,8 +7,9 @@
   crash mid-write, e.g. a full disk, has no final newline and is dropped on resume).
 * An exclusive advisory lock (``flock``, where the platform has it) keeps two sweeps from
   appending to the same file at once.
-* Resuming checks that the header is this spec's, drops a partial last line and returns
-  the ``variant_id`` of every row already there.
+* Resuming first checks, read-only, that the file is this spec's (header and whole rows of
+  its width; a file that is not is left untouched and named in the error), then drops a
+  partial last line and returns the ``variant_id`` of every row already there.
 
 Cells: floats are written with ``repr`` (they read back exactly), None as an empty cell,
 booleans as true/false, lists as JSON; messages are single-line.
@@ -82,7 +83,11 @@ class ResultsFile:
 
     @classmethod
     def open(cls, path: str | Path, columns: tuple[str, ...], resume: bool) -> ResultsFile:
-        """Create ``path`` (error if it exists, unless ``resume``) or reopen it to resume."""
+        """Create ``path`` (error if it exists, unless ``resume``) or reopen it to resume.
+
+        An existing file is checked read-only first (this spec's header, whole rows of its
+        width): a file that fails the check is left exactly as it was.
+        """
         path = Path(path)
         out = cls(path, tuple(columns))
         flags = os.O_RDWR | os.O_APPEND
@@ -94,6 +99,8 @@ class ResultsFile:
                 check_new_output(path, resume)
                 raise
         else:
+            if not out.created:
+                out._check(_read(path))  # before opening it for writing
             out._fd = os.open(path, flags | os.O_CREAT, 0o666)
         try:
             out._lock()
@@ -111,33 +118,49 @@ class ResultsFile:
         except BlockingIOError:
             raise InputError(f"{self.path}: another sweep is writing this file") from None
 
-    def _prepare(self) -> None:
-        """Read what is there (resume), drop a partial last line, write the header if new."""
-        size = os.fstat(self._fd).st_size
-        data = os.pread(self._fd, size, 0) if size else b""
-        if data and not data.endswith(b"\n"):
-            keep = data.rfind(b"\n") + 1
-            os.ftruncate(self._fd, keep)
-            data = data[:keep]
-            self.dropped_partial = True
-        if not data:
-            self._write(format_row(list(self.columns)))
-            return
+    def _check(self, data: bytes) -> tuple[set[str], int]:
+        """Validate a results file's contents without changing anything: the ``variant_id``
+        of its rows, and the length of its whole lines (a partial last line is a row cut
+        by a crash). InputError naming the file if it is not this spec's results file."""
+        keep = data.rfind(b"\n") + 1
+        header_line = format_row(list(self.columns))
+        if keep == 0:  # no whole line: empty, or a header cut short by a crash
+            if header_line.startswith(data):
+                return set(), 0
+            raise InputError(f"{self.path}: not a sweep results file (no header line)")
         try:
-            reader = csv.reader(io.StringIO(data.decode("utf-8")))
+            reader = csv.reader(io.StringIO(data[:keep].decode("utf-8")))
             header = tuple(next(reader))
+            rows = list(reader)
         except (UnicodeDecodeError, csv.Error, StopIteration) as exc:
             raise InputError(f"{self.path}: not a sweep results file ({exc})") from None
         if header != self.columns:
+            if "variant_id" not in header:
+                raise InputError(f"{self.path}: not a sweep results file (its first line is "
+                                 "not a sweep header)")
             raise InputError(f"{self.path}: its columns ({', '.join(header)}) are not this "
                              f"spec's ({', '.join(self.columns)}): resume the spec that wrote "
                              "it, or write to a new file")
         index = header.index("variant_id")
-        for line, row in enumerate(reader, start=2):
+        finished = set()
+        for line, row in enumerate(rows, start=2):
             if len(row) != len(header):
                 raise InputError(f"{self.path}: line {line}: {len(row)} cells, expected "
                                  f"{len(header)}")
-            self.finished.add(row[index])
+            finished.add(row[index])
+        return finished, keep
+
+    def _prepare(self) -> None:
+        """Check what is there (under the lock), then drop a partial last line and write
+        the header if the file is new."""
+        size = os.fstat(self._fd).st_size
+        data = os.pread(self._fd, size, 0) if size else b""
+        self.finished, keep = self._check(data)
+        if keep < len(data):
+            os.ftruncate(self._fd, keep)
+            self.dropped_partial = keep > 0
+        if keep == 0:
+            self._write(format_row(list(self.columns)))
 
     def _write(self, data: bytes) -> None:
         written = os.write(self._fd, data)
@@ -166,6 +189,15 @@ class ResultsFile:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _read(path: Path) -> bytes:
+    """A file's bytes, read-only (InputError naming it if it cannot be read)."""
+    try:
+        with open(path, "rb") as handle:
+            return handle.read()
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read it: {exc.strerror or exc}") from None
 
 
 def read_rows(path: str | Path) -> list[dict[str, str]]:

@@ -8,7 +8,7 @@ from stitchsim.cli import main
 from stitchsim.errors import InputError
 from stitchsim.scenario import load_scenario
 from stitchsim.sweep.spec import load_sweep_spec, variant_id
-from tests.sweep_support import ROOT, run_cli, write_spec
+from tests.sweep_support import CHEAP_BASE, ROOT, run_cli, write_spec
 
 TWO_AXES = """
 planners = ["none", "open-loop"]
@@ -61,6 +61,26 @@ def test_variant_ids_are_stable_and_follow_the_physics(tmp_path):
     assert variant_id(renamed, v.planner) == v.variant_id
     thicker = {**v.scenario, "tissue": {**v.scenario["tissue"], "thickness_mm": 9.0}}
     assert variant_id(thicker, v.planner) != v.variant_id
+
+
+def _spec_with_arm(folder, arm: bytes):
+    """TWO_AXES on a base whose [robot] names arm.xml beside it (written with ``arm``)."""
+    folder.mkdir(parents=True)
+    spec = write_spec(folder, TWO_AXES)
+    (folder / "base.toml").write_text(CHEAP_BASE + '[robot]\narm_file = "arm.xml"\n')
+    (folder / "arm.xml").write_bytes(arm)
+    return load_sweep_spec(spec)
+
+
+def test_variant_ids_follow_the_arm_file_content_not_its_path(tmp_path):
+    arm = (ROOT / "models" / "panda.xml").read_bytes()
+    a = _spec_with_arm(tmp_path / "checkout", arm)
+    b = _spec_with_arm(tmp_path / "other" / "machine", arm)
+    paths = {s.variants[0].scenario["robot"]["arm_file"] for s in (a, b)}
+    assert len(paths) == 2  # the scenarios hold absolute paths
+    assert [v.variant_id for v in a.variants] == [v.variant_id for v in b.variants]
+    edited = _spec_with_arm(tmp_path / "edited", arm + b"<!-- a recalibrated arm -->\n")
+    assert not {v.variant_id for v in edited.variants} & {v.variant_id for v in a.variants}
 
 
 def test_latin_hypercube_axes_are_sampled_jointly_with_the_seed(tmp_path):

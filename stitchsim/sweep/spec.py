@@ -141,8 +141,23 @@ def _is_number(value: Any) -> bool:
 
 
 def variant_id(scenario: dict[str, Any], planner: str) -> str:
-    """Stable id of (scenario dict, planner): 16 hex digits of SHA-256 of canonical JSON."""
+    """Stable id of (scenario dict, planner): 16 hex digits of SHA-256 of canonical JSON.
+
+    The ``[robot]`` arm file counts by its content (SHA-256 of its bytes, not of files it
+    includes), not by its absolute path, so the same spec gives the same ids in any
+    checkout on any machine, and an edited arm file gives new ones.
+    """
     physics = {k: v for k, v in scenario.items() if k not in ("name", "description")}
+    robot = physics.get("robot")
+    if isinstance(robot, dict) and robot.get("arm_file") is not None:
+        path = Path(robot["arm_file"])
+        try:
+            digest = hashlib.sha256(path.read_bytes()).hexdigest()
+        except OSError as exc:
+            raise InputError(f"{path}: robot.arm_file: cannot read it: "
+                             f"{exc.strerror or exc}") from None
+        physics["robot"] = {**{k: v for k, v in robot.items() if k != "arm_file"},
+                            "arm_file_sha256": digest}
     text = json.dumps({"planner": planner, "scenario": physics}, sort_keys=True,
                       separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(text.encode()).hexdigest()[:16]

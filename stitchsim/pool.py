@@ -4,14 +4,18 @@ Three calls; ``fn`` must be a module-level function (it is pickled by name), ``j
 iterable of picklable arguments, ``workers`` the processes (default: the cores this process
 may use, at most one per job)::
 
-    map_ordered(fn, jobs, workers=None, progress=None)    -> iterator of results, job order
-    map_unordered(fn, jobs, workers=None, progress=None)  -> iterator of (index, result),
-                                                             in completion order
-    with process_pool(workers) as pool: ...               -> a ProcessPoolExecutor (submit,
-                                                             map, as_completed on its futures)
+    map_ordered(fn, jobs, workers=None, progress=None, threads=None)
+        -> iterator of results, in job order
+    map_unordered(fn, jobs, workers=None, progress=None, threads=None)
+        -> iterator of (index, result), in completion order
+    with process_pool(workers, threads=None) as pool: ...
+        -> a ProcessPoolExecutor (submit, map; concurrent.futures.as_completed)
 
 ``progress(done, total, "")`` is called after each finished job. ``workers == 1`` runs the
-jobs in this process, one after the other (no pool); results never depend on ``workers``.
+jobs in this process, one after the other (no pool). Which worker runs a job never changes
+its result, but the BLAS/PARDISO thread count can, at round-off: the 10 x 10 block's exit
+error is 1.8884878807155232 mm with one MKL thread, ...5019 with two (each reproducible).
+Pass the same ``threads`` (e.g. 1) to get bitwise the same results for any ``workers``.
 Example::
 
     from stitchsim.pool import map_ordered
@@ -19,11 +23,12 @@ Example::
 
 What every worker process does (the initializer, before its first job):
 
-* caps its threads at ``threads_per_worker(workers)`` = max(1, cores // workers), so that
-  two workers on two cores never run two MKL or OpenBLAS threads each: it sets
-  ``OMP_NUM_THREADS``, ``MKL_NUM_THREADS`` and ``OPENBLAS_NUM_THREADS`` (read by the
-  libraries it loads later, e.g. pypardiso's MKL) and limits the libraries already loaded
-  with ``threadpoolctl``;
+* caps its threads at ``threads`` (default ``threads_per_worker(workers)`` =
+  max(1, cores // workers)), so that two workers on two cores never run two MKL or
+  OpenBLAS threads each (on the shared 2-core machine at load 6, one 10 x 10 run took
+  14 s with one MKL thread, 41 s with two): it sets ``OMP_NUM_THREADS``,
+  ``MKL_NUM_THREADS`` and ``OPENBLAS_NUM_THREADS`` (read by the libraries it loads later,
+  e.g. pypardiso's MKL) and limits those already loaded with ``threadpoolctl``;
 * dies with its parent: ``prctl(PR_SET_PDEATHSIG, SIGKILL)`` on Linux (the kernel kills it
   when the thread that started it ends, so use a pool from the thread that created it),
   a thread polling ``os.getppid()`` elsewhere. A parent killed with SIGKILL leaves no
@@ -135,11 +140,11 @@ def _init_worker(parent_pid: int, threads: int) -> None:
 # ---------------------------------------------------------------- the parent side
 class WorkerPool(ProcessPoolExecutor):
     """A ``ProcessPoolExecutor`` of ``workers`` processes initialised as described in the
-    module docstring, with ``kill_workers()``."""
+    module docstring (``threads`` each, default cores // workers), with ``kill_workers()``."""
 
-    def __init__(self, workers: int):
+    def __init__(self, workers: int, threads: int | None = None):
         self.workers = workers
-        self.threads = threads_per_worker(workers)
+        self.threads = threads or threads_per_worker(workers)
         method = "fork" if sys.platform.startswith("linux") else None
         super().__init__(max_workers=workers, mp_context=multiprocessing.get_context(method),
                          initializer=_init_worker, initargs=(os.getpid(), self.threads))
@@ -163,21 +168,37 @@ class WorkerPool(ProcessPoolExecutor):
 
 
 class InlineExecutor(Executor):
-    """An executor without processes: ``submit`` runs the job at once, in this process."""
+    """An executor without processes: ``submit`` runs the job at once, in this process
+    (within ``threadpool_limits(threads)`` if ``threads`` is given)."""
 
     workers = 1
-    threads = None
+
+    def __init__(self, threads: int | None = None):
+        self.threads = threads
 
     def submit(self, fn: Callable[..., R], /, *args: Any, **kwargs: Any) -> Future[R]:
         future: Future[R] = Future()
         try:
-            future.set_result(fn(*args, **kwargs))
+            with _limited(self.threads):
+                future.set_result(fn(*args, **kwargs))
         except Exception as exc:
             future.set_exception(exc)
         return future
 
     def kill_workers(self) -> None:
         """Nothing to kill."""
+
+
+@contextmanager
+def _limited(threads: int | None) -> Iterator[None]:
+    """BLAS/OpenMP threads limited to ``threads`` within the block (no limit for None)."""
+    if threads is None:
+        yield
+        return
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=threads):
+        yield
 
 
 @contextmanager
@@ -198,13 +219,16 @@ def sigterm_as_interrupt() -> Iterator[None]:
 
 
 @contextmanager
-def process_pool(workers: int | None = None) -> Iterator[WorkerPool | InlineExecutor]:
-    """A pool of ``workers`` processes (default: the cores), or an ``InlineExecutor`` for
-    one; an exception out of the block kills the workers at once (see the module docs)."""
+def process_pool(workers: int | None = None, threads: int | None = None
+                 ) -> Iterator[WorkerPool | InlineExecutor]:
+    """A pool of ``workers`` processes (default: the cores) of ``threads`` threads each, or
+    an ``InlineExecutor`` for one; an exception out of the block kills the workers at once
+    (see the module docstring)."""
     if workers is not None and workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     n = workers or available_cores()
-    pool: WorkerPool | InlineExecutor = InlineExecutor() if n == 1 else WorkerPool(n)
+    pool: WorkerPool | InlineExecutor = (InlineExecutor(threads) if n == 1
+                                         else WorkerPool(n, threads))
     try:
         with sigterm_as_interrupt():
             yield pool
@@ -215,8 +239,10 @@ def process_pool(workers: int | None = None) -> Iterator[WorkerPool | InlineExec
 
 
 def map_unordered(fn: Callable[[J], R], jobs: Iterable[J], workers: int | None = None,
-                  progress: Progress | None = None) -> Iterator[tuple[int, R]]:
-    """``(index, fn(job))`` for every job, as they finish (in job order with one worker)."""
+                  progress: Progress | None = None, threads: int | None = None
+                  ) -> Iterator[tuple[int, R]]:
+    """``(index, fn(job))`` for every job, as they finish (in job order with one worker);
+    ``threads`` per job: default cores // workers (all cores, uncapped, with one worker)."""
     jobs = list(jobs)
     total = len(jobs)
     if not jobs:
@@ -225,12 +251,13 @@ def map_unordered(fn: Callable[[J], R], jobs: Iterable[J], workers: int | None =
     with sigterm_as_interrupt():
         if n == 1:
             for index, job in enumerate(jobs):
-                result = fn(job)
+                with _limited(threads):
+                    result = fn(job)
                 if progress is not None:
                     progress(index + 1, total, "")
                 yield index, result
             return
-        with process_pool(n) as pool:
+        with process_pool(n, threads) as pool:
             futures = {pool.submit(fn, job): index for index, job in enumerate(jobs)}
             for done, future in enumerate(as_completed(futures), start=1):
                 result = future.result()
@@ -240,12 +267,12 @@ def map_unordered(fn: Callable[[J], R], jobs: Iterable[J], workers: int | None =
 
 
 def map_ordered(fn: Callable[[J], R], jobs: Iterable[J], workers: int | None = None,
-                progress: Progress | None = None) -> Iterator[R]:
+                progress: Progress | None = None, threads: int | None = None) -> Iterator[R]:
     """``fn(job)`` for every job, in job order (each as soon as it and those before it are
     done); ``progress`` counts finished jobs."""
     ready: dict[int, R] = {}
     following = 0
-    with closing(map_unordered(fn, jobs, workers, progress)) as results:
+    with closing(map_unordered(fn, jobs, workers, progress, threads)) as results:
         for index, result in results:
             ready[index] = result
             while following in ready:

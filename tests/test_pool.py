@@ -105,3 +105,19 @@ def test_a_worker_without_pdeathsig_still_notices_its_parent_is_gone():
     start = time.monotonic()
     done = subprocess.run([sys.executable, "-c", code], env=cli_env(), timeout=20)
     assert done.returncode == 1 and time.monotonic() - start < 10
+
+
+def _mkl_threads(_: int) -> int:
+    from threadpoolctl import threadpool_info
+
+    return max(t["num_threads"] for t in threadpool_info() if t["user_api"] == "blas")
+
+
+def test_threads_can_be_fixed_for_any_number_of_workers():
+    # the same thread count per job whatever the workers: bitwise the same results
+    here = _mkl_threads(0)
+    assert list(map_ordered(_mkl_threads, range(2), workers=1, threads=1)) == [1, 1]
+    assert list(map_ordered(_mkl_threads, range(2), workers=2, threads=1)) == [1, 1]
+    with process_pool(1, threads=1) as pool:
+        assert pool.submit(_mkl_threads, 0).result() == 1
+    assert _mkl_threads(0) == here  # restored in this process

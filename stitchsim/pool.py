@@ -60,6 +60,8 @@ from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_complet
 from contextlib import closing, contextmanager
 from typing import Any, TypeVar
 
+from threadpoolctl import threadpool_limits
+
 __all__ = ["THREAD_VARIABLES", "InlineExecutor", "WorkerPool", "available_cores",
            "map_ordered", "map_unordered", "pool_size", "process_pool", "sigterm_as_interrupt",
            "threads_per_worker"]
@@ -132,8 +134,6 @@ def _init_worker(parent_pid: int, threads: int) -> None:
     _die_with_parent(parent_pid)
     for name in THREAD_VARIABLES:
         os.environ[name] = str(threads)
-    from threadpoolctl import threadpool_limits
-
     threadpool_limits(limits=threads)
 
 
@@ -195,8 +195,6 @@ def _limited(threads: int | None) -> Iterator[None]:
     if threads is None:
         yield
         return
-    from threadpoolctl import threadpool_limits
-
     with threadpool_limits(limits=threads):
         yield
 

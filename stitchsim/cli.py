@@ -177,16 +177,8 @@ def run_table1(args: argparse.Namespace):
         if out:
             check_writable(out)
     scenarios = paper_scenarios(args.scenarios)
-    bars = []
-
-    def progress(label):
-        bar = _bar(label, args.quiet)
-        bars.append(bar)
-        return bar
-
-    rows = table1(scenarios, progress=progress)
-    for bar in bars:
-        bar.close()
+    with _bar("Table 1 (4 objects, unplanned and planned)", args.quiet) as bar:
+        rows = table1(scenarios, progress=bar)
     print("Table 1: exit error (mm), unplanned vs planned (open-loop), ours beside the paper's")
     print(format_table(rows))
     for r in rows:

@@ -5,14 +5,12 @@ lambda, mu, friction, cutting force and thickness each off by up to +-spread (re
 On each: ``none`` (unplanned), ``open-loop`` (the nominal plan's needle poses executed on
 the true tissue, as in the paper's experiments) and ``closed-loop`` (servo on the measured
 exit marker).
-Runs are independent and go to a process pool on the local cores.
+Runs are independent and go to the process pool (``stitchsim.pool``) on the local cores.
 """
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -22,6 +20,7 @@ from stitchsim.errors import ConvergenceError, InputError
 from stitchsim.insertion import execute, simulate
 from stitchsim.needle_path import NeedlePath
 from stitchsim.planning import ClosedLoopPlanner, OpenLoopPlanner
+from stitchsim.pool import map_ordered
 from stitchsim.runner import PERTURBABLE, perturbed
 from stitchsim.scenario import Scenario
 
@@ -110,19 +109,7 @@ def robustness(scenario: Scenario, samples: int = 16, spread: float = 0.3, seed:
     path: NeedlePath = plan.path
     jobs = [(i, scenario, path, dict(zip(PARAMETERS, map(float, row), strict=True)),
              noise_mm) for i, row in enumerate(changes)]
-    workers = workers or os.cpu_count() or 1
-    results: list[SampleResult] = []
-    if workers == 1:
-        for k, job in enumerate(jobs):
-            results.append(_run_sample(job))
-            if progress:
-                progress(k + 1, len(jobs), "")
-    else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            for k, res in enumerate(pool.map(_run_sample, jobs)):
-                results.append(res)
-                if progress:
-                    progress(k + 1, len(jobs), "")
+    results = list(map_ordered(_run_sample, jobs, workers, progress))
     return RobustnessStudy(scenario.name, spread, seed, noise_mm, plan.exit_error_mm, results)
 
 

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from stitchsim.errors import ConvergenceError
 from stitchsim.insertion import InsertionResult
+from stitchsim.pool import map_ordered
 from stitchsim.runner import run_plan
 from stitchsim.scenario import Scenario, load_scenario
 
@@ -57,30 +58,35 @@ def paper_scenarios(folder: str | Path = "scenarios") -> dict[str, Scenario]:
     return {key: load_scenario(folder / name) for key, name in SCENARIO_FILES.items()}
 
 
-def table1(scenarios: dict[str, Scenario],
-           progress: Callable[[str], Callable[[int, int, str], None] | None] | None = None
-           ) -> list[Table1Row]:
-    """Run unplanned and open-loop planned insertions of each object.
+def _run_job(job: tuple[str, Scenario, str]) -> tuple[InsertionResult | None, str]:
+    """One Table 1 insertion (a pool worker): (result, "") or (None, why it failed)."""
+    key, scenario, plan = job
+    try:
+        return run_plan(scenario, plan), ""
+    except ConvergenceError as exc:
+        return None, f"{plan}: {exc}"
 
-    ``progress(label)`` may return a per-run progress callback. A run that does not converge
-    becomes a row with ``failure`` set (and None for its error), not an exception.
+
+def table1(scenarios: dict[str, Scenario], workers: int | None = None,
+           progress: Callable[[int, int, str], None] | None = None) -> list[Table1Row]:
+    """Run unplanned and open-loop planned insertions of each object, on ``workers``
+    processes (``stitchsim.pool``; default: the cores), planned runs (the longest) first.
+
+    ``progress(done, total, message)`` after each run. A run that does not converge becomes
+    a row with ``failure`` set (and None for its error), not an exception.
     """
+    jobs = [(key, scenario, plan) for plan in ("open-loop", "none")
+            for key, scenario in scenarios.items()]
+    results: dict[tuple[str, str], tuple[InsertionResult | None, str]] = {}
+    for job, outcome in zip(jobs, map_ordered(_run_job, jobs, workers, progress), strict=True):
+        results[job[0], job[2]] = outcome
     rows = []
-    for key, scenario in scenarios.items():
+    for key in scenarios:
         paper_u, paper_p = PAPER_TABLE1_MM[key]
-        results: dict[str, InsertionResult | None] = {}
-        failure = ""
-        for plan in ("none", "open-loop"):
-            try:
-                results[plan] = run_plan(scenario, plan,
-                                         progress=progress(f"{key} {plan}") if progress else None)
-            except ConvergenceError as exc:
-                results[plan] = None
-                failure += f"{plan}: {exc}; "
-        u, p = results["none"], results["open-loop"]
+        (u, fail_u), (p, fail_p) = results[key, "none"], results[key, "open-loop"]
+        failure = "; ".join(f for f in (fail_u, fail_p) if f)
         rows.append(Table1Row(key, u.exit_error_mm if u else None,
-                              p.exit_error_mm if p else None, paper_u, paper_p,
-                              failure.strip("; "), u, p))
+                              p.exit_error_mm if p else None, paper_u, paper_p, failure, u, p))
     return rows
 
 

@@ -18,7 +18,9 @@ from dataclasses import asdict, dataclass
 
 from stitchsim.errors import ConvergenceError, InputError
 from stitchsim.insertion import execute, simulate
+from stitchsim.needle_path import NeedlePath
 from stitchsim.planning import ClosedLoopPlanner, OpenLoopPlanner
+from stitchsim.pool import map_ordered
 from stitchsim.runner import perturbed
 from stitchsim.scenario import Scenario
 
@@ -45,20 +47,27 @@ class MismatchRow:
         return asdict(self) | {"reduction_pct": self.reduction_pct}
 
 
-def mismatch_scan(nominal: Scenario, errors: list[float], log=print) -> list[MismatchRow]:
-    """One row per stiffness error s (see the module docstring)."""
+def _scan_job(job: tuple[Scenario, NeedlePath, float]) -> MismatchRow:
+    """One stiffness error s (a pool worker): unplanned, the plan executed, closed loop."""
+    nominal, path, s = job
+    true = perturbed(nominal, {"lam": s, "mu": s})
+    try:
+        none = simulate(true).exit_error_mm
+        replay = execute(path, true).exit_error_mm
+        closed = simulate(true, ClosedLoopPlanner()).exit_error_mm
+        return MismatchRow(s, none, replay, closed)
+    except ConvergenceError as exc:
+        return MismatchRow(s, None, None, None, failure=str(exc))
+
+
+def mismatch_scan(nominal: Scenario, errors: list[float], log=print,
+                  workers: int | None = None) -> list[MismatchRow]:
+    """One row per stiffness error s (see the module docstring), the rows on ``workers``
+    processes (``stitchsim.pool``)."""
     plan = simulate(nominal, OpenLoopPlanner())
     log(f"{nominal.name}: nominal open-loop plan {plan.exit_error_mm:.4f} mm")
     rows = []
-    for s in errors:
-        true = perturbed(nominal, {"lam": s, "mu": s})
-        try:
-            none = simulate(true).exit_error_mm
-            replay = execute(plan.path, true).exit_error_mm
-            closed = simulate(true, ClosedLoopPlanner()).exit_error_mm
-            row = MismatchRow(s, none, replay, closed)
-        except ConvergenceError as exc:
-            row = MismatchRow(s, None, None, None, failure=str(exc))
+    for row in map_ordered(_scan_job, [(nominal, plan.path, s) for s in errors], workers):
         rows.append(row)
         log(format_row(row))
     return rows

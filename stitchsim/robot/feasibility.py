@@ -504,8 +504,8 @@ def feasibility_from_arrays(
     centre_mm: ArrayLike,
     tissue_size_mm: tuple[float, float, float],
     config: RobotConfig | None = None,
-    needle_force_n: ArrayLike | None = None,
-    needle_moment_nmm: ArrayLike | None = None,
+    needle_force_N: ArrayLike | None = None,
+    needle_moment_Nmm: ArrayLike | None = None,
     needle: NeedleGeometry | None = None,
 ) -> FeasibilityReport:
     """check_feasibility from the insertion simulation's arrays and (W, H, thickness) in mm;
@@ -514,8 +514,8 @@ def feasibility_from_arrays(
     stitch = Stitch(
         np.asarray(theta_rad, dtype=float),
         np.asarray(centre_mm, dtype=float),
-        None if needle_force_n is None else np.asarray(needle_force_n, dtype=float),
-        None if needle_moment_nmm is None else np.asarray(needle_moment_nmm, dtype=float),
+        None if needle_force_N is None else np.asarray(needle_force_N, dtype=float),
+        None if needle_moment_Nmm is None else np.asarray(needle_moment_Nmm, dtype=float),
         radius_mm=needle.radius_mm,
     )
     report, _ = check_feasibility(stitch, TissueBlock(*tissue_size_mm), config, needle=needle)

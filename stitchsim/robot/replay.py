@@ -121,11 +121,11 @@ def _waypoint_loads(
     knots = np.arange(stitch.n_steps + 1, dtype=float)
     force = zeros
     moment = zeros.copy()
-    if stitch.needle_force_n is not None:
-        planar = np.column_stack([np.interp(step, knots, c) for c in stitch.needle_force_n.T])
+    if stitch.needle_force_N is not None:
+        planar = np.column_stack([np.interp(step, knots, c) for c in stitch.needle_force_N.T])
         force = scene.frame.forces_to_world(planar)
-    if stitch.needle_moment_nmm is not None:
-        moment = scene.frame.moments_to_world(np.interp(step, knots, stitch.needle_moment_nmm))
+    if stitch.needle_moment_Nmm is not None:
+        moment = scene.frame.moments_to_world(np.interp(step, knots, stitch.needle_moment_Nmm))
     return force, moment
 
 

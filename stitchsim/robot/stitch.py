@@ -35,8 +35,8 @@ class Stitch:
     Attributes:
         theta_rad: (N+1,) tip angle about the centre, rad, CCW from +x_t.
         centre_mm: (N+1, 2) needle centre in the tissue plane, mm.
-        needle_force_n: (N+1, 2) force of the tissue on the needle, tissue plane, N; or None.
-        needle_moment_nmm: (N+1,) moment of the tissue on the needle about its centre and
+        needle_force_N: (N+1, 2) force of the tissue on the needle, tissue plane, N; or None.
+        needle_moment_Nmm: (N+1,) moment of the tissue on the needle about its centre and
             n_t, N mm; or None.
         nominal_step_rad: the insertion's step_rad (rad; sets the needle's turn rate).
         radius_mm: the needle's radius R, mm (a centre motion of R * nominal_step_rad takes
@@ -45,8 +45,8 @@ class Stitch:
 
     theta_rad: NDArray[np.float64]
     centre_mm: NDArray[np.float64]
-    needle_force_n: NDArray[np.float64] | None = None
-    needle_moment_nmm: NDArray[np.float64] | None = None
+    needle_force_N: NDArray[np.float64] | None = None
+    needle_moment_Nmm: NDArray[np.float64] | None = None
     nominal_step_rad: float = NOMINAL_STEP_RAD
     radius_mm: float = DEFAULT_RADIUS_MM
 
@@ -69,22 +69,22 @@ class Stitch:
                 raise InputError(f"stitch: {name} must be > 0, got {value!r}")
         object.__setattr__(self, "theta_rad", theta)
         object.__setattr__(self, "centre_mm", centre)
-        if self.needle_force_n is not None:
-            force = np.asarray(self.needle_force_n, dtype=float)
+        if self.needle_force_N is not None:
+            force = np.asarray(self.needle_force_N, dtype=float)
             if force.shape != (theta.size, 2) or not np.all(np.isfinite(force)):
                 raise InputError(
                     f"stitch: needle_force_N must be finite with shape ({theta.size}, 2), "
                     f"got {force.shape}"
                 )
-            object.__setattr__(self, "needle_force_n", force)
-        if self.needle_moment_nmm is not None:
-            moment = np.asarray(self.needle_moment_nmm, dtype=float).reshape(-1)
+            object.__setattr__(self, "needle_force_N", force)
+        if self.needle_moment_Nmm is not None:
+            moment = np.asarray(self.needle_moment_Nmm, dtype=float).reshape(-1)
             if moment.shape != theta.shape or not np.all(np.isfinite(moment)):
                 raise InputError(
                     f"stitch: needle_moment_Nmm must be finite with shape ({theta.size},), "
                     f"got {moment.shape}"
                 )
-            object.__setattr__(self, "needle_moment_nmm", moment)
+            object.__setattr__(self, "needle_moment_Nmm", moment)
 
     @property
     def n_steps(self) -> int:
@@ -141,16 +141,16 @@ class StitchWaypoints:
         time_s: (M,) time since the start of the stitch, s.
         theta_rad: (M,) tip angle (linear in time within each step: the angle on the circle).
         centre_mm: (M, 2) needle centre (linear in time within each step).
-        needle_force_n: (M, 2) or None, linearly interpolated.
-        needle_moment_nmm: (M,) or None, linearly interpolated.
+        needle_force_N: (M, 2) or None, linearly interpolated.
+        needle_moment_Nmm: (M,) or None, linearly interpolated.
     """
 
     step: NDArray[np.float64]
     time_s: NDArray[np.float64]
     theta_rad: NDArray[np.float64]
     centre_mm: NDArray[np.float64]
-    needle_force_n: NDArray[np.float64] | None
-    needle_moment_nmm: NDArray[np.float64] | None
+    needle_force_N: NDArray[np.float64] | None
+    needle_moment_Nmm: NDArray[np.float64] | None
 
     def __len__(self) -> int:
         return self.step.size
@@ -190,9 +190,9 @@ def interpolate_stitch(
         time_s=np.interp(steps, knots, knot_time),
         theta_rad=resample(stitch.theta_rad),
         centre_mm=resample(stitch.centre_mm),
-        needle_force_n=None if stitch.needle_force_n is None else resample(stitch.needle_force_n),
-        needle_moment_nmm=(
-            None if stitch.needle_moment_nmm is None else resample(stitch.needle_moment_nmm)
+        needle_force_N=None if stitch.needle_force_N is None else resample(stitch.needle_force_N),
+        needle_moment_Nmm=(
+            None if stitch.needle_moment_Nmm is None else resample(stitch.needle_moment_Nmm)
         ),
     )
 

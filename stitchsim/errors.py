@@ -1,12 +1,57 @@
 """Exceptions shared across stitchsim."""
 
+from __future__ import annotations
+
 
 class StitchsimError(Exception):
     """Base class of stitchsim's own errors."""
 
 
 class InputError(StitchsimError, ValueError):
-    """Bad user input (scenario file, CLI argument): the CLI prints it on one line, exit 2."""
+    """Bad user input (scenario file, CLI argument, library parameter): one line, CLI exit 2.
+
+    ``InputError(source, field, problem)`` carries where the input came from and what is
+    wrong with it; ``str()`` is the one line ``SOURCE: FIELD: PROBLEM`` (``SOURCE: PROBLEM``
+    when there is no field), e.g. ``scenarios/x.toml: tissue.height_mm: must be > 0, got
+    -3.0`` or ``run_plan: noise_mm: must be >= 0, got -1.0``.
+
+    Attributes:
+        source: the file path, or the library function / CLI option whose argument is bad
+            (None for a message given whole, ``InputError("one line")``).
+        field: dotted field path inside the source (``tissue.height_mm``), or the
+            parameter name of a library function (``noise_mm``); None if the whole source
+            is meant.
+        problem: what is wrong, e.g. ``must be > 0, got -3.0``.
+
+    Library modules name their parameter (``source="run_plan", field="noise_mm"``); only
+    ``stitchsim.cli`` words errors as command-line flags (``--noise-mm``).
+    """
+
+    def __init__(self, source: str | None, field: str | None = None,
+                 problem: str | None = None) -> None:
+        if problem is None:
+            if field is not None:
+                raise TypeError("InputError(source, field, problem): give the problem")
+            source, problem = None, source  # one finished line, InputError("...")
+        if problem is None:
+            raise TypeError("InputError needs a problem")
+        self.source = source
+        self.field = field
+        self.problem = problem
+        super().__init__(source, field, problem)
+
+    def __str__(self) -> str:
+        return ": ".join(p for p in (self.source, self.field, self.problem) if p)
+
+    def __reduce__(self):  # pickles through process pools with its attributes
+        return (type(self), (self.source, self.field, self.problem))
+
+    def relocated(self, source: str | None = None, field: str | None = None,
+                  problem: str | None = None) -> InputError:
+        """A copy with some of source, field and problem replaced."""
+        return InputError(self.source if source is None else source,
+                          self.field if field is None else field,
+                          self.problem if problem is None else problem)
 
 
 class ConvergenceError(StitchsimError, RuntimeError):

@@ -13,7 +13,7 @@ Layout (defaults in brackets; ``width_mm`` and ``height_mm`` are required)::
     [tissue]
     width_mm = 100.0                     # W: reference body [0, W] x [0, H]
     height_mm = 100.0                    # H
-    thickness_mm = 20.0                  # [DEFAULT_THICKNESS_MM] out-of-plane depth
+    thickness_mm = 4.5506                # [DEFAULT_THICKNESS_MM, calibrated] depth
     lam_MPa = 0.189151                   # [paper] Lamé lambda
     mu_MPa = 0.147688                    # [paper] Lamé mu
     spacing_mm = 2.5                     # [2.5] particle spacing h away from the needle
@@ -59,10 +59,18 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from stitchsim.config import (
+    check_dataclass,
+    check_keys,
+    check_table,
+    check_text,
+    read_dataclass,
+    setting,
+)
 from stitchsim.errors import InputError
 from stitchsim.needles import DEFAULT_NEEDLE, NEEDLE_PRESETS
 from stitchsim.rkpm.material import MATERIALS
-from stitchsim.rkpm.model import DEFAULT_DILATION_FACTOR
+from stitchsim.rkpm.model import DEFAULT_DILATION_FACTOR, graded_particle_count
 
 #: Paper values (Heydari Khabbaz & Patriciu 2011).
 PAPER_LAM_MPA = 0.189151
@@ -72,48 +80,63 @@ PAPER_STEP_RAD = 0.08
 PAPER_FRICTION_N_PER_MM = 0.0602
 PAPER_CUTTING_FORCE_N = 0.7
 
-#: Out-of-plane thickness that turns the paper's per-object forces into the 2D
+#: Out-of-plane thickness (mm) that turns the paper's per-object forces into the 2D
 #: model's forces per mm. Calibrated once on the 10x10 object against Table 1's
 #: unplanned error (1.89 mm) by ``stitchsim calibrate`` (see README); the other
-#: objects are predictions. The scenario files carry the calibrated value.
-DEFAULT_THICKNESS_MM = 20.0
+#: objects are predictions. The paper scenario files carry the same calibrated value, so a
+#: scenario that leaves thickness_mm out gets the calibrated forces.
+DEFAULT_THICKNESS_MM = 4.5506
+
+#: Largest particle count a scenario may ask for, estimated from the block, the spacings and
+#: the refinement zones around the bite before anything is built. Measured: one assembly and
+#: factorisation of a 60 025-particle block peaks at 7.6 GiB (25 921: 0.84 GiB), so one run
+#: fits a 24 GiB machine (parallel workers each need their own). The paper scenarios have
+#: 1 400 - 2 550 particles.
+MAX_PARTICLES = 60_000
+
+#: Most refinement levels between tissue.spacing_mm and tissue.needle_spacing_mm.
+MAX_REFINEMENT_LEVELS = 30
+
+#: Needle fields that ``needle.preset`` sets unless they are given explicitly.
+PRESET_FIELDS = ("radius_mm", "arc_rad", "wire_diameter_mm")
 
 
 @dataclass(frozen=True)
 class TissueSpec:
-    width_mm: float
-    height_mm: float
-    thickness_mm: float = DEFAULT_THICKNESS_MM
-    lam_MPa: float = PAPER_LAM_MPA
-    mu_MPa: float = PAPER_MU_MPA
-    spacing_mm: float = 2.5
-    needle_spacing_mm: float = 0.625
-    dilation_factor: float = DEFAULT_DILATION_FACTOR
-    material: str = "svk"
-    clamped_edge: str = "right"
-    supported_edge: str = "none"
-    support_stiffness_MPa_per_mm: float = 1.0
+    width_mm: float = setting(gt=0)
+    height_mm: float = setting(gt=0)
+    thickness_mm: float = setting(DEFAULT_THICKNESS_MM, gt=0)
+    lam_MPa: float = setting(PAPER_LAM_MPA, gt=0)
+    mu_MPa: float = setting(PAPER_MU_MPA, gt=0)
+    spacing_mm: float = setting(2.5, gt=0)
+    needle_spacing_mm: float = setting(0.625, gt=0)
+    dilation_factor: float = setting(DEFAULT_DILATION_FACTOR, gt=1.0, le=4.0)
+    material: str = setting("svk", choices=MATERIALS)
+    clamped_edge: str = setting("right", choices=("left", "right", "bottom"))
+    supported_edge: str = setting("none", choices=("none", "left", "right", "bottom"))
+    support_stiffness_MPa_per_mm: float = setting(1.0, gt=0)
 
 
 @dataclass(frozen=True)
 class NeedleSpec:
     #: a name from ``stitchsim.needles.NEEDLE_PRESETS``; it sets radius_mm, arc_rad and
     #: wire_diameter_mm unless the file gives them
-    preset: str = DEFAULT_NEEDLE
-    radius_mm: float = SH_RADIUS_MM
-    arc_rad: float = math.pi
-    wire_diameter_mm: float = NEEDLE_PRESETS[DEFAULT_NEEDLE].wire_diameter_mm
-    step_rad: float = PAPER_STEP_RAD
-    friction_N_per_mm: float = PAPER_FRICTION_N_PER_MM
-    cutting_force_N: float = PAPER_CUTTING_FORCE_N
-    cutting_radius_mm: float = 1.5
-    breakthrough_mm: float = 0.25
+    preset: str = setting(DEFAULT_NEEDLE, choices=NEEDLE_PRESETS)
+    radius_mm: float = setting(SH_RADIUS_MM, gt=0)
+    #: the needle's arc: at least a half circle, or it cannot reach from entry to exit
+    arc_rad: float = setting(math.pi, ge=math.pi, lt=2 * math.pi, range_text="[pi, 2 pi)")
+    wire_diameter_mm: float = setting(NEEDLE_PRESETS[DEFAULT_NEEDLE].wire_diameter_mm, gt=0)
+    step_rad: float = setting(PAPER_STEP_RAD, gt=0, le=0.5)
+    friction_N_per_mm: float = setting(PAPER_FRICTION_N_PER_MM, ge=0)
+    cutting_force_N: float = setting(PAPER_CUTTING_FORCE_N, ge=0)
+    cutting_radius_mm: float = setting(1.5, ge=0)
+    breakthrough_mm: float = setting(0.25, ge=0)
 
 
 @dataclass(frozen=True)
 class BiteSpec:
-    centre_x_mm: float = 25.0
-    direction: str = "clockwise"
+    centre_x_mm: float = setting(25.0)
+    direction: str = setting("clockwise", choices=("clockwise", "counterclockwise"))
 
     @property
     def turn_sign(self) -> int:
@@ -123,8 +146,14 @@ class BiteSpec:
 
 @dataclass(frozen=True)
 class SolverSpec:
-    max_newton_iterations: int = 30
-    constraint_tol_mm: float = 1e-9
+    max_newton_iterations: int = setting(30, ge=1)
+    constraint_tol_mm: float = setting(1e-9, gt=0)
+
+
+def preset_values(name: str) -> dict[str, float]:
+    """The needle fields a preset sets (``PRESET_FIELDS``): radius, arc, wire diameter."""
+    preset = NEEDLE_PRESETS[name]
+    return {f: getattr(preset, f) for f in PRESET_FIELDS}
 
 
 @dataclass(frozen=True)
@@ -158,7 +187,14 @@ class Scenario:
         return new
 
     def with_values(self, **dotted: float | str) -> Scenario:
-        """A copy with fields changed by dotted name: with_values(**{"tissue.lam_MPa": 0.2})."""
+        """A copy with fields changed by dotted name: with_values(**{"tissue.lam_MPa": 0.2}).
+
+        Setting ``needle.preset`` also sets the preset's radius, arc and wire diameter,
+        unless the same call gives them."""
+        preset = dotted.get("needle.preset")
+        if isinstance(preset, str) and preset in NEEDLE_PRESETS:
+            dotted = {**{f"needle.{k}": v for k, v in preset_values(preset).items()},
+                      **dotted}
         sections: dict[str, Any] = {}
         for key, value in dotted.items():
             section, _, name = key.partition(".")
@@ -177,76 +213,26 @@ class Scenario:
 
 _SECTIONS: dict[str, type] = {"tissue": TissueSpec, "needle": NeedleSpec, "bite": BiteSpec,
                               "solver": SolverSpec}
-_REQUIRED = {("tissue", "width_mm"), ("tissue", "height_mm")}
-_CHOICES = {("tissue", "clamped_edge"): ("left", "right", "bottom"),
-            ("tissue", "material"): tuple(MATERIALS),
-            ("tissue", "supported_edge"): ("none", "left", "right", "bottom"),
-            ("bite", "direction"): ("clockwise", "counterclockwise")}
-
-
-def _fail(source: str, name: str, what: str) -> InputError:
-    return InputError(f"{source}: {name}: {what}")
-
-
-def _coerce(source: str, name: str, value: Any, default: Any) -> Any:
-    """Type-check one value against the type of its default."""
-    if isinstance(default, bool):
-        if not isinstance(value, bool):
-            raise _fail(source, name, f"must be true or false, got {value!r}")
-        return value
-    if isinstance(default, int):
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise _fail(source, name, f"must be an integer, got {value!r}")
-        return value
-    if isinstance(default, float):
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise _fail(source, name, f"must be a number, got {value!r}")
-        value = float(value)
-        if not math.isfinite(value):
-            raise _fail(source, name, f"must be finite, got {value!r}")
-        return value
-    if isinstance(default, str):
-        if not isinstance(value, str):
-            raise _fail(source, name, f"must be a string, got {value!r}")
-        return value
-    return value
+_TOP_FIELDS = ("name", "description", *_SECTIONS, "robot")
 
 
 def scenario_from_dict(data: dict[str, Any], source: str = "<memory>",
                        default_name: str = "scenario") -> Scenario:
     """Build and validate a Scenario from parsed TOML (a nested dict)."""
-    if not isinstance(data, dict):
-        raise _fail(source, "<top>", "must be a TOML table")
-    known_top = {"name", "description", "robot", *_SECTIONS}
-    for key in data:
-        if key not in known_top:
-            raise _fail(source, key,
-                        f"unknown field (expected one of: {', '.join(sorted(known_top))})")
-    name = data.get("name", default_name)
-    if not isinstance(name, str) or not name.strip():
-        raise _fail(source, "name", f"must be a non-empty string, got {name!r}")
-    description = data.get("description", "")
-    if not isinstance(description, str):
-        raise _fail(source, "description", f"must be a string, got {description!r}")
+    check_table(data, source, "<top>")
+    check_keys(data, _TOP_FIELDS, source)
+    name = check_text(data.get("name", default_name), source, "name")
+    description = check_text(data.get("description", ""), source, "description",
+                             nonempty=False)
     sections: dict[str, Any] = {}
     for section, cls in _SECTIONS.items():
-        table = data.get(section, {})
-        if not isinstance(table, dict):
-            raise _fail(source, section, "must be a table ([" + section + "])")
-        fields = {f.name: f for f in dataclasses.fields(cls)}
-        for key in table:
-            if key not in fields:
-                raise _fail(source, f"{section}.{key}",
-                            f"unknown field (expected one of: {', '.join(fields)})")
-        values = {}
-        for fname, f in fields.items():
-            dotted = f"{section}.{fname}"
-            if fname in table:
-                default = f.default if f.default is not dataclasses.MISSING else 0.0
-                values[fname] = _coerce(source, dotted, table[fname], default)
-            elif (section, fname) in _REQUIRED:
-                raise _fail(source, dotted, "missing (required)")
-        sections[section] = cls(**values)
+        table = check_table(data.get(section, {}), source, section)
+        fill = None
+        if section == "needle":
+            preset = table.get("preset", DEFAULT_NEEDLE)
+            if isinstance(preset, str) and preset in NEEDLE_PRESETS:
+                fill = preset_values(preset)  # explicit values in the table win
+        sections[section] = read_dataclass(cls, table, source, section, fill=fill)
     robot = None
     if "robot" in data:
         robot = _robot_from_dict(data["robot"], source)
@@ -257,84 +243,87 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<memory>",
 
 
 def _robot_from_dict(table: Any, source: str):
-    if not isinstance(table, dict):
-        raise _fail(source, "robot", "must be a table ([robot])")
+    check_table(table, source, "robot")
     try:
         from stitchsim.robot.config import robot_config_from_dict
     except ImportError:  # pragma: no cover - robot package not installed
-        raise _fail(source, "robot", "the robot package is not available") from None
+        raise InputError(source, "robot", "the robot package is not available") from None
     return robot_config_from_dict(table, source)
 
 
+def estimated_particle_count(s: Scenario) -> float:
+    """Particles of the scenario's tissue (``stitchsim.insertion.build_tissue``), counted
+    from the block, the spacings and the refinement zones without building anything
+    (exact for valid scenarios; ``inf`` where the count overflows a float)."""
+    from stitchsim.insertion import needle_zones
+
+    t = s.tissue
+    return graded_particle_count(t.width_mm, t.height_mm, t.spacing_mm, needle_zones(s))
+
+
 def validate(s: Scenario, source: str) -> None:
-    """Range and physical-consistency checks (raise InputError naming the field)."""
-    t, n, b, so = s.tissue, s.needle, s.bite, s.solver
+    """Field checks (types' ranges and choices, declared on the dataclasses) and the
+    physical-consistency checks between fields; InputError naming the field."""
+    t, n, b = s.tissue, s.needle, s.bite
+    for section in ("tissue", "needle", "bite", "solver"):
+        check_dataclass(getattr(s, section), source, section)
+    if s.robot is not None:
+        from stitchsim.robot.config import check_robot_config
 
-    def positive(name: str, value: float) -> None:
-        if not value > 0:
-            raise _fail(source, name, f"must be > 0, got {value!r}")
-
-    def non_negative(name: str, value: float) -> None:
-        if not value >= 0:
-            raise _fail(source, name, f"must be >= 0, got {value!r}")
-
-    for name in ("width_mm", "height_mm", "thickness_mm", "lam_MPa", "mu_MPa", "spacing_mm"):
-        positive(f"tissue.{name}", getattr(t, name))
-    if not 1.0 < t.dilation_factor <= 4.0:
-        raise _fail(source, "tissue.dilation_factor", f"must be in (1, 4], got {t.dilation_factor}")
-    for (section, fname), choices in _CHOICES.items():
-        value = getattr(getattr(s, section), fname)
-        if value not in choices:
-            raise _fail(source, f"{section}.{fname}",
-                        f"must be one of {', '.join(choices)}, got {value!r}")
-    positive("tissue.support_stiffness_MPa_per_mm", t.support_stiffness_MPa_per_mm)
+        check_robot_config(s.robot, source)
     if t.supported_edge == t.clamped_edge:
-        raise _fail(source, "tissue.supported_edge",
-                    f"the {t.clamped_edge} edge is already clamped")
-    positive("needle.radius_mm", n.radius_mm)
-    if not 0 < n.step_rad <= 0.5:
-        raise _fail(source, "needle.step_rad", f"must be in (0, 0.5] rad, got {n.step_rad}")
-    non_negative("needle.friction_N_per_mm", n.friction_N_per_mm)
-    non_negative("needle.cutting_force_N", n.cutting_force_N)
-    non_negative("needle.cutting_radius_mm", n.cutting_radius_mm)
-    non_negative("needle.breakthrough_mm", n.breakthrough_mm)
+        raise InputError(source, "tissue.supported_edge",
+                         f"the {t.clamped_edge} edge is already clamped")
     if n.breakthrough_mm > n.radius_mm / 4:
-        raise _fail(source, "needle.breakthrough_mm",
-                    f"must be at most a quarter of the needle radius, got {n.breakthrough_mm}")
+        raise InputError(source, "needle.breakthrough_mm", "must be at most a quarter of the "
+                         f"needle radius, got {n.breakthrough_mm}")
     if n.cutting_radius_mm > n.radius_mm / 2:
-        raise _fail(source, "needle.cutting_radius_mm",
-                    f"must be at most half the needle radius, got {n.cutting_radius_mm}")
+        raise InputError(source, "needle.cutting_radius_mm", "must be at most half the "
+                         f"needle radius, got {n.cutting_radius_mm}")
+    if not n.wire_diameter_mm < n.radius_mm / 4:
+        raise InputError(source, "needle.wire_diameter_mm", "must be below a quarter of the "
+                         f"needle radius ({n.radius_mm / 4:.4g} mm), got {n.wire_diameter_mm}")
     if n.radius_mm >= t.height_mm:
-        raise _fail(source, "needle.radius_mm",
-                    f"the needle ({n.radius_mm} mm) would pass through the bottom of a "
-                    f"{t.height_mm} mm high block: the radius must be below tissue.height_mm")
+        raise InputError(source, "needle.radius_mm",
+                         f"the needle ({n.radius_mm} mm) would pass through the bottom of a "
+                         f"{t.height_mm} mm high block: the radius must be below "
+                         "tissue.height_mm")
     if 2 * n.radius_mm >= t.width_mm:
-        raise _fail(source, "needle.radius_mm",
-                    f"a bite of 2R = {2 * n.radius_mm} mm does not fit the "
-                    f"{t.width_mm} mm wide block")
-    positive("tissue.needle_spacing_mm", t.needle_spacing_mm)
+        raise InputError(source, "needle.radius_mm",
+                         f"a bite of 2R = {2 * n.radius_mm} mm does not fit the "
+                         f"{t.width_mm} mm wide block")
     ratio = t.spacing_mm / t.needle_spacing_mm
+    if not ratio <= 2.0**MAX_REFINEMENT_LEVELS:
+        raise InputError(source, "tissue.needle_spacing_mm",
+                         f"must be at least tissue.spacing_mm / 2^{MAX_REFINEMENT_LEVELS}, got "
+                         f"{t.needle_spacing_mm} with spacing_mm = {t.spacing_mm}")
     levels = round(math.log2(ratio)) if ratio >= 1 else -1
     if levels < 0 or abs(ratio - 2**levels) > 1e-9 * ratio:
-        raise _fail(source, "tissue.needle_spacing_mm",
-                    f"must be tissue.spacing_mm divided by a power of 2 (1, 2, 4, ...), got "
-                    f"{t.needle_spacing_mm} with spacing_mm = {t.spacing_mm}")
+        raise InputError(source, "tissue.needle_spacing_mm",
+                         "must be tissue.spacing_mm divided by a power of 2 (1, 2, 4, ...), "
+                         f"got {t.needle_spacing_mm} with spacing_mm = {t.spacing_mm}")
     segment = n.radius_mm * n.step_rad
     if t.needle_spacing_mm > 1.5 * segment:
-        raise _fail(source, "tissue.needle_spacing_mm",
-                    f"must be at most 1.5 x the track segment R * step_rad = {segment:.3g} mm, "
-                    f"or the pointwise track constraints lock the tissue; got "
-                    f"{t.needle_spacing_mm}")
+        raise InputError(source, "tissue.needle_spacing_mm",
+                         f"must be at most 1.5 x the track segment R * step_rad = "
+                         f"{segment:.3g} mm, or the pointwise track constraints lock the "
+                         f"tissue; got {t.needle_spacing_mm}")
     if t.spacing_mm > min(t.width_mm, t.height_mm) / 4:
-        raise _fail(source, "tissue.spacing_mm", "must give at least 4 particle spacings "
-                    "across the block")
+        raise InputError(source, "tissue.spacing_mm", "must give at least 4 particle spacings "
+                         "across the block")
     lo, hi = b.centre_x_mm - n.radius_mm, b.centre_x_mm + n.radius_mm
     if lo <= 0 or hi >= t.width_mm:
-        raise _fail(source, "bite.centre_x_mm",
-                    f"the bite [{lo:g}, {hi:g}] mm leaves the top edge [0, {t.width_mm:g}] mm")
-    if so.max_newton_iterations < 1:
-        raise _fail(source, "solver.max_newton_iterations", "must be >= 1")
-    positive("solver.constraint_tol_mm", so.constraint_tol_mm)
+        raise InputError(source, "bite.centre_x_mm",
+                         f"the bite [{lo:g}, {hi:g}] mm leaves the top edge "
+                         f"[0, {t.width_mm:g}] mm")
+    count = estimated_particle_count(s)
+    if not count <= MAX_PARTICLES:
+        coarse = graded_particle_count(t.width_mm, t.height_mm, t.spacing_mm, [])
+        raise InputError(source, "tissue", f"needs {count:.3g} particles ({coarse:.3g} at "
+                         f"spacing_mm = {t.spacing_mm:g} over width_mm x height_mm = "
+                         f"{t.width_mm:g} x {t.height_mm:g}, the rest refined to "
+                         f"needle_spacing_mm = {t.needle_spacing_mm:g} around the bite), "
+                         f"more than the limit of {MAX_PARTICLES:,}")
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
@@ -343,13 +332,13 @@ def read_toml(path: str | Path) -> dict[str, Any]:
     try:
         text = Path(path).read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise InputError(f"{source}: file not found") from None
+        raise InputError(source, None, "file not found") from None
     except (IsADirectoryError, PermissionError, UnicodeDecodeError, OSError) as exc:
-        raise InputError(f"{source}: cannot read ({exc.__class__.__name__})") from None
+        raise InputError(source, None, f"cannot read ({exc.__class__.__name__})") from None
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{source}: TOML syntax error: {exc}") from None
+        raise InputError(source, None, f"TOML syntax error: {exc}") from None
 
 
 def load_scenario(path: str | Path) -> Scenario:

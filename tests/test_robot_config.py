@@ -45,19 +45,19 @@ def test_relative_arm_file_is_resolved_against_base_dir(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("table", "field", "words"),
     [
-        ({"step_tme_s": 0.1}, "robot.step_tme_s", "unknown key"),
-        ({"step_time_s": "fast"}, "robot.step_time_s", "expected a number"),
-        ({"step_time_s": True}, "robot.step_time_s", "expected a number"),
+        ({"step_tme_s": 0.1}, "robot.step_tme_s", "unknown field"),
+        ({"step_time_s": "fast"}, "robot.step_time_s", "must be a number"),
+        ({"step_time_s": True}, "robot.step_time_s", "must be a number"),
         ({"step_time_s": 0}, "robot.step_time_s", "must be in (0"),
         ({"step_time_s": -0.1}, "robot.step_time_s", "must be in (0"),
         ({"step_time_s": float("nan")}, "robot.step_time_s", "finite"),
         ({"base_yaw_deg": 270}, "robot.base_yaw_deg", "[-180, 180]"),
-        ({"base_offset_mm": [1, 2]}, "robot.base_offset_mm", "expected 3 numbers"),
-        ({"base_offset_mm": [1, 2, "3"]}, "robot.base_offset_mm", "expected 3 numbers"),
-        ({"base_offset_mm": [1e6, 0, 0]}, "robot.base_offset_mm", "within"),
+        ({"base_offset_mm": [1, 2]}, "robot.base_offset_mm", "must be 3 numbers"),
+        ({"base_offset_mm": [1, 2, "3"]}, "robot.base_offset_mm", "must be 3 numbers"),
+        ({"base_offset_mm": [1e6, 0, 0]}, "robot.base_offset_mm", "in [-3000, 3000]"),
         ({"grasp_from_swage_rad": 2.0}, "robot.grasp_from_swage_rad", "must be in (0"),
         ({"grasp_from_swage_rad": 0.0}, "robot.grasp_from_swage_rad", "must be in (0"),
-        ({"arm_file": 3}, "robot.arm_file", "expected a non-empty path"),
+        ({"arm_file": 3}, "robot.arm_file", "must be a non-empty path"),
         ({"arm_file": "/no/such/arm.xml"}, "robot.arm_file", "no such file"),
     ],
 )
@@ -71,5 +71,5 @@ def test_errors_name_source_and_field(table: dict, field: str, words: str) -> No
 
 
 def test_not_a_table() -> None:
-    with pytest.raises(InputError, match=r"^scenarios/demo.toml: robot: expected a table"):
+    with pytest.raises(InputError, match=r"^scenarios/demo.toml: robot: must be a table"):
         robot_config_from_dict([1, 2], SOURCE)  # type: ignore[arg-type]

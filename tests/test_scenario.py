@@ -1,5 +1,7 @@
 """Scenario files: defaults, derived geometry, and one test per kind of input error."""
 
+import dataclasses
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -105,3 +107,122 @@ def test_cli_bad_file_is_one_line_exit_2_no_traceback(tmp_path):
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and "tissue.height_mm" in lines[0] and str(path) in lines[0]
     assert "Traceback" not in out.stderr
+
+
+# ------------------------------------------------------ sizes the machine cannot hold
+def one_line_error(path) -> str:
+    with pytest.raises(InputError) as info:
+        load_scenario(path)
+    message = str(info.value)
+    assert "\n" not in message and message.startswith(str(path))
+    return message
+
+
+def test_huge_width_is_refused_at_load_by_the_particle_limit(tmp_path):
+    message = one_line_error(write(tmp_path, VALID.replace("100.0", "1e300")))
+    assert "tissue" in message and "particles" in message and "60,000" in message
+
+
+@pytest.mark.parametrize("spacing", [1e-12, 2.5 / 2**40, 2.5 / 2**8])
+def test_tiny_needle_spacing_is_refused_at_load(tmp_path, spacing):
+    """2.5 / 2^8 mm needs 2.7 million particles; 1e-12 and 2.5 / 2^40 mm are more than the
+    30 refinement levels below spacing_mm = 2.5 that a scenario may ask for."""
+    text = VALID.replace("[tissue]", f"[tissue]\nneedle_spacing_mm = {spacing!r}")
+    message = one_line_error(write(tmp_path, text))
+    assert "tissue" in message and "needle_spacing_mm" in message
+
+
+def test_particle_estimate_is_the_count_of_the_built_particles():
+    from stitchsim.insertion import needle_zones
+    from stitchsim.rkpm.model import graded_particle_count, graded_particles
+    from stitchsim.scenario import MAX_PARTICLES, estimated_particle_count
+
+    base = load_scenario(ROOT / "scenarios" / "block_10x10.toml")
+    cases = [load_scenario(ROOT / "scenarios" / f"{name}.toml") for name in PAPER_OBJECTS]
+    cases += [base.with_values(**{"tissue.width_mm": 97.3, "tissue.height_mm": 41.9,
+                                  "bite.centre_x_mm": 31.0}),
+              base.with_values(**{"needle.preset": "CT-1", "tissue.spacing_mm": 5.0}),
+              base.with_values(**{"tissue.needle_spacing_mm": 0.3125})]
+    for s in cases:
+        t = s.tissue
+        particles, _ = graded_particles(t.width_mm, t.height_mm, t.spacing_mm, needle_zones(s))
+        assert estimated_particle_count(s) == len(particles) <= MAX_PARTICLES
+    assert graded_particle_count(1e300, 1.0, 1e-300, []) == float("inf")
+
+
+# ------------------------------------------------------------------ files it names
+def test_a_missing_arm_file_is_refused_when_the_scenario_is_made(tmp_path):
+    """At load (the [robot] table) and for a scenario changed in code: not only once the
+    robot scene is built after the simulation."""
+    from stitchsim.robot.config import RobotConfig
+
+    missing = tmp_path / "no_arm.xml"
+    message = one_line_error(write(tmp_path, VALID + f"[robot]\narm_file = '{missing}'\n"))
+    assert "robot.arm_file" in message and "no such file" in message
+    s = load_scenario(write(tmp_path, VALID))
+    with pytest.raises(InputError, match="robot.arm_file: no such file"):
+        s.replace(robot=RobotConfig(arm_file=str(missing)))
+    with pytest.raises(InputError, match="robot.arm_file"):
+        s.replace(robot=RobotConfig(arm_file=str(tmp_path)))  # a folder
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root reads files without read permission")
+def test_an_unreadable_arm_file_is_refused_at_load(tmp_path):
+    arm = tmp_path / "arm.xml"
+    arm.write_text("<mujoco/>")
+    arm.chmod(0)
+    try:
+        message = one_line_error(write(tmp_path, VALID + "[robot]\narm_file = 'arm.xml'\n"))
+    finally:
+        arm.chmod(0o600)
+    assert "robot.arm_file" in message and "cannot read" in message
+
+
+# ------------------------------------------------------------------- needle presets
+def test_needle_preset_sets_radius_arc_and_wire(tmp_path):
+    from stitchsim.needles import NEEDLE_PRESETS
+
+    ct1 = NEEDLE_PRESETS["CT-1"]
+    s = load_scenario(write(tmp_path, VALID + "[needle]\npreset = 'CT-1'\n"))
+    assert s.needle.preset == "CT-1"
+    assert (s.needle.radius_mm, s.needle.arc_rad, s.needle.wire_diameter_mm) == (
+        ct1.radius_mm, ct1.arc_rad, ct1.wire_diameter_mm)
+    assert s.desired_exit_mm[0] == pytest.approx(25 - ct1.radius_mm)
+    # explicit values win over the preset's
+    s = load_scenario(write(tmp_path, VALID + "[needle]\npreset = 'CT-1'\nradius_mm = 10.0\n"))
+    assert (s.needle.radius_mm, s.needle.wire_diameter_mm) == (10.0, ct1.wire_diameter_mm)
+    # in code, setting the preset brings its geometry too; the SH default is the paper's
+    sh = load_scenario(write(tmp_path, VALID))
+    assert (sh.needle.preset, sh.needle.radius_mm) == ("SH", 8.88)
+    assert sh.with_values(**{"needle.preset": "CT-1"}).needle.radius_mm == ct1.radius_mm
+    # and the dict round trip keeps it
+    from stitchsim.scenario import scenario_from_dict
+
+    assert scenario_from_dict(s.to_dict(), "again") == dataclasses.replace(s, source="again")
+
+
+@pytest.mark.parametrize("needle, what", [
+    ("preset = 'XL'", "must be one of SH, CT-1"),
+    ("arc_rad = 3.0", "must be in [pi, 2 pi)"),
+    ("arc_rad = 6.2832", "must be in [pi, 2 pi)"),
+    ("wire_diameter_mm = 0.0", "must be > 0"),
+    ("wire_diameter_mm = 2.5", "below a quarter of the needle radius"),
+])
+def test_bad_needle_geometry(tmp_path, needle, what):
+    message = one_line_error(write(tmp_path, VALID + f"[needle]\n{needle}\n"))
+    field = "needle." + needle.split(" ")[0]
+    assert f": {field}: " in message and what in message
+
+
+def test_an_arc_above_a_half_circle_is_accepted(tmp_path):
+    s = load_scenario(write(tmp_path, VALID + "[needle]\narc_rad = 4.71\n"))
+    assert s.needle.arc_rad == 4.71
+
+
+# ------------------------------------------------------------------------ thickness
+def test_a_scenario_without_thickness_gets_the_calibrated_one(tmp_path):
+    from stitchsim.scenario import DEFAULT_THICKNESS_MM
+
+    paper = load_scenario(ROOT / "scenarios" / "block_10x10.toml")
+    s = load_scenario(write(tmp_path, VALID))
+    assert s.tissue.thickness_mm == paper.tissue.thickness_mm == DEFAULT_THICKNESS_MM

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import pytest
 
 from stitchsim.cli import main
@@ -161,3 +163,48 @@ def test_cli_bad_spec_exit_2_without_traceback(tmp_path):
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and f"{path}: axis.tissue.height_mm.values: empty" in lines[0]
     assert "Traceback" not in out.stderr
+
+
+def test_needle_preset_can_be_swept(tmp_path):
+    """A preset axis brings each preset's radius, arc and wire diameter (the base scenario's
+    SH geometry does not stay); an unknown preset is refused naming the axis."""
+    from stitchsim.needles import NEEDLE_PRESETS
+
+    spec = load_sweep_spec(write_spec(tmp_path, '[[axis]]\nfield = "needle.preset"\n'
+                                                'values = ["SH", "CT-1"]\n'))
+    needles = [v.scenario["needle"] for v in spec.variants]
+    assert [n["preset"] for n in needles] == ["SH", "CT-1"]
+    for needle in needles:
+        preset = NEEDLE_PRESETS[needle["preset"]]
+        assert (needle["radius_mm"], needle["arc_rad"], needle["wire_diameter_mm"]) == (
+            preset.radius_mm, preset.arc_rad, preset.wire_diameter_mm)
+    assert spec.variants[0].variant_id != spec.variants[1].variant_id
+    # with the radius swept beside it, the axis value wins
+    spec = load_sweep_spec(write_spec(tmp_path, '[[axis]]\nfield = "needle.preset"\n'
+                                                'values = ["CT-1"]\n[[axis]]\n'
+                                                'field = "needle.radius_mm"\nvalues = [9.5]\n'))
+    assert spec.variants[0].scenario["needle"]["radius_mm"] == 9.5
+    path = write_spec(tmp_path, '[[axis]]\nfield = "needle.preset"\nvalues = ["XL"]\n')
+    with pytest.raises(InputError, match=r"axis\.needle\.preset\.values: 'XL' is rejected.*"
+                                         r"must be one of SH, CT-1"):
+        load_sweep_spec(path)
+
+
+@pytest.mark.parametrize("body, field", [
+    (AXIS.replace("values = [25.0, 30.0]", "start = 20.0\nstop = 30.0\ncount = 1000000000000"),
+     "axis.tissue.height_mm.count"),
+    ("samples = 1000000000000\n" + AXIS.replace("values = [25.0, 30.0]",
+                                                 "uniform = [20.0, 30.0]"), "samples"),
+    ('planners = ["none", "open-loop"]\n'
+     + "".join(f'[[axis]]\nfield = "{name}"\nstart = 0.1\nstop = 0.2\ncount = 100\n'
+               for name in ("tissue.lam_MPa", "tissue.mu_MPa", "tissue.thickness_mm")),
+     "axis"),
+])
+def test_too_many_variants_are_refused_before_any_is_built(tmp_path, body, field):
+    path = write_spec(tmp_path, body)
+    started = time.perf_counter()
+    with pytest.raises(InputError) as info:
+        load_sweep_spec(path)
+    assert time.perf_counter() - started < 30
+    message = str(info.value)
+    assert message.startswith(f"{path}: {field}: ") and "limit of 100,000" in message

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from stitchsim.config import check_dataclass, read_dataclass, setting
 from stitchsim.errors import InputError
 
 DEFAULT_BASE_OFFSET_MM: tuple[float, float, float] = (-550.0, -300.0, -450.0)
@@ -46,16 +47,19 @@ class RobotConfig:
         step_time_s: duration of one insertion step of the stitch, seconds (a step in which
             the needle turns more than the scenario's step_rad takes proportionally longer).
         arm_file: MJCF of another arm to include instead of models/panda.xml (must keep the
-            contract written at the top of panda.xml); None for the default.
+            contract written at the top of panda.xml); None for the default. It must exist
+            and be readable when the scenario is loaded.
         grasp_from_swage_rad: angle along the needle arc from the swage end to the point
             where the driver's jaws hold the wire, radians.
     """
 
-    base_offset_mm: tuple[float, float, float] = DEFAULT_BASE_OFFSET_MM
-    base_yaw_deg: float = DEFAULT_BASE_YAW_DEG
-    step_time_s: float = 0.1
-    arm_file: str | None = None
-    grasp_from_swage_rad: float = 0.35
+    base_offset_mm: tuple[float, float, float] = setting(
+        DEFAULT_BASE_OFFSET_MM, ge=-BASE_OFFSET_LIMIT_MM, le=BASE_OFFSET_LIMIT_MM,
+        what="3 numbers [x_t, y_t, n_t] in mm")
+    base_yaw_deg: float = setting(DEFAULT_BASE_YAW_DEG, ge=-180.0, le=180.0)
+    step_time_s: float = setting(0.1, gt=0.0, le=STEP_TIME_LIMIT_S)
+    arm_file: str | None = setting(None, nonempty=True)
+    grasp_from_swage_rad: float = setting(0.35, gt=0.0, le=GRASP_FROM_SWAGE_MAX_RAD)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-type dictionary (TOML/JSON friendly); arm_file omitted when None."""
@@ -70,19 +74,25 @@ class RobotConfig:
         return out
 
 
-def _is_number(value: Any) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool)
+def check_arm_file(path: str | Path, source: str | None, field: str = "robot.arm_file") -> Path:
+    """``path`` if it is a readable file, else an InputError naming ``field``."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(source, field, f"no such file: {path}")
+    try:
+        with path.open("rb") as handle:
+            handle.read(1)
+    except OSError as exc:
+        raise InputError(source, field, f"cannot read {path} ({exc.__class__.__name__})"
+                         ) from None
+    return path
 
 
-def _number(d: dict[str, Any], key: str, source: str) -> float:
-    value = d[key]
-    if not _is_number(value):
-        raise InputError(
-            f"{source}: robot.{key}: expected a number, got {type(value).__name__} {value!r}"
-        )
-    if not math.isfinite(value):
-        raise InputError(f"{source}: robot.{key}: must be finite, got {value!r}")
-    return float(value)
+def check_robot_config(config: RobotConfig, source: str | None) -> None:
+    """The field checks of a RobotConfig made in code, and its arm file (exists, readable)."""
+    check_dataclass(config, source, "robot")
+    if config.arm_file is not None:
+        check_arm_file(config.arm_file, source)
 
 
 def robot_config_from_dict(
@@ -98,76 +108,20 @@ def robot_config_from_dict(
 
     Raises:
         InputError: one line ``"<source>: robot.<field>: <what is wrong>"`` for an unknown
-            key, a value of the wrong type or a value out of range.
+            key, a value of the wrong type or out of range, or an arm file that does not
+            exist or cannot be read.
     """
-    if not isinstance(d, dict):
-        raise InputError(f"{source}: robot: expected a table, got {type(d).__name__}")
-    known = {f.name for f in fields(RobotConfig)}
-    for key in d:
-        if key not in known:
-            raise InputError(
-                f"{source}: robot.{key}: unknown key (known: {', '.join(sorted(known))})"
-            )
-    values: dict[str, Any] = {}
 
-    if "base_offset_mm" in d:
-        offset = d["base_offset_mm"]
-        if (
-            not isinstance(offset, list | tuple)
-            or len(offset) != 3
-            or not all(_is_number(v) for v in offset)
-        ):
-            raise InputError(
-                f"{source}: robot.base_offset_mm: expected 3 numbers [x_t, y_t, n_t] in mm, "
-                f"got {offset!r}"
-            )
-        if not all(math.isfinite(v) and abs(v) <= BASE_OFFSET_LIMIT_MM for v in offset):
-            raise InputError(
-                f"{source}: robot.base_offset_mm: each component must be finite and within "
-                f"+-{BASE_OFFSET_LIMIT_MM:g} mm, got {list(offset)!r}"
-            )
-        values["base_offset_mm"] = tuple(float(v) for v in offset)
-
-    if "base_yaw_deg" in d:
-        yaw = _number(d, "base_yaw_deg", source)
-        if not -180.0 <= yaw <= 180.0:
-            raise InputError(
-                f"{source}: robot.base_yaw_deg: must be in [-180, 180] degrees, got {yaw:g}"
-            )
-        values["base_yaw_deg"] = yaw
-
-    if "step_time_s" in d:
-        step_time = _number(d, "step_time_s", source)
-        if not 0.0 < step_time <= STEP_TIME_LIMIT_S:
-            raise InputError(
-                f"{source}: robot.step_time_s: must be in (0, {STEP_TIME_LIMIT_S:g}] s, "
-                f"got {step_time:g}"
-            )
-        values["step_time_s"] = step_time
-
-    if "grasp_from_swage_rad" in d:
-        grasp = _number(d, "grasp_from_swage_rad", source)
-        if not 0.0 < grasp <= GRASP_FROM_SWAGE_MAX_RAD:
-            raise InputError(
-                f"{source}: robot.grasp_from_swage_rad: must be in "
-                f"(0, {GRASP_FROM_SWAGE_MAX_RAD:.4f}] rad, got {grasp:g}"
-            )
-        values["grasp_from_swage_rad"] = grasp
-
-    if "arm_file" in d:
-        arm_file = d["arm_file"]
-        if not isinstance(arm_file, str) or not arm_file.strip():
-            raise InputError(
-                f"{source}: robot.arm_file: expected a non-empty path string, got {arm_file!r}"
-            )
-        path = Path(arm_file)
+    def arm_file(value: Any, dotted: str) -> str:
+        if not isinstance(value, str) or not value.strip():
+            raise InputError(source, dotted, f"must be a non-empty path string, got {value!r}")
+        path = Path(value)
         if not path.is_absolute():
-            if base_dir is None:
+            folder = base_dir
+            if folder is None:
                 source_path = Path(source)
-                base_dir = source_path.parent if source_path.is_file() else Path.cwd()
-            path = Path(base_dir) / path
-        if not path.is_file():
-            raise InputError(f"{source}: robot.arm_file: no such file: {path}")
-        values["arm_file"] = str(path.resolve())
+                folder = source_path.parent if source_path.is_file() else Path.cwd()
+            path = Path(folder) / path
+        return str(check_arm_file(path, source, dotted).resolve())
 
-    return RobotConfig(**values)
+    return read_dataclass(RobotConfig, d, source, "robot", convert={"arm_file": arm_file})

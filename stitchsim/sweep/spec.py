@@ -59,9 +59,23 @@ from typing import Any
 import numpy as np
 from scipy.stats import qmc
 
+from stitchsim.config import (
+    check_choice,
+    check_count,
+    check_keys,
+    check_number,
+    check_table,
+    check_text,
+)
 from stitchsim.errors import InputError
 from stitchsim.runner import PLANS
-from stitchsim.scenario import Scenario, load_scenario, read_toml, scenario_from_dict
+from stitchsim.scenario import (
+    PRESET_FIELDS,
+    Scenario,
+    load_scenario,
+    read_toml,
+    scenario_from_dict,
+)
 
 COMBINE_MODES = ("product", "zip")
 AXIS_KINDS = ("values", "range", "uniform")
@@ -71,6 +85,10 @@ _TOP_FIELDS = ("base", "description", "combine", "planners", "feasibility", "sam
                "axis")
 _AXIS_KEYS = ("field", "values", "start", "stop", "count", "uniform")
 _RANGE_KEYS = ("start", "stop", "count")
+#: Most variants a spec may expand to (axis values combined x planners, and the number of
+#: values of one axis or Latin hypercube samples): every variant's scenario is built and
+#: validated up front (about 1 ms each), and the results file gets one row per variant.
+MAX_VARIANTS = 100_000
 #: Significant digits kept of range values (so 0.1 .. 0.3 gives 0.2, not 0.19999999999999998).
 _RANGE_DIGITS = 12
 
@@ -133,7 +151,7 @@ class SweepSpec:
 
 # --------------------------------------------------------------------- helpers
 def _fail(source: str, name: str, what: str) -> InputError:
-    return InputError(f"{source}: {name}: {what}")
+    return InputError(source, name, what)
 
 
 def _is_number(value: Any) -> bool:
@@ -163,8 +181,16 @@ def sweepable_fields(base: Scenario) -> dict[str, Any]:
 
 
 def _with_values(base_dict: dict[str, Any], values: dict[str, Any]) -> dict[str, Any]:
-    """A deep copy of a scenario dict with dotted fields set."""
+    """A deep copy of a scenario dict with dotted fields set.
+
+    Setting ``needle.preset`` drops the base's needle radius, arc and wire diameter (unless
+    ``values`` sets them too), so that the preset's geometry applies, as in a file that
+    names the preset."""
     out = copy.deepcopy(base_dict)
+    if "needle.preset" in values:
+        for name in PRESET_FIELDS:
+            if f"needle.{name}" not in values:
+                out.get("needle", {}).pop(name, None)
     for dotted, value in values.items():
         section, _, name = dotted.partition(".")
         out.setdefault(section, {})[name] = value
@@ -192,10 +218,7 @@ class _ScenarioFactory:
         try:
             return scenario_from_dict(data, self.source, default_name=self.base_dict["name"])
         except InputError as exc:
-            message = str(exc)
-            prefix = f"{self.source}: "
-            raise InputError(message[len(prefix):] if message.startswith(prefix)
-                             else message) from None
+            raise InputError(None, exc.field, exc.problem) from None
 
     def check_value(self, axis_field: str, where: str, value: Any) -> Any:
         """Validate one axis value alone on the base; return it as the scenario holds it."""
@@ -255,6 +278,7 @@ def _parse_axis(index: int, table: Any, known: dict[str, Any], seen: dict[str, i
             raise _fail(source, f"{where}.values", f"must be a list, got {values!r}")
         if not values:
             raise _fail(source, f"{where}.values", "empty (give at least one value)")
+        check_count(len(values), MAX_VARIANTS, source, f"{where}.values", "values")
         return name, kind, values
     if kind == "range":
         for key in _RANGE_KEYS:
@@ -272,6 +296,7 @@ def _parse_axis(index: int, table: Any, known: dict[str, Any], seen: dict[str, i
         if isinstance(count, bool) or not isinstance(count, int) or count < 2:
             raise _fail(source, f"{where}.count", f"must be an integer >= 2, got {count!r} "
                         "(for one value use values = [x])")
+        check_count(count, MAX_VARIANTS, source, f"{where}.count", "values")
         return name, kind, (table["start"], table["stop"], count)
     bounds = table["uniform"]
     if not real:
@@ -313,11 +338,8 @@ def _checked_values(factory: _ScenarioFactory, name: str, where: str, raw: list[
 # ----------------------------------------------------------------------- spec
 def sweep_spec_from_dict(data: dict[str, Any], source: str, base_dir: Path) -> SweepSpec:
     """Validate a parsed spec (``base`` is relative to ``base_dir``) and expand its variants."""
-    if not isinstance(data, dict):
-        raise _fail(source, "<top>", "must be a TOML table")
-    for key in data:
-        if key not in _TOP_FIELDS:
-            raise _fail(source, key, f"unknown field (expected one of: {', '.join(_TOP_FIELDS)})")
+    check_table(data, source, "<top>")
+    check_keys(data, _TOP_FIELDS, source)
     # base scenario
     if "base" not in data:
         raise _fail(source, "base", "missing (the scenario file to vary, relative to this spec)")
@@ -330,13 +352,9 @@ def sweep_spec_from_dict(data: dict[str, Any], source: str, base_dir: Path) -> S
         raise _fail(source, "base", f"file not found: {base_path}")
     base = load_scenario(base_path)  # errors inside it name that file and its field
 
-    description = data.get("description", "")
-    if not isinstance(description, str):
-        raise _fail(source, "description", f"must be a string, got {description!r}")
-    combine = data.get("combine", "product")
-    if combine not in COMBINE_MODES:
-        raise _fail(source, "combine", f"must be one of {', '.join(COMBINE_MODES)}, got "
-                    f"{combine!r}")
+    description = check_text(data.get("description", ""), source, "description",
+                             nonempty=False)
+    combine = check_choice(data.get("combine", "product"), source, "combine", COMBINE_MODES)
     planners = data.get("planners", ["none"])
     if not isinstance(planners, list) or not planners:
         raise _fail(source, "planners", f"must be a non-empty list of planners (from "
@@ -350,9 +368,7 @@ def sweep_spec_from_dict(data: dict[str, Any], source: str, base_dir: Path) -> S
     feasibility = data.get("feasibility", False)
     if not isinstance(feasibility, bool):
         raise _fail(source, "feasibility", f"must be true or false, got {feasibility!r}")
-    seed = data.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise _fail(source, "seed", f"must be an integer >= 0, got {seed!r}")
+    seed = check_number(data.get("seed", 0), source, "seed", integer=True, ge=0)
 
     # axes
     tables = data.get("axis")
@@ -374,9 +390,9 @@ def sweep_spec_from_dict(data: dict[str, Any], source: str, base_dir: Path) -> S
         raise _fail(source, "samples", "only used with uniform axes (none given)")
     if not uniform and "seed" in data:
         raise _fail(source, "seed", "only used with uniform axes (none given)")
-    if samples is not None and (isinstance(samples, bool) or not isinstance(samples, int)
-                                or samples < 1):
-        raise _fail(source, "samples", f"must be an integer >= 1, got {samples!r}")
+    if samples is not None:
+        check_number(samples, source, "samples", integer=True, ge=1)
+        check_count(samples, MAX_VARIANTS, source, "samples", "samples")
     design = (qmc.LatinHypercube(d=len(uniform), seed=seed).random(samples) if uniform
               else None)
 
@@ -397,6 +413,11 @@ def sweep_spec_from_dict(data: dict[str, Any], source: str, base_dir: Path) -> S
                            for v in samples_)
         axes.append(Axis(name, kind, values))
 
+    blocks = ([len(a.values) for a in axes if a.kind != "uniform"] + ([samples] if uniform
+              else []) if combine == "product" else [len(axes[0].values)])
+    check_count(math.prod(blocks) * len(planners), MAX_VARIANTS, source, "axis",
+                f"variants ({' x '.join(map(str, blocks))} scenarios x {len(planners)} "
+                "planners)")
     points = _combine(source, combine, axes)
     variants: list[Variant] = []
     ids: dict[str, dict[str, Any]] = {}

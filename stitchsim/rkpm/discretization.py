@@ -398,7 +398,8 @@ class Discretization:
     def locate(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         """Positions in the reduced stiffness's data array of dof entries (rows, cols)."""
         n_dof = 2 * self.n_free
-        keys = np.asarray(rows) * n_dof + np.asarray(cols)
+        # int64: with int32 index arrays row * n_dof overflows above 46 340 dofs
+        keys = np.asarray(rows, dtype=np.int64) * n_dof + np.asarray(cols, dtype=np.int64)
         pos = np.searchsorted(self._key_pattern, keys)
         if np.any(pos >= len(self._key_pattern)) or np.any(self._key_pattern[
                 np.minimum(pos, len(self._key_pattern) - 1)] != keys):

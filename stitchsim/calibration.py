@@ -18,6 +18,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from stitchsim.config import check_number
 from stitchsim.errors import ConvergenceError, InputError
 from stitchsim.insertion import simulate
 from stitchsim.results import atomic_write_bytes
@@ -36,15 +37,21 @@ class Calibration:
 
 def calibrate_thickness(scenario: Scenario, target_mm: float = PAPER_UNPLANNED_10X10_MM,
                         rtol: float = 2e-3, max_evaluations: int = 12,
-                        log: Callable[[str], None] | None = None) -> Calibration:
-    """Thickness (mm) at which the unplanned exit error of ``scenario`` equals ``target_mm``."""
-    if not target_mm > 0:
-        raise InputError(f"--target-mm: must be > 0, got {target_mm}")
+                        log: Callable[[str], None] | None = None,
+                        progress: Callable[[str], Callable[[int, int, str], None] | None]
+                        | None = None) -> Calibration:
+    """Thickness (mm) at which the unplanned exit error of ``scenario`` equals ``target_mm``.
+
+    ``progress(label)`` may return a progress callback for each simulation (as in
+    ``stitchsim.table1.table1``)."""
+    check_number(target_mm, "calibrate_thickness", "target_mm", gt=0)
     evaluations: list[tuple[float, float]] = []
 
     def error_at(thickness: float) -> float:
         try:
-            err = simulate(scenario.with_values(**{"tissue.thickness_mm": thickness})).exit_error_mm
+            trial = scenario.with_values(**{"tissue.thickness_mm": thickness})
+            step = progress(f"{scenario.name} thickness {thickness:.4f} mm") if progress else None
+            err = simulate(trial, progress=step).exit_error_mm
         except ConvergenceError:
             err = math.inf  # too soft to finish: the root lies at a larger thickness
         evaluations.append((thickness, err))

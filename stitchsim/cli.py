@@ -2,21 +2,128 @@
 
 Exit codes: 0 success, 1 a simulation or planner that did not converge (or an infeasible
 robot plan), 2 bad input (one line on stderr naming the file or argument, no traceback).
+
+Before a command does any work, ``main`` checks every number option (finite, in range:
+``NUMBER_OPTIONS``, the same ``stitchsim.config`` checks as scenario fields) and refuses
+empty strings for every option and argument (``--json ""`` is an error, not "no JSON").
+Library functions name their own parameters in their errors (``run_plan: noise_mm: ...``);
+this module alone words them as the command-line flags (``--noise-mm: ...``,
+``OPTION_OF_PARAMETER``). No other stitchsim module imports this one.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from stitchsim import __version__
 from stitchsim.errors import ConvergenceError, InputError
 
+#: Most simulations of ``--plan iterative`` (``--max-runs``).
+MAX_ITERATIVE_RUNS = 100
+#: Most worker processes (``--workers``).
+MAX_WORKERS = 1024
+
+#: Library (function, parameter) -> the command-line flag it comes from: how ``main`` words
+#: an InputError that a library function raised about its parameter.
+OPTION_OF_PARAMETER: dict[tuple[str, str | None], str] = {
+    ("run_plan", "plan"): "--plan",
+    ("run_plan", "noise_mm"): "--noise-mm",
+    ("run_plan", "plan_tol_mm"): "--tol-mm",
+    ("run_plan", "iterative_tol_mm"): "--tol-mm",
+    ("run_plan", "iterative_max_runs"): "--max-runs",
+    ("parse_perturbation", "text"): "--perturb",
+    ("sample_perturbations", "samples"): "--samples",
+    ("sample_perturbations", "spread"): "--spread",
+    ("sample_perturbations", "seed"): "--seed",
+    ("plot_robustness", "path"): "--plot",
+    ("check_matplotlib", None): "--plot",
+    ("parse_errors", "text"): "--errors",
+    ("calibrate_thickness", "target_mm"): "--target-mm",
+    ("parse_size", "text"): "--size",
+    ("check_size", "width"): "--size width",
+    ("check_size", "height"): "--size height",
+    ("RenderSettings", "width"): "--size width",
+    ("RenderSettings", "height"): "--size height",
+    ("RenderSettings", "camera"): "--camera",
+    ("RenderSettings", "fps"): "--fps",
+    ("RenderSettings", "frames_per_step"): "--frames-per-step",
+    ("RenderSettings", "magnify"): "--magnify",
+    ("check_step", "step"): "--step",
+    ("select_gl_backend", "name"): "--gl",
+    ("check_gl_context", "backend"): "--gl",
+}
+
+
+def error_line(exc: InputError) -> str:
+    """The one line printed for ``exc``: library parameters worded as their flags."""
+    flag = OPTION_OF_PARAMETER.get((exc.source, exc.field)) if exc.source else None
+    return f"{flag}: {exc.problem}" if flag else str(exc)
+
+
+def number_options() -> dict[str, dict[str, Any]]:
+    """Option dest -> the checks of ``stitchsim.config.check_number`` (every int and float
+    option of every subcommand has one; a test holds the parser to that)."""
+    from stitchsim.config import rule_of
+    from stitchsim.render.settings import RenderSettings
+    from stitchsim.robustness import MAX_SAMPLES
+
+    def like(cls: type, name: str, integer: bool) -> dict[str, Any]:
+        rule = rule_of(cls.__dataclass_fields__[name])
+        return {"gt": rule.gt, "ge": rule.ge, "lt": rule.lt, "le": rule.le, "integer": integer}
+
+    return {
+        "noise_mm": {"ge": 0.0},
+        "tol_mm": {"gt": 0.0},
+        "max_runs": {"integer": True, "ge": 1, "le": MAX_ITERATIVE_RUNS},
+        "target_mm": {"gt": 0.0},
+        "samples": {"integer": True, "ge": 1, "le": MAX_SAMPLES},
+        "spread": {"ge": 0.0, "lt": 1.0},
+        "seed": {"integer": True, "ge": 0, "lt": 2**64},
+        "workers": {"integer": True, "ge": 1, "le": MAX_WORKERS},
+        "fps": like(RenderSettings, "fps", True),
+        "frames_per_step": like(RenderSettings, "frames_per_step", True),
+        "magnify": like(RenderSettings, "magnify", False),
+        "step": {"integer": True, "ge": 0},
+    }
+
+
+def _flag(action: argparse.Action) -> str:
+    longs = [o for o in action.option_strings if o.startswith("--")]
+    return (longs or action.option_strings or [action.dest])[0]
+
+
+def check_options(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """InputError (naming the flag) for a number option out of range or not finite, or an
+    empty string given to any option or argument; run before the command does anything."""
+    from stitchsim.config import check_number
+
+    rules = number_options()
+    for action in parser._actions:
+        value = getattr(args, action.dest, None)
+        if value is None or isinstance(action, argparse._HelpAction):
+            continue
+        flag = _flag(action)
+        if action.type in (int, float):
+            if action.dest not in rules:
+                raise RuntimeError(f"{flag}: number option without a range in number_options")
+            for v in value if isinstance(value, list) else [value]:
+                check_number(v, flag, None, **rules[action.dest])
+        for v in value if isinstance(value, list) else [value]:
+            if isinstance(v, str) and not v.strip():
+                raise InputError(flag, None, "empty (give a value, or leave the option out)")
+
 
 class _Parser(argparse.ArgumentParser):
     """argparse with one-line errors (exit 2) instead of usage + error."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.commands: dict[str, argparse.ArgumentParser] = {}
 
     def error(self, message: str) -> None:  # type: ignore[override]
         self.exit(2, f"{self.prog}: error: {message}\n")
@@ -36,9 +143,35 @@ def command(name: str, help_text: str, setup: Callable[[argparse.ArgumentParser]
 
 
 def _bar(label: str, quiet: bool = False):
+    """Progress on stderr: a bar on a terminal, a line every 10 s in a log (``--quiet``:
+    none)."""
     from stitchsim.progress import ProgressBar
 
     return ProgressBar(label, enabled=False if quiet else None)
+
+
+class _Bars:
+    """One progress bar at a time for a command of several runs: ``bars(label)`` closes the
+    previous run's bar (its last state is written) and opens the next."""
+
+    def __init__(self, quiet: bool):
+        self.quiet = quiet
+        self.bar = None
+
+    def __call__(self, label: str):
+        self.close()
+        self.bar = _bar(label, self.quiet)
+        return self.bar
+
+    def log(self, line: str) -> None:
+        """Print a result line below the bar."""
+        self.close()
+        print(line)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
 
 
 def _true_tissue(args: argparse.Namespace, scenario):
@@ -46,11 +179,11 @@ def _true_tissue(args: argparse.Namespace, scenario):
     from stitchsim.runner import parse_perturbation, perturbed
     from stitchsim.scenario import load_scenario
 
-    if args.true_tissue and args.perturb:
+    if args.true_tissue is not None and args.perturb is not None:
         raise InputError("--true-tissue and --perturb: give one of them")
-    if args.true_tissue:
+    if args.true_tissue is not None:
         return load_scenario(args.true_tissue)
-    if args.perturb:
+    if args.perturb is not None:
         return perturbed(scenario, parse_perturbation(args.perturb))
     return None
 
@@ -149,7 +282,10 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     for path in args.write:  # validate every file before the long work
         load_scenario(path)
-    cal = calibrate_thickness(scenario, args.target_mm, log=None if args.quiet else print)
+    bars = _Bars(args.quiet)
+    cal = calibrate_thickness(scenario, args.target_mm, log=None if args.quiet else bars.log,
+                              progress=bars)
+    bars.close()
     print(f"calibrated thickness_mm = {cal.thickness_mm:.4f} (unplanned exit error "
           f"{cal.exit_error_mm:.4f} mm, target {cal.target_mm} mm, {len(cal.evaluations)} runs)")
     note = (f"calibrated by 'stitchsim calibrate {args.scenario}' to "
@@ -177,16 +313,9 @@ def run_table1(args: argparse.Namespace):
         if out:
             check_writable(out)
     scenarios = paper_scenarios(args.scenarios)
-    bars = []
-
-    def progress(label):
-        bar = _bar(label, args.quiet)
-        bars.append(bar)
-        return bar
-
-    rows = table1(scenarios, progress=progress)
-    for bar in bars:
-        bar.close()
+    bars = _Bars(args.quiet)
+    rows = table1(scenarios, progress=bars)
+    bars.close()
     print("Table 1: exit error (mm), unplanned vs planned (open-loop), ours beside the paper's")
     print(format_table(rows))
     for r in rows:
@@ -256,10 +385,6 @@ def cmd_robustness(args: argparse.Namespace) -> int:
 
     scenario = load_scenario(args.scenario)
     sample_perturbations(args.samples, args.spread, args.seed)  # validates the arguments
-    if args.noise_mm < 0:
-        raise InputError(f"--noise-mm: must be >= 0, got {args.noise_mm}")
-    if args.workers is not None and args.workers < 1:
-        raise InputError(f"--workers: must be >= 1, got {args.workers}")
     for out in (args.json, args.plot):
         if out:
             check_writable(out)
@@ -475,19 +600,27 @@ def build_parser() -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=help_text, description=help_text)
         setup(p)
         p.set_defaults(func=func)
+        parser.commands[name] = p
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run a subcommand; numpy floating-point warnings never reach the terminal (a run that
+    diverges says so in its one error line)."""
+    import numpy as np
+
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()
         return 0
     try:
-        return int(args.func(args) or 0)
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore", RuntimeWarning)
+            check_options(parser.commands[args.command], args)
+            return int(args.func(args) or 0)
     except InputError as exc:
-        print(f"stitchsim: error: {exc}", file=sys.stderr)
+        print(f"stitchsim: error: {error_line(exc)}", file=sys.stderr)
         return 2
     except ConvergenceError as exc:
         print(f"stitchsim: did not converge: {exc}", file=sys.stderr)

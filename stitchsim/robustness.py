@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.stats import qmc
 
+from stitchsim.config import check_number
 from stitchsim.errors import ConvergenceError, InputError
 from stitchsim.insertion import simulate
 from stitchsim.planning import ClosedLoopPlanner, OpenLoopPlanner, TrajectoryPlanner
@@ -25,14 +26,16 @@ from stitchsim.scenario import Scenario
 
 STRATEGIES = ("none", "open-loop", "closed-loop")
 PARAMETERS = tuple(PERTURBABLE)  # lam, mu, friction, cutting, thickness
+#: Most true tissues a study may draw (each costs three simulations).
+MAX_SAMPLES = 100_000
 
 
 def sample_perturbations(samples: int, spread: float, seed: int = 0) -> np.ndarray:
     """(samples, 5) relative changes in [-spread, spread], Latin hypercube."""
-    if samples < 1:
-        raise InputError(f"--samples: must be >= 1, got {samples}")
-    if not 0 <= spread < 1:
-        raise InputError(f"--spread: must be in [0, 1), got {spread}")
+    check_number(samples, "sample_perturbations", "samples", integer=True, ge=1,
+                 le=MAX_SAMPLES)
+    check_number(spread, "sample_perturbations", "spread", ge=0, lt=1)
+    check_number(seed, "sample_perturbations", "seed", integer=True, ge=0)
     unit = qmc.LatinHypercube(d=len(PARAMETERS), seed=seed).random(samples)
     return spread * (2.0 * unit - 1.0)
 
@@ -133,7 +136,8 @@ def plot_robustness(study: RobustnessStudy, path: str) -> None:
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError:
-        raise InputError("--plot needs matplotlib: pip install 'stitchsim[plot]'") from None
+        raise InputError("plot_robustness", "path",
+                         "needs matplotlib: pip install 'stitchsim[plot]'") from None
     from stitchsim.results import atomic_write_bytes
 
     fig, axes = plt.subplots(1, len(PARAMETERS), figsize=(4 * len(PARAMETERS), 3.6),

@@ -21,6 +21,7 @@ import dataclasses
 import re
 from collections.abc import Callable
 
+from stitchsim.config import check_choice, check_number
 from stitchsim.errors import InputError
 from stitchsim.insertion import InsertionResult, simulate
 from stitchsim.planning import ClosedLoopPlanner, OpenLoopPlanner, TrajectoryPlanner, iterative_plan
@@ -48,19 +49,21 @@ def parse_perturbation(text: str) -> dict[str, float]:
     """``"lam=+0.3,mu=-0.2"`` -> {"lam": 0.3, "mu": -0.2} (relative changes, > -1)."""
     out: dict[str, float] = {}
     if not text or not text.strip():
-        raise InputError("--perturb: empty (expected e.g. lam=+0.3,mu=-0.2)")
+        raise InputError("parse_perturbation", "text", "empty (expected e.g. lam=+0.3,mu=-0.2)")
     for item in text.split(","):
         m = re.fullmatch(r"\s*([A-Za-z_]+)\s*=\s*([-+]?\d*\.?\d+(?:[eE][-+]?\d+)?)\s*", item)
         if not m:
-            raise InputError(f"--perturb: cannot read {item!r} (expected NAME=+0.3)")
+            raise InputError("parse_perturbation", "text",
+                             f"cannot read {item!r} (expected NAME=+0.3)")
         name, value = m.group(1), float(m.group(2))
         if name not in PERTURBABLE:
-            raise InputError(f"--perturb: unknown parameter {name!r} (choose from "
-                             f"{', '.join(PERTURBABLE)})")
+            raise InputError("parse_perturbation", "text", f"unknown parameter {name!r} "
+                             f"(choose from {', '.join(PERTURBABLE)})")
         if name in out:
-            raise InputError(f"--perturb: {name} given twice")
+            raise InputError("parse_perturbation", "text", f"{name} given twice")
         if not value > -1.0:
-            raise InputError(f"--perturb: {name}={value:+g} would make it non-positive")
+            raise InputError("parse_perturbation", "text",
+                             f"{name}={value:+g} would make it non-positive")
         out[name] = value
     return out
 
@@ -90,15 +93,11 @@ def run_plan(scenario: Scenario, plan: str = "none",
     (``plan_tol_mm`` on the exit error of the model it was computed or servoed on;
     ``iterative_tol_mm`` for ``iterative``). ``plan_failure_message`` words a miss.
     """
-    if plan not in PLANS:
-        raise InputError(f"--plan: unknown plan {plan!r} (choose from {', '.join(PLANS)})")
-    if noise_mm < 0:
-        raise InputError(f"--noise-mm: must be >= 0, got {noise_mm}")
-    for tol in (plan_tol_mm, iterative_tol_mm):
-        if not tol > 0:  # also rejects NaN
-            raise InputError(f"--tol-mm: must be > 0, got {tol}")
-    if iterative_max_runs < 1:
-        raise InputError(f"--max-runs: must be >= 1, got {iterative_max_runs}")
+    check_choice(plan, "run_plan", "plan", PLANS)
+    check_number(noise_mm, "run_plan", "noise_mm", ge=0)
+    check_number(plan_tol_mm, "run_plan", "plan_tol_mm", gt=0)
+    check_number(iterative_tol_mm, "run_plan", "iterative_tol_mm", gt=0)
+    check_number(iterative_max_runs, "run_plan", "iterative_max_runs", integer=True, ge=1)
     true = true_tissue or scenario
     if plan == "none":
         result = simulate(true, progress=progress)

@@ -2,8 +2,11 @@
 
 All user-input checking of scenario files happens here, once. Every problem is
 an ``InputError`` whose one-line message names the file, the field and what is
-wrong, e.g. ``scenarios/x.toml: tissue.height_mm: must be > 0, got -3``. The
-CLI prints it and exits with code 2. Unknown tables and fields are errors.
+wrong, e.g. ``scenarios/x.toml: tissue.height_mm: must be > 0, got -3.0``. The
+CLI prints it and exits with code 2. Unknown tables and fields are errors. The sections
+are read by ``stitchsim.config`` (the field checks are declared on the dataclasses);
+``validate`` adds the checks between fields, the particle-count limit (``MAX_PARTICLES``,
+estimated without building the model) and the robot's arm file.
 
 Layout (defaults in brackets; ``width_mm`` and ``height_mm`` are required)::
 
@@ -28,7 +31,12 @@ Layout (defaults in brackets; ``width_mm`` and ``height_mm`` are required)::
     support_stiffness_MPa_per_mm = 1.0   # [1.0] its spring stiffness
 
     [needle]
+    preset = "SH"                        # ["SH"] | "CT-1" (stitchsim.needles): sets
+                                         # radius_mm, arc_rad and wire_diameter_mm
+                                         # unless they are given here
     radius_mm = 8.88                     # [Ethicon SH]
+    arc_rad = 3.14159                    # [pi] in [pi, 2 pi): at least a half circle
+    wire_diameter_mm = 0.66              # [SH] > 0, below radius_mm / 4
     step_rad = 0.08                      # [paper] rotation per insertion step
     friction_N_per_mm = 0.0602           # [paper] per mm of inserted length, whole object
     cutting_force_N = 0.7                # [paper] at the tip, whole object

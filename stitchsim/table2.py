@@ -12,9 +12,9 @@ and the closed-loop servo on it, and the open-loop reduction 1 - planned / unpla
 
 from __future__ import annotations
 
-import sys
 from dataclasses import asdict, dataclass
 
+from stitchsim.config import check_number
 from stitchsim.errors import ConvergenceError, InputError
 from stitchsim.insertion import simulate
 from stitchsim.planning import ClosedLoopPlanner, OpenLoopPlanner, TrajectoryPlanner
@@ -72,22 +72,15 @@ def format_row(row: MismatchRow) -> str:
 
 
 def parse_errors(text: str) -> list[float]:
-    """``"0.3,0.45"`` -> [0.3, 0.45]; InputError unless each is a number > -1."""
+    """``"0.3,0.45"`` -> [0.3, 0.45]; InputError unless each is a finite number > -1."""
     try:
         errors = [float(x) for x in text.split(",")]
-    except ValueError:
+        for e in errors:
+            check_number(e, "parse_errors", "text", gt=-1)
+    except (ValueError, InputError):
         errors = []
-    if not errors or not all(e > -1 for e in errors):
-        raise InputError(f"--errors: expected numbers > -1 separated by commas, got {text!r}")
+    if not errors:
+        raise InputError("parse_errors", "text", "expected finite numbers > -1 separated by "
+                         f"commas, got {text!r}")
     return errors
 
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m stitchsim.table2 ...`` = ``stitchsim table2 ...``."""
-    from stitchsim.cli import main as cli_main
-
-    return cli_main(["table2", *(sys.argv[1:] if argv is None else argv)])
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -175,7 +175,11 @@ def test_a_plan_that_misses_its_tolerance_says_so_and_exits_1(tmp_path):
 
 
 def test_table2_scan_rows_and_bad_errors():
-    from stitchsim.table2 import main, mismatch_scan
+    from stitchsim.cli import main as cli_main
+    from stitchsim.table2 import mismatch_scan
+
+    def main(argv):
+        return cli_main(["table2", *argv])
 
     (row,) = mismatch_scan(small_block(), [0.4], log=lambda _: None)
     assert row.failure is None

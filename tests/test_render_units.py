@@ -46,18 +46,23 @@ def test_parse_size_accepts_wxh():
 @pytest.mark.parametrize("text", ["640", "640x", "x480", "640*480", "640x480x3", "-640x480",
                                   "641x480", "640x481", "32x32", "8192x480", ""])
 def test_parse_size_rejects(text):
-    with pytest.raises(InputError, match="--size"):
+    with pytest.raises(InputError) as info:
         parse_size(text)
+    assert info.value.source in ("parse_size", "check_size")
 
 
-@pytest.mark.parametrize("kwargs, option", [({"camera": "top"}, "--camera"),
-                                            ({"fps": 0}, "--fps"),
-                                            ({"frames_per_step": 0}, "--frames-per-step"),
-                                            ({"magnify": 0.5}, "--magnify"),
-                                            ({"magnify": float("nan")}, "--magnify")])
-def test_settings_reject(kwargs, option):
-    with pytest.raises(InputError, match=option):
+@pytest.mark.parametrize("kwargs, problem", [({"camera": "top"}, "must be one of"),
+                                             ({"fps": 0}, "must be in [1, 240]"),
+                                             ({"frames_per_step": 0}, "must be in [1, 100]"),
+                                             ({"magnify": 0.5}, "must be in [1, 100]"),
+                                             ({"magnify": float("nan")}, "must be finite")])
+def test_settings_reject(kwargs, problem):
+    """The library names its parameter; the CLI words it as the option (test_cli.py)."""
+    with pytest.raises(InputError) as info:
         RenderSettings(**kwargs)
+    (field,) = kwargs
+    assert (info.value.source, info.value.field) == ("RenderSettings", field)
+    assert problem in info.value.problem
 
 
 # ------------------------------------------------------------------- colours

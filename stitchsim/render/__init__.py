@@ -63,16 +63,18 @@ def select_gl_backend(name: str | None) -> str:
     if name is None:
         return active_gl_backend()
     if name not in GL_BACKENDS:
-        raise InputError(f"--gl: unknown backend {name!r} (choose from {', '.join(GL_BACKENDS)})")
+        raise InputError("select_gl_backend", "name", f"unknown backend {name!r} (choose "
+                         f"from {', '.join(GL_BACKENDS)})")
     if "mujoco" in sys.modules:
         current = active_gl_backend()
         if current != name:
-            raise InputError(f"--gl {name}: MuJoCo was already imported with the {current} "
-                             f"backend; set MUJOCO_GL={name} in the environment instead")
+            raise InputError("select_gl_backend", "name", f"{name}: MuJoCo was already "
+                             f"imported with the {current} backend; set MUJOCO_GL={name} in "
+                             "the environment instead")
         return name
     if name == "osmesa" and ctypes.util.find_library("OSMesa") is None:
-        raise InputError("--gl osmesa: the OSMesa library (libOSMesa) is not installed "
-                         "(e.g. apt-get install libosmesa6)")
+        raise InputError("select_gl_backend", "name", "osmesa: the OSMesa library "
+                         "(libOSMesa) is not installed (e.g. apt-get install libosmesa6)")
     os.environ["MUJOCO_GL"] = name
     return name
 

@@ -72,8 +72,8 @@ def add_backdrop(spec: mujoco.MjSpec) -> None:
 
 def _context_error(backend: str, exc: BaseException) -> InputError:
     reason = " ".join(str(exc).split()) or exc.__class__.__name__
-    return InputError(f"--gl {backend}: cannot create an off-screen OpenGL context "
-                      f"({reason[:300]})")
+    return InputError("check_gl_context", "backend", f"{backend}: cannot create an "
+                      f"off-screen OpenGL context ({reason[:300]})")
 
 
 def check_gl_context() -> None:

@@ -1,15 +1,16 @@
 """What a render looks like (size, camera, timing, magnification) and the checks of it.
 
-Every check raises ``InputError`` with a one-line message naming the option, so the CLI can
-refuse bad arguments before any long work (exit code 2).
+Every check raises ``InputError`` naming the function and its parameter (``RenderSettings:
+fps: must be in [1, 240], got 0``); the CLI words it as the option (``--fps``) and can refuse
+bad arguments before any long work (exit code 2).
 """
 
 from __future__ import annotations
 
-import math
 import re
 from dataclasses import dataclass
 
+from stitchsim.config import check_dataclass, check_number, setting
 from stitchsim.errors import InputError
 
 CAMERAS = ("closeup", "overview")
@@ -28,7 +29,8 @@ def parse_size(text: str) -> tuple[int, int]:
     """'WxH' (pixels) -> (W, H); InputError unless both are even and in [64, 4096]."""
     match = _SIZE.match(text or "")
     if not match:
-        raise InputError(f"--size: expected WIDTHxHEIGHT in pixels (e.g. 640x480), got {text!r}")
+        raise InputError("parse_size", "text", "expected WIDTHxHEIGHT in pixels (e.g. "
+                         f"640x480), got {text!r}")
     width, height = int(match.group(1)), int(match.group(2))
     check_size(width, height)
     return width, height
@@ -38,11 +40,9 @@ def check_size(width: int, height: int) -> None:
     """InputError unless width and height are even pixel counts in [64, 4096] (H.264 4:2:0
     chroma needs even sizes)."""
     for name, value in (("width", width), ("height", height)):
-        if not MIN_SIZE_PX <= value <= MAX_SIZE_PX:
-            raise InputError(f"--size: {name} must be in [{MIN_SIZE_PX}, {MAX_SIZE_PX}] px, "
-                             f"got {value}")
+        check_number(value, "check_size", name, integer=True, ge=MIN_SIZE_PX, le=MAX_SIZE_PX)
         if value % 2:
-            raise InputError(f"--size: {name} must be even (H.264), got {value}")
+            raise InputError("check_size", name, f"must be even (H.264), got {value}")
 
 
 @dataclass(frozen=True)
@@ -63,23 +63,14 @@ class RenderSettings:
 
     width: int = 640
     height: int = 480
-    camera: str = "closeup"
-    fps: int = 25
-    frames_per_step: int = 5
-    magnify: float = 1.0
+    camera: str = setting("closeup", choices=CAMERAS)
+    fps: int = setting(25, ge=1, le=MAX_FPS)
+    frames_per_step: int = setting(5, ge=1, le=MAX_FRAMES_PER_STEP)
+    magnify: float = setting(1.0, ge=1.0, le=MAX_MAGNIFY)
     shadows: bool = False
     antialias: bool = True
     inset: bool = True
 
     def __post_init__(self) -> None:
         check_size(self.width, self.height)
-        if self.camera not in CAMERAS:
-            raise InputError(f"--camera: unknown camera {self.camera!r} "
-                             f"(choose from {', '.join(CAMERAS)})")
-        if not 1 <= self.fps <= MAX_FPS:
-            raise InputError(f"--fps: must be in [1, {MAX_FPS}], got {self.fps}")
-        if not 1 <= self.frames_per_step <= MAX_FRAMES_PER_STEP:
-            raise InputError(f"--frames-per-step: must be in [1, {MAX_FRAMES_PER_STEP}], "
-                             f"got {self.frames_per_step}")
-        if not (math.isfinite(self.magnify) and 1.0 <= self.magnify <= MAX_MAGNIFY):
-            raise InputError(f"--magnify: must be in [1, {MAX_MAGNIFY:g}], got {self.magnify}")
+        check_dataclass(self, "RenderSettings")

@@ -119,8 +119,8 @@ def render_frame(prepared: PreparedViews, renderer: StitchRenderer, step: float
 def check_step(prepared: PreparedViews, step: int) -> None:
     """InputError unless 0 <= step <= N (the results' largest step count)."""
     if not 0 <= step <= prepared.n_steps:
-        raise InputError(f"--step: must be in [0, {prepared.n_steps}] (the stitch has "
-                         f"{prepared.n_steps} steps), got {step}")
+        raise InputError("check_step", "step", f"must be in [0, {prepared.n_steps}] (the "
+                         f"stitch has {prepared.n_steps} steps), got {step}")
 
 
 def render_png(results: Sequence, path: str | Path, settings: RenderSettings,

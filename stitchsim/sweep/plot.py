@@ -28,7 +28,8 @@ def check_matplotlib() -> None:
     try:
         import matplotlib  # noqa: F401
     except ImportError:
-        raise InputError("--plot needs matplotlib: pip install 'stitchsim[plot]'") from None
+        raise InputError("check_matplotlib", None,
+                         "plots need matplotlib: pip install 'stitchsim[plot]'") from None
 
 
 def _figure(width_in: float, height_in: float):

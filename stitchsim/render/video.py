@@ -8,8 +8,6 @@ steps has max(N) * frames_per_step frames (``timeline``).
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from stitchsim.errors import InputError
+from stitchsim.files import atomic_path, atomic_write_bytes
 from stitchsim.render.arm import build_render_scene, solve_arm_motion
 from stitchsim.render.colormap import nice_upper_bound
 from stitchsim.render.renderer import Panel, StitchRenderer, add_backdrop
@@ -28,7 +27,6 @@ from stitchsim.render.settings import RenderSettings
 from stitchsim.render.stitch_view import StitchView
 from stitchsim.render.timeline import Timeline
 from stitchsim.render.tissue_mesh import TissueMesh, tissue_grid
-from stitchsim.results import atomic_write_bytes
 from stitchsim.robot.frames import TissueFrame
 from stitchsim.robot.scene import RobotScene
 
@@ -144,28 +142,16 @@ def render_video(results: Sequence, path: str | Path, settings: RenderSettings,
     path = Path(path)
     prepared = prepared or prepare_views(results, settings)
     timeline = Timeline(prepared.n_steps, settings.frames_per_step)
-    folder = path.parent if str(path.parent) else Path(".")
-    handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part.mp4",
-                                         dir=folder)
-    os.close(handle)
-    try:
-        with open_renderer(prepared, settings) as renderer:
-            writer = imageio_v2.get_writer(
-                temporary, format="FFMPEG", mode="I", fps=settings.fps, codec=VIDEO_CODEC,
-                pixelformat=VIDEO_PIXEL_FORMAT, quality=VIDEO_QUALITY, macro_block_size=2,
-                ffmpeg_log_level="error", output_params=["-preset", VIDEO_PRESET])
-            try:
-                for index, step in enumerate(timeline.steps()):
-                    writer.append_data(render_frame(prepared, renderer, float(step)))
-                    if progress:
-                        progress(index + 1, timeline.n_frames, f"step {step:.1f}")
-            finally:
-                writer.close()
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(temporary, 0o666 & ~umask)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as temporary, open_renderer(prepared, settings) as renderer:
+        writer = imageio_v2.get_writer(
+            str(temporary), format="FFMPEG", mode="I", fps=settings.fps, codec=VIDEO_CODEC,
+            pixelformat=VIDEO_PIXEL_FORMAT, quality=VIDEO_QUALITY, macro_block_size=2,
+            ffmpeg_log_level="error", output_params=["-preset", VIDEO_PRESET])
+        try:
+            for index, step in enumerate(timeline.steps()):
+                writer.append_data(render_frame(prepared, renderer, float(step)))
+                if progress:
+                    progress(index + 1, timeline.n_frames, f"step {step:.1f}")
+        finally:
+            writer.close()
     return timeline.n_frames

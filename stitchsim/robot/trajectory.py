@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import csv
 import json
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from stitchsim.files import atomic_write_text
 
 
 @dataclass(frozen=True)
@@ -147,14 +147,6 @@ def read_csv_rows(path: str | Path) -> list[dict[str, str]]:
 
 
 def _write_atomic(path: Path, text: str) -> Path:
-    """Write text to path via a temporary file in the same directory and os.replace."""
+    """Write text to path atomically (``stitchsim.files``), creating its folder."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "w") as stream:
-            stream.write(text)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    return path
+    return atomic_write_text(path, text)

@@ -18,6 +18,7 @@ from collections import defaultdict
 from pathlib import Path
 
 from stitchsim.errors import InputError
+from stitchsim.files import atomic_path
 from stitchsim.sweep.spec import SweepSpec
 
 VERDICT_COLOURS = {"feasible": "tab:green", "infeasible": "tab:red", "failed": "tab:gray"}
@@ -104,7 +105,8 @@ def _plot_error(spec: SweepSpec, rows: list[dict[str, str]], field: str, folder:
     ax.grid(alpha=0.3)
     ax.legend(title="planner", fontsize=8)
     path = folder / f"exit_error_vs_{_filename(field)}.png"
-    fig.savefig(path, dpi=120)
+    with atomic_path(path) as temporary:
+        fig.savefig(temporary, dpi=120, format="png")
     return path
 
 
@@ -134,5 +136,6 @@ def _plot_feasibility(spec: SweepSpec, rows: list[dict[str, str]], folder: Path)
         ax.set_ylabel(fy)
         ax.grid(alpha=0.3)
     path = folder / "feasibility_map.png"
-    fig.savefig(path, dpi=120)
+    with atomic_path(path) as temporary:
+        fig.savefig(temporary, dpi=120, format="png")
     return path

@@ -178,6 +178,14 @@ def test_an_unreadable_arm_file_is_refused_at_load(tmp_path):
     assert "robot.arm_file" in message and "cannot read" in message
 
 
+@pytest.mark.skipif(not Path("/proc/self/mem").is_file(), reason="needs Linux procfs")
+def test_an_arm_file_that_exists_but_cannot_be_read_is_refused_at_load(tmp_path):
+    """/proc/self/mem is a file whose first byte cannot be read (EIO), even by root."""
+    text = VALID + "[robot]\narm_file = '/proc/self/mem'\n"
+    message = one_line_error(write(tmp_path, text))
+    assert "robot.arm_file" in message and "cannot read /proc/self/mem" in message
+
+
 # ------------------------------------------------------------------- needle presets
 def test_needle_preset_sets_radius_arc_and_wire(tmp_path):
     from stitchsim.needles import NEEDLE_PRESETS

@@ -33,11 +33,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 import types
 import typing
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, TypeVar
+
+import numpy as np
 
 from stitchsim.errors import InputError
 
@@ -121,7 +124,8 @@ def _join(prefix: str | None, name: str) -> str:
 
 
 def _is_number(value: Any) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool)
+    """A real number that is not a bool (numpy scalars included)."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
 
 
 # --------------------------------------------------------------- single values
@@ -139,8 +143,9 @@ def check_number(value: Any, source: str | None, field: str | None, *,
 def _check_number(value: Any, source: str | None, field: str | None, rule: Rule,
                   integer: bool) -> Any:
     if integer:
-        if isinstance(value, bool) or not isinstance(value, int):
+        if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Integral):
             raise InputError(source, field, f"must be an integer, got {value!r}")
+        value = int(value)
     else:
         if not _is_number(value):
             raise InputError(source, field, f"must be a number, got {value!r}")

@@ -6,6 +6,7 @@ import math
 import pickle
 from dataclasses import dataclass
 
+import numpy as np
 import pytest
 
 from stitchsim.config import (
@@ -86,6 +87,10 @@ def test_instances_made_in_code_are_checked_alike():
 def test_numbers_and_counts():
     assert check_number(3, "f", "x", gt=0) == 3.0
     assert check_number(3, "f", "x", integer=True, ge=0) == 3
+    assert check_number(np.int64(3), "f", "x", integer=True) == 3  # numpy scalars count
+    assert check_number(np.float32(0.5), "f", "x", le=1) == 0.5
+    with pytest.raises(InputError, match="must be an integer, got True"):
+        check_number(True, "f", "x", integer=True)
     with pytest.raises(InputError, match=r"^--noise-mm: must be finite, got nan$"):
         check_number(float("nan"), "--noise-mm", None, ge=0)
     with pytest.raises(InputError, match=r"^f: n: 1,000,001 samples exceeds the limit of 1,000"):

@@ -18,6 +18,7 @@ from collections import defaultdict
 from pathlib import Path
 
 from stitchsim.errors import InputError
+from stitchsim.files import atomic_path
 from stitchsim.sweep.spec import SweepSpec
 
 VERDICT_COLOURS = {"feasible": "tab:green", "infeasible": "tab:red", "failed": "tab:gray"}
@@ -28,7 +29,8 @@ def check_matplotlib() -> None:
     try:
         import matplotlib  # noqa: F401
     except ImportError:
-        raise InputError("--plot needs matplotlib: pip install 'stitchsim[plot]'") from None
+        raise InputError("check_matplotlib", None,
+                         "plots need matplotlib: pip install 'stitchsim[plot]'") from None
 
 
 def _figure(width_in: float, height_in: float):
@@ -103,7 +105,8 @@ def _plot_error(spec: SweepSpec, rows: list[dict[str, str]], field: str, folder:
     ax.grid(alpha=0.3)
     ax.legend(title="planner", fontsize=8)
     path = folder / f"exit_error_vs_{_filename(field)}.png"
-    fig.savefig(path, dpi=120)
+    with atomic_path(path) as temporary:
+        fig.savefig(temporary, dpi=120, format="png")
     return path
 
 
@@ -133,5 +136,6 @@ def _plot_feasibility(spec: SweepSpec, rows: list[dict[str, str]], folder: Path)
         ax.set_ylabel(fy)
         ax.grid(alpha=0.3)
     path = folder / "feasibility_map.png"
-    fig.savefig(path, dpi=120)
+    with atomic_path(path) as temporary:
+        fig.savefig(temporary, dpi=120, format="png")
     return path

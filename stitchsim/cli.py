@@ -32,6 +32,8 @@ MAX_WORKERS = 1024
 #: an InputError that a library function raised about its parameter.
 OPTION_OF_PARAMETER: dict[tuple[str, str | None], str] = {
     ("run_plan", "plan"): "--plan",
+    ("run_sweep", "dask"): "--dask",
+    ("run_sweep", "workers"): "--workers",
     ("run_plan", "noise_mm"): "--noise-mm",
     ("run_plan", "plan_tol_mm"): "--tol-mm",
     ("run_plan", "iterative_tol_mm"): "--tol-mm",

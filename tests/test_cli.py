@@ -156,9 +156,9 @@ def test_no_library_module_imports_the_cli():
     assert offenders == []
 
 
-#: Modules still allowed to word an InputError as a flag: the render subcommand's own
-#: argument handling (called only by cli.py), and the sweep executor (its owner ports it).
-FLAG_WORDING_ALLOWED = {"cli.py", "render/command.py", "sweep/execute.py"}
+#: Modules allowed to word an InputError as a flag: the render subcommand's own argument
+#: handling (argparse set-up and checks of its flags, called only by cli.py).
+FLAG_WORDING_ALLOWED = {"cli.py", "render/command.py"}
 
 
 def test_library_modules_do_not_word_errors_as_flags():

@@ -133,8 +133,8 @@ def _dask_client(address: str, workers: int | None) -> Iterator[tuple[Any, int |
     try:
         from distributed import Client, LocalCluster
     except ImportError:
-        raise InputError("--dask needs dask.distributed: pip install 'stitchsim[dask]'"
-                         ) from None
+        raise InputError("run_sweep", "dask",
+                         "needs dask.distributed: pip install 'stitchsim[dask]'") from None
     import logging
 
     if address == "local":
@@ -147,7 +147,7 @@ def _dask_client(address: str, workers: int | None) -> Iterator[tuple[Any, int |
     try:
         client = Client(address, timeout=DASK_CONNECT_TIMEOUT_S)
     except (OSError, TimeoutError, ValueError) as exc:
-        raise InputError(f"--dask: cannot connect to {address}: {exc}") from None
+        raise InputError("run_sweep", "dask", f"cannot connect to {address}: {exc}") from None
     try:
         yield client, None
     finally:
@@ -174,10 +174,10 @@ def run_sweep(spec: SweepSpec, out: str | Path, workers: int | None = None,
         SweepAborted: the backend broke (the rows so far are kept).
     """
     if workers is not None and workers < 1:
-        raise InputError(f"--workers: must be >= 1, got {workers}")
+        raise InputError("run_sweep", "workers", f"must be >= 1, got {workers}")
     if dask not in (None, "local") and workers is not None:
-        raise InputError("--workers: not used with --dask ADDRESS (the cluster has its own "
-                         "workers)")
+        raise InputError("run_sweep", "workers", "not used with a Dask scheduler address (the "
+                         "cluster has its own workers)")
     summary = SweepSummary(total=len(spec.variants))
     with ResultsFile.open(out, columns(spec), resume) as results:
         ids = {v.variant_id for v in spec.variants}

@@ -154,7 +154,7 @@ def test_sigterm_stops_the_sweep_at_once_and_resume_reruns_the_abandoned(tmp_pat
     finally:
         _cleanup(run)
     # the running variants wrote no row; resume runs exactly them
-    assert [r["variant_id"] for r in read_rows(run.out)] == run.quick
+    assert sorted(r["variant_id"] for r in read_rows(run.out)) == sorted(run.quick)
     printed = _resume(run, monkeypatch, capsys)
     assert "2 variants already in" in printed and "ran 2 on 2 workers" in printed
     ids = [r["variant_id"] for r in read_rows(run.out)]

@@ -286,7 +286,10 @@ class InsertionLoop:
         """Cut step n to the commanded needle angle ``target``: secant on the cut length.
 
         Returns (the step, its tip), or (None, tip) when a trial tip reaches the surface
-        (the tip breaks through: the cut steps end)."""
+        (the tip breaks through before the needle gets to ``target``: the cut steps end).
+        A target the secant cannot reach (the cut length bounded to [0.1, 4] IS, or a trial
+        the tissue cannot take) keeps the closest trial; its miss is reported
+        (``pose_miss_max_rad``)."""
         tissue = self.tissue
         R, turn = tissue.radius, tissue.turn
         W = tissue.scenario.tissue.width_mm
@@ -300,9 +303,9 @@ class InsertionLoop:
                                                 else length / R)
             tip = find_new_tip(tissue, state, turn_new)
             if tip[1] >= surface:
-                if best is None:
-                    return None, tip
-                break  # a longer cut breaks through: keep the best shorter one
+                # the commanded angle lies beyond the surface: the tip breaks through on the
+                # way there (the cut steps end; the creep and exit policy takes over)
+                return None, tip
             _check_inside(tip, W, n, tissue.scenario.source)
             self.trial_tip = tip
             try:

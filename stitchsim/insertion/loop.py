@@ -303,9 +303,11 @@ class InsertionLoop:
                                                 else length / R)
             tip = find_new_tip(tissue, state, turn_new)
             if tip[1] >= surface:
-                # the commanded angle lies beyond the surface: the tip breaks through on the
-                # way there (the cut steps end; the creep and exit policy takes over)
-                return None, tip
+                if best is None or length > tissue.segment:
+                    # the commanded angle lies beyond the surface: the tip breaks through on
+                    # the way there (the cut steps end; the creep and exit policy takes over)
+                    return None, tip
+                break  # a cut shorter than IS next to the entry: keep the closest trial
             _check_inside(tip, W, n, tissue.scenario.source)
             self.trial_tip = tip
             try:

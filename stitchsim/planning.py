@@ -54,6 +54,7 @@ import numpy as np
 from stitchsim.errors import ConvergenceError
 from stitchsim.insertion import InsertionResult, Planner, PlannerContext, PlanReport, simulate
 from stitchsim.insertion.loop import Progress
+from stitchsim.needle_path import NeedlePath
 from stitchsim.scenario import Scenario
 
 OPEN_LOOP_MODES = ("aim", "implicit", "literal", "relaxed")
@@ -282,10 +283,12 @@ class _ServoRun(_AimRun):
 
 
 def make_plan(nominal: Scenario, planner: Planner | None = None,
-              progress: Progress | None = None) -> InsertionResult:
-    """Plan on the nominal model: the planned insertion, whose ``path`` (needle poses per
-    step) is the plan a robot executes (``execute(result.path, tissue)``)."""
-    return simulate(nominal, planner or OpenLoopPlanner(), progress=progress)
+              progress: Progress | None = None) -> NeedlePath:
+    """The plan a robot executes: the needle poses (centre and angle per step) that
+    ``planner`` (default: the open-loop aim rule, Algorithm 2) finds on the nominal model.
+    ``execute(path, tissue)`` runs it on any tissue; ``simulate(nominal, planner)`` gives the
+    planning run itself (its ``path`` is this plan, its ``report`` how well it did)."""
+    return simulate(nominal, planner or OpenLoopPlanner(), progress=progress).path
 
 
 def open_loop_plan(nominal: Scenario, progress=None, mode: str = "implicit",

@@ -112,7 +112,15 @@ def test_states_are_immutable_and_undo_is_the_previous_state(mid_insertion):
 
 @pytest.fixture(scope="module")
 def plan():
-    return make_plan(small_block())
+    """The planning run of the small block (its ``path`` is the plan)."""
+    return simulate(small_block(), OpenLoopPlanner())
+
+
+def test_make_plan_gives_the_needle_poses_of_the_planning_run(plan):
+    path = make_plan(small_block())
+    assert path.kind[-1] == "exit" and path.kind.count("cut") >= 10
+    assert np.array_equal(path.centre_mm, plan.path.centre_mm)
+    assert np.array_equal(path.theta_rad, plan.path.theta_rad)
 
 
 def test_executing_the_plan_on_its_tissue_reproduces_the_planning_run(plan):

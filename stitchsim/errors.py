@@ -56,3 +56,29 @@ class InputError(StitchsimError, ValueError):
 
 class ConvergenceError(StitchsimError, RuntimeError):
     """A nonlinear solve did not converge; the message says where and why (CLI exit 1)."""
+
+
+class InsertionEnded(ConvergenceError):
+    """The insertion ended for a physical reason, not a numerical failure: the needle left
+    the tissue (through a side, the bottom, or at the entry) or never reached the exit.
+
+    ``outcome`` names it (one of ``INSERTION_OUTCOMES``); the message says where."""
+
+    def __init__(self, outcome: str, message: str) -> None:
+        if outcome not in INSERTION_OUTCOMES:
+            raise ValueError(f"outcome must be one of {INSERTION_OUTCOMES}, got {outcome!r}")
+        self.outcome = outcome
+        super().__init__(message)
+
+    def __reduce__(self):  # picklable across the process pool
+        return (InsertionEnded, (self.outcome, str(self)))
+
+
+#: Physical ends of an insertion other than the exit (``InsertionEnded.outcome``).
+INSERTION_OUTCOMES = ("left_tissue", "exit_not_reached")
+
+
+def outcome_of(exc: BaseException) -> str:
+    """A run's outcome for a study: the physical outcome of an ``InsertionEnded``, else
+    ``"numerical"`` (a solve that did not converge: a defect to fix, not a result)."""
+    return exc.outcome if isinstance(exc, InsertionEnded) else "numerical"

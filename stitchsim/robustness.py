@@ -17,7 +17,7 @@ import numpy as np
 from scipy.stats import qmc
 
 from stitchsim.config import check_number
-from stitchsim.errors import ConvergenceError, InputError
+from stitchsim.errors import INSERTION_OUTCOMES, ConvergenceError, InputError, outcome_of
 from stitchsim.insertion import execute, simulate
 from stitchsim.needle_path import NeedlePath
 from stitchsim.planning import ClosedLoopPlanner, OpenLoopPlanner
@@ -43,10 +43,15 @@ def sample_perturbations(samples: int, spread: float, seed: int = 0) -> np.ndarr
 
 @dataclass
 class SampleResult:
+    """One true tissue: per strategy the exit error (None if the run ended without an
+    exit), its outcome (``"exit"``, a physical end such as ``"left_tissue"``, or
+    ``"numerical"``: a solve that failed) and, for the runs without an exit, why."""
+
     index: int
     changes: dict[str, float]
     errors_mm: dict[str, float | None]
     failures: dict[str, str] = field(default_factory=dict)
+    outcomes: dict[str, str] = field(default_factory=dict)
 
 
 def _run_sample(args) -> SampleResult:
@@ -54,6 +59,7 @@ def _run_sample(args) -> SampleResult:
     true = perturbed(nominal, changes)
     errors: dict[str, float | None] = {}
     failures: dict[str, str] = {}
+    outcomes: dict[str, str] = {}
     runs = {
         "none": lambda: simulate(true),
         "open-loop": lambda: execute(path, true, name="open-loop"),
@@ -62,10 +68,12 @@ def _run_sample(args) -> SampleResult:
     for name, run in runs.items():
         try:
             errors[name] = run().exit_error_mm
+            outcomes[name] = "exit"
         except ConvergenceError as exc:
             errors[name] = None
             failures[name] = str(exc)
-    return SampleResult(index, changes, errors, failures)
+            outcomes[name] = outcome_of(exc)
+    return SampleResult(index, changes, errors, failures, outcomes)
 
 
 @dataclass
@@ -78,17 +86,23 @@ class RobustnessStudy:
     samples: list[SampleResult]
 
     def summary(self) -> dict[str, dict[str, float | int]]:
+        """Per strategy: median / 90th percentile / worst exit error (mm) of the runs that
+        exited, ``runs``, ``failed`` (numerical failures: defects, not results) and
+        ``ended_<outcome>`` (runs that ended for a physical reason)."""
         out = {}
         for s in STRATEGIES:
             values = np.array([r.errors_mm[s] for r in self.samples
                                if r.errors_mm.get(s) is not None])
-            failed = sum(1 for r in self.samples if r.errors_mm.get(s) is None)
+            ends = [r.outcomes.get(s, "numerical") for r in self.samples
+                    if r.errors_mm.get(s) is None]
+            counts: dict[str, float | int] = {
+                "runs": len(values), "failed": ends.count("numerical"),
+                **{f"ended_{o}": ends.count(o) for o in INSERTION_OUTCOMES}}
             if len(values):
-                out[s] = {"median_mm": float(np.median(values)),
+                counts = {"median_mm": float(np.median(values)),
                           "p90_mm": float(np.percentile(values, 90)),
-                          "worst_mm": float(values.max()), "runs": len(values), "failed": failed}
-            else:
-                out[s] = {"runs": 0, "failed": failed}
+                          "worst_mm": float(values.max()), **counts}
+            out[s] = counts
         return out
 
     def to_dict(self) -> dict:
@@ -98,6 +112,7 @@ class RobustnessStudy:
             "nominal_plan_error_mm": self.nominal_plan_error_mm,
             "summary": self.summary(),
             "samples": [{"index": r.index, "changes": r.changes, "errors_mm": r.errors_mm,
+                         "outcomes": r.outcomes,
                          **({"failures": r.failures} if r.failures else {})}
                         for r in self.samples],
         }

@@ -218,3 +218,35 @@ def test_iterative_keeps_its_best_run_and_says_why_it_stopped(monkeypatch):
     message = plan_failure_message(r)
     assert "iterative plan did not converge" in message and "stopped: run 2" in message
     assert np.isfinite(r.exit_error_mm)
+
+
+def test_robustness_names_each_outcome_and_counts_only_numerical_failures(monkeypatch):
+    """A run that ends for a physical reason (the needle left the tissue) is an outcome of
+    the study, named per sample; only solves that failed count as ``failed``."""
+    import pickle
+
+    import stitchsim.robustness as rb
+    from stitchsim.errors import ConvergenceError, InsertionEnded
+
+    ended = InsertionEnded("left_tissue", "x.toml: step 3: the needle tip left the tissue")
+    assert pickle.loads(pickle.dumps(ended)).outcome == "left_tissue"
+
+    def fake_simulate(true, planner=None, **kwargs):
+        if planner is None:
+            raise ended
+        raise ConvergenceError("x.toml: insertion step 1: line search failed")
+
+    class Done:
+        exit_error_mm = 0.25
+
+    monkeypatch.setattr(rb, "simulate", fake_simulate)
+    monkeypatch.setattr(rb, "execute", lambda *a, **k: Done())
+    sample = rb._run_sample((0, small_block(), None, {p: 0.0 for p in rb.PARAMETERS}, 0.0))
+    assert sample.outcomes == {"none": "left_tissue", "open-loop": "exit",
+                               "closed-loop": "numerical"}
+    study = rb.RobustnessStudy("small", 0.3, 0, 0.0, 0.0, [sample])
+    summary = study.summary()
+    assert summary["none"] == {"runs": 0, "failed": 0, "ended_left_tissue": 1,
+                               "ended_exit_not_reached": 0}
+    assert summary["closed-loop"]["failed"] == 1 and summary["open-loop"]["median_mm"] == 0.25
+    assert study.to_dict()["samples"][0]["outcomes"]["none"] == "left_tissue"

@@ -31,7 +31,7 @@ from typing import Protocol
 
 import numpy as np
 
-from stitchsim.errors import ConvergenceError
+from stitchsim.errors import ConvergenceError, InsertionEnded
 from stitchsim.insertion.problem import Equilibrium, NeedleTissue, solve_equilibrium
 from stitchsim.insertion.result import InsertionResult, PlanReport, StepRecord
 from stitchsim.insertion.state import InsertionState
@@ -362,8 +362,9 @@ class InsertionLoop:
                 _check_inside(tip, W, n + 1, sc.source)
             n += 1
             if n > limit:
-                raise ConvergenceError(f"{sc.source}: the needle did not exit the tissue "
-                                       f"within {limit} steps")
+                raise InsertionEnded("exit_not_reached",
+                                     f"{sc.source}: the needle did not exit the tissue "
+                                     f"within {limit} steps")
             try:
                 if target is None:
                     step = self.advance(state, n, tip, turn_new)
@@ -386,7 +387,8 @@ class InsertionLoop:
                 self.progress(min(n, expected_steps), expected_steps,
                               f"theta {state.theta_rad:+.2f} rad")
         if not state.records:
-            raise ConvergenceError(f"{sc.source}: the needle left the tissue at the first step")
+            raise InsertionEnded("left_tissue",
+                                 f"{sc.source}: the needle left the tissue at the first step")
         # constraint points closer than this make the track constraints nearly dependent
         min_separation = 0.5 * sc.tissue.needle_spacing_mm
         # Creep: the tip advances toward the surface in sub-steps of min_separation / 2,
@@ -429,8 +431,9 @@ class InsertionLoop:
         if crossing is not None:
             exit_point[0] = crossing[0]
         if not 0.0 <= exit_point[0] <= W:
-            raise ConvergenceError(f"{sc.source}: the needle reaches the top edge outside the "
-                                   f"block at X = {exit_point[0]:.3f} mm")
+            raise InsertionEnded("left_tissue",
+                                 f"{sc.source}: the needle reaches the top edge outside the "
+                                 f"block at X = {exit_point[0]:.3f} mm")
         rel = exit_point + tissue.displacement_function(state.d_free)(
             exit_point[None, :])[0] - state.centre
         exit_theta = float(math.atan2(rel[1], rel[0]))
@@ -465,9 +468,9 @@ class InsertionLoop:
 
 def _check_inside(tip: np.ndarray, width: float, step: int, source: str) -> None:
     if not (0.0 <= tip[0] <= width and tip[1] >= 0.0):
-        raise ConvergenceError(
-            f"{source}: step {step}: the needle tip left the tissue through a side "
-            f"or the bottom at X = {tip.round(3).tolist()}")
+        raise InsertionEnded(
+            "left_tissue", f"{source}: step {step}: the needle tip left the tissue through a "
+            f"side or the bottom at X = {tip.round(3).tolist()}")
 
 
 def _partial(previous, track, eq, centre, forces, tip_loads) -> InsertionState:

@@ -399,13 +399,16 @@ def cmd_robustness(args: argparse.Namespace) -> int:
                            args.workers, progress=bar)
     print(f"{scenario.name}: {args.samples} true tissues, parameters off by up to "
           f"+-{100 * args.spread:.0f} % (nominal plan {study.nominal_plan_error_mm:.4f} mm)")
-    print(f"{'strategy':>12} | {'median mm':>9} {'90th mm':>9} {'worst mm':>9} | failed")
+    print(f"{'strategy':>12} | {'median mm':>9} {'90th mm':>9} {'worst mm':>9} | "
+          f"failed (numerical) | ended (physical)")
     for name, s in study.summary().items():
+        ended = ", ".join(f"{k[len('ended_'):]} {v}" for k, v in s.items()
+                          if k.startswith("ended_") and v) or "-"
         if s["runs"]:
             print(f"{name:>12} | {s['median_mm']:9.4f} {s['p90_mm']:9.4f} {s['worst_mm']:9.4f} "
-                  f"| {s['failed']}")
+                  f"| {s['failed']:>18} | {ended}")
         else:
-            print(f"{name:>12} | {'-':>9} {'-':>9} {'-':>9} | {s['failed']}")
+            print(f"{name:>12} | {'-':>9} {'-':>9} {'-':>9} | {s['failed']:>18} | {ended}")
     if args.json:
         write_json(args.json, study.to_dict())
     if args.plot:

@@ -54,6 +54,9 @@ Layout (defaults in brackets; ``width_mm`` and ``height_mm`` are required)::
     [solver]
     max_newton_iterations = 30           # [30] per attempt
     constraint_tol_mm = 1e-9             # [1e-9] track points on the arc
+    linear_solver = "krylov"             # ["krylov"]: GMRES on the exact tangent with a
+                                         # reused factorisation as preconditioner;
+                                         # "direct": factor at every Newton iteration
 
     [robot]                              # see stitchsim.robot.config
 """
@@ -156,6 +159,7 @@ class BiteSpec:
 class SolverSpec:
     max_newton_iterations: int = setting(30, ge=1)
     constraint_tol_mm: float = setting(1e-9, gt=0)
+    linear_solver: str = setting("krylov", choices=("krylov", "direct"))
 
 
 def preset_values(name: str) -> dict[str, float]:

@@ -41,9 +41,11 @@ def mid_insertion():
 
 def _fd_check(problem, x, lam, rng, eps=1e-6):
     lin = problem(x, lam, True)
-    K = lin.stiffness.toarray()
+    K = lin.tangent_matrix().toarray()  # assembled on demand where the problem is lazy
     for _ in range(3):
         v = rng.standard_normal(x.shape) * 1e-2
+        # the matrix-free product the Krylov solver uses is the assembled matrix's
+        assert np.linalg.norm(lin.apply_stiffness(v) - K @ v) <= 1e-12 * np.linalg.norm(K @ v)
         plus, minus = problem(x + eps * v, lam, False), problem(x - eps * v, lam, False)
         fd = (plus.residual - minus.residual) / (2 * eps)
         # dR/dx = K + U C + P Q (the solver's bordered form)

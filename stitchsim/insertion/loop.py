@@ -39,6 +39,7 @@ from stitchsim.insertion.summary import exit_crossing, needle_track, summarise
 from stitchsim.insertion.tip import find_new_tip
 from stitchsim.needle import friction_magnitudes
 from stitchsim.needle_path import NeedlePath
+from stitchsim.rkpm.linalg import single_threaded_openblas
 from stitchsim.scenario import Scenario
 
 #: A step that fails with its tip within this many breakthrough depths of the surface is
@@ -205,8 +206,7 @@ class InsertionLoop:
         tip_load = tissue.tip_load(tip, len(track) - 1)
         if kind == "exit":
             tip_load = tip_load.scaled(0.0)
-        history = state.history
-        guess = history[-1] if len(history) < 2 else 2.0 * history[-1] - history[-2]
+        guess = predict(state.history, getattr(tissue, "predictor", "linear"))
         where = f"{sc.source}: insertion step {n}"
         cache: dict[tuple, Equilibrium] = {}
 
@@ -331,6 +331,11 @@ class InsertionLoop:
 
     # ----------------------------------------------------------------- run
     def run(self, max_steps: int | None = None) -> InsertionResult:
+        """The insertion to the exit (OpenBLAS single-threaded: ``single_threaded_openblas``)."""
+        with single_threaded_openblas():
+            return self._run(max_steps)
+
+    def _run(self, max_steps: int | None) -> InsertionResult:
         tissue, sc = self.tissue, self.tissue.scenario
         W, H = sc.tissue.width_mm, sc.tissue.height_mm
         expected_steps = int(math.ceil(math.pi / tissue.step_angle))
@@ -456,6 +461,18 @@ class InsertionLoop:
         return NeedlePath(np.array([c for _, _, c, _ in self.commands]).reshape(-1, 2),
                           np.array([t for _, _, _, t in self.commands]),
                           tuple(k for _, k, _, _ in self.commands), self.tissue.step_angle)
+
+
+def predict(history: tuple[np.ndarray, ...], kind: str) -> np.ndarray:
+    """The starting point of a step's Newton iteration from the solutions of the steps so
+    far (polynomial extrapolation in the step number): "linear" 2 d_n - d_{n-1},
+    "quadratic" 3 d_n - 3 d_{n-1} + d_{n-2} (each falls back to the lower order while
+    fewer steps are known)."""
+    if len(history) < 2:
+        return history[-1]
+    if kind == "quadratic" and len(history) >= 3:
+        return 3.0 * history[-1] - 3.0 * history[-2] + history[-3]
+    return 2.0 * history[-1] - history[-2]
 
 
 def _check_inside(tip: np.ndarray, width: float, step: int, source: str) -> None:

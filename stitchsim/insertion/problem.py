@@ -70,10 +70,13 @@ def build_tissue(scenario: Scenario) -> RKPMModel:
 
 
 class Timer:
-    """Wall time (s) accumulated per phase: assembly, linear_solve, lm."""
+    """Wall time (s) accumulated per phase: setup (the tissue model), assembly (residuals,
+    moduli and assembled tangents), factorization, solve (triangular solves), matvec (the
+    matrix-free tangent products of GMRES), lm (the tip search)."""
 
     def __init__(self) -> None:
-        self.totals: dict[str, float] = {"assembly": 0.0, "linear_solve": 0.0, "lm": 0.0}
+        self.totals: dict[str, float] = {"setup": 0.0, "assembly": 0.0, "factorization": 0.0,
+                                         "solve": 0.0, "matvec": 0.0, "lm": 0.0}
 
     def wrap(self, key: str, fn):
         def timed(*args, **kwargs):
@@ -85,12 +88,26 @@ class Timer:
         return timed
 
 
-class _TimedSolver:
-    """A SparseSolver whose factorize/solve time is accumulated."""
+class _TimedSolver(SparseSolver):
+    """A SparseSolver whose factorize / solve time goes to a ``Timer``."""
 
-    def __init__(self, solver: SparseSolver, timer: Timer):
-        self.factorize = timer.wrap("linear_solve", solver.factorize)
-        self.solve = timer.wrap("linear_solve", solver.solve)
+    def __init__(self, timer: Timer, symmetric: bool):
+        super().__init__(symmetric=symmetric)
+        self._timer = timer
+
+    def factorize(self, matrix: sp.csr_matrix) -> None:
+        t = time.perf_counter()
+        try:
+            super().factorize(matrix)
+        finally:
+            self._timer.totals["factorization"] += time.perf_counter() - t
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        t = time.perf_counter()
+        try:
+            return super().solve(rhs)
+        finally:
+            self._timer.totals["solve"] += time.perf_counter() - t
 
 
 class NeedleTissue:
@@ -100,12 +117,13 @@ class NeedleTissue:
     force (N) divided by ``tissue.thickness_mm``."""
 
     def __init__(self, scenario: Scenario):
+        started = time.perf_counter()
         self.scenario = scenario
         self.timer = Timer()
         self.model = build_tissue(scenario)
         self.disc: Discretization = self.model.discretization
         self.assemble = self.timer.wrap("assembly", self.disc.assemble)
-        self.solver = _TimedSolver(SparseSolver(symmetric=self.disc.symmetric), self.timer)
+        self.stiffness_from_moduli = self.timer.wrap("assembly", self.disc.stiffness_from_moduli)
         n, t = scenario.needle, scenario.tissue
         self.radius = n.radius_mm
         self.step_angle = n.step_rad
@@ -115,10 +133,18 @@ class NeedleTissue:
         self.friction = n.friction_N_per_mm / t.thickness_mm  # N/mm per mm thickness
         self.cutting = n.cutting_force_N / t.thickness_mm  # N per mm thickness
         self.settings = NewtonSettings(max_iterations=scenario.solver.max_newton_iterations,
-                                       constraint_tol=scenario.solver.constraint_tol_mm)
+                                       constraint_tol=scenario.solver.constraint_tol_mm,
+                                       linear_solver=scenario.solver.linear_solver)
+        #: lazy linearisations (the tangent applied matrix-free, assembled on demand)
+        self.lazy = scenario.solver.linear_solver == "krylov"
+        # the Krylov path's preconditioner factors the tangent's symmetric part (the
+        # clamp's Petrov-Galerkin term is K's only asymmetry, 1e-3 of its entries)
+        self.solver = _TimedSolver(self.timer, symmetric=self.disc.symmetric or self.lazy)
         self.centre0 = np.array([scenario.bite.centre_x_mm, t.height_mm])
         self.theta0 = 0.0 if self.turn < 0 else math.pi
         self.entry = np.array(scenario.entry_point_mm)
+        self.tangent_product = self.timer.wrap("matvec", self.disc.tangent_product)
+        self.timer.totals["setup"] += time.perf_counter() - started
 
     def initial_state(self) -> InsertionState:
         """Step 0: the undeformed tissue, the entry point as the only track point."""
@@ -151,13 +177,41 @@ class NeedleTissue:
 # ------------------------------------------------------------------ constraints
 @dataclass(frozen=True)
 class ConstraintTerms:
-    """One constraint set's part of a linearisation (k constraints, n free unknowns)."""
+    """One constraint set's part of a linearisation (k constraints, n free unknowns).
+
+    ``basis`` E and ``basis_coefficients`` B factor the gradient, U = E B, with E's
+    columns constant while the set is (a point's shape-function row on x and on y), so a
+    solver can keep K^-1 E; likewise ``low_rank_basis`` for each P column.
+    ``curvature`` (V, w): the set's stiffness term sum_i w_i v_i v_i^T, which
+    ``add_terms`` adds to a given stiffness and a lazy linearisation applies to vectors."""
 
     gradient: np.ndarray  # U (n, k)
     value: np.ndarray  # g (k,) mm
     coupling: np.ndarray  # C (k, n): its non-symmetric tangent along U
     low_rank_columns: list[np.ndarray]  # P columns (n,)
     low_rank_rows: list[np.ndarray]  # Q rows (n,)
+    basis: sp.csc_matrix | None = None  # E (n, p)
+    basis_coefficients: sp.csr_matrix | None = None  # B (p, k)
+    low_rank_basis: tuple[tuple[sp.csc_matrix, np.ndarray], ...] = ()  # (E_j (n, q), b_j)
+    curvature: tuple[np.ndarray, np.ndarray] | None = None  # (V (n, k), w (k,))
+    add_curvature: Callable[[sp.csr_matrix], None] | None = None
+
+
+def _component_basis(rows: sp.csr_matrix) -> sp.csc_matrix:
+    """E (2 n_free, 2 m) with column 2 i + a = shape-function row i on displacement
+    component a (dofs 2 J + a), for rows (m, n_free)."""
+    coo = rows.tocoo()
+    n_dof, m = 2 * rows.shape[1], rows.shape[0]
+    r = np.concatenate([2 * coo.col, 2 * coo.col + 1])
+    c = np.concatenate([2 * coo.row, 2 * coo.row + 1])
+    return sp.csc_matrix((np.concatenate([coo.data, coo.data]), (r, c)), shape=(n_dof, 2 * m))
+
+
+def _normal_coefficients(normal: np.ndarray) -> sp.csr_matrix:
+    """B (2 m, m) with B[2 i + a, i] = normal[i, a]: E B = U for E of ``_component_basis``."""
+    m = len(normal)
+    return sp.csr_matrix((normal.ravel(), (np.arange(2 * m), np.repeat(np.arange(m), 2))),
+                         shape=(2 * m, m))
 
 
 @dataclass(frozen=True)
@@ -194,17 +248,23 @@ class NeedleTrack:
         turn = self.turn
         ts = self.state(d_free)
         residual = residual - ts.V @ (turn * self.forces) + ts.U @ lam
-        cols, rows = [], []
+        cols, rows, low_rank_basis = [], [], []
         for tl in self.tip_loads:
             direction = turn * ts.tangent[tl.point]
             residual -= tl.magnitude * np.outer(tl.spread, direction).ravel()
             cols.append(np.outer(tl.spread, ts.normal[tl.point]).ravel())
             rows.append(turn * tl.magnitude / ts.rho[tl.point] * ts.V[:, tl.point])
+            low_rank_basis.append((_component_basis(sp.csr_matrix(tl.spread[None, :])),
+                                   ts.normal[tl.point].copy()))
+        weights = lam / ts.rho
         if stiffness is not None:
-            self.track.add_curvature(stiffness, ts.V, lam / ts.rho)
-        return residual, ConstraintTerms(ts.U, ts.rho - self.radius,
-                                          (turn * self.forces / ts.rho)[:, None] * ts.V.T,
-                                          cols, rows)
+            self.track.add_curvature(stiffness, ts.V, weights)
+        return residual, ConstraintTerms(
+            ts.U, ts.rho - self.radius, (turn * self.forces / ts.rho)[:, None] * ts.V.T,
+            cols, rows, basis=_component_basis(self.track.rows),
+            basis_coefficients=_normal_coefficients(ts.normal),
+            low_rank_basis=tuple(low_rank_basis), curvature=(ts.V, weights),
+            add_curvature=lambda K: self.track.add_curvature(K, ts.V, weights))
 
     def needle_forces_on_tissue(self, d_free: np.ndarray, lam: np.ndarray
                                 ) -> tuple[np.ndarray, np.ndarray, TrackState]:
@@ -250,7 +310,9 @@ class PointHold:
         for a in range(2):  # constraint 2j + a is component a of point j
             np.add.at(U, (2 * coo.col + a, 2 * coo.row + a), coo.data)
         g = (self.points + self.rows @ d_free - self.targets).ravel()
-        return residual + U @ lam, ConstraintTerms(U, g, np.zeros((self.size, n_dof)), [], [])
+        return residual + U @ lam, ConstraintTerms(
+            U, g, np.zeros((self.size, n_dof)), [], [], basis=sp.csc_matrix(U),
+            basis_coefficients=sp.identity(self.size, format="csr"))
 
     def holding_forces(self, lam: np.ndarray) -> np.ndarray:
         """(j, 2) forces of the holder on the tissue, N per mm thickness."""
@@ -262,13 +324,18 @@ Constraint = NeedleTrack | PointHold
 
 def equilibrium_problem(tissue: NeedleTissue, constraints: tuple[Constraint, ...]) -> Problem:
     """The Newton problem of the tissue's equilibrium under ``constraints`` (multipliers
-    stacked in their order): R = f_int - f_ext + U lam, g, K + curvature, C, P Q."""
+    stacked in their order): R = f_int - f_ext + U lam, g, K + curvature, C, P Q.
+
+    With ``tissue.lazy`` the tangent is not assembled: the linearisation applies it
+    matrix-free (``Discretization.tangent_product`` plus each set's curvature) and
+    assembles it only when a solver asks (``Linearization.assemble_stiffness``)."""
     disc = tissue.disc
     force_scale = sum(c.force_scale for c in constraints)
+    lazy = tissue.lazy
 
     def linearize(x: np.ndarray, lam: np.ndarray, tangent: bool = True) -> Linearization:
         d_free = x.reshape(-1, 2)
-        asm = tissue.assemble(disc.expand(d_free), tangent)
+        asm = tissue.assemble(disc.expand(d_free), tangent, lazy=lazy)
         residual = asm.internal_force.ravel()
         K = asm.stiffness
         terms = []
@@ -280,7 +347,7 @@ def equilibrium_problem(tissue: NeedleTissue, constraints: tuple[Constraint, ...
         one = len(terms) == 1
         cols = [col for t in terms for col in t.low_rank_columns]
         rows = [row for t in terms for row in t.low_rank_rows]
-        return Linearization(
+        lin = Linearization(
             residual=residual, stiffness=K,
             constraint_gradient=terms[0].gradient if one else np.hstack(
                 [t.gradient for t in terms]),
@@ -290,6 +357,33 @@ def equilibrium_problem(tissue: NeedleTissue, constraints: tuple[Constraint, ...
             low_rank_columns=np.column_stack(cols) if cols else None,
             low_rank_rows=np.vstack(rows) if rows else None,
             force_scale=max(force_scale, 1e-12), invalid=inversion_message(asm))
+        if not (lazy and tangent):
+            return lin
+        moduli = asm.moduli
+        curvatures = [t.curvature for t in terms if t.curvature is not None]
+
+        def matvec(v: np.ndarray) -> np.ndarray:
+            out = tissue.tangent_product(moduli, v)
+            for V, w in curvatures:
+                out += V @ (w * (v @ V))
+            return out
+
+        def assemble_stiffness() -> sp.csr_matrix:
+            K = tissue.stiffness_from_moduli(moduli)
+            for t in terms:
+                if t.add_curvature is not None:
+                    t.add_curvature(K)
+            return K
+
+        lin.matvec = matvec
+        lin.assemble_stiffness = assemble_stiffness
+        if all(t.basis is not None for t in terms):
+            bases = [t.basis for t in terms] + [e for t in terms for e, _ in t.low_rank_basis]
+            coefficients = [t.basis_coefficients for t in terms] + [
+                sp.csr_matrix(b[:, None]) for t in terms for _, b in t.low_rank_basis]
+            lin.border_basis = sp.hstack(bases, format="csc")
+            lin.border_coefficients = sp.block_diag(coefficients, format="csr")
+        return lin
     return linearize
 
 

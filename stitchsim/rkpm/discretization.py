@@ -73,6 +73,10 @@ class Assembly:
     strain_energy: float  # N mm
     min_jacobian: float  # smallest det F over the integration cells
     min_jacobian_at: NDArray[np.float64]  # (2,) reference position (mm) of that cell
+    #: A_c A[c, i, J, k, L] (N mm per mm thickness: MPa times the cell area), the cells'
+    #: first elasticity tensors: the tangent before assembly (``assemble(lazy=True)``;
+    #: ``stiffness_from_moduli`` and ``tangent_product`` take it)
+    moduli: NDArray[np.float64] | None = None
 
 
 class Discretization:
@@ -200,6 +204,7 @@ class Discretization:
         for edge, stiffness in (foundations or {}).items():
             self._constant_terms.append(self._foundation_matrix(edge, stiffness))
         self._build_pattern()
+        self._product_operators = None  # built at the first ``tangent_product``
 
     def _stabilization_matrix(self) -> sp.csr_matrix:
         """alpha mu sum_k A_k (D_k^T D_k) per displacement component, particle level (N, N)."""
@@ -475,8 +480,13 @@ class Discretization:
         self._add_constant_force(f, d_full)
         return f
 
-    def assemble(self, d_full: NDArray[np.float64], tangent: bool = True) -> Assembly:
-        """Reduced internal force T^T f_int and, optionally, the reduced tangent T^T K T."""
+    def assemble(self, d_full: NDArray[np.float64], tangent: bool = True,
+                 lazy: bool = False) -> Assembly:
+        """Reduced internal force T^T f_int and, optionally, the reduced tangent T^T K T.
+
+        ``lazy``: the tangent is returned as the cells' moduli A_c A (``Assembly.moduli``)
+        and not assembled: ``stiffness_from_moduli`` assembles it, ``tangent_product``
+        applies it to a vector without assembling (a Krylov solver needs only that)."""
         grad_u = self.displacement_gradient(d_full)
         F, S, P = self.material.stress(grad_u)
         jac = F[:, 0, 0] * F[:, 1, 1] - F[:, 0, 1] * F[:, 1, 0]
@@ -493,6 +503,16 @@ class Discretization:
         if not tangent:
             return Assembly(f_red, f_full, None, energy, *jac_info)
         A = self.material.tangent(F, S) * areas[:, None, None, None, None]
+        if lazy:
+            return Assembly(f_red, f_full, None, energy, *jac_info, moduli=A)
+        return Assembly(f_red, f_full, self.stiffness_from_moduli(A), energy, *jac_info,
+                        moduli=A)
+
+    def stiffness_from_moduli(self, A: NDArray[np.float64]) -> sp.csr_matrix:
+        """The reduced tangent T^T K T (2 n_free, 2 n_free; N/mm per mm thickness) from the
+        cells' moduli A_c A (``Assembly.moduli``), on the fixed sparsity pattern:
+
+            K_IaJb = sum_c g^test_cIK (A_c A_c,aKbL) g_cJL   (+ the constant terms)."""
         # T1[c, i, a, b, L] = sum_K Gtest[c,i,K] A[c,a,K,b,L]; K_c[c,i,a,b,j] = T1 . G[c,j,:]
         off_fb, off_bf, off_bb, dump = self._split
         data_all = np.zeros(dump + 1)
@@ -518,7 +538,40 @@ class Discretization:
         K = sp.csr_matrix((data, self._pattern_indices, self._pattern_indptr),
                           shape=(n_dof, n_dof))
         K.has_sorted_indices = True
-        return Assembly(f_red, f_full, K, energy, *jac_info)
+        return K
+
+    def tangent_product(self, A: NDArray[np.float64], v_free: NDArray[np.float64]
+                        ) -> np.ndarray:
+        """(T^T K T) v for free coefficients v (2 n_free,) without assembling K: the
+        linearised internal force of the increment v (N per mm thickness), matrix-free,
+
+            grad v_c = sum_J v_J (x) g_cJ,   dP_c = A_c A_c : grad v_c,
+            (K v)_I  = sum_c dP_c g^test_cI  (+ the constant terms),
+
+        with v_full = T v (the prescribed part g does not enter an increment). Equals
+        ``stiffness_from_moduli(A) @ v`` to round-off at the cost of a residual."""
+        if self._product_operators is None:
+            self._product_operators = self._build_product_operators()
+        grad_op, test_op, constant = self._product_operators
+        n = len(self.particles)
+        v = np.asarray(v_free, dtype=float).reshape(-1, 2)
+        gv = grad_op @ v  # rows L n + c: d v_b / dX_L at cell c, columns b
+        grad_v = np.stack([gv[:n], gv[n:]], axis=2).reshape(n, 4)  # (c, b L)
+        dP = np.matmul(A.reshape(n, 4, 4), grad_v[:, :, None]).reshape(n, 2, 2)  # (c, a, K)
+        out = test_op @ np.concatenate([dP[:, :, 0], dP[:, :, 1]])
+        for matrix, comps in constant:
+            for a in comps:
+                out[:, a] += matrix @ v[:, a]
+        return out.ravel()
+
+    def _build_product_operators(self):
+        """(G T (2N, n_free): trial gradients of free coefficients, x then y rows; T^T
+        G_test^T (n_free, 2N); the constant terms T^T M T on their components)."""
+        T = self._transformation()
+        grad_op = sp.vstack([self._grad_trial[0] @ T, self._grad_trial[1] @ T]).tocsr()
+        test_op = (T.T @ sp.hstack([self._test_x_t, self._test_y_t])).tocsr()
+        constant = [((T.T @ m @ T).tocsr(), comps) for m, comps in self._constant_terms]
+        return grad_op, test_op, constant
 
     # ------------------------------------------------------------- evaluation
     def evaluate(self, points: NDArray[np.float64], d_full: NDArray[np.float64],

@@ -32,6 +32,43 @@ except Exception:  # ImportError, or OSError when the MKL runtime cannot be load
     _HAVE_PARDISO = False
 
 
+_CONTROLLER = None
+
+
+def single_threaded_openblas():
+    """A context in which OpenBLAS (NumPy's BLAS in the PyPI wheels) runs one thread; MKL
+    (PARDISO) keeps its threads.
+
+    The dense products of a Newton step are small (n x 40 by 40 columns): threading them
+    gains nothing, and on a busy 2-core machine two OpenBLAS threads, spinning while they
+    wait for each other, made one 36 x 5000 x 36 product take 300 ms instead of 0.5 ms
+    (measured here; 7.8 s of a 54 s insertion). A no-op where NumPy uses another BLAS."""
+    global _CONTROLLER
+    from threadpoolctl import ThreadpoolController
+
+    if _CONTROLLER is None:
+        _CONTROLLER = ThreadpoolController()
+    return _CONTROLLER.select(internal_api="openblas").limit(limits=1)
+
+
+def _locate_mkl_runtime() -> None:
+    """Point pypardiso at MKL's runtime library (``PYPARDISO_MKL_RT``) where the ``mkl``
+    wheel put it, ``sys.prefix/lib``. Otherwise every new PyPardisoSolver, after
+    ``ctypes.util.find_library`` misses a library outside the system paths, globs the
+    whole environment recursively for it (0.3-0.9 s per insertion here). A path already
+    set is left alone, and where none is found pypardiso searches as before."""
+    import glob
+    import sys
+
+    if os.environ.get("PYPARDISO_MKL_RT"):
+        return
+    found = sorted(glob.glob(os.path.join(sys.prefix, "lib", "libmkl_rt.so*"))
+                   + glob.glob(os.path.join(sys.prefix, "Library", "bin", "mkl_rt*.dll")),
+                   key=len)
+    if found:
+        os.environ["PYPARDISO_MKL_RT"] = found[0]
+
+
 def available_backends() -> list[str]:
     """Linear-solver backends usable on this machine, fastest first."""
     return (["pardiso"] if _HAVE_PARDISO else []) + ["superlu"]
@@ -65,8 +102,18 @@ class SparseSolver:
         self._pattern: tuple[np.ndarray, np.ndarray] | None = None
         self._upper_index: np.ndarray | None = None
         self._upper: sp.csr_matrix | None = None
+        self._one_based: tuple[np.ndarray, np.ndarray] | None = None
+        self._mirror: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._lu = None
+        #: a reused factorisation's state (``solver._krylov_step``): True until the
+        #: first ``factorize`` and whenever a Krylov solve asks for a fresh one
+        self.needs_factor = True
+        self.factorizations = 0
+        self.krylov_iterations = 0
+        #: K^-1 e per constant column e of the current factorisation (``solve_cached``)
+        self._cache: dict[bytes, np.ndarray] = {}
         if self.backend == "pardiso":
+            _locate_mkl_runtime()
             self._pardiso = _pypardiso.PyPardisoSolver(mtype=-2 if symmetric else 11)
             # iparm(1) = 1: use the settings below; (2) = 2: METIS nested dissection;
             # (10): pivot perturbation 1e-8 (symmetric) / 1e-13 (non-symmetric);
@@ -81,6 +128,9 @@ class SparseSolver:
     def factorize(self, matrix: sp.csr_matrix) -> None:
         if not np.all(np.isfinite(matrix.data)):
             raise FloatingPointError("non-finite entries in the stiffness matrix")
+        self._cache.clear()
+        self.needs_factor = False
+        self.factorizations += 1
         if self.backend == "superlu":
             self._lu = spla.splu(matrix.tocsc(), permc_spec="MMD_AT_PLUS_A")
             return
@@ -96,10 +146,59 @@ class SparseSolver:
             if not same:
                 self._set_pattern(matrix)
             self._upper.data = matrix.data[self._upper_index]
-        phase = 22 if self._analysed else 12
-        self._pardiso.set_phase(phase)
-        self._pardiso._call_pardiso(self._upper, np.zeros((matrix.shape[0], 1)))
+        if not same or self._one_based is None:
+            # PARDISO's 1-based index arrays, made once per pattern (pypardiso's own call
+            # makes them at every call: two 1 MB copies, 6 of the 9 ms of a solve here)
+            self._one_based = (self._upper.indptr.astype(np.int32) + 1,
+                               self._upper.indices.astype(np.int32) + 1)
+        self._call(22 if self._analysed else 12, np.zeros((matrix.shape[0], 1)))
         self._analysed = True
+
+    def _call(self, phase: int, b: np.ndarray) -> np.ndarray:
+        """One PARDISO call (pypardiso's ``_call_pardiso`` with the cached index arrays)."""
+        import ctypes
+
+        p = self._pardiso
+        A = self._upper
+        ia, ja = self._one_based
+        b = np.asfortranarray(b, dtype=float)
+        x = np.zeros_like(b)
+        error = ctypes.c_int32(0)
+        i32 = ctypes.POINTER(ctypes.c_int32)
+        f64 = ctypes.POINTER(ctypes.c_double)
+
+        def c(value: int):
+            return ctypes.byref(ctypes.c_int32(value))
+
+        p._mkl_pardiso(p.pt.ctypes.data_as(ctypes.POINTER(p._pt_type[0])), c(1), c(1),
+                       c(p.mtype), c(phase), c(A.shape[0]), A.data.ctypes.data_as(f64),
+                       ia.ctypes.data_as(i32), ja.ctypes.data_as(i32),
+                       p.perm.ctypes.data_as(i32), c(1 if b.ndim == 1 else b.shape[1]),
+                       p.iparm.ctypes.data_as(i32), c(0), b.ctypes.data_as(f64),
+                       x.ctypes.data_as(f64), ctypes.byref(error))
+        if error.value != 0:
+            raise _pypardiso.pardiso_wrapper.PyPardisoError(error.value)
+        return x
+
+    def factorize_symmetric_part(self, matrix: sp.csr_matrix) -> None:
+        """Factor (K + K^T) / 2 of a structurally symmetric K (a symmetric solver only):
+        a preconditioner for a nearly symmetric K at half the cost of its LU factors."""
+        if not self.symmetric:
+            raise ValueError("factorize_symmetric_part needs a symmetric solver")
+        if self._mirror is None or not self._same_pattern(matrix):
+            n = matrix.shape[0]
+            rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(matrix.indptr))
+            keys = rows * n + matrix.indices
+            mirror = np.searchsorted(keys, matrix.indices.astype(np.int64) * n + rows)
+            if np.any(mirror >= len(keys)) or np.any(keys[np.minimum(mirror, len(keys) - 1)]
+                                                     != matrix.indices * n + rows):
+                raise ValueError("the matrix is not structurally symmetric")
+            self._mirror = (matrix.indptr.copy(), matrix.indices.copy(), mirror)
+        indptr, indices, mirror = self._mirror
+        sym = sp.csr_matrix((0.5 * (matrix.data + matrix.data[mirror]), indices, indptr),
+                            shape=matrix.shape)
+        sym.has_sorted_indices = True
+        self.factorize(sym)
 
     def _set_pattern(self, matrix: sp.csr_matrix) -> None:
         coo_row = np.repeat(np.arange(matrix.shape[0]), np.diff(matrix.indptr))
@@ -125,7 +224,31 @@ class SparseSolver:
         rhs = np.asarray(rhs, dtype=float)
         if self.backend == "superlu":
             return self._lu.solve(rhs)
-        self._pardiso.set_phase(33)
-        b = np.asfortranarray(rhs if rhs.ndim == 2 else rhs[:, None])
-        x = self._pardiso._call_pardiso(self._upper, b)
-        return x if rhs.ndim == 2 else x[:, 0]
+        x = self._call(33, rhs if rhs.ndim == 2 else rhs[:, None])
+        return np.ascontiguousarray(x) if rhs.ndim == 2 else x[:, 0]
+
+    def solve_cached(self, columns: sp.csc_matrix) -> np.ndarray:
+        """K^-1 E (n, p) for sparse columns E, each column solved once per factorisation:
+        columns seen since the last ``factorize`` (same indices and values) come from a
+        cache, the others are solved together. Entries unused by this call are dropped
+        when the cache holds more than twice as many, so it stays bounded."""
+        columns = sp.csc_matrix(columns)
+        columns.sort_indices()
+        keys = [columns.indices[a:b].tobytes() + columns.data[a:b].tobytes()
+                for a, b in zip(columns.indptr[:-1], columns.indptr[1:], strict=True)]
+        missing = sorted({j for j, key in enumerate(keys) if key not in self._cache})
+        if missing:
+            # duplicates among the missing keys are solved once
+            first = {}
+            for j in missing:
+                first.setdefault(keys[j], j)
+            todo = list(first.values())
+            sol = self.solve(columns[:, todo].toarray())
+            for j, x in zip(todo, sol.T, strict=True):
+                self._cache[keys[j]] = np.ascontiguousarray(x)
+        out = np.column_stack([self._cache[key] for key in keys]) if keys else np.zeros(
+            (columns.shape[0], 0))
+        if len(self._cache) > 2 * len(set(keys)):
+            used = set(keys)
+            self._cache = {key: x for key, x in self._cache.items() if key in used}
+        return out

@@ -73,11 +73,20 @@ class RKShapeFunctions:
         Sorted by point then particle, so every result built from them is deterministic.
         """
         points = np.atleast_2d(np.asarray(points, dtype=float))
-        pair_table = cKDTree(points).sparse_distance_matrix(
-            self._tree, self._max_dilation, p=np.inf, output_type="ndarray"
-        )
-        point_idx = pair_table["i"].astype(np.int64)
-        particle_idx = pair_table["j"].astype(np.int64)
+        if len(points) <= 16:
+            # a few points (a track point, the tip search): the particle tree's ball query,
+            # without building a tree of the points (a third of the time of one point)
+            found = self._tree.query_ball_point(points, self._max_dilation, p=np.inf)
+            point_idx = np.repeat(np.arange(len(points), dtype=np.int64),
+                                  [len(f) for f in found])
+            particle_idx = np.fromiter((j for f in found for j in f), dtype=np.int64,
+                                       count=len(point_idx))
+        else:
+            pair_table = cKDTree(points).sparse_distance_matrix(
+                self._tree, self._max_dilation, p=np.inf, output_type="ndarray"
+            )
+            point_idx = pair_table["i"].astype(np.int64)
+            particle_idx = pair_table["j"].astype(np.int64)
         offset = np.abs(points[point_idx] - self.particles[particle_idx])
         inside = np.all(offset < self.dilation[particle_idx, None], axis=1)
         point_idx, particle_idx = point_idx[inside], particle_idx[inside]

@@ -26,6 +26,31 @@ spread around the needle tip) are bordered the same way with nu = Q dx:
     [ U^T 0  0 ] [mu] = [-g]
     [ Q   0 -I ] [nu]   [ 0]
 
+Two ways to solve it (``NewtonSettings.linear_solver``):
+
+- ``"direct"``: factor K at every iteration and eliminate the border as above (the
+  original path; a factorisation and m + k + 1 solves per iteration).
+- ``"krylov"``: GMRES (right-preconditioned, no restart) on the exact bordered system
+  above, with K applied matrix-free where the problem offers it
+  (``Linearization.matvec``: the linearised internal force, no assembly), preconditioned
+  by the same bordered system with a *previous* factorisation K_f in place of K:
+
+      M^-1 r:  y = K_f^-1 r_1,  (B W + D) z_2 = B y - r_2,  z_1 = y - W z_2,
+
+  B = [U^T; Q], D = diag(0, I), W = K_f^-1 [U P]. The border is exact (the current U,
+  P, Q), and W is cheap: [U P] = E C with constant columns E (a track point's shape
+  function row on x and on y: ``border_basis``) and the current normals in C
+  (``border_coefficients``), so K_f^-1 E is solved once per column and factorisation
+  (``SparseSolver.solve_cached``). Where K_f = K, M is the system and GMRES stops after
+  one iteration; otherwise it pays for K - K_f with a few more single-vector solves. K
+  is assembled and refactored only when a solve needed more than
+  ``krylov_refactor_iterations`` GMRES iterations (then before the next solve), or did
+  not converge in ``krylov_max_iterations`` (then at once, and the solve is repeated).
+  GMRES stops at a residual of ``krylov_rtol`` times its right-hand side, or at 10 % of
+  the Newton tolerances (force rows N per mm of thickness, constraint rows scaled by
+  force_scale / length_scale like the merit below), so an inexact step never stops
+  Newton short of them: the convergence test is the same as the direct path's.
+
 Globalisation: a backtracking line search on the merit ||R||^2 + ||g||^2 / h^2
 (step halving, up to ``max_halvings`` times). ``continuation`` adds load
 stepping: the problem is parametrised by s in [0, 1]; a failed increment is
@@ -39,6 +64,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.linalg as sla
 import scipy.sparse as sp
 
 from stitchsim.errors import ConvergenceError
@@ -58,6 +84,27 @@ class Linearization:
     low_rank_rows: np.ndarray | None = None  # Q, (k, n)
     force_scale: float = 1.0  # N per mm of thickness, for the relative residual test
     invalid: str = ""  # non-empty: the state is inadmissible (e.g. inverted material)
+    #: K v without assembling K ((n,) -> (n,)); None: ``stiffness @ v``
+    matvec: Callable[[np.ndarray], np.ndarray] | None = None
+    #: assembles K on demand where ``stiffness`` is None (a lazy linearisation)
+    assemble_stiffness: Callable[[], sp.csr_matrix] | None = None
+    #: E (n, p), constant columns with [U P] = E C; None: E = [U P], C = I
+    border_basis: sp.csc_matrix | None = None
+    border_coefficients: sp.csr_matrix | None = None  # C (p, m + k)
+
+    def tangent_matrix(self) -> sp.csr_matrix:
+        """K, assembled now if the linearisation is lazy (then kept)."""
+        if self.stiffness is None:
+            if self.assemble_stiffness is None:
+                raise ValueError("the linearisation has no tangent")
+            self.stiffness = self.assemble_stiffness()
+        return self.stiffness
+
+    def apply_stiffness(self, v: np.ndarray) -> np.ndarray:
+        """K v (matrix-free where ``matvec`` is given)."""
+        if self.matvec is not None:
+            return self.matvec(v)
+        return self.tangent_matrix() @ v
 
 
 @dataclass(frozen=True)
@@ -68,6 +115,19 @@ class NewtonSettings:
     constraint_tol: float = 1e-9  # mm, max |g|
     max_halvings: int = 6
     line_search: bool = True
+    #: "direct" (factor every iteration) or "krylov" (GMRES on the exact tangent,
+    #: preconditioned by a reused factorisation; see the module docstring)
+    linear_solver: str = "direct"
+    #: GMRES residual / right-hand side at the first iteration and at most; later ones
+    #: follow Eisenstat-Walker (see ``_forcing``)
+    krylov_rtol: float = 1e-2
+    krylov_max_iterations: int = 30  # then refactor and solve again
+    krylov_refactor_iterations: int = 8  # a solve that needed more: refactor before the next
+
+    def __post_init__(self) -> None:
+        if self.linear_solver not in ("direct", "krylov"):
+            raise ValueError(f"linear_solver must be 'direct' or 'krylov', got "
+                             f"{self.linear_solver!r}")
 
 
 @dataclass
@@ -114,6 +174,8 @@ def newton(
     lam = np.zeros(0) if lam0 is None else np.array(lam0, dtype=float)
     lin = problem(x, lam, True)
     history = [float(np.linalg.norm(lin.residual))]
+    merits: list[float] = []  # sqrt of the merit at each iterate that took a step
+    eta = settings.krylov_rtol
     for iteration in range(settings.max_iterations + 1):
         if lin.invalid:
             return NewtonResult(x, lam, iteration, history, False, lin.invalid)
@@ -124,13 +186,18 @@ def newton(
             return NewtonResult(x, lam, iteration, history, True, "converged")
         if iteration == settings.max_iterations:
             break
+        merit0 = _merit(lin, length_scale)
+        merits.append(float(np.sqrt(merit0)))
         try:
-            dx, dlam = _kkt_step(lin, solver)
+            if settings.linear_solver == "krylov":
+                eta = _forcing(settings, merits, eta)
+                dx, dlam = _krylov_step(lin, solver, settings, length_scale, eta)
+            else:
+                dx, dlam = _kkt_step(lin, solver)
         except (np.linalg.LinAlgError, FloatingPointError, RuntimeError) as exc:
             return NewtonResult(x, lam, iteration, history, False, f"linear solve failed: {exc}")
         if not (np.all(np.isfinite(dx)) and np.all(np.isfinite(dlam))):
             return NewtonResult(x, lam, iteration, history, False, "non-finite Newton step")
-        merit0 = _merit(lin, length_scale)
         alpha = 1.0
         for _ in range(settings.max_halvings + 1):
             trial = problem(x + alpha * dx, lam + alpha * dlam, True)
@@ -152,7 +219,7 @@ def newton(
 
 
 def _kkt_step(lin: Linearization, solver: SparseSolver) -> tuple[np.ndarray, np.ndarray]:
-    solver.factorize(lin.stiffness)
+    solver.factorize(lin.tangent_matrix())
     U = lin.constraint_gradient
     if U is None or U.shape[1] == 0:
         return solver.solve(-lin.residual), np.zeros(0)
@@ -172,6 +239,154 @@ def _kkt_step(lin: Linearization, solver: SparseSolver) -> tuple[np.ndarray, np.
     mu = z[:m]
     dlam = mu if lin.coupling is None else mu - lin.coupling @ dx
     return dx, dlam
+
+
+def _forcing(settings: NewtonSettings, merits: list[float], previous: float) -> float:
+    """The relative GMRES tolerance eta_k of Newton iteration k (Eisenstat & Walker 1996,
+    choice 2): eta_0 = krylov_rtol, eta_k = 0.9 (f_k / f_{k-1})^2 with the safeguard
+    eta_k >= 0.9 eta_{k-1}^2 where that exceeds 0.1, and eta_k <= krylov_rtol (f: the
+    square root of the merit). An early step is solved no better than the nonlinearity
+    lets it count; near the solution eta falls quadratically, so Newton stays quadratic.
+    (The absolute floor of ``_krylov_step`` decides the last steps.)"""
+    if len(merits) < 2 or merits[-2] <= 0:
+        return settings.krylov_rtol
+    eta = 0.9 * (merits[-1] / merits[-2]) ** 2
+    if 0.9 * previous**2 > 0.1:
+        eta = max(eta, 0.9 * previous**2)
+    return min(settings.krylov_rtol, eta)
+
+
+def _border(lin: Linearization) -> tuple[np.ndarray, np.ndarray, int]:
+    """(border columns [U P] (n, m + k), border rows [U^T; Q] (m + k, n), m)."""
+    U = lin.constraint_gradient
+    m = 0 if U is None else U.shape[1]
+    n = len(lin.residual)
+    P, Q = lin.low_rank_columns, lin.low_rank_rows
+    cols = [c for c in (U, P) if c is not None and c.shape[1]]
+    rows = [r for r in (None if U is None else U.T, Q) if r is not None and r.shape[0]]
+    return (np.column_stack(cols) if cols else np.zeros((n, 0)),
+            np.vstack(rows) if rows else np.zeros((0, n)), m)
+
+
+def _krylov_step(lin: Linearization, solver: SparseSolver, settings: NewtonSettings,
+                 length_scale: float, eta: float) -> tuple[np.ndarray, np.ndarray]:
+    """The Newton step (dx, dlam) by preconditioned GMRES (see the module docstring)."""
+    n = len(lin.residual)
+    cols, rows, m = _border(lin)
+    k = cols.shape[1] - m
+    g = np.zeros(0) if lin.constraint_value is None else lin.constraint_value
+    # rows scaled like the merit: force rows as they are, constraint rows by f / h
+    scale = np.concatenate([np.ones(n), np.full(m, lin.force_scale / length_scale),
+                            np.ones(k)])
+    b = np.concatenate([-lin.residual, -g, np.zeros(k)]) * scale
+    r_tol = max(settings.residual_rtol * lin.force_scale, settings.residual_atol)
+    floor = 0.1 * min(r_tol, settings.constraint_tol * lin.force_scale / length_scale)
+    tol = max(eta * float(np.linalg.norm(b)), floor)
+    d_border = np.concatenate([np.zeros(m), np.ones(k)])
+
+    def apply_system(z: np.ndarray) -> np.ndarray:
+        z1, z2 = z[:n], z[n:]
+        top = lin.apply_stiffness(z1) + cols @ z2
+        return np.concatenate([top, rows @ z1 - d_border * z2]) * scale
+
+    def preconditioner():
+        if cols.shape[1] == 0:
+            return lambda r: solver.solve(r / scale)
+        if lin.border_basis is not None:
+            W = np.asarray(lin.border_coefficients.T @ solver.solve_cached(
+                lin.border_basis).T).T
+        else:
+            W = solver.solve_cached(sp.csc_matrix(cols))
+        schur = rows @ W
+        schur[m:, m:] += np.eye(k)
+        schur_lu = _lu_factor(schur)
+
+        def apply(r: np.ndarray) -> np.ndarray:
+            r = r / scale
+            y = solver.solve(r[:n])
+            z2 = _lu_solve(schur_lu, rows @ y - r[n:])
+            return np.concatenate([y - W @ z2, z2])
+        return apply
+
+    def refactor() -> None:
+        K = lin.tangent_matrix()
+        if solver.symmetric:  # the symmetric part: a preconditioner needs no more
+            solver.factorize_symmetric_part(K)
+        else:
+            solver.factorize(K)
+
+    if solver.needs_factor:
+        refactor()
+    z, its, ok = _gmres(apply_system, preconditioner(), b, tol,
+                        settings.krylov_max_iterations)
+    if not ok:  # the factorisation is too stale: refactor with this tangent, solve again
+        refactor()
+        z, more, ok = _gmres(apply_system, preconditioner(), b, tol,
+                             settings.krylov_max_iterations)
+        its += more
+        if not ok:
+            raise RuntimeError(f"GMRES did not converge in {settings.krylov_max_iterations} "
+                               "iterations with a fresh factorisation")
+    elif its > settings.krylov_refactor_iterations:
+        solver.needs_factor = True
+    solver.krylov_iterations += its
+    dx, mu = z[:n], z[n:n + m]
+    dlam = mu if lin.coupling is None else mu - lin.coupling @ dx
+    return dx, dlam
+
+
+def _lu_factor(a: np.ndarray):
+    return sla.lu_factor(a, check_finite=False)
+
+
+def _lu_solve(lu, b: np.ndarray) -> np.ndarray:
+    return sla.lu_solve(lu, b, check_finite=False)
+
+
+def _gmres(apply_a: Callable[[np.ndarray], np.ndarray],
+           apply_m: Callable[[np.ndarray], np.ndarray], b: np.ndarray, tol: float,
+           max_iterations: int) -> tuple[np.ndarray, int, bool]:
+    """Right-preconditioned GMRES from x = 0, no restart: x = M^-1 V y minimising
+    ||b - A x||_2 over the Krylov space (Arnoldi with classical Gram-Schmidt, applied
+    twice; Givens rotations). Returns (x, iterations, ||b - A x|| <= tol)."""
+    beta = float(np.linalg.norm(b))
+    if beta <= tol:
+        return np.zeros_like(b), 0, True
+    V = np.zeros((max_iterations + 1, len(b)))
+    Z = np.zeros((max_iterations, len(b)))
+    H = np.zeros((max_iterations + 1, max_iterations))
+    cs, sn = np.zeros(max_iterations), np.zeros(max_iterations)
+    rhs = np.zeros(max_iterations + 1)
+    rhs[0] = beta
+    V[0] = b / beta
+    done, j = False, 0
+    for j in range(max_iterations):
+        Z[j] = apply_m(V[j])
+        w = apply_a(Z[j])
+        h = V[:j + 1] @ w
+        w -= h @ V[:j + 1]
+        h2 = V[:j + 1] @ w
+        w -= h2 @ V[:j + 1]
+        H[:j + 1, j] = h + h2
+        H[j + 1, j] = np.linalg.norm(w)
+        breakdown = not H[j + 1, j] > 0  # the Krylov space holds the solution
+        if not breakdown:
+            V[j + 1] = w / H[j + 1, j]
+        for i in range(j):
+            a, c = H[i, j], H[i + 1, j]
+            H[i, j], H[i + 1, j] = cs[i] * a + sn[i] * c, -sn[i] * a + cs[i] * c
+        r = float(np.hypot(H[j, j], H[j + 1, j]))
+        cs[j], sn[j] = (1.0, 0.0) if r == 0 else (H[j, j] / r, H[j + 1, j] / r)
+        H[j, j], H[j + 1, j] = r, 0.0
+        rhs[j + 1] = -sn[j] * rhs[j]
+        rhs[j] = cs[j] * rhs[j]
+        if abs(rhs[j + 1]) <= tol or breakdown:
+            done = True
+            break
+    size = j + 1
+    y = sla.solve_triangular(H[:size, :size], rhs[:size], check_finite=False)
+    x = y @ Z[:size]
+    return x, size, done or abs(rhs[size]) <= tol
 
 
 @dataclass

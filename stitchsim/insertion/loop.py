@@ -273,7 +273,7 @@ class InsertionLoop:
             track=track, d_free=eq.d_free, multipliers=eq.multipliers, centre=centre.copy(),
             forces=forces, tip_loads=tip_loads, turn_rad=turn, theta_rad=tip_angle,
             records=previous.records + (record,), history=previous.history + (eq.d_free,),
-            previous=previous)
+            previous=previous.without_previous())
         return _Step(state, raw)
 
     def _accept(self, step: _Step, kind: str) -> InsertionState:

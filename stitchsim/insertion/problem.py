@@ -197,18 +197,8 @@ class ConstraintTerms:
     add_curvature: Callable[[sp.csr_matrix], None] | None = None
 
 
-def _component_basis(rows: sp.csr_matrix) -> sp.csc_matrix:
-    """E (2 n_free, 2 m) with column 2 i + a = shape-function row i on displacement
-    component a (dofs 2 J + a), for rows (m, n_free)."""
-    coo = rows.tocoo()
-    n_dof, m = 2 * rows.shape[1], rows.shape[0]
-    r = np.concatenate([2 * coo.col, 2 * coo.col + 1])
-    c = np.concatenate([2 * coo.row, 2 * coo.row + 1])
-    return sp.csc_matrix((np.concatenate([coo.data, coo.data]), (r, c)), shape=(n_dof, 2 * m))
-
-
 def _normal_coefficients(normal: np.ndarray) -> sp.csr_matrix:
-    """B (2 m, m) with B[2 i + a, i] = normal[i, a]: E B = U for E of ``_component_basis``."""
+    """B (2 m, m) with B[2 i + a, i] = normal[i, a]: E B = U for E = ``Track.component_basis``."""
     m = len(normal)
     return sp.csr_matrix((normal.ravel(), (np.arange(2 * m), np.repeat(np.arange(m), 2))),
                          shape=(2 * m, m))
@@ -240,7 +230,8 @@ class NeedleTrack:
         return float(self.forces.sum()) + sum(tl.magnitude for tl in self.tip_loads)
 
     def state(self, d_free: np.ndarray) -> TrackState:
-        return track_state(self.track.rows, self.track.points, d_free, self.centre)
+        return track_state(self.track.rows, self.track.points, d_free, self.centre,
+                           self.track.coo)
 
     def add_terms(self, residual: np.ndarray, stiffness: sp.csr_matrix | None,
                   d_free: np.ndarray, lam: np.ndarray) -> tuple[np.ndarray, ConstraintTerms]:
@@ -254,14 +245,13 @@ class NeedleTrack:
             residual -= tl.magnitude * np.outer(tl.spread, direction).ravel()
             cols.append(np.outer(tl.spread, ts.normal[tl.point]).ravel())
             rows.append(turn * tl.magnitude / ts.rho[tl.point] * ts.V[:, tl.point])
-            low_rank_basis.append((_component_basis(sp.csr_matrix(tl.spread[None, :])),
-                                   ts.normal[tl.point].copy()))
+            low_rank_basis.append((tl.component_basis, ts.normal[tl.point].copy()))
         weights = lam / ts.rho
         if stiffness is not None:
             self.track.add_curvature(stiffness, ts.V, weights)
         return residual, ConstraintTerms(
             ts.U, ts.rho - self.radius, (turn * self.forces / ts.rho)[:, None] * ts.V.T,
-            cols, rows, basis=_component_basis(self.track.rows),
+            cols, rows, basis=self.track.component_basis,
             basis_coefficients=_normal_coefficients(ts.normal),
             low_rank_basis=tuple(low_rank_basis), curvature=(ts.V, weights),
             add_curvature=lambda K: self.track.add_curvature(K, ts.V, weights))

@@ -3,18 +3,33 @@ multipliers, the needle pose and the records so far.
 
 Nothing here is changed in place: a step makes a new ``InsertionState`` whose
 ``previous`` is the state it started from, so undoing a step is keeping the previous
-state.
+state. One step back is kept, not the chain (``InsertionState.without_previous``): each state
+holds its own track (its constraint index arrays grow with the track), so keeping every
+earlier state grew the memory quadratically with the step count (425 KiB a step on the
+10x10 object, against the 40 KiB of the stored displacement history).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
 
 from stitchsim.insertion.result import StepRecord
 from stitchsim.rkpm.discretization import Discretization
+
+
+def component_basis(rows: sp.csr_matrix) -> sp.csc_matrix:
+    """E (2 n_free, 2 m) with column 2 i + a = row i of ``rows`` (m, n_free) on displacement
+    component a (dofs 2 J + a)."""
+    coo = rows.tocoo()
+    n_dof, m = 2 * rows.shape[1], rows.shape[0]
+    r = np.concatenate([2 * coo.col, 2 * coo.col + 1])
+    c = np.concatenate([2 * coo.row, 2 * coo.row + 1])
+    return sp.csc_matrix((np.concatenate([coo.data, coo.data]), (r, c)), shape=(n_dof, 2 * m))
 
 
 @dataclass(frozen=True)
@@ -50,6 +65,18 @@ class Track:
                      np.concatenate([self.pair_p, p.ravel()]),
                      np.concatenate([self.pair_q, q.ravel()]))
 
+    @cached_property
+    def coo(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``rows`` as (row, col, data) triplets (made once per track)."""
+        c = self.rows.tocoo()
+        return c.row, c.col, c.data
+
+    @cached_property
+    def component_basis(self) -> sp.csc_matrix:
+        """E (2 n_free, 2 m): column 2 i + a is point i's shape-function row on displacement
+        component a (the constant columns of the constraint gradients, ``problem``)."""
+        return component_basis(self.rows)
+
     def add_curvature(self, K: sp.csr_matrix, V: np.ndarray, weights: np.ndarray) -> None:
         """K += sum_i weights_i v_i v_i^T in place on K's fixed pattern (v_i = V[:, i]).
 
@@ -67,6 +94,11 @@ class TipLoad:
     spread_full: np.ndarray  # w in the full space (N,), sums to 1
     point: int  # index of the tip in the track
     magnitude: float  # N per mm thickness
+
+    @cached_property
+    def component_basis(self) -> sp.csc_matrix:
+        """E (2 n_free, 2): w on displacement component x, on y."""
+        return component_basis(sp.csr_matrix(self.spread[None, :]))
 
     def scaled(self, factor: float) -> TipLoad:
         return TipLoad(self.spread, self.spread_full, self.point, self.magnitude * factor)
@@ -91,8 +123,13 @@ class InsertionState:
     records: tuple[StepRecord, ...] = ()
     #: d_free after each step, step 0 first (the displacement field of the result)
     history: tuple[np.ndarray, ...] = ()
+    #: the state this step started from, without its own ``previous`` (one step back)
     previous: InsertionState | None = None
 
     @property
     def n_steps(self) -> int:
         return len(self.records)
+
+    def without_previous(self) -> InsertionState:
+        """This state without its link to the one before (its arrays are shared)."""
+        return dataclasses.replace(self, previous=None)

@@ -488,12 +488,12 @@ class Discretization:
         and not assembled: ``stiffness_from_moduli`` assembles it, ``tangent_product``
         applies it to a vector without assembling (a Krylov solver needs only that)."""
         grad_u = self.displacement_gradient(d_full)
-        F, S, P = self.material.stress(grad_u)
+        F, S, P, W, A = self.material.evaluate(grad_u, tangent)
         jac = F[:, 0, 0] * F[:, 1, 1] - F[:, 0, 1] * F[:, 1, 0]
         worst = int(np.argmin(jac))
         jac_info = (float(jac[worst]), self.particles[worst])
         areas = self.integration.areas
-        energy = float(areas @ self.material.energy_density(grad_u))
+        energy = float(areas @ W)
         Pa = P * areas[:, None, None]
         f_full = self._test_x_t @ Pa[:, :, 0] + self._test_y_t @ Pa[:, :, 1]
         if self._constant_terms:
@@ -502,7 +502,7 @@ class Discretization:
         f_red = self.reduce(f_full)
         if not tangent:
             return Assembly(f_red, f_full, None, energy, *jac_info)
-        A = self.material.tangent(F, S) * areas[:, None, None, None, None]
+        A = A * areas[:, None, None, None, None]
         if lazy:
             return Assembly(f_red, f_full, None, energy, *jac_info, moduli=A)
         return Assembly(f_red, f_full, self.stiffness_from_moduli(A), energy, *jac_info,

@@ -231,7 +231,8 @@ class SparseSolver:
         """K^-1 E (n, p) for sparse columns E, each column solved once per factorisation:
         columns seen since the last ``factorize`` (same indices and values) come from a
         cache, the others are solved together. Entries unused by this call are dropped
-        when the cache holds more than twice as many, so it stays bounded."""
+        when the cache holds more than 8 besides this call's, so it holds what the
+        current constraints need (two columns per track point) and little more."""
         columns = sp.csc_matrix(columns)
         columns.sort_indices()
         keys = [columns.indices[a:b].tobytes() + columns.data[a:b].tobytes()
@@ -248,7 +249,7 @@ class SparseSolver:
                 self._cache[keys[j]] = np.ascontiguousarray(x)
         out = np.column_stack([self._cache[key] for key in keys]) if keys else np.zeros(
             (columns.shape[0], 0))
-        if len(self._cache) > 2 * len(set(keys)):
+        if len(self._cache) > len(set(keys)) + 8:
             used = set(keys)
             self._cache = {key: x for key, x in self._cache.items() if key in used}
         return out

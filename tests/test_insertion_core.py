@@ -180,3 +180,81 @@ def test_the_library_front_door():
     r = stitchsim.simulate(small_block())
     assert r.exit_error_mm > 0 and r.steps
     assert stitchsim.load_scenario is not None and stitchsim.execute is execute
+
+
+def _direct(scenario):
+    """The scenario with the old linear solver: a factorisation per Newton iteration."""
+    return dataclasses.replace(scenario, solver=dataclasses.replace(scenario.solver,
+                                                                    linear_solver="direct"))
+
+
+def test_the_krylov_path_gives_the_direct_paths_insertion():
+    """GMRES on the exact tangent with a reused factorisation (the default) and the old
+    direct path reach the same equilibria: the same exit error to 1e-6 mm, the same
+    Newton iterations, every track point on the arc to the same tolerance."""
+    s = small_block()
+    fast, old = simulate(s), simulate(_direct(s))
+    assert s.solver.linear_solver == "krylov"
+    assert abs(fast.exit_error_mm - old.exit_error_mm) < 1e-6
+    assert len(fast.steps) == len(old.steps)
+    assert np.abs(fast.track_reference_mm - old.track_reference_mm).max() < 1e-6
+    tol = s.solver.constraint_tol_mm
+    for a, b in zip(fast.steps, old.steps, strict=True):
+        assert a.constraint_violation_mm <= tol and b.constraint_violation_mm <= tol
+    assert (sum(st.newton_iterations for st in fast.steps)
+            <= sum(st.newton_iterations for st in old.steps) + len(old.steps))
+
+
+def test_krylov_newton_meets_the_direct_tolerances(mid_insertion):
+    """One equilibrium both ways from the same start: both converge to the unchanged test
+    (||R|| <= rtol * force scale, max |g| <= constraint_tol) and to the same solution."""
+    from stitchsim.rkpm.linalg import SparseSolver
+    from stitchsim.rkpm.solver import _converged, newton
+
+    tissue, state = mid_insertion
+    track = NeedleTrack(state.track, state.centre + np.array([0.3, -0.2]), tissue.radius,
+                        tissue.turn, state.forces, state.tip_loads)
+    problem = equilibrium_problem(tissue, (track,))
+    x0, lam0 = state.d_free.ravel(), state.multipliers
+    h = tissue.scenario.tissue.needle_spacing_mm
+    settings = tissue.settings
+    assert settings.linear_solver == "krylov"
+    fast = newton(problem, x0, lam0, settings, SparseSolver(symmetric=True), length_scale=h)
+    old = newton(problem, x0, lam0, dataclasses.replace(settings, linear_solver="direct"),
+                 SparseSolver(symmetric=tissue.disc.symmetric), length_scale=h)
+    assert fast.converged and old.converged
+    for result in (fast, old):
+        assert _converged(problem(result.x, result.multipliers, False), settings)
+    scale = np.abs(old.x).max()
+    assert np.abs(fast.x - old.x).max() <= 1e-8 * scale
+    assert fast.iterations <= old.iterations + 1
+
+
+def test_solve_cached_and_the_symmetric_part():
+    """K_f^-1 E from the cache equals a fresh solve and is dropped at a refactorisation;
+    the symmetric part's factorisation solves (K + K^T) / 2."""
+    import scipy.sparse as sp
+
+    from stitchsim.rkpm.linalg import SparseSolver
+
+    rng = np.random.default_rng(1)
+    n = 40
+    A = sp.random(n, n, density=0.2, random_state=2, format="csr")
+    pattern = (A + A.T + sp.identity(n)).tocsr()
+    pattern.sort_indices()
+    K = pattern.copy()
+    K.data = rng.standard_normal(K.nnz) * 0.1
+    K = (K + 10 * sp.identity(n)).tocsr()
+    K.sort_indices()
+    sym = 0.5 * (K + K.T).toarray()
+    solver = SparseSolver(symmetric=True)
+    solver.factorize_symmetric_part(K)
+    E = sp.random(n, 5, density=0.3, random_state=3, format="csc")
+    first = solver.solve_cached(E)
+    assert np.allclose(sym @ first, E.toarray(), atol=1e-10)
+    again = solver.solve_cached(E[:, [4, 0]])
+    assert np.array_equal(again, first[:, [4, 0]])
+    K2 = K.copy()
+    K2.data = K.data * 1.5
+    solver.factorize_symmetric_part(K2)
+    assert np.allclose(solver.solve_cached(E), first / 1.5, atol=1e-10)

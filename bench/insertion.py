@@ -41,8 +41,7 @@ sc = load_scenario(sys.argv[1])
 spacing = float(sys.argv[3])
 if spacing > 0:
     t = sc.tissue
-    sc = dataclasses.replace(sc, tissue=dataclasses.replace(
-        t, spacing_mm=spacing, needle_spacing_mm=t.needle_spacing_mm * spacing / t.spacing_mm))
+    sc = dataclasses.replace(sc, tissue=dataclasses.replace(t, spacing_mm=spacing))
 planner = None
 if sys.argv[2] == "open-loop":
     from stitchsim.planning import OpenLoopPlanner
@@ -72,10 +71,9 @@ def _scenario(path: str, spacing: float | None):
 
     sc = load_scenario(path)
     if spacing:
-        t = sc.tissue
-        # the refinement keeps its number of levels: the needle spacing scales too
-        sc = dataclasses.replace(sc, tissue=dataclasses.replace(
-            t, spacing_mm=spacing, needle_spacing_mm=t.needle_spacing_mm * spacing / t.spacing_mm))
+        # the background spacing only: the needle zone stays at needle_spacing_mm, tied to
+        # the track's point spacing (see tests/test_insertion.py, halving h)
+        sc = dataclasses.replace(sc, tissue=dataclasses.replace(sc.tissue, spacing_mm=spacing))
     return sc
 
 
@@ -196,7 +194,7 @@ def main() -> None:
     parser.add_argument("--against", metavar="DIR",
                         help="also run the stitchsim of this checkout, alternating")
     parser.add_argument("--spacing", type=float, default=None,
-                        help="background spacing (mm); the needle spacing scales with it")
+                        help="background spacing (mm); the needle zone's stays")
     parser.add_argument("--memory", action="store_true")
     args = parser.parse_args()
     scenario = _scenario(args.scenario, args.spacing)

@@ -16,7 +16,7 @@ HEAD~5``), each of its runs in a subprocess: the old code, not only its settings
 each step against the results stored so far (what a step may keep).
 
     python bench/insertion.py [SCENARIO.toml] [--plan none|open-loop] [--repeat N]
-        [--baseline] [--against DIR] [--spacing MM] [--memory]
+        [--baseline] [--against DIR [--against-env KEY=VALUE]] [--spacing MM] [--memory]
 """
 
 from __future__ import annotations
@@ -63,6 +63,7 @@ class Run:
     steps: int
     factorizations: int = -1
     gmres: int = -1
+    solves: int = 0  # Newton steps solved by GMRES (planner trials included)
     particles: int = 0
 
 
@@ -106,14 +107,17 @@ def run_here(scenario, plan: str, progress=None) -> Run:
     solver = seen["tissue"].solver
     return Run(r.wall_time_s, r.exit_error_mm, dict(r.timing_s),
                sum(s.newton_iterations for s in r.steps), len(r.steps),
-               solver.factorizations, solver.krylov_iterations,
+               solver.factorizations, solver.krylov_iterations, solver.krylov_solves,
                len(r.displacement_field.particles))
 
 
-def run_other(checkout: str, scenario_path: str, plan: str, spacing: float | None) -> Run:
-    """One insertion with the stitchsim of another checkout, in a subprocess."""
+def run_other(checkout: str, scenario_path: str, plan: str, spacing: float | None,
+              env: dict[str, str] | None = None) -> Run:
+    """One insertion with the stitchsim of another checkout, in a subprocess (``env``:
+    more environment variables, e.g. OPENBLAS_NUM_THREADS=1)."""
     out = subprocess.run([sys.executable, "-c", _CHILD, str(Path(scenario_path).resolve()),
-                          plan, str(spacing or 0.0)], env={"PYTHONPATH": checkout, "PATH": ""},
+                          plan, str(spacing or 0.0)],
+                         env={"PYTHONPATH": checkout, "PATH": "", **(env or {})},
                          cwd=checkout, capture_output=True, text=True, check=True)
     d = json.loads(out.stdout.strip().splitlines()[-1])
     return Run(d["wall"], d["exit_error_mm"], d["timing"], d["newton"], d["steps"])
@@ -132,9 +136,10 @@ def report(name: str, runs: list[Run]) -> float:
     line = f"  per step: Newton iterations {mid.newton / mid.steps:.2f} ({mid.newton} in " \
            f"{mid.steps} steps)"
     if mid.factorizations >= 0:
-        line += (f", factorisations {mid.factorizations / mid.steps:.2f} "
-                 f"({mid.factorizations}), GMRES iterations per Newton iteration "
-                 f"{mid.gmres / max(mid.newton, 1):.2f}")
+        line += f", factorisations {mid.factorizations / mid.steps:.2f} ({mid.factorizations})"
+        if mid.solves:
+            line += (f", GMRES iterations {mid.gmres / mid.solves:.2f} per Newton step "
+                     f"({mid.gmres} in {mid.solves} steps, planner trials included)")
     print(line)
     return median
 
@@ -193,6 +198,8 @@ def main() -> None:
                         help="also run the old solver settings (direct), alternating")
     parser.add_argument("--against", metavar="DIR",
                         help="also run the stitchsim of this checkout, alternating")
+    parser.add_argument("--against-env", action="append", default=[], metavar="KEY=VALUE",
+                        help="environment of the --against runs (repeatable)")
     parser.add_argument("--spacing", type=float, default=None,
                         help="background spacing (mm); the needle zone's stays")
     parser.add_argument("--memory", action="store_true")
@@ -206,7 +213,8 @@ def main() -> None:
         if args.baseline:
             base_runs.append(run_here(old, args.plan))
         if args.against:
-            other_runs.append(run_other(args.against, args.scenario, args.plan, args.spacing))
+            other_runs.append(run_other(args.against, args.scenario, args.plan, args.spacing,
+                                        dict(kv.split("=", 1) for kv in args.against_env)))
     print(f"{scenario.name} (plan {args.plan}, spacing {scenario.tissue.spacing_mm} / "
           f"{scenario.tissue.needle_spacing_mm} mm): {new_runs[0].particles} particles, "
           f"solver {default_backend()}")
@@ -216,7 +224,8 @@ def main() -> None:
         print(f"  ratio baseline / new: {base / new:.2f}; exit errors differ by "
               f"{abs(base_runs[0].exit_error_mm - new_runs[0].exit_error_mm):.2e} mm")
     if other_runs:
-        other = report(f"against {args.against}", other_runs)
+        other = report(f"against {args.against} {' '.join(args.against_env)}".rstrip(),
+                       other_runs)
         print(f"  ratio {args.against} / new: {other / new:.2f}; exit errors differ by "
               f"{abs(other_runs[0].exit_error_mm - new_runs[0].exit_error_mm):.2e} mm")
     if args.memory:

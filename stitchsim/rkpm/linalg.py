@@ -109,7 +109,8 @@ class SparseSolver:
         #: first ``factorize`` and whenever a Krylov solve asks for a fresh one
         self.needs_factor = True
         self.factorizations = 0
-        self.krylov_iterations = 0
+        self.krylov_iterations = 0  # GMRES iterations, over ``krylov_solves`` solves
+        self.krylov_solves = 0
         #: K^-1 e per constant column e of the current factorisation (``solve_cached``)
         self._cache: dict[bytes, np.ndarray] = {}
         if self.backend == "pardiso":

@@ -330,6 +330,7 @@ def _krylov_step(lin: Linearization, solver: SparseSolver, settings: NewtonSetti
     elif its > settings.krylov_refactor_iterations:
         solver.needs_factor = True
     solver.krylov_iterations += its
+    solver.krylov_solves += 1
     dx, mu = z[:n], z[n:n + m]
     dlam = mu if lin.coupling is None else mu - lin.coupling @ dx
     return dx, dlam

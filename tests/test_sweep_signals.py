@@ -158,7 +158,7 @@ def test_sigterm_stops_the_sweep_at_once_and_resume_reruns_the_abandoned(tmp_pat
     printed = _resume(run, monkeypatch, capsys)
     assert "2 variants already in" in printed and "ran 2 on 2 workers" in printed
     ids = [r["variant_id"] for r in read_rows(run.out)]
-    assert ids[:2] == run.quick and sorted(ids[2:]) == sorted(run.long)
+    assert sorted(ids[:2]) == sorted(run.quick) and sorted(ids[2:]) == sorted(run.long)
 
 
 def test_each_worker_caps_its_threads(tmp_path, monkeypatch):

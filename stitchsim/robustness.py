@@ -45,35 +45,56 @@ def sample_perturbations(samples: int, spread: float, seed: int = 0) -> np.ndarr
 class SampleResult:
     """One true tissue: per strategy the exit error (None if the run ended without an
     exit), its outcome (``"exit"``, a physical end such as ``"left_tissue"``, or
-    ``"numerical"``: a solve that failed) and, for the runs without an exit, why."""
+    ``"numerical"``: a solve that failed) and, for the runs without an exit, why.
+
+    ``fallbacks``: the strategies whose Saint Venant-Kirchhoff run had no equilibrium and
+    were run again with the neo-Hookean law (same Lame parameters), with SVK's failure."""
 
     index: int
     changes: dict[str, float]
     errors_mm: dict[str, float | None]
     failures: dict[str, str] = field(default_factory=dict)
     outcomes: dict[str, str] = field(default_factory=dict)
+    fallbacks: dict[str, str] = field(default_factory=dict)
 
 
 def _run_sample(args) -> SampleResult:
     index, nominal, path, changes, noise_mm = args
     true = perturbed(nominal, changes)
-    errors: dict[str, float | None] = {}
-    failures: dict[str, str] = {}
-    outcomes: dict[str, str] = {}
-    runs = {
-        "none": lambda: simulate(true),
-        "open-loop": lambda: execute(path, true, name="open-loop"),
-        "closed-loop": lambda: simulate(true, ClosedLoopPlanner(noise_mm=noise_mm, seed=index)),
-    }
-    for name, run in runs.items():
+    result = SampleResult(index, changes, {})
+
+    def runs(tissue: Scenario) -> dict[str, Callable[[], float]]:
+        return {
+            "none": lambda: simulate(tissue).exit_error_mm,
+            "open-loop": lambda: execute(path, tissue, name="open-loop").exit_error_mm,
+            "closed-loop": lambda: simulate(tissue, ClosedLoopPlanner(
+                noise_mm=noise_mm, seed=index)).exit_error_mm,
+        }
+
+    svk, fallback = runs(true), None
+    for name, run in svk.items():
         try:
-            errors[name] = run().exit_error_mm
-            outcomes[name] = "exit"
+            result.errors_mm[name] = run()
+            result.outcomes[name] = "exit"
+            continue
         except ConvergenceError as exc:
-            errors[name] = None
-            failures[name] = str(exc)
-            outcomes[name] = outcome_of(exc)
-    return SampleResult(index, changes, errors, failures, outcomes)
+            failure = exc
+        if outcome_of(failure) == "numerical" and true.tissue.material == "svk":
+            # SVK softens in compression and can have no equilibrium under the cutting load
+            # (its energy allows det F -> 0 at a finite load): the same tissue, neo-Hookean
+            result.fallbacks[name] = str(failure)
+            if fallback is None:
+                fallback = runs(true.with_values(**{"tissue.material": "neo-hookean"}))
+            try:
+                result.errors_mm[name] = fallback[name]()
+                result.outcomes[name] = "exit"
+                continue
+            except ConvergenceError as exc:
+                failure = exc
+        result.errors_mm[name] = None
+        result.failures[name] = str(failure)
+        result.outcomes[name] = outcome_of(failure)
+    return result
 
 
 @dataclass
@@ -87,8 +108,10 @@ class RobustnessStudy:
 
     def summary(self) -> dict[str, dict[str, float | int]]:
         """Per strategy: median / 90th percentile / worst exit error (mm) of the runs that
-        exited, ``runs``, ``failed`` (numerical failures: defects, not results) and
-        ``ended_<outcome>`` (runs that ended for a physical reason)."""
+        exited, ``runs``, ``failed`` (numerical failures: defects, not results),
+        ``ended_<outcome>`` (runs that ended for a physical reason) and
+        ``neo_hookean_fallbacks`` (runs whose SVK tissue had no equilibrium, run again
+        neo-Hookean; their errors are among the runs')."""
         out = {}
         for s in STRATEGIES:
             values = np.array([r.errors_mm[s] for r in self.samples
@@ -97,6 +120,7 @@ class RobustnessStudy:
                     if r.errors_mm.get(s) is None]
             counts: dict[str, float | int] = {
                 "runs": len(values), "failed": ends.count("numerical"),
+                "neo_hookean_fallbacks": sum(1 for r in self.samples if s in r.fallbacks),
                 **{f"ended_{o}": ends.count(o) for o in INSERTION_OUTCOMES}}
             if len(values):
                 counts = {"median_mm": float(np.median(values)),
@@ -113,6 +137,7 @@ class RobustnessStudy:
             "summary": self.summary(),
             "samples": [{"index": r.index, "changes": r.changes, "errors_mm": r.errors_mm,
                          "outcomes": r.outcomes,
+                         **({"svk_failures": r.fallbacks} if r.fallbacks else {}),
                          **({"failures": r.failures} if r.failures else {})}
                         for r in self.samples],
         }

@@ -247,6 +247,33 @@ def test_robustness_names_each_outcome_and_counts_only_numerical_failures(monkey
     study = rb.RobustnessStudy("small", 0.3, 0, 0.0, 0.0, [sample])
     summary = study.summary()
     assert summary["none"] == {"runs": 0, "failed": 0, "ended_left_tissue": 1,
-                               "ended_exit_not_reached": 0}
-    assert summary["closed-loop"]["failed"] == 1 and summary["open-loop"]["median_mm"] == 0.25
+                               "ended_exit_not_reached": 0, "neo_hookean_fallbacks": 0}
+    # a numerical failure of the SVK tissue is tried again neo-Hookean (here it fails too)
+    assert sample.fallbacks.keys() == {"closed-loop"}
+    assert summary["closed-loop"]["failed"] == 1
+    assert summary["closed-loop"]["neo_hookean_fallbacks"] == 1
+    assert summary["open-loop"]["median_mm"] == 0.25
     assert study.to_dict()["samples"][0]["outcomes"]["none"] == "left_tissue"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("changes", [
+    # the three +-30 % samples (seed 0) whose SVK tissue has no equilibrium at step 1
+    {"lam": -0.1383, "mu": -0.2771, "friction": 0.2574, "cutting": 0.2354, "thickness": -0.1322},
+    {"lam": -0.2127, "mu": -0.0825, "friction": -0.1103, "cutting": 0.2863, "thickness": -0.004},
+    {"lam": -0.2486, "mu": -0.0723, "friction": 0.1335, "cutting": 0.0017, "thickness": -0.2062},
+])
+def test_the_softest_robustness_samples_complete(changes):
+    """SVK folds under the cutting load at the first step of these true tissues (a
+    numerical failure: no equilibrium); the study runs them neo-Hookean and gets an exit."""
+    import stitchsim.robustness as rb
+    from stitchsim.errors import ConvergenceError
+
+    nominal = paper("block_10x10")
+    with pytest.raises(ConvergenceError, match="insertion step 1"):
+        simulate(perturbed(nominal, changes))
+    path = simulate(nominal, OpenLoopPlanner()).path
+    sample = rb._run_sample((0, nominal, path, changes, 0.0))
+    assert sample.outcomes == {s: "exit" for s in rb.STRATEGIES}, sample.failures
+    assert "none" in sample.fallbacks
+    assert all(0 <= sample.errors_mm[s] < 17.76 for s in rb.STRATEGIES)

@@ -97,8 +97,7 @@ def save_result(result, path: str | Path) -> None:
 
 def load_result(path: str | Path):
     """Read a result stored by ``save_result``; InputError for a missing or foreign file."""
-    from stitchsim.insertion import DisplacementField, InsertionResult, PlanReport, StepRecord
-    from stitchsim.needle_path import NeedlePath
+    from stitchsim.insertion import DisplacementField
     from stitchsim.scenario import scenario_from_dict
 
     path = Path(path)
@@ -124,6 +123,17 @@ def load_result(path: str | Path):
         field = DisplacementField(particles, dilation, coefficients)
     except ValueError as exc:
         raise InputError(f"{path}: {exc}") from None
+    try:
+        return _result_from_meta(path, meta, r, scenario, field, track_ref, track_def)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(f"{path}: damaged result file ({exc.__class__.__name__}: "
+                         f"{exc})") from None
+
+
+def _result_from_meta(path, meta, r, scenario, field, track_ref, track_def):
+    from stitchsim.insertion import InsertionResult, PlanReport, StepRecord
+    from stitchsim.needle_path import NeedlePath
+
     return InsertionResult(
         scenario=scenario, plan=r["plan"], steps=[StepRecord.from_dict(s) for s in r["steps"]],
         path=NeedlePath.from_dict(r["path"]), track_reference_mm=track_ref,

@@ -266,3 +266,19 @@ def test_solve_cached_and_the_symmetric_part():
     K2.data = K.data * 1.5
     solver.factorize_symmetric_part(K2)
     assert np.allclose(solver.solve_cached(E), first / 1.5, atol=1e-10)
+
+
+def test_a_damaged_result_file_is_one_input_error(plan, tmp_path):
+    """A result file whose JSON lacks a field gives an InputError naming the file."""
+    from stitchsim.errors import InputError
+
+    good, bad = tmp_path / "r.npz", tmp_path / "bad.npz"
+    save_result(plan, good)
+    with np.load(good) as data:
+        arrays = dict(data)
+    meta = json.loads(bytes(arrays["meta"]).decode())
+    del meta["result"]["path"]
+    arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+    np.savez(bad, **arrays)
+    with pytest.raises(InputError, match="bad.npz: damaged result file"):
+        load_result(bad)

@@ -32,10 +32,10 @@ from typing import Protocol
 import numpy as np
 
 from stitchsim.errors import ConvergenceError, InsertionEnded
-from stitchsim.insertion.problem import Equilibrium, NeedleTissue, solve_equilibrium
+from stitchsim.insertion.problem import Equilibrium, NeedleTissue, NeedleTrack, solve_equilibrium
 from stitchsim.insertion.result import InsertionResult, PlanReport, StepRecord
 from stitchsim.insertion.state import InsertionState
-from stitchsim.insertion.summary import exit_crossing, needle_track, summarise
+from stitchsim.insertion.summary import exit_crossing, summarise
 from stitchsim.insertion.tip import find_new_tip
 from stitchsim.needle import friction_magnitudes
 from stitchsim.needle_path import NeedlePath
@@ -206,7 +206,8 @@ class InsertionLoop:
         tip_load = tissue.tip_load(tip, len(track) - 1)
         if kind == "exit":
             tip_load = tip_load.scaled(0.0)
-        guess = predict(state.history, getattr(tissue, "predictor", "linear"))
+        history = state.history  # linear extrapolation of the last two steps
+        guess = history[-1] if len(history) < 2 else 2.0 * history[-1] - history[-2]
         where = f"{sc.source}: insertion step {n}"
         cache: dict[tuple, Equilibrium] = {}
 
@@ -240,27 +241,20 @@ class InsertionLoop:
     def _record(self, previous: InsertionState, n: int, turn: float, centre: np.ndarray,
                 track, forces, tip_loads, eq: Equilibrium) -> _Step:
         tissue = self.tissue
-        on_track, cutting, ts = needle_track(tissue, _partial(previous, track, eq, centre,
-                                                              forces, tip_loads)
-                                             ).needle_forces_on_tissue(eq.d_free,
-                                                                       eq.multipliers)
+        on_track, cutting, ts = NeedleTrack(
+            track, centre, tissue.radius, tissue.turn, forces, tip_loads
+        ).needle_forces_on_tissue(eq.d_free, eq.multipliers)
         on_needle = -on_track * tissue.thickness
         on_needle[-1] -= cutting * tissue.thickness  # the cutting reaction acts at the tip
         arm = ts.deformed - centre
         moment = float(np.sum(arm[:, 0] * on_needle[:, 1] - arm[:, 1] * on_needle[:, 0]))
-        tip_angle = float(math.atan2(arm[-1, 1], arm[-1, 0]))
-        raw = tip_angle
-        if previous.records:  # continuous angle (no jump across +-pi) ...
-            last = previous.records[-1].theta_rad
-            tip_angle += 2 * math.pi * round((last - tip_angle) / (2 * math.pi))
-            raw = tip_angle
-            # ... that never turns back: the exit point can lie a little behind the last tip
-            # on the circle (the surface tents over the tip), but the needle does not return
-            if tissue.turn * (tip_angle - last) < 0:
-                tip_angle = last
-        else:
-            raw += 2 * math.pi * round((tissue.theta0 - raw) / (2 * math.pi))
-            tip_angle = raw
+        # the needle angle, continuous (no jump across +-pi) from the last one ...
+        last = previous.records[-1].theta_rad if previous.records else tissue.theta0
+        raw = float(math.atan2(arm[-1, 1], arm[-1, 0]))
+        raw += 2 * math.pi * round((last - raw) / (2 * math.pi))
+        # ... that never turns back: the exit point can lie a little behind the last tip on
+        # the circle (the surface tents over the tip), but the needle does not return
+        tip_angle = last if previous.records and tissue.turn * (raw - last) < 0 else raw
         record = StepRecord(
             step=n, theta_rad=tip_angle, turn_rad=turn, centre_mm=centre.copy(),
             tip_reference_mm=track.points[-1].copy(), tip_deformed_mm=ts.deformed[-1].copy(),
@@ -471,30 +465,11 @@ class InsertionLoop:
                           tuple(k for _, k, _, _ in self.commands), self.tissue.step_angle)
 
 
-def predict(history: tuple[np.ndarray, ...], kind: str) -> np.ndarray:
-    """The starting point of a step's Newton iteration from the solutions of the steps so
-    far (polynomial extrapolation in the step number): "linear" 2 d_n - d_{n-1},
-    "quadratic" 3 d_n - 3 d_{n-1} + d_{n-2} (each falls back to the lower order while
-    fewer steps are known)."""
-    if len(history) < 2:
-        return history[-1]
-    if kind == "quadratic" and len(history) >= 3:
-        return 3.0 * history[-1] - 3.0 * history[-2] + history[-3]
-    return 2.0 * history[-1] - history[-2]
-
-
 def _check_inside(tip: np.ndarray, width: float, step: int, source: str) -> None:
     if not (0.0 <= tip[0] <= width and tip[1] >= 0.0):
         raise InsertionEnded(
             "left_tissue", f"{source}: step {step}: the needle tip left the tissue through a "
             f"side or the bottom at X = {tip.round(3).tolist()}")
-
-
-def _partial(previous, track, eq, centre, forces, tip_loads) -> InsertionState:
-    """A state for evaluating forces before it is recorded."""
-    return InsertionState(track=track, d_free=eq.d_free, multipliers=eq.multipliers,
-                          centre=centre, forces=forces, tip_loads=tip_loads,
-                          turn_rad=previous.turn_rad, theta_rad=previous.theta_rad)
 
 
 def simulate(scenario: Scenario, planner: Planner | None = None,

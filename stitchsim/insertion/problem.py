@@ -182,8 +182,8 @@ class ConstraintTerms:
     ``basis`` E and ``basis_coefficients`` B factor the gradient, U = E B, with E's
     columns constant while the set is (a point's shape-function row on x and on y), so a
     solver can keep K^-1 E; likewise ``low_rank_basis`` for each P column.
-    ``curvature`` (V, w): the set's stiffness term sum_i w_i v_i v_i^T, which
-    ``add_terms`` adds to a given stiffness and a lazy linearisation applies to vectors."""
+    ``curvature`` (V, w): the set's stiffness term sum_i w_i v_i v_i^T, which a lazy
+    linearisation applies to vectors and ``add_curvature`` adds to an assembled K."""
 
     gradient: np.ndarray  # U (n, k)
     value: np.ndarray  # g (k,) mm
@@ -233,9 +233,9 @@ class NeedleTrack:
         return track_state(self.track.rows, self.track.points, d_free, self.centre,
                            self.track.coo)
 
-    def add_terms(self, residual: np.ndarray, stiffness: sp.csr_matrix | None,
-                  d_free: np.ndarray, lam: np.ndarray) -> tuple[np.ndarray, ConstraintTerms]:
-        """(residual + this set's forces, its terms); adds its curvature to ``stiffness``."""
+    def add_terms(self, residual: np.ndarray, d_free: np.ndarray, lam: np.ndarray
+                  ) -> tuple[np.ndarray, ConstraintTerms]:
+        """(residual + this set's forces, its terms)."""
         turn = self.turn
         ts = self.state(d_free)
         residual = residual - ts.V @ (turn * self.forces) + ts.U @ lam
@@ -247,8 +247,6 @@ class NeedleTrack:
             rows.append(turn * tl.magnitude / ts.rho[tl.point] * ts.V[:, tl.point])
             low_rank_basis.append((tl.component_basis, ts.normal[tl.point].copy()))
         weights = lam / ts.rho
-        if stiffness is not None:
-            self.track.add_curvature(stiffness, ts.V, weights)
         return residual, ConstraintTerms(
             ts.U, ts.rho - self.radius, (turn * self.forces / ts.rho)[:, None] * ts.V.T,
             cols, rows, basis=self.track.component_basis,
@@ -292,8 +290,8 @@ class PointHold:
     def force_scale(self) -> float:
         return 0.0
 
-    def add_terms(self, residual: np.ndarray, stiffness: sp.csr_matrix | None,
-                  d_free: np.ndarray, lam: np.ndarray) -> tuple[np.ndarray, ConstraintTerms]:
+    def add_terms(self, residual: np.ndarray, d_free: np.ndarray, lam: np.ndarray
+                  ) -> tuple[np.ndarray, ConstraintTerms]:
         n_dof = 2 * self.rows.shape[1]
         coo = self.rows.tocoo()
         U = np.zeros((n_dof, self.size))
@@ -331,9 +329,11 @@ def equilibrium_problem(tissue: NeedleTissue, constraints: tuple[Constraint, ...
         terms = []
         start = 0
         for c in constraints:
-            residual, t = c.add_terms(residual, K, d_free, lam[start:start + c.size])
+            residual, t = c.add_terms(residual, d_free, lam[start:start + c.size])
             terms.append(t)
             start += c.size
+        if K is not None:  # an assembled tangent: add each set's curvature to it
+            _add_curvatures(K, terms)
         one = len(terms) == 1
         cols = [col for t in terms for col in t.low_rank_columns]
         rows = [row for t in terms for row in t.low_rank_rows]
@@ -359,11 +359,7 @@ def equilibrium_problem(tissue: NeedleTissue, constraints: tuple[Constraint, ...
             return out
 
         def assemble_stiffness() -> sp.csr_matrix:
-            K = tissue.stiffness_from_moduli(moduli)
-            for t in terms:
-                if t.add_curvature is not None:
-                    t.add_curvature(K)
-            return K
+            return _add_curvatures(tissue.stiffness_from_moduli(moduli), terms)
 
         lin.matvec = matvec
         lin.assemble_stiffness = assemble_stiffness
@@ -375,6 +371,14 @@ def equilibrium_problem(tissue: NeedleTissue, constraints: tuple[Constraint, ...
             lin.border_coefficients = sp.block_diag(coefficients, format="csr")
         return lin
     return linearize
+
+
+def _add_curvatures(K: sp.csr_matrix, terms: list[ConstraintTerms]) -> sp.csr_matrix:
+    """K with each constraint set's curvature term added in place (on K's pattern)."""
+    for t in terms:
+        if t.add_curvature is not None:
+            t.add_curvature(K)
+    return K
 
 
 @dataclass(frozen=True)

@@ -9,17 +9,59 @@ new material (step 1, 2, ... in order; the insertion brings the tip to the comma
 angle); ``"creep"`` poses are the short moves at the end, where the tip creeps to the
 surface (their length is the insertion's end-of-stitch policy, the centre is the plan's);
 the last pose, ``"exit"``, is where the tip has broken through the surface.
-Later plans add a grasper pose per step (counter-traction).
+
+A counter-traction plan adds the grasper: ``GraspPath`` says which stretch of the top
+surface the jaws hold and where the jaws' centre is (tissue plane, mm) at every pose.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 POSE_KINDS = ("cut", "creep", "exit")
+
+
+@dataclass(frozen=True)
+class GraspPath:
+    """The grasper's part of a plan: its jaws hold the material of the top surface
+    between ``reference_mm[0] -+ width_mm / 2`` (reference, y = H) and translate it so
+    that the jaws' centre is at ``centre_mm[k]`` (deformed, tissue plane, mm) at pose k
+    of the needle path (same order as the needle poses). The jaws do not rotate.
+
+    ``offsets_mm`` = centre_mm - reference_mm is the jaws' motion per pose; a grasp that
+    holds in place has zero offsets."""
+
+    reference_mm: np.ndarray  # (2,) jaws' centre on the undeformed top surface
+    width_mm: float
+    centre_mm: np.ndarray  # (k, 2)
+
+    def __post_init__(self) -> None:
+        reference = np.asarray(self.reference_mm, dtype=float).reshape(2)
+        centre = np.asarray(self.centre_mm, dtype=float).reshape(-1, 2)
+        if not (np.all(np.isfinite(reference)) and np.all(np.isfinite(centre))
+                and math.isfinite(self.width_mm) and self.width_mm > 0):
+            raise ValueError("a grasp path must be finite, with a positive width")
+        object.__setattr__(self, "reference_mm", reference)
+        object.__setattr__(self, "centre_mm", centre)
+        object.__setattr__(self, "width_mm", float(self.width_mm))
+
+    @property
+    def offsets_mm(self) -> np.ndarray:
+        """(k, 2) the jaws' displacement from their reference position, per pose."""
+        return self.centre_mm - self.reference_mm
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"reference_mm": self.reference_mm.tolist(), "width_mm": self.width_mm,
+                "centre_mm": self.centre_mm.tolist()}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> GraspPath:
+        return cls(np.array(data["reference_mm"], dtype=float), float(data["width_mm"]),
+                   np.array(data["centre_mm"], dtype=float))
 
 
 @dataclass(frozen=True)
@@ -31,6 +73,8 @@ class NeedlePath:
     kind: tuple[str, ...]
     #: the rotation per cut step the plan was made with (rad), for steps beyond the path
     step_rad: float
+    #: the grasper's poses (counter-traction), one per needle pose; None: no grasp
+    grasp: GraspPath | None = None
 
     def __post_init__(self) -> None:
         centre = np.asarray(self.centre_mm, dtype=float).reshape(-1, 2)
@@ -41,6 +85,8 @@ class NeedlePath:
             raise ValueError("a needle path must be finite")
         if any(k not in POSE_KINDS for k in self.kind):
             raise ValueError(f"pose kinds must be one of {POSE_KINDS}")
+        if self.grasp is not None and len(self.grasp.centre_mm) != len(theta):
+            raise ValueError("a grasp path needs one grasper pose per needle pose")
         object.__setattr__(self, "centre_mm", centre)
         object.__setattr__(self, "theta_rad", theta)
 
@@ -61,10 +107,12 @@ class NeedlePath:
 
     def to_dict(self) -> dict[str, Any]:
         return {"centre_mm": self.centre_mm.tolist(), "theta_rad": self.theta_rad.tolist(),
-                "kind": list(self.kind), "step_rad": self.step_rad}
+                "kind": list(self.kind), "step_rad": self.step_rad,
+                "grasp": None if self.grasp is None else self.grasp.to_dict()}
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> NeedlePath:
         return cls(np.array(data["centre_mm"], dtype=float),
                    np.array(data["theta_rad"], dtype=float), tuple(data["kind"]),
-                   float(data["step_rad"]))
+                   float(data["step_rad"]),
+                   None if data.get("grasp") is None else GraspPath.from_dict(data["grasp"]))

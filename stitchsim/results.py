@@ -132,6 +132,7 @@ def load_result(path: str | Path):
 
 def _result_from_meta(path, meta, r, scenario, field, track_ref, track_def):
     from stitchsim.insertion import InsertionResult, PlanReport, StepRecord
+    from stitchsim.insertion.result import TissueLoad
     from stitchsim.needle_path import NeedlePath
 
     return InsertionResult(
@@ -148,5 +149,8 @@ def _result_from_meta(path, meta, r, scenario, field, track_ref, track_def):
         needle_force_on_tissue_N=np.array(r["needle_force_on_tissue_N"]),
         exit_crossing_check_mm=r["exit_crossing_check_mm"], exit_on_arc=r["exit_on_arc"],
         pose_miss_max_rad=r["pose_miss_max_rad"],
+        grasp_force_on_tissue_N=np.array(r.get("grasp_force_on_tissue_N", [0.0, 0.0])),
+        tissue_load=None if r.get("tissue_load") is None else TissueLoad.from_dict(
+            r["tissue_load"]),
         report=None if meta.get("report") is None else PlanReport.from_dict(r["plan"],
                                                                             meta["report"]))

@@ -58,6 +58,14 @@ Layout (defaults in brackets; ``width_mm`` and ``height_mm`` are required)::
                                          # reused factorisation as preconditioner;
                                          # "direct": factor at every Newton iteration
 
+    [grasp]                              # [none] counter-traction: forceps hold the
+                                         # top surface next to the bite
+    position_mm = 12.0                   # x of the jaws' centre on the top edge (required)
+    width_mm = 3.0                       # [3.0] the jaws' width along the surface
+    pull_mm = [0.0, 0.0]                 # [hold] the jaws' displacement (x, y) reached at
+                                         # the end of the stitch, ramped in with the
+                                         # needle's turn (zero: hold in place)
+    force_limit_N = 5.0                  # [5.0] most grasp force the plan may use
     [robot]                              # see stitchsim.robot.config
 """
 
@@ -162,6 +170,37 @@ class SolverSpec:
     linear_solver: str = setting("krylov", choices=("krylov", "direct"))
 
 
+#: The grasp force a forceps holds without slipping (N): at a 5 N pull, profiled jaws held
+#: pig bowel without slip at 3 N pinch and without damage up to 15 N (Heijnsdijk, de
+#: Visser, Dankelman, Gouma, "Slip and damage properties of jaws of laparoscopic
+#: graspers", Surg Endosc 18:974-979, 2004).
+DEFAULT_GRASP_FORCE_LIMIT_N = 5.0
+#: Default jaw width along the surface (mm): a 5 mm laparoscopic or DeBakey forceps' tip.
+DEFAULT_JAW_WIDTH_MM = 3.0
+#: The jaws keep at least this much material (mm) between them and the bite's entry and
+#: exit points (the needle's tip and swage pass there).
+GRASP_BITE_CLEARANCE_MM = 0.5
+#: Largest accepted |component| of grasp.pull_mm (mm).
+GRASP_PULL_LIMIT_MM = 20.0
+
+
+@dataclass(frozen=True)
+class GraspSpec:
+    """Counter-traction: forceps hold the top surface around ``position_mm`` over
+    ``width_mm`` and move it by ``pull_mm`` (ramped in with the needle's turn)."""
+
+    position_mm: float = setting()
+    width_mm: float = setting(DEFAULT_JAW_WIDTH_MM, gt=0)
+    pull_mm: tuple[float, float] = setting((0.0, 0.0), ge=-GRASP_PULL_LIMIT_MM,
+                                           le=GRASP_PULL_LIMIT_MM,
+                                           what="2 numbers [x, y] in mm")
+    force_limit_N: float = setting(DEFAULT_GRASP_FORCE_LIMIT_N, gt=0)
+
+    @property
+    def holds_in_place(self) -> bool:
+        return not any(self.pull_mm)
+
+
 def preset_values(name: str) -> dict[str, float]:
     """The needle fields a preset sets (``PRESET_FIELDS``): radius, arc, wire diameter."""
     preset = NEEDLE_PRESETS[name]
@@ -176,6 +215,7 @@ class Scenario:
     bite: BiteSpec = field(default_factory=BiteSpec)
     solver: SolverSpec = field(default_factory=SolverSpec)
     robot: Any = None  # stitchsim.robot.config.RobotConfig, or None for the default
+    grasp: GraspSpec | None = None  # counter-traction, or None: the needle alone
     description: str = ""
     source: str = "<memory>"
 
@@ -211,6 +251,8 @@ class Scenario:
         for key, value in dotted.items():
             section, _, name = key.partition(".")
             current = sections.get(section, getattr(self, section))
+            if current is None and section == "grasp":
+                current = GraspSpec(position_mm=math.nan)  # position_mm must come too
             sections[section] = dataclasses.replace(current, **{name: value})
         return self.replace(**sections)
 
@@ -220,12 +262,15 @@ class Scenario:
             out[section] = dataclasses.asdict(getattr(self, section))
         if self.robot is not None and hasattr(self.robot, "to_dict"):
             out["robot"] = self.robot.to_dict()
+        if self.grasp is not None:
+            out["grasp"] = dataclasses.asdict(self.grasp)
+            out["grasp"]["pull_mm"] = list(self.grasp.pull_mm)
         return out
 
 
 _SECTIONS: dict[str, type] = {"tissue": TissueSpec, "needle": NeedleSpec, "bite": BiteSpec,
                               "solver": SolverSpec}
-_TOP_FIELDS = ("name", "description", *_SECTIONS, "robot")
+_TOP_FIELDS = ("name", "description", *_SECTIONS, "grasp", "robot")
 
 
 def scenario_from_dict(data: dict[str, Any], source: str = "<memory>",
@@ -248,8 +293,12 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<memory>",
     robot = None
     if "robot" in data:
         robot = _robot_from_dict(data["robot"], source)
-    scenario = Scenario(name=name, description=description, robot=robot, source=source,
-                        **sections)
+    grasp = None
+    if "grasp" in data:
+        grasp = read_dataclass(GraspSpec, check_table(data["grasp"], source, "grasp"),
+                               source, "grasp")
+    scenario = Scenario(name=name, description=description, robot=robot, grasp=grasp,
+                        source=source, **sections)
     validate(scenario, source)
     return scenario
 
@@ -283,6 +332,8 @@ def validate(s: Scenario, source: str) -> None:
         from stitchsim.robot.config import check_robot_config
 
         check_robot_config(s.robot, source)
+    if s.grasp is not None:
+        check_grasp(s, source)
     if t.supported_edge == t.clamped_edge:
         raise InputError(source, "tissue.supported_edge",
                          f"the {t.clamped_edge} edge is already clamped")
@@ -357,3 +408,22 @@ def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario TOML file (InputError with a one-line message)."""
     path = Path(path)
     return scenario_from_dict(read_toml(path), str(path), default_name=path.stem)
+
+
+def check_grasp(s: Scenario, source: str) -> None:
+    """The grasp's jaws on the top edge, outside the bite (with ``GRASP_BITE_CLEARANCE_MM``
+    to its entry and exit), the field checks of ``GraspSpec``."""
+    g, W = s.grasp, s.tissue.width_mm
+    check_dataclass(g, source, "grasp")
+    if not math.isfinite(g.position_mm):
+        raise InputError(source, "grasp.position_mm", "is required with a grasp")
+    low, high = g.position_mm - g.width_mm / 2, g.position_mm + g.width_mm / 2
+    if low < 0.0 or high > W:
+        raise InputError(source, "grasp.position_mm", f"the jaws ({low:.4g} to {high:.4g} mm) "
+                         f"must lie on the top edge, 0 to {W:.4g} mm")
+    bite = sorted((s.entry_point_mm[0], s.desired_exit_mm[0]))
+    clear = GRASP_BITE_CLEARANCE_MM
+    if high > bite[0] - clear and low < bite[1] + clear:
+        raise InputError(source, "grasp.position_mm", f"the jaws ({low:.4g} to {high:.4g} mm) "
+                         f"overlap the bite ({bite[0]:.4g} to {bite[1]:.4g} mm, with "
+                         f"{clear} mm clearance)")

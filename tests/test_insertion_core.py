@@ -28,7 +28,7 @@ def small_block(**needle):
 def mid_insertion():
     """The tissue and its state after 6 unplanned steps of the small block."""
     tissue = NeedleTissue(small_block())
-    loop = InsertionLoop(tissue, _FixedCentre(), None, 0.0)
+    loop = InsertionLoop(tissue, _FixedCentre(tissue.scenario), None, 0.0)
     state = tissue.initial_state()
     for n in range(1, 7):
         from stitchsim.insertion.tip import find_new_tip

@@ -32,13 +32,14 @@ from typing import Protocol
 import numpy as np
 
 from stitchsim.errors import ConvergenceError, InsertionEnded
+from stitchsim.insertion.grasp import Grasp, spec_offset
 from stitchsim.insertion.problem import Equilibrium, NeedleTissue, NeedleTrack, solve_equilibrium
 from stitchsim.insertion.result import InsertionResult, PlanReport, StepRecord
 from stitchsim.insertion.state import InsertionState
 from stitchsim.insertion.summary import exit_crossing, summarise
 from stitchsim.insertion.tip import find_new_tip
 from stitchsim.needle import friction_magnitudes
-from stitchsim.needle_path import NeedlePath
+from stitchsim.needle_path import GraspPath, NeedlePath
 from stitchsim.rkpm.linalg import single_threaded_openblas
 from stitchsim.scenario import Scenario
 
@@ -102,12 +103,28 @@ class _Driver(Protocol):
 
     def target_theta_rad(self, step: int, turn_rad: float) -> float | None: ...
 
+    def grasp_offset(self, step: int, kind: str, creep_index: int, turn_rad: float
+                     ) -> np.ndarray: ...
+
     def next_centre(self, context: PlannerContext) -> np.ndarray: ...
 
     def report(self) -> PlanReport | None: ...
 
 
-class _FixedCentre:
+class _ScenarioGrasp:
+    """The grasp of the scenario (``[grasp]``): its pull ramped in with the needle's turn."""
+
+    def __init__(self, scenario: Scenario):
+        self.spec = scenario.grasp
+        self.turn0 = 0.0 if scenario.bite.turn_sign < 0 else math.pi
+
+    def grasp_offset(self, step, kind, creep_index, turn_rad):
+        if self.spec is None:
+            return np.zeros(2)
+        return spec_offset(self.spec, turn_rad, self.turn0)
+
+
+class _FixedCentre(_ScenarioGrasp):
     name = "none"
     samples_current_centre = False
 
@@ -121,10 +138,11 @@ class _FixedCentre:
         return None
 
 
-class _PlannerDriver:
+class _PlannerDriver(_ScenarioGrasp):
     samples_current_centre = True
 
     def __init__(self, planner: Planner, scenario: Scenario):
+        super().__init__(scenario)
         self.name = planner.name
         self.run = planner.start(scenario)
 
@@ -142,7 +160,8 @@ class PathFollower:
     """Drives the insertion by a ``NeedlePath``: cut step n goes to cut pose n (centre and
     needle angle); beyond the path the needle keeps turning by ``step_rad`` about the last
     cut pose's centre; the j-th creep step takes the j-th creep pose's centre (beyond
-    them, the last one's, or the last cut pose's); the exit step the exit pose's."""
+    them, the last one's, or the last cut pose's); the exit step the exit pose's. The
+    grasper (if the path has one) takes the same pose's jaw position."""
 
     samples_current_centre = False
 
@@ -151,9 +170,23 @@ class PathFollower:
         self.path = path
         self.turn = turn_sign
         self.centres, self.angles = path.poses("cut")
-        self.creep_centres, _ = path.poses("creep")
+        self.cut_index = np.flatnonzero([k == "cut" for k in path.kind])
+        self.creep_index = np.flatnonzero([k == "creep" for k in path.kind])
         if len(self.angles) == 0:
             raise ValueError("the needle path has no cut pose")
+
+    def _pose_index(self, step: int, kind: str, creep_index: int) -> int:
+        """The path pose (index into the whole path) that step ``step`` of ``kind`` takes."""
+        if kind == "exit" and self.path.exit_pose is not None:
+            return len(self.path) - 1
+        if kind == "creep" and len(self.creep_index):
+            return int(self.creep_index[min(creep_index, len(self.creep_index)) - 1])
+        return int(self.cut_index[min(step, len(self.cut_index)) - 1])
+
+    def grasp_offset(self, step, kind, creep_index, turn_rad):
+        if self.path.grasp is None:
+            return np.zeros(2)
+        return self.path.grasp.offsets_mm[self._pose_index(step, kind, creep_index)].copy()
 
     def target_theta_rad(self, step: int, turn_rad: float) -> float:
         if step <= len(self.angles):
@@ -162,12 +195,8 @@ class PathFollower:
                      * (step - len(self.angles)))
 
     def next_centre(self, context: PlannerContext) -> np.ndarray:
-        if context.kind == "exit" and self.path.exit_pose is not None:
-            return self.path.exit_pose[0].copy()
-        if context.kind == "creep" and len(self.creep_centres):
-            return self.creep_centres[min(context.creep_index, len(self.creep_centres)) - 1
-                                      ].copy()
-        return self.centres[min(context.step, len(self.centres)) - 1].copy()
+        return self.path.centre_mm[self._pose_index(context.step, context.kind,
+                                                    context.creep_index)].copy()
 
     def report(self):
         return None
@@ -184,13 +213,16 @@ class InsertionLoop:
     """Runs one insertion on ``tissue`` driven by ``driver`` (see the module docstring)."""
 
     def __init__(self, tissue: NeedleTissue, driver: _Driver, progress: Progress | None,
-                 started: float):
+                 started: float, grasp: Grasp | None = None):
         self.tissue = tissue
         self.driver = driver
         self.progress = progress
         self.started = started
-        #: every accepted step's (step, kind, centre, needle angle): what the needle did
-        self.commands: list[tuple[int, str, np.ndarray, float]] = []
+        #: the held material of a counter-traction plan (None: the needle alone)
+        self.grasp = grasp
+        #: every accepted step's (step, kind, centre, needle angle, jaws' offset): what the
+        #: needle and the grasper did
+        self.commands: list[tuple[int, str, np.ndarray, float, np.ndarray]] = []
         self.pose_miss_max_rad = 0.0
         self.trial_tip: np.ndarray | None = None  # the tip of the step being tried
 
@@ -210,6 +242,8 @@ class InsertionLoop:
         guess = history[-1] if len(history) < 2 else 2.0 * history[-1] - history[-2]
         where = f"{sc.source}: insertion step {n}"
         cache: dict[tuple, Equilibrium] = {}
+        offset = self.driver.grasp_offset(n, kind, creep_index, turn_new)
+        holds = () if self.grasp is None else (self.grasp.hold(offset),)
 
         def solve_with_centre(centre, trial: bool = False) -> Equilibrium:
             key = tuple(np.round(np.asarray(centre, dtype=float), 15))
@@ -218,7 +252,7 @@ class InsertionLoop:
                 start = cache[next(reversed(cache))].d_free if cache else guess
                 cache[key] = solve_equilibrium(tissue, state, track,
                                                np.asarray(centre, dtype=float), forces,
-                                               tip_load, start, where, trial)
+                                               tip_load, start, where, trial, holds=holds)
             return cache[key]
 
         if self.driver.samples_current_centre:
@@ -236,14 +270,19 @@ class InsertionLoop:
             raise ConvergenceError(f"{where}: planner {self.driver.name!r} returned an "
                                    f"invalid centre {centre!r}")
         eq = solve_with_centre(centre)
-        return self._record(state, n, turn_new, centre, track, forces, (tip_load,), eq)
+        return self._record(state, n, turn_new, centre, track, forces, (tip_load,), eq,
+                            offset)
 
     def _record(self, previous: InsertionState, n: int, turn: float, centre: np.ndarray,
-                track, forces, tip_loads, eq: Equilibrium) -> _Step:
+                track, forces, tip_loads, eq: Equilibrium, grasp_offset: np.ndarray
+                ) -> _Step:
         tissue = self.tissue
+        m = len(track)
         on_track, cutting, ts = NeedleTrack(
             track, centre, tissue.radius, tissue.turn, forces, tip_loads
-        ).needle_forces_on_tissue(eq.d_free, eq.multipliers)
+        ).needle_forces_on_tissue(eq.d_free, eq.multipliers[:m])
+        grasp_force = (np.zeros(2) if self.grasp is None else
+                       self.grasp.force_on_tissue(eq.multipliers[m:], tissue.thickness))
         on_needle = -on_track * tissue.thickness
         on_needle[-1] -= cutting * tissue.thickness  # the cutting reaction acts at the tip
         arm = ts.deformed - centre
@@ -262,17 +301,20 @@ class InsertionLoop:
                                     * tissue.thickness),
             needle_force_N=on_needle.sum(axis=0), needle_moment_Nmm=moment,
             newton_iterations=eq.iterations,
-            constraint_violation_mm=float(np.max(np.abs(ts.rho - tissue.radius))))
+            constraint_violation_mm=float(np.max(np.abs(ts.rho - tissue.radius))),
+            grasp_force_N=grasp_force)
         state = InsertionState(
             track=track, d_free=eq.d_free, multipliers=eq.multipliers, centre=centre.copy(),
             forces=forces, tip_loads=tip_loads, turn_rad=turn, theta_rad=tip_angle,
             records=previous.records + (record,), history=previous.history + (eq.d_free,),
-            previous=previous.without_previous())
+            previous=previous.without_previous(),
+            grasp_offset_mm=np.asarray(grasp_offset, dtype=float).copy())
         return _Step(state, raw)
 
     def _accept(self, step: _Step, kind: str) -> InsertionState:
         s = step.state
-        self.commands.append((s.records[-1].step, kind, s.centre.copy(), step.raw_theta))
+        self.commands.append((s.records[-1].step, kind, s.centre.copy(), step.raw_theta,
+                              s.grasp_offset_mm.copy()))
         return s
 
     def cut_to_angle(self, state: InsertionState, n: int, target: float, surface: float
@@ -449,20 +491,28 @@ class InsertionLoop:
             # the final equilibrium with the exit point on the arc fails (a torn, folded
             # layer): report the exit from the last equilibrium
             final = state
-            self.commands.append((n + 1, "exit", state.centre.copy(), exit_theta))
+            self.commands.append((n + 1, "exit", state.centre.copy(), exit_theta,
+                                  state.grasp_offset_mm.copy()))
             constrained = False
         if self.progress:
             self.progress(expected_steps, expected_steps, "exit")
         return summarise(tissue, final, exit_point, constrained, self.path(), self.driver.name,
-                         self.started, self.driver.report(), self.pose_miss_max_rad)
+                         self.started, self.driver.report(), self.pose_miss_max_rad,
+                         self.grasp)
 
     def path(self) -> NeedlePath:
         """The poses the needle went through, in order: every accepted cut and creep step
         (a creep replaces its step in the tissue, but the needle did move there), then the
-        exit pose."""
-        return NeedlePath(np.array([c for _, _, c, _ in self.commands]).reshape(-1, 2),
-                          np.array([t for _, _, _, t in self.commands]),
-                          tuple(k for _, k, _, _ in self.commands), self.tissue.step_angle)
+        exit pose; the grasper's jaws at each."""
+        grasp = None
+        if self.grasp is not None:
+            offsets = np.array([o for *_, o in self.commands]).reshape(-1, 2)
+            grasp = GraspPath(self.grasp.reference_mm, self.grasp.width_mm,
+                              self.grasp.reference_mm + offsets)
+        return NeedlePath(np.array([c for _, _, c, _, _ in self.commands]).reshape(-1, 2),
+                          np.array([t for _, _, _, t, _ in self.commands]),
+                          tuple(k for _, k, _, _, _ in self.commands), self.tissue.step_angle,
+                          grasp)
 
 
 def _check_inside(tip: np.ndarray, width: float, step: int, source: str) -> None:
@@ -483,16 +533,20 @@ def simulate(scenario: Scenario, planner: Planner | None = None,
     """
     started = time.perf_counter()  # wall_time_s counts the model's set-up too
     tissue = NeedleTissue(scenario)
-    driver: _Driver = _FixedCentre() if planner is None else _PlannerDriver(planner, scenario)
-    return InsertionLoop(tissue, driver, progress, started).run(max_steps)
+    driver: _Driver = (_FixedCentre(scenario) if planner is None
+                       else _PlannerDriver(planner, scenario))
+    grasp = None if scenario.grasp is None else Grasp.of_spec(tissue, scenario.grasp)
+    return InsertionLoop(tissue, driver, progress, started, grasp).run(max_steps)
 
 
 def execute(path: NeedlePath, scenario: Scenario, progress: Progress | None = None,
             name: str = "path") -> InsertionResult:
     """Execute a needle path on the tissue of ``scenario``: each cut step brings the needle
     to the commanded angle about the commanded centre (see ``PathFollower``). On the
-    tissue the path was planned on, this reproduces the planning run."""
+    tissue the path was planned on, this reproduces the planning run. A path with a grasp
+    (``path.grasp``) holds and moves the tissue by it, whatever the scenario's ``[grasp]``."""
     started = time.perf_counter()
     tissue = NeedleTissue(scenario)
     driver = PathFollower(path, scenario.bite.turn_sign, name)
-    return InsertionLoop(tissue, driver, progress, started).run()
+    grasp = None if path.grasp is None else Grasp.of_path(tissue, path.grasp)
+    return InsertionLoop(tissue, driver, progress, started, grasp).run()

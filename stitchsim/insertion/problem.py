@@ -406,8 +406,11 @@ def solve_equilibrium(tissue: NeedleTissue, previous: InsertionState, track: Tra
     min_increment = 1.0 / 8 if trial else 1.0 / 1024
     m = len(track)
     n_hold = sum(h.size for h in holds)
-    prev_lam = previous.multipliers[:len(previous.track)]
-    lam0 = np.concatenate([prev_lam, np.zeros(m - len(prev_lam)), np.zeros(n_hold)])
+    m_prev = len(previous.track)
+    prev_lam = previous.multipliers[:m_prev]
+    prev_hold = previous.multipliers[m_prev:]
+    lam0 = np.concatenate([prev_lam, np.zeros(m - len(prev_lam)),
+                           prev_hold if len(prev_hold) == n_hold else np.zeros(n_hold)])
     f_prev = np.concatenate([previous.forces, np.zeros(m - len(previous.forces))])
     x_prev = previous.d_free.ravel()
     length = tissue.scenario.tissue.needle_spacing_mm

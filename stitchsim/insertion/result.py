@@ -38,6 +38,8 @@ class StepRecord:
     needle_moment_Nmm: float  # its moment about the centre (CCW positive)
     newton_iterations: int
     constraint_violation_mm: float  # max | |x_i - O| - R | over the track
+    #: force of the grasper's jaws on the tissue, whole object (2,) N; zero without a grasp
+    grasp_force_N: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(2))
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -52,6 +54,7 @@ class StepRecord:
             "needle_moment_Nmm": self.needle_moment_Nmm,
             "newton_iterations": self.newton_iterations,
             "constraint_violation_mm": self.constraint_violation_mm,
+            "grasp_force_N": self.grasp_force_N.tolist(),
         }
 
     @classmethod
@@ -64,7 +67,8 @@ class StepRecord:
                    needle_force_N=np.array(s["needle_force_N"]),
                    needle_moment_Nmm=float(s["needle_moment_Nmm"]),
                    newton_iterations=int(s["newton_iterations"]),
-                   constraint_violation_mm=float(s["constraint_violation_mm"]))
+                   constraint_violation_mm=float(s["constraint_violation_mm"]),
+                   grasp_force_N=np.array(s.get("grasp_force_N", [0.0, 0.0]), dtype=float))
 
 
 class DisplacementField:
@@ -107,6 +111,27 @@ class DisplacementField:
         stacked = np.moveaxis(self.coefficients, 0, 1).reshape(n_particles, -1)
         u = values @ stacked  # (n, (steps + 1) * 2)
         return np.moveaxis(u.reshape(len(u), -1, 2), 1, 0)
+
+
+@dataclass(frozen=True)
+class TissueLoad:
+    """What an insertion does to the tissue, over all its steps: the largest displacement
+    (mm, at the particles), the largest principal stretch (sqrt of the largest eigenvalue
+    of C = F^T F over the integration cells), the smallest det F, and the peak needle and
+    grasp forces (magnitudes, whole object, N)."""
+
+    peak_displacement_mm: float
+    max_principal_stretch: float
+    min_jacobian: float
+    peak_needle_force_N: float
+    peak_grasp_force_N: float
+
+    def to_dict(self) -> dict[str, float]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> TissueLoad:
+        return cls(**{f.name: float(data[f.name]) for f in dataclasses.fields(cls)})
 
 
 @dataclass
@@ -188,6 +213,10 @@ class InsertionResult:
     #: the largest miss (rad) of a commanded needle angle (pose-driven execution), else 0
     pose_miss_max_rad: float = 0.0
     report: PlanReport | None = None
+    #: force of the grasper on the tissue at the end, whole object (2,) N; zero: no grasp
+    grasp_force_on_tissue_N: np.ndarray = dataclasses.field(
+        default_factory=lambda: np.zeros(2))
+    tissue_load: TissueLoad | None = None
 
     def displacement(self, points: np.ndarray, step: int = -1) -> np.ndarray:
         """u (n, 2) mm at reference points after ``step`` (default: the end)."""
@@ -223,6 +252,8 @@ class InsertionResult:
             "exit_crossing_check_mm": self.exit_crossing_check_mm,
             "exit_on_arc": self.exit_on_arc,
             "pose_miss_max_rad": self.pose_miss_max_rad,
+            "grasp_force_on_tissue_N": self.grasp_force_on_tissue_N.tolist(),
+            "tissue_load": None if self.tissue_load is None else self.tissue_load.to_dict(),
         }
         if self.report is not None:
             out.update(self.report.to_dict())

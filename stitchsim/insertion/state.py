@@ -114,7 +114,9 @@ class InsertionState:
 
     track: Track
     d_free: np.ndarray  # (n_free, 2) mm
-    multipliers: np.ndarray  # (m,) normal contact forces, N per mm thickness
+    #: (m,) normal contact forces of the track points, N per mm thickness, then the
+    #: grasp's holding multipliers (2 per held point), if any
+    multipliers: np.ndarray
     centre: np.ndarray  # needle centre O (2,) mm
     forces: np.ndarray  # friction F_i per mm thickness (m,)
     tip_loads: tuple[TipLoad, ...]
@@ -125,6 +127,8 @@ class InsertionState:
     history: tuple[np.ndarray, ...] = ()
     #: the state this step started from, without its own ``previous`` (one step back)
     previous: InsertionState | None = None
+    #: the grasper's jaws' offset from their reference position (mm); zero without a grasp
+    grasp_offset_mm: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(2))
 
     @property
     def n_steps(self) -> int:

@@ -11,7 +11,8 @@ from scipy.optimize import brentq
 
 from stitchsim.errors import ConvergenceError
 from stitchsim.insertion.problem import NeedleTissue, NeedleTrack
-from stitchsim.insertion.result import DisplacementField, InsertionResult, PlanReport
+from stitchsim.insertion.grasp import Grasp
+from stitchsim.insertion.result import DisplacementField, InsertionResult, PlanReport, TissueLoad
 from stitchsim.insertion.state import InsertionState
 from stitchsim.needle_path import NeedlePath
 
@@ -62,13 +63,32 @@ def exit_crossing(tissue: NeedleTissue, state: InsertionState, near: float | Non
     return s_star, point + disp(point[None, :])[0]
 
 
+def tissue_load(tissue: NeedleTissue, state: InsertionState) -> TissueLoad:
+    """What the insertion did to the tissue over all its steps (``TissueLoad``)."""
+    disc = tissue.disc
+    peak_u, stretch, jacobian = 0.0, 1.0, 1.0
+    values = disc.shape.evaluate(disc.particles).values
+    for d_free in state.history:
+        d_full = disc.expand(d_free)
+        peak_u = max(peak_u, float(np.max(np.linalg.norm(values @ d_full, axis=1))))
+        F = disc.displacement_gradient(d_full) + np.eye(2)
+        C = np.einsum("cki,ckj->cij", F, F)
+        stretch = max(stretch, float(np.sqrt(np.max(np.linalg.eigvalsh(C)[:, -1]))))
+        jacobian = min(jacobian, float(np.min(np.linalg.det(F))))
+    forces = [np.linalg.norm(r.needle_force_N) for r in state.records]
+    grasp = [np.linalg.norm(r.grasp_force_N) for r in state.records]
+    return TissueLoad(peak_u, stretch, jacobian, float(max(forces, default=0.0)),
+                      float(max(grasp, default=0.0)))
+
+
 def summarise(tissue: NeedleTissue, state: InsertionState, exit_point: np.ndarray,
               constrained: bool, path: NeedlePath, plan: str, started: float,
-              report: PlanReport | None = None, pose_miss_max_rad: float = 0.0
-              ) -> InsertionResult:
+              report: PlanReport | None = None, pose_miss_max_rad: float = 0.0,
+              grasp: Grasp | None = None) -> InsertionResult:
     """The result of an insertion that ended in ``state`` with the tip leaving the surface at
     the reference point ``exit_point``; ``constrained``: the final equilibrium holds it on
-    the arc. ``started``: perf_counter() when the tissue model's set-up began."""
+    the arc. ``started``: perf_counter() when the tissue model's set-up began. ``grasp``:
+    the held material (counter-traction), whose multipliers follow the track's."""
     sc = tissue.scenario
     exit_ref = np.asarray(exit_point, dtype=float).copy()
     s_star = float(exit_ref[0])
@@ -82,8 +102,9 @@ def summarise(tissue: NeedleTissue, state: InsertionState, exit_point: np.ndarra
     entry_side = -tissue.turn  # +1: entry lies at larger x than the exit
     underbite = float((s_star - desired[0]) * entry_side)
     rel = exit_deformed - state.centre
+    m = len(state.track)
     on_track, cutting, ts = needle_track(tissue, state).needle_forces_on_tissue(
-        state.d_free, state.multipliers)
+        state.d_free, state.multipliers[:m])
     on_tissue = (on_track.sum(axis=0) + cutting) * tissue.thickness
     disc = tissue.disc
     d_full = disc.expand(state.d_free)
@@ -93,6 +114,11 @@ def summarise(tissue: NeedleTissue, state: InsertionState, exit_point: np.ndarra
     f_needle = full_rows.T @ on_track
     for tl in state.tip_loads:
         f_needle += np.outer(tl.spread_full, tl.magnitude * tissue.turn * ts.tangent[tl.point])
+    grasp_force = np.zeros(2)
+    if grasp is not None:
+        holding = grasp.hold_at_rest.holding_forces(state.multipliers[m:])
+        f_needle += disc.shape.evaluate(grasp.points).values.T @ holding
+        grasp_force = holding.sum(axis=0) * tissue.thickness
     _, reactions = disc.support_reactions(d_full, f_int - f_needle)
     wall = time.perf_counter() - started
     timing = dict(tissue.timer.totals)
@@ -111,4 +137,5 @@ def summarise(tissue: NeedleTissue, state: InsertionState, exit_point: np.ndarra
         clamp_reaction_N=reactions.sum(axis=0) * tissue.thickness,
         needle_force_on_tissue_N=on_tissue,
         exit_crossing_check_mm=abs(s_check - s_star) if check else -1.0,
-        exit_on_arc=constrained, pose_miss_max_rad=pose_miss_max_rad, report=report)
+        exit_on_arc=constrained, pose_miss_max_rad=pose_miss_max_rad, report=report,
+        grasp_force_on_tissue_N=grasp_force, tissue_load=tissue_load(tissue, state))

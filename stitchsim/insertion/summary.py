@@ -10,8 +10,8 @@ import numpy as np
 from scipy.optimize import brentq
 
 from stitchsim.errors import ConvergenceError
-from stitchsim.insertion.problem import NeedleTissue, NeedleTrack
 from stitchsim.insertion.grasp import Grasp
+from stitchsim.insertion.problem import NeedleTissue, NeedleTrack
 from stitchsim.insertion.result import DisplacementField, InsertionResult, PlanReport, TissueLoad
 from stitchsim.insertion.state import InsertionState
 from stitchsim.needle_path import NeedlePath

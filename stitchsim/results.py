@@ -96,11 +96,15 @@ def save_result(result, path: str | Path) -> None:
 
 
 def load_result(path: str | Path):
-    """Read a result stored by ``save_result``; InputError for a missing or foreign file."""
+    """Read a result stored by ``save_result``, or the chosen plan of a ``plan-stitch
+    --json`` file (its ``result_file``, next to it); InputError for a missing or foreign
+    file."""
     from stitchsim.insertion import DisplacementField
     from stitchsim.scenario import scenario_from_dict
 
     path = Path(path)
+    if path.suffix == ".json":
+        return load_result(_result_file_of(path))
     try:
         with np.load(path) as data:
             meta = json.loads(bytes(data["meta"]).decode())
@@ -128,6 +132,20 @@ def load_result(path: str | Path):
     except (KeyError, TypeError, ValueError) as exc:
         raise InputError(f"{path}: damaged result file ({exc.__class__.__name__}: "
                          f"{exc})") from None
+
+
+def _result_file_of(path: Path) -> Path:
+    """The stored result that a ``plan-stitch --json`` file names (``result_file``)."""
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise InputError(f"{path}: file not found") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"{path}: not a JSON file ({exc.__class__.__name__})") from None
+    name = data.get("result_file") if isinstance(data, dict) else None
+    if not isinstance(name, str) or not name:
+        raise InputError(f"{path}: result_file: missing (not a plan-stitch JSON file)")
+    return path.parent / name
 
 
 def _result_from_meta(path, meta, r, scenario, field, track_ref, track_def):

@@ -144,6 +144,8 @@ class _PlannerDriver(_ScenarioGrasp):
     def __init__(self, planner: Planner, scenario: Scenario):
         super().__init__(scenario)
         self.name = planner.name
+        # a planner that only schedules the centre (no trial solves) skips the sample
+        self.samples_current_centre = getattr(planner, "samples_current_centre", True)
         self.run = planner.start(scenario)
 
     def target_theta_rad(self, step, turn_rad):

@@ -1,0 +1,251 @@
+"""The user's question: where must the robot move the needle, and is a second instrument
+needed? (``stitchsim plan-stitch``)
+
+Strategies are tried from the least invasive on, and the first that meets the
+tolerance is chosen:
+
+1. **centre only, aim rule**: Algorithm 2 as the open-loop aim rule (``planning``);
+2. **centre only, optimised**: the whole-stitch optimiser from that plan
+   (``stitch_optimiser``);
+3. **counter-traction**: forceps hold the top surface just outside the exit
+   (``GRASP_CLEARANCES_MM`` from the desired exit point, jaws ``DEFAULT_JAW_WIDTH_MM``
+   wide), the centre path planned with the grasp by the aim rule. Every candidate
+   position is run; among those that meet the tolerance within the grasp force limit the
+   one with the smallest peak grasp force is chosen (ties within ``FORCE_TIE_N``: the
+   smaller largest principal stretch), i.e. the plan that loads the tissue least. If
+   none meets it, the optimiser corrects the best candidate's centre path and pull.
+
+Every outcome says what it does to the tissue (``TissueLoad``: peak displacement,
+largest principal stretch, smallest det F, peak needle and grasp forces).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from stitchsim.errors import ConvergenceError, InsertionEnded
+from stitchsim.insertion import InsertionResult, simulate
+from stitchsim.planning import OpenLoopPlanner
+from stitchsim.scenario import DEFAULT_JAW_WIDTH_MM, GRASP_BITE_CLEARANCE_MM, GraspSpec, Scenario
+from stitchsim.stitch_optimiser import OptimisationResult, optimise_stitch
+
+#: Gaps (mm) between the desired exit point and the jaws' near edge, candidates in order.
+GRASP_CLEARANCES_MM = (1.0, 3.0, 6.0)
+#: Two grasp forces closer than this (N) count as equal (the tissue load decides).
+FORCE_TIE_N = 0.05
+#: Default exit-error tolerance of a plan (mm): the issue's target.
+DEFAULT_TOL_MM = 0.05
+
+Log = Callable[[str], None]
+
+
+@dataclass
+class Outcome:
+    """One strategy tried: what it reached and at what cost."""
+
+    strategy: str
+    exit_error_mm: float | None  # None: the strategy failed (``note`` says why)
+    insertions: int
+    meets_tolerance: bool
+    grasp: GraspSpec | None = None
+    grasp_force_N: float | None = None
+    note: str = ""
+    result: InsertionResult | None = None
+    optimisation: OptimisationResult | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "strategy": self.strategy, "exit_error_mm": self.exit_error_mm,
+            "insertions": self.insertions, "meets_tolerance": self.meets_tolerance,
+            "grasp_position_mm": None if self.grasp is None else self.grasp.position_mm,
+            "grasp_force_N": self.grasp_force_N, "note": self.note,
+            "tissue_load": None if self.result is None or self.result.tissue_load is None
+            else self.result.tissue_load.to_dict()}
+        if self.optimisation is not None:
+            out["optimisation"] = self.optimisation.to_dict()
+        return out
+
+    def line(self) -> str:
+        """One line for the terminal."""
+        if self.exit_error_mm is None:
+            return f"{self.strategy}: failed ({self.note})"
+        text = f"{self.strategy}: exit error {self.exit_error_mm:.4f} mm"
+        if self.grasp_force_N is not None:
+            text += f", grasp force {self.grasp_force_N:.3f} N"
+        text += f", {self.insertions} insertion{'s' if self.insertions != 1 else ''}"
+        if self.note:
+            text += f" ({self.note})"
+        return text
+
+
+@dataclass
+class StitchPlan:
+    """The chosen plan (``result``: its insertion, ``result.path`` the needle and grasp
+    poses) and every strategy tried."""
+
+    scenario: Scenario
+    tol_mm: float
+    chosen: Outcome
+    tried: list[Outcome] = field(default_factory=list)
+
+    @property
+    def met(self) -> bool:
+        return self.chosen.meets_tolerance
+
+    @property
+    def insertions(self) -> int:
+        return sum(o.insertions for o in self.tried)
+
+    @property
+    def centre_only_best_mm(self) -> float | None:
+        errors = [o.exit_error_mm for o in self.tried
+                  if o.grasp is None and o.exit_error_mm is not None]
+        return min(errors) if errors else None
+
+    @property
+    def reason(self) -> str:
+        if self.met:
+            return f"{self.chosen.strategy} meets {self.tol_mm} mm"
+        return (f"no strategy tried meets {self.tol_mm} mm; the best is "
+                f"{self.chosen.strategy} with {self.chosen.exit_error_mm:.4f} mm")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON of ``plan-stitch``: the chosen strategy, its error, grasp and plan
+        (needle and grasp poses per step), every strategy tried, the tissue load."""
+        c = self.chosen
+        r = c.result
+        assert r is not None
+        grasp = None
+        if c.grasp is not None:
+            grasp = {"position_mm": c.grasp.position_mm, "width_mm": c.grasp.width_mm,
+                     "pull_mm": list(c.grasp.pull_mm), "force_N": c.grasp_force_N,
+                     "force_limit_N": c.grasp.force_limit_N}
+        return {"scenario": self.scenario.name, "scenario_file": self.scenario.source,
+                "strategy": c.strategy, "exit_error_mm": c.exit_error_mm,
+                "tol_mm": self.tol_mm, "met": self.met, "reason": self.reason,
+                "insertions": self.insertions,
+                "centre_only_best_mm": self.centre_only_best_mm, "grasp": grasp,
+                "plan": r.path.to_dict(),
+                "tissue_load": None if r.tissue_load is None else r.tissue_load.to_dict(),
+                "tried": [o.to_dict() for o in self.tried]}
+
+
+def grasp_candidates(scenario: Scenario, width_mm: float = DEFAULT_JAW_WIDTH_MM
+                     ) -> list[GraspSpec]:
+    """Hold-in-place grasps just outside the desired exit point, nearest first (those
+    whose jaws fit on the top edge)."""
+    exit_x = scenario.desired_exit_mm[0]
+    outward = scenario.bite.turn_sign  # the exit lies at centre + turn_sign * R
+    out = []
+    for gap in GRASP_CLEARANCES_MM:
+        position = exit_x + outward * (max(gap, GRASP_BITE_CLEARANCE_MM) + width_mm / 2)
+        if width_mm / 2 <= position <= scenario.tissue.width_mm - width_mm / 2:
+            out.append(GraspSpec(position_mm=round(position, 6), width_mm=width_mm))
+    return out
+
+
+def _grasp_force(r: InsertionResult) -> float:
+    return 0.0 if r.tissue_load is None else r.tissue_load.peak_grasp_force_N
+
+
+def _aim(scenario: Scenario, strategy: str, tol_mm: float, grasp: GraspSpec | None
+         ) -> Outcome:
+    try:
+        r = simulate(scenario, OpenLoopPlanner())
+    except (ConvergenceError, InsertionEnded) as exc:
+        return Outcome(strategy, None, 1, False, grasp, note=str(exc).splitlines()[0])
+    force = None if grasp is None else _grasp_force(r)
+    over = grasp is not None and force > grasp.force_limit_N
+    note = f"grasp force over the {grasp.force_limit_N} N limit" if over else ""
+    return Outcome(strategy, r.exit_error_mm, 1, r.exit_error_mm <= tol_mm and not over,
+                   grasp, force, note, r)
+
+
+def _optimised(scenario: Scenario, base: Outcome, strategy: str, tol_mm: float,
+               max_insertions: int, pull: bool, log: Log | None) -> Outcome:
+    assert base.result is not None
+    opt = optimise_stitch(scenario, base.result, tol_mm=tol_mm, pull=pull,
+                          max_insertions=max_insertions, log=log)
+    r = opt.best
+    grasp = base.grasp
+    if pull and grasp is not None:
+        grasp = dataclasses.replace(grasp, pull_mm=tuple(
+            float(v) for v in (opt.parameters[-2:] + grasp.pull_mm)))
+    force = None if grasp is None else _grasp_force(r)
+    return Outcome(strategy, r.exit_error_mm, opt.insertions, r.exit_error_mm <= tol_mm,
+                   grasp, force, opt.stopped, r, opt)
+
+
+def plan_stitch(scenario: Scenario, *, tol_mm: float = DEFAULT_TOL_MM, grasp: bool = True,
+                centre_insertions: int = 20, grasp_insertions: int = 16,
+                log: Log | None = None) -> StitchPlan:
+    """Try the strategies of the module docstring in order; the first that meets
+    ``tol_mm`` is chosen, else the best one. ``grasp=False``: centre only. A scenario
+    with its own ``[grasp]`` is planned with that grasp only (no candidate search)."""
+    say = log or (lambda _: None)
+    tried: list[Outcome] = []
+
+    def done(chosen: Outcome) -> StitchPlan:
+        return StitchPlan(scenario, tol_mm, chosen, tried)
+
+    def best_of(outcomes: list[Outcome]) -> Outcome:
+        valid = [o for o in outcomes if o.exit_error_mm is not None]
+        if not valid:
+            return outcomes[0]
+        return min(valid, key=lambda o: o.exit_error_mm)
+
+    centre_scenario = dataclasses.replace(scenario, grasp=None)
+    if scenario.grasp is None or not grasp:
+        say("centre only, aim rule ...")
+        aim = _aim(centre_scenario, "centre only, aim rule", tol_mm, None)
+        tried.append(aim)
+        say("  " + aim.line())
+        if aim.meets_tolerance:
+            return done(aim)
+        if aim.result is not None and centre_insertions > 0:
+            say("centre only, whole-stitch optimiser ...")
+            opt = _optimised(centre_scenario, aim, "centre only, optimised", tol_mm,
+                             centre_insertions, False, log)
+            tried.append(opt)
+            say("  " + opt.line())
+            if opt.meets_tolerance:
+                return done(opt)
+        if not grasp:
+            return done(best_of(tried))
+    candidates = [scenario.grasp] if scenario.grasp is not None else grasp_candidates(scenario)
+    grasped: list[Outcome] = []
+    for spec in candidates:
+        name = f"grasp at {spec.position_mm:.2f} mm, {_motion(spec)}"
+        say(f"{name}, aim rule ...")
+        o = _aim(dataclasses.replace(scenario, grasp=spec), name + ", aim rule", tol_mm, spec)
+        tried.append(o)
+        grasped.append(o)
+        say("  " + o.line())
+    meeting = [o for o in grasped if o.meets_tolerance]
+    if meeting:
+        least = min(o.grasp_force_N for o in meeting)
+        ties = [o for o in meeting if o.grasp_force_N <= least + FORCE_TIE_N]
+        return done(min(ties, key=lambda o: o.result.tissue_load.max_principal_stretch))
+    start = best_of(grasped)
+    if start.result is not None and grasp_insertions > 0:
+        spec = start.grasp
+        assert spec is not None
+        say(f"grasp at {spec.position_mm:.2f} mm, whole-stitch optimiser (centre and pull)"
+            " ...")
+        opt = _optimised(dataclasses.replace(scenario, grasp=spec), start,
+                         f"grasp at {spec.position_mm:.2f} mm, optimised centre and pull",
+                         tol_mm, grasp_insertions, True, log)
+        tried.append(opt)
+        say("  " + opt.line())
+        if opt.meets_tolerance:
+            return done(opt)
+    return done(best_of(tried))
+
+
+def _motion(spec: GraspSpec) -> str:
+    if spec.holds_in_place:
+        return "hold"
+    return f"pull ({spec.pull_mm[0]:+.2f}, {spec.pull_mm[1]:+.2f}) mm"

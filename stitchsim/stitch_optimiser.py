@@ -134,10 +134,11 @@ class OptimisationResult:
         return self.best.exit_error_mm
 
     def to_dict(self) -> dict:
+        names = self.parameter_names
         return {"exit_error_mm": self.exit_error_mm, "start_error_mm": self.start_error_mm,
                 "insertions": self.insertions, "stopped": self.stopped,
-                "parameters": dict(zip(self.parameter_names, self.parameters.tolist(), strict=True)),
-                "sensitivity": dict(zip(self.parameter_names, self.sensitivity, strict=True)),
+                "parameters": dict(zip(names, self.parameters.tolist(), strict=True)),
+                "sensitivity": dict(zip(names, self.sensitivity, strict=True)),
                 "errors_mm": self.errors_mm}
 
 

@@ -27,6 +27,8 @@ from stitchsim.errors import ConvergenceError, InputError
 MAX_ITERATIVE_RUNS = 100
 #: Most insertions of the whole-stitch optimiser per strategy (``--max-insertions``).
 MAX_OPTIMISER_INSERTIONS = 1000
+#: The objects whose main-job video compares the needle-only and counter-traction plans.
+THIN_OBJECTS = ("3x10",)
 #: Most worker processes (``--workers``).
 MAX_WORKERS = 1024
 
@@ -307,20 +309,29 @@ def _setup_table1(p: argparse.ArgumentParser) -> None:
                    help="folder with block_10x10.toml ... block_3x10.toml (default scenarios)")
     p.add_argument("--json", metavar="OUT.json")
     p.add_argument("--markdown", metavar="OUT.md")
+    p.add_argument("--verdicts", metavar="VERDICT.json", default=None,
+                   help="the stored centre-only verdicts (default docs/centre_only_verdict"
+                        ".json, written by 'stitchsim centre-verdict')")
     p.add_argument("--quiet", action="store_true")
 
 
 def run_table1(args: argparse.Namespace):
     from stitchsim.results import atomic_write_bytes, check_writable, write_json
     from stitchsim.table1 import format_markdown, format_table, paper_scenarios, table1
+    from stitchsim.verdict import VERDICT_FILE, read_verdicts
 
     for out in (args.json, args.markdown):
         if out:
             check_writable(out)
+    verdict_file = getattr(args, "verdicts", None) or VERDICT_FILE
+    if getattr(args, "verdicts", None) and not Path(verdict_file).is_file():
+        raise InputError(f"--verdicts: {verdict_file}: file not found")
+    verdicts = read_verdicts(verdict_file)
     scenarios = paper_scenarios(args.scenarios)
-    with _bar("Table 1 (4 objects, unplanned and planned)", args.quiet) as bar:
-        rows = table1(scenarios, progress=bar)
-    print("Table 1: exit error (mm), unplanned vs planned (open-loop), ours beside the paper's")
+    with _bar("Table 1 (4 objects: unplanned, planned, counter-traction)", args.quiet) as bar:
+        rows = table1(scenarios, progress=bar, verdicts=verdicts)
+    print("Table 1: exit error (mm), unplanned vs planned (open-loop), ours beside the paper's;"
+          " the centre-only best (stored verdict) and the plan with counter-traction")
     print(format_table(rows))
     for r in rows:
         if r.failure:
@@ -479,6 +490,40 @@ def cmd_plan_stitch(args: argparse.Namespace) -> int:
     if not plan.met:
         print(f"stitchsim: {plan.reason}", file=sys.stderr)
         return 1
+    return 0
+
+
+# ------------------------------------------------------------- centre-verdict
+def _setup_centre_verdict(p: argparse.ArgumentParser) -> None:
+    from stitchsim.verdict import VERDICT_FILE
+
+    p.add_argument("--scenarios", default="scenarios", metavar="DIR",
+                   help="folder with block_10x10.toml ... block_3x10.toml (default scenarios)")
+    p.add_argument("--write", metavar="OUT.json", default=str(VERDICT_FILE),
+                   help="where to store the verdicts (default docs/centre_only_verdict.json"
+                        ", which Table 1 reads)")
+    p.add_argument("--tol-mm", type=float, default=0.05, help="tolerance (default 0.05 mm)")
+    p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    p.add_argument("--quiet", action="store_true")
+
+
+@command("centre-verdict", "what centre motion alone reaches on the four paper objects "
+         "(the whole-stitch optimiser; minutes)", _setup_centre_verdict)
+def cmd_centre_verdict(args: argparse.Namespace) -> int:
+    from stitchsim.results import check_writable, write_json
+    from stitchsim.table1 import paper_scenarios
+    from stitchsim.verdict import VERDICT_INSERTIONS, centre_verdicts
+
+    check_writable(args.write)
+    scenarios = paper_scenarios(args.scenarios)
+    with _bar("centre-only verdict (4 objects)", args.quiet) as bar:
+        verdicts = centre_verdicts(scenarios, args.tol_mm, args.workers, progress=bar)
+    for v in verdicts:
+        print(f"{v.object}: {v.text()}; {v.insertions} insertions; stopped: {v.stopped}")
+    write_json(args.write, {"generated_by": "stitchsim centre-verdict", "tol_mm": args.tol_mm,
+                            "insertions_per_object": VERDICT_INSERTIONS,
+                            "objects": [v.to_dict() for v in verdicts]})
+    print(f"wrote {args.write}")
     return 0
 
 
@@ -670,9 +715,15 @@ def cmd_demo(args: argparse.Namespace) -> int:
             print(f"  block_{r.object}: no video ({r.failure})")
             continue
         path = out / f"block_{r.object}.mp4"
+        # on thin tissue the comparison that matters: needle only | with counter-traction
+        grasp = r.countertraction.result if r.countertraction is not None else None
+        thin = r.object in THIN_OBJECTS and grasp is not None
+        panels = [r.planned, grasp] if thin else [r.unplanned, r.planned]
         with _bar(f"block_{r.object} video", args.quiet) as bar:
-            frames = render_video([r.unplanned, r.planned], path, settings, progress=bar)
-        print(f"wrote {path} ({frames} frames, unplanned | planned side by side)")
+            frames = render_video(panels, path, settings, progress=bar)
+        what = ("needle-only plan | counter-traction plan" if thin
+                else "unplanned | planned")
+        print(f"wrote {path} ({frames} frames, {what} side by side)")
     return 1 if any(r.failure for r in rows) else 0
 
 

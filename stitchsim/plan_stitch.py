@@ -191,12 +191,6 @@ def plan_stitch(scenario: Scenario, *, tol_mm: float = DEFAULT_TOL_MM, grasp: bo
     def done(chosen: Outcome) -> StitchPlan:
         return StitchPlan(scenario, tol_mm, chosen, tried)
 
-    def best_of(outcomes: list[Outcome]) -> Outcome:
-        valid = [o for o in outcomes if o.exit_error_mm is not None]
-        if not valid:
-            return outcomes[0]
-        return min(valid, key=lambda o: o.exit_error_mm)
-
     centre_scenario = dataclasses.replace(scenario, grasp=None)
     if scenario.grasp is None or not grasp:
         say("centre only, aim rule ...")
@@ -214,22 +208,19 @@ def plan_stitch(scenario: Scenario, *, tol_mm: float = DEFAULT_TOL_MM, grasp: bo
             if opt.meets_tolerance:
                 return done(opt)
         if not grasp:
-            return done(best_of(tried))
+            return done(best_outcome(tried))
     candidates = [scenario.grasp] if scenario.grasp is not None else grasp_candidates(scenario)
     grasped: list[Outcome] = []
     for spec in candidates:
-        name = f"grasp at {spec.position_mm:.2f} mm, {_motion(spec)}"
-        say(f"{name}, aim rule ...")
-        o = _aim(dataclasses.replace(scenario, grasp=spec), name + ", aim rule", tol_mm, spec)
+        say(f"grasp at {spec.position_mm:.2f} mm, {_motion(spec)}, aim rule ...")
+        o = grasp_outcome(scenario, spec, tol_mm)
         tried.append(o)
         grasped.append(o)
         say("  " + o.line())
-    meeting = [o for o in grasped if o.meets_tolerance]
-    if meeting:
-        least = min(o.grasp_force_N for o in meeting)
-        ties = [o for o in meeting if o.grasp_force_N <= least + FORCE_TIE_N]
-        return done(min(ties, key=lambda o: o.result.tissue_load.max_principal_stretch))
-    start = best_of(grasped)
+    chosen = least_invasive(grasped)
+    if chosen is not None:
+        return done(chosen)
+    start = best_outcome(grasped)
     if start.result is not None and grasp_insertions > 0:
         spec = start.grasp
         assert spec is not None
@@ -242,7 +233,32 @@ def plan_stitch(scenario: Scenario, *, tol_mm: float = DEFAULT_TOL_MM, grasp: bo
         say("  " + opt.line())
         if opt.meets_tolerance:
             return done(opt)
-    return done(best_of(tried))
+    return done(best_outcome(tried))
+
+
+def grasp_outcome(scenario: Scenario, spec: GraspSpec, tol_mm: float = DEFAULT_TOL_MM
+                  ) -> Outcome:
+    """The aim rule with the grasp ``spec``: one counter-traction candidate."""
+    name = f"grasp at {spec.position_mm:.2f} mm, {_motion(spec)}, aim rule"
+    return _aim(dataclasses.replace(scenario, grasp=spec), name, tol_mm, spec)
+
+
+def best_outcome(outcomes: list[Outcome]) -> Outcome:
+    """The outcome with the smallest exit error (the first if all failed)."""
+    valid = [o for o in outcomes if o.exit_error_mm is not None]
+    return min(valid, key=lambda o: o.exit_error_mm) if valid else outcomes[0]
+
+
+def least_invasive(outcomes: list[Outcome]) -> Outcome | None:
+    """Among the grasp outcomes that meet the tolerance within the force limit, the one
+    with the smallest peak grasp force (ties within ``FORCE_TIE_N``: the smaller largest
+    principal stretch); None if none meets it."""
+    meeting = [o for o in outcomes if o.meets_tolerance]
+    if not meeting:
+        return None
+    least = min(o.grasp_force_N for o in meeting)
+    ties = [o for o in meeting if o.grasp_force_N <= least + FORCE_TIE_N]
+    return min(ties, key=lambda o: o.result.tissue_load.max_principal_stretch)
 
 
 def _motion(spec: GraspSpec) -> str:

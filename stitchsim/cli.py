@@ -88,6 +88,7 @@ def number_options() -> dict[str, dict[str, Any]]:
         "max_runs": {"integer": True, "ge": 1, "le": MAX_ITERATIVE_RUNS},
         "max_insertions": {"integer": True, "ge": 0, "le": MAX_OPTIMISER_INSERTIONS},
         "target_mm": {"gt": 0.0},
+        "grasp_mm": {"ge": 0.0},
         "samples": {"integer": True, "ge": 1, "le": MAX_SAMPLES},
         "spread": {"ge": 0.0, "lt": 1.0},
         "seed": {"integer": True, "ge": 0, "lt": 2**64},
@@ -388,6 +389,10 @@ def _setup_robustness(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     p.add_argument("--json", metavar="OUT.json")
     p.add_argument("--plot", metavar="OUT.png", help="exit error vs each parameter's error")
+    p.add_argument("--grasp-mm", type=float, default=None, metavar="X",
+                   help="counter-traction: the planned strategies with forceps holding the "
+                        "top surface at x = X mm (jaws 3 mm; default: the scenario's "
+                        "[grasp], else none)")
     p.add_argument("--quiet", action="store_true")
 
 
@@ -399,6 +404,12 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     from stitchsim.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
+    grasp = None
+    if args.grasp_mm is not None:
+        try:
+            grasp = scenario.with_values(**{"grasp.position_mm": args.grasp_mm}).grasp
+        except InputError as exc:
+            raise InputError(f"--grasp-mm: {exc.problem}") from None
     sample_perturbations(args.samples, args.spread, args.seed)  # validates the arguments
     for out in (args.json, args.plot):
         if out:
@@ -410,9 +421,12 @@ def cmd_robustness(args: argparse.Namespace) -> int:
             raise InputError("--plot needs matplotlib: pip install 'stitchsim[plot]'") from None
     with _bar(f"{scenario.name} robustness", args.quiet) as bar:
         study = robustness(scenario, args.samples, args.spread, args.seed, args.noise_mm,
-                           args.workers, progress=bar)
+                           args.workers, progress=bar, grasp=grasp)
     print(f"{scenario.name}: {args.samples} true tissues, parameters off by up to "
           f"+-{100 * args.spread:.0f} % (nominal plan {study.nominal_plan_error_mm:.4f} mm)")
+    if study.grasp is not None:
+        print(f"  open-loop and closed-loop with counter-traction: forceps at "
+              f"{study.grasp.position_mm:.2f} mm (none: the needle alone)")
     print(f"{'strategy':>12} | {'median mm':>9} {'90th mm':>9} {'worst mm':>9} | "
           f"failed (numerical) | ended (physical)")
     for name, s in study.summary().items():

@@ -4,12 +4,15 @@ True tissues are drawn by Latin hypercube sampling (``scipy.stats.qmc``, fixed s
 lambda, mu, friction, cutting force and thickness each off by up to +-spread (relative).
 On each: ``none`` (unplanned), ``open-loop`` (the nominal plan's needle poses executed on
 the true tissue, as in the paper's experiments) and ``closed-loop`` (servo on the measured
-exit marker).
+exit marker). With a ``grasp`` (counter-traction) the open-loop plan is made with it and
+executed with its grasp poses, and the closed loop servos with the grasp holding the true
+tissue; ``none`` stays the needle alone (the baseline).
 Runs are independent and go to the process pool (``stitchsim.pool``) on the local cores.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -23,7 +26,7 @@ from stitchsim.needle_path import NeedlePath
 from stitchsim.planning import ClosedLoopPlanner, OpenLoopPlanner
 from stitchsim.pool import map_ordered
 from stitchsim.runner import PERTURBABLE, perturbed
-from stitchsim.scenario import Scenario
+from stitchsim.scenario import GraspSpec, Scenario
 
 STRATEGIES = ("none", "open-loop", "closed-loop")
 PARAMETERS = tuple(PERTURBABLE)  # lam, mu, friction, cutting, thickness
@@ -59,15 +62,16 @@ class SampleResult:
 
 
 def _run_sample(args) -> SampleResult:
-    index, nominal, path, changes, noise_mm = args
+    index, nominal, path, changes, noise_mm, grasp = args
     true = perturbed(nominal, changes)
     result = SampleResult(index, changes, {})
 
     def runs(tissue: Scenario) -> dict[str, Callable[[], float]]:
+        grasped = dataclasses.replace(tissue, grasp=grasp)
         return {
             "none": lambda: simulate(tissue).exit_error_mm,
             "open-loop": lambda: execute(path, tissue, name="open-loop").exit_error_mm,
-            "closed-loop": lambda: simulate(tissue, ClosedLoopPlanner(
+            "closed-loop": lambda: simulate(grasped, ClosedLoopPlanner(
                 noise_mm=noise_mm, seed=index)).exit_error_mm,
         }
 
@@ -105,6 +109,8 @@ class RobustnessStudy:
     noise_mm: float
     nominal_plan_error_mm: float
     samples: list[SampleResult]
+    #: counter-traction of the planned strategies (None: the needle alone)
+    grasp: GraspSpec | None = None
 
     def summary(self) -> dict[str, dict[str, float | int]]:
         """Per strategy: median / 90th percentile / worst exit error (mm) of the runs that
@@ -134,6 +140,9 @@ class RobustnessStudy:
             "scenario": self.scenario, "spread": self.spread, "seed": self.seed,
             "noise_mm": self.noise_mm, "parameters": list(PARAMETERS),
             "nominal_plan_error_mm": self.nominal_plan_error_mm,
+            "grasp": None if self.grasp is None else {
+                "position_mm": self.grasp.position_mm, "width_mm": self.grasp.width_mm,
+                "pull_mm": list(self.grasp.pull_mm)},
             "summary": self.summary(),
             "samples": [{"index": r.index, "changes": r.changes, "errors_mm": r.errors_mm,
                          "outcomes": r.outcomes,
@@ -145,15 +154,20 @@ class RobustnessStudy:
 
 def robustness(scenario: Scenario, samples: int = 16, spread: float = 0.3, seed: int = 0,
                noise_mm: float = 0.0, workers: int | None = None,
-               progress: Callable[[int, int, str], None] | None = None) -> RobustnessStudy:
-    """Exit-error distribution of the three strategies over perturbed true tissues."""
+               progress: Callable[[int, int, str], None] | None = None,
+               grasp: GraspSpec | None = None) -> RobustnessStudy:
+    """Exit-error distribution of the three strategies over perturbed true tissues
+    (``grasp``: the planned strategies with counter-traction; default the scenario's)."""
     changes = sample_perturbations(samples, spread, seed)
-    plan = simulate(scenario, OpenLoopPlanner())
+    grasp = grasp if grasp is not None else scenario.grasp
+    nominal = dataclasses.replace(scenario, grasp=None)
+    plan = simulate(dataclasses.replace(scenario, grasp=grasp), OpenLoopPlanner())
     path: NeedlePath = plan.path
-    jobs = [(i, scenario, path, dict(zip(PARAMETERS, map(float, row), strict=True)),
-             noise_mm) for i, row in enumerate(changes)]
+    jobs = [(i, nominal, path, dict(zip(PARAMETERS, map(float, row), strict=True)),
+             noise_mm, grasp) for i, row in enumerate(changes)]
     results = list(map_ordered(_run_sample, jobs, workers, progress))
-    return RobustnessStudy(scenario.name, spread, seed, noise_mm, plan.exit_error_mm, results)
+    return RobustnessStudy(scenario.name, spread, seed, noise_mm, plan.exit_error_mm, results,
+                           grasp)
 
 
 def plot_robustness(study: RobustnessStudy, path: str) -> None:

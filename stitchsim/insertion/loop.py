@@ -112,16 +112,20 @@ class _Driver(Protocol):
 
 
 class _ScenarioGrasp:
-    """The grasp of the scenario (``[grasp]``): its pull ramped in with the needle's turn."""
+    """The grasp of the scenario (``[grasp]``): its pull ramped in with the needle's turn
+    (the rotation count); at the exit step the jaws stay where they were."""
 
     def __init__(self, scenario: Scenario):
         self.spec = scenario.grasp
         self.turn0 = 0.0 if scenario.bite.turn_sign < 0 else math.pi
+        self.last_offset = np.zeros(2)
 
     def grasp_offset(self, step, kind, creep_index, turn_rad):
         if self.spec is None:
             return np.zeros(2)
-        return spec_offset(self.spec, turn_rad, self.turn0)
+        if kind != "exit":  # the exit step's angle is the pose angle, not the count
+            self.last_offset = spec_offset(self.spec, turn_rad, self.turn0)
+        return self.last_offset.copy()
 
 
 class _FixedCentre(_ScenarioGrasp):

@@ -12,8 +12,8 @@ import pytest
 
 from stitchsim.insertion import execute, simulate
 from stitchsim.needle_path import GraspPath, NeedlePath
-from stitchsim.planning import OpenLoopPlanner
 from stitchsim.plan_stitch import grasp_candidates, grasp_outcome, least_invasive
+from stitchsim.planning import OpenLoopPlanner
 from stitchsim.results import load_result
 from stitchsim.scenario import load_scenario, scenario_from_dict
 from stitchsim.stitch_optimiser import CentreSchedule, optimise_stitch

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -32,10 +32,49 @@ STEP_TIME_LIMIT_S = 60.0
 GRASP_FROM_SWAGE_MAX_RAD = math.pi / 2.0
 """The grasp must lie on the back half of the needle: 0 < grasp_from_swage_rad <= pi/2."""
 
+DEFAULT_GRASPER_BASE_OFFSET_MM: tuple[float, float, float] = (-550.0, 0.0, 350.0)
+"""Default base of the second arm (the forceps), tissue axes (x_t, y_t, n_t), mm.
+
+Across the table from the needle arm: 0.35 m behind the block's mid-plane (+n_t, the far
+side; the needle arm is 0.45 m in front of it) and, like the needle arm, 0.55 m toward the
+free edge (-x_t), beyond the table's end, on a pedestal up to the table top (y_t = 0). The
+forceps come down on the top surface from above the free-edge side; from here they reach a
+grasp next to the exit (x_t a few mm below the bite) with every joint more than 0.69 rad
+inside its range on 100 x 30 and 100 x 100 mm blocks (a scan of base positions and yaws,
+see the closing note of the two-arm work), and the arms stay apart."""
+
+DEFAULT_GRASPER_BASE_YAW_DEG = 130.0
+"""Default yaw of the second arm's base (deg): its x axis points about toward the bite."""
+
+
+@dataclass(frozen=True)
+class GrasperConfig:
+    """Placement of the second arm, which holds the forceps of a counter-traction plan.
+
+    Attributes:
+        base_offset_mm: position (x_t, y_t, n_t) of its base frame origin relative to the
+            tissue origin, tissue axes, mm (as RobotConfig.base_offset_mm). A base over the
+            table's footprint must be on or above the table top (y_t >= 0).
+        base_yaw_deg: rotation of its base about y_t, degrees (as RobotConfig.base_yaw_deg:
+            the base x axis is (sin yaw, 0, cos yaw) in tissue axes).
+    """
+
+    base_offset_mm: tuple[float, float, float] = setting(
+        DEFAULT_GRASPER_BASE_OFFSET_MM, ge=-BASE_OFFSET_LIMIT_MM, le=BASE_OFFSET_LIMIT_MM,
+        what="3 numbers [x_t, y_t, n_t] in mm")
+    base_yaw_deg: float = setting(DEFAULT_GRASPER_BASE_YAW_DEG, ge=-180.0, le=180.0)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-type dictionary (TOML/JSON friendly)."""
+        return {"base_offset_mm": list(self.base_offset_mm), "base_yaw_deg": self.base_yaw_deg}
+
 
 @dataclass(frozen=True)
 class RobotConfig:
-    """Placement of the arm, stitch speed and grasp.
+    """Placement of the arm (and of the second arm), stitch speed and grasp.
+
+    The scenario's ``[robot]`` fields are the needle arm's; ``[robot.grasper]`` places the
+    second arm, which is built only for a plan with a grasp (counter-traction).
 
     Attributes:
         base_offset_mm: position (x_t, y_t, n_t) of the arm's base frame origin (link0,
@@ -51,6 +90,7 @@ class RobotConfig:
             and be readable when the scenario is loaded.
         grasp_from_swage_rad: angle along the needle arc from the swage end to the point
             where the driver's jaws hold the wire, radians.
+        grasper: placement of the second arm (the ``[robot.grasper]`` table).
     """
 
     base_offset_mm: tuple[float, float, float] = setting(
@@ -60,9 +100,11 @@ class RobotConfig:
     step_time_s: float = setting(0.1, gt=0.0, le=STEP_TIME_LIMIT_S)
     arm_file: str | None = setting(None, nonempty=True)
     grasp_from_swage_rad: float = setting(0.35, gt=0.0, le=GRASP_FROM_SWAGE_MAX_RAD)
+    grasper: GrasperConfig = field(default_factory=GrasperConfig)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-type dictionary (TOML/JSON friendly); arm_file omitted when None."""
+        """Plain-type dictionary (TOML/JSON friendly); arm_file omitted when None, grasper
+        when it is the default (so that results stored before it existed compare equal)."""
         out: dict[str, Any] = {
             "base_offset_mm": list(self.base_offset_mm),
             "base_yaw_deg": self.base_yaw_deg,
@@ -71,6 +113,8 @@ class RobotConfig:
         }
         if self.arm_file is not None:
             out["arm_file"] = self.arm_file
+        if self.grasper != GrasperConfig():
+            out["grasper"] = self.grasper.to_dict()
         return out
 
 
@@ -91,6 +135,7 @@ def check_arm_file(path: str | Path, source: str | None, field: str = "robot.arm
 def check_robot_config(config: RobotConfig, source: str | None) -> None:
     """The field checks of a RobotConfig made in code, and its arm file (exists, readable)."""
     check_dataclass(config, source, "robot")
+    check_dataclass(config.grasper, source, "robot.grasper")
     if config.arm_file is not None:
         check_arm_file(config.arm_file, source)
 
@@ -107,7 +152,8 @@ def robot_config_from_dict(
             directory of ``source`` if that is an existing file, else the working directory.
 
     Raises:
-        InputError: one line ``"<source>: robot.<field>: <what is wrong>"`` for an unknown
+        InputError: one line ``"<source>: robot.<field>: <what is wrong>"`` (or
+            ``robot.grasper.<field>`` for the ``[robot.grasper]`` sub-table) for an unknown
             key, a value of the wrong type or out of range, or an arm file that does not
             exist or cannot be read.
     """
@@ -124,4 +170,8 @@ def robot_config_from_dict(
             path = Path(folder) / path
         return str(check_arm_file(path, source, dotted).resolve())
 
-    return read_dataclass(RobotConfig, d, source, "robot", convert={"arm_file": arm_file})
+    def grasper(value: Any, dotted: str) -> GrasperConfig:
+        return read_dataclass(GrasperConfig, value, source, dotted)
+
+    return read_dataclass(RobotConfig, d, source, "robot",
+                          convert={"arm_file": arm_file, "grasper": grasper})

@@ -14,6 +14,8 @@ failure reason is chosen:
                  ``min_clearance_m`` to the table, the tissue or the clamp (the IK keeps
                  5 mm where it can), or the diagnostic IK reaches the pose only through a
                  collision.
+``arm_collision`` (two arms) a geom of the needle arm is closer than ``min_clearance_m``
+                 to one of the grasper arm (the IK keeps 5 mm); reported for both arms.
 ``singular``     sigma_min(J) < ``min_singular_value_m``, J = [J_v; l J_w] the 6 x n Jacobian
                  of the needle_centre site with its angular rows scaled by the length
                  l = ``characteristic_length_m`` (0.1 m) so that both blocks are in m/rad.
@@ -25,6 +27,13 @@ failure reason is chosen:
 
 The verdict is ``feasible`` if no waypoint fails; otherwise ``infeasible`` with the first
 failing waypoint and its reason.
+
+Two arms (a plan with a grasp): every check is made for each arm on its own joints and its
+own site (needle_centre / grasp_centre; the grasp's IK target and tracking, its joints'
+margins, speeds and actuator forces, its geoms' clearance), plus the arm-to-arm distance.
+The first failing waypoint is the earliest over both arms; at it the reason is the first
+in REASONS over both arms (the needle arm first on a tie), and ``arm`` names the arm
+("needle", "grasper", or "both" for ``arm_collision``).
 """
 
 from __future__ import annotations
@@ -37,7 +46,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from stitchsim.robot.config import RobotConfig
-from stitchsim.robot.ik import IkSettings, NeedleIk, solve_stitch_ik
+from stitchsim.robot.ik import (
+    GraspTarget,
+    IkSettings,
+    NeedleIk,
+    grasp_targets,
+    solve_stitch_ik,
+)
 from stitchsim.robot.replay import ReplayResult, ReplaySettings, replay_trajectory
 from stitchsim.robot.scene import (
     NeedleGeometry,
@@ -49,7 +64,8 @@ from stitchsim.robot.scene import (
 from stitchsim.robot.stitch import Stitch
 from stitchsim.robot.trajectory import JointTrajectory
 
-REASONS = ("unreachable", "joint_limit", "collision", "singular", "velocity", "force")
+REASONS = ("unreachable", "joint_limit", "collision", "arm_collision", "singular", "velocity",
+           "force")
 """Failure reasons, in the order of precedence at one waypoint."""
 
 DISTANCE_CUTOFF_M = 0.2
@@ -91,17 +107,45 @@ class WaypointCheck:
     tracking_error_mm: float
     torque_ratio: float
     failures: tuple[str, ...] = ()
+    #: two arms: the smallest needle-arm-to-grasper distance (m) and that pair of geoms
+    arm_distance_m: float | None = None
+    arm_pair: tuple[str, str] | None = None
 
     def to_dict(self) -> dict[str, Any]:
+        """JSON-ready; the arm-to-arm fields only with two arms."""
         out = asdict(self)
         out["closest_pair"] = list(self.closest_pair)
         out["failures"] = list(self.failures)
+        if self.arm_distance_m is None:
+            out.pop("arm_distance_m")
+            out.pop("arm_pair")
+        else:
+            out["arm_pair"] = list(self.arm_pair or ())
         return out
 
 
 @dataclass(frozen=True)
+class ArmReport:
+    """The second arm's (the forceps') checks: its joints, per waypoint, extremes."""
+
+    joint_names: tuple[str, ...]
+    waypoints: list[WaypointCheck]
+    summary: dict[str, Any]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"joint_names": list(self.joint_names), "summary": self.summary,
+                "waypoints": [w.to_dict() for w in self.waypoints]}
+
+
+@dataclass(frozen=True)
 class FeasibilityReport:
-    """Verdict, first failure, per-waypoint checks and whole-stitch extremes."""
+    """Verdict, first failure, per-waypoint checks and whole-stitch extremes.
+
+    ``waypoints``, ``summary`` and ``joint_names`` are the needle arm's (the only arm of a
+    plan without a grasp). With two arms, ``grasper`` holds the forceps' arm's, ``arm``
+    names the arm of the first failure ("needle", "grasper", or "both" for
+    ``arm_collision``), ``arm_to_arm`` the closest approach of the arms, and
+    ``all_joint_names`` both arms' joints (the trajectory's columns)."""
 
     verdict: str
     first_failing_waypoint: int | None
@@ -112,13 +156,26 @@ class FeasibilityReport:
     joint_names: tuple[str, ...]
     thresholds: FeasibilityThresholds
     replay: dict[str, Any] = field(default_factory=dict)
+    arm: str | None = None
+    grasper: ArmReport | None = None
+    arm_to_arm: dict[str, Any] = field(default_factory=dict)
+    all_joint_names: tuple[str, ...] = ()
 
     @property
     def feasible(self) -> bool:
         return self.verdict == "feasible"
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dictionary."""
+        """JSON-ready dictionary (two arms: also ``arm``, ``grasper``, ``arm_to_arm``)."""
+        out = self._one_arm_dict()
+        if self.grasper is not None:
+            out["arm"] = self.arm
+            out["all_joint_names"] = list(self.all_joint_names)
+            out["arm_to_arm"] = self.arm_to_arm
+            out["grasper"] = self.grasper.to_dict()
+        return out
+
+    def _one_arm_dict(self) -> dict[str, Any]:
         return {
             "verdict": self.verdict,
             "first_failing_waypoint": self.first_failing_waypoint,
@@ -146,57 +203,103 @@ def joint_velocities(q: NDArray[np.float64], time_s: NDArray[np.float64]) -> NDA
     return velocity
 
 
-def _kinematic_checks(
-    scene: RobotScene, trajectory: JointTrajectory, thresholds: FeasibilityThresholds
-) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]:
-    """Per waypoint: min distance (m), index of the closest pair, sigma_min, Yoshikawa w."""
+@dataclass(frozen=True)
+class KinematicFigures:
+    """Per waypoint (M) and per arm a (index into scene.arms): the kinematic checks.
+
+    Attributes:
+        min_distance_m: (A, M) smallest distance of arm a's checked geoms to the
+            environment (DISTANCE_CUTOFF_M if none is nearer).
+        closest_pair: (A, M) index into scene.collision_pairs of that pair (0 if none).
+        sigma_min: (A, M) sigma_min of the arm's site Jacobian (see the module docstring).
+        manipulability: (A, M) Yoshikawa's measure of the same Jacobian.
+        arm_distance_m: (M,) smallest needle-arm-to-grasper distance (cutoff if none).
+        arm_pair: (M,) index into scene.arm_pairs of that pair.
+    """
+
+    min_distance_m: NDArray[np.float64]
+    closest_pair: NDArray[np.int64]
+    sigma_min: NDArray[np.float64]
+    manipulability: NDArray[np.float64]
+    arm_distance_m: NDArray[np.float64]
+    arm_pair: NDArray[np.int64]
+
+
+def _min_distances(
+    model: mujoco.MjModel, data: mujoco.MjData, pairs: NDArray[np.int64]
+) -> tuple[float, int]:
+    """(smallest mj_geomDistance over ``pairs`` up to DISTANCE_CUTOFF_M, its row index)."""
+    best, index = DISTANCE_CUTOFF_M, 0
+    if not len(pairs):
+        return best, index
+    radii = model.geom_rbound[pairs[:, 0]] + model.geom_rbound[pairs[:, 1]]
+    centre_gap = np.linalg.norm(data.geom_xpos[pairs[:, 0]] - data.geom_xpos[pairs[:, 1]], axis=1)
+    # Bounding spheres (rbound 0 = plane: always checked) cull far pairs.
+    fromto = np.empty(6)
+    for pair in np.flatnonzero((centre_gap - radii < DISTANCE_CUTOFF_M) | (radii == 0.0)):
+        distance = mujoco.mj_geomDistance(
+            model, data, int(pairs[pair, 0]), int(pairs[pair, 1]), DISTANCE_CUTOFF_M, fromto)
+        if distance < best:
+            best, index = distance, int(pair)
+    return best, index
+
+
+def arm_site(scene: RobotScene, arm: str) -> int:
+    """The site an arm's IK task drives: needle_centre or grasp_centre."""
+    if arm == "grasper":
+        if scene.grasper is None:
+            raise ValueError("the scene has no second arm")
+        return scene.grasper.grasp_centre_site
+    return scene.needle_centre_site
+
+
+def kinematic_figures(
+    scene: RobotScene, q_rows: NDArray[np.float64], thresholds: FeasibilityThresholds
+) -> KinematicFigures:
+    """The distances and Jacobian figures of every arm at each row of q (actuated joints)."""
     model = scene.model
     data = mujoco.MjData(model)
-    pairs = scene.collision_pairs
-    radii = model.geom_rbound[pairs[:, 0]] + model.geom_rbound[pairs[:, 1]]
-    count = len(trajectory)
-    min_distance = np.full(count, DISTANCE_CUTOFF_M)
-    closest = np.zeros(count, dtype=np.int64)
-    sigma_min = np.empty(count)
-    manipulability = np.empty(count)
+    arms = scene.arms
+    count = len(q_rows)
+    min_distance = np.full((len(arms), count), DISTANCE_CUTOFF_M)
+    closest = np.zeros((len(arms), count), dtype=np.int64)
+    sigma_min = np.empty((len(arms), count))
+    manipulability = np.empty((len(arms), count))
+    arm_distance = np.full(count, DISTANCE_CUTOFF_M)
+    arm_pair = np.zeros(count, dtype=np.int64)
+    rows_of = [np.flatnonzero(scene.collision_pair_arm == a) for a in range(len(arms))]
     jac_position = np.empty((3, model.nv))
     jac_rotation = np.empty((3, model.nv))
-    fromto = np.empty(6)
     qpos = scene.home_q.copy()
-    for index, q in enumerate(trajectory.q):
+    for index, q in enumerate(q_rows):
         qpos[scene.qpos_indices] = q
         data.qpos[:] = qpos
         mujoco.mj_kinematics(model, data)
         mujoco.mj_comPos(model, data)
-        if len(pairs):
-            centre_gap = np.linalg.norm(
-                data.geom_xpos[pairs[:, 0]] - data.geom_xpos[pairs[:, 1]], axis=1
-            )
-            # Bounding spheres (rbound 0 = plane: always checked) cull far pairs.
-            candidates = np.flatnonzero((centre_gap - radii < DISTANCE_CUTOFF_M) | (radii == 0.0))
-            for pair in candidates:
-                distance = mujoco.mj_geomDistance(
-                    model,
-                    data,
-                    int(pairs[pair, 0]),
-                    int(pairs[pair, 1]),
-                    DISTANCE_CUTOFF_M,
-                    fromto,
-                )
-                if distance < min_distance[index]:
-                    min_distance[index] = distance
-                    closest[index] = pair
-        mujoco.mj_jacSite(model, data, jac_position, jac_rotation, scene.needle_centre_site)
-        jacobian = np.vstack(
-            [
-                jac_position[:, scene.dof_indices],
-                thresholds.characteristic_length_m * jac_rotation[:, scene.dof_indices],
-            ]
-        )
-        singular_values = np.linalg.svd(jacobian, compute_uv=False)
-        sigma_min[index] = singular_values[-1]
-        manipulability[index] = float(np.prod(singular_values))
-    return min_distance, closest, sigma_min, manipulability
+        for a, arm in enumerate(arms):
+            distance, row = _min_distances(model, data, scene.collision_pairs[rows_of[a]])
+            min_distance[a, index] = distance
+            closest[a, index] = rows_of[a][row] if len(rows_of[a]) else 0
+            dofs = scene.dof_indices[scene.arm_columns[arm]]
+            mujoco.mj_jacSite(model, data, jac_position, jac_rotation, arm_site(scene, arm))
+            jacobian = np.vstack([jac_position[:, dofs],
+                                  thresholds.characteristic_length_m * jac_rotation[:, dofs]])
+            singular_values = np.linalg.svd(jacobian, compute_uv=False)
+            sigma_min[a, index] = singular_values[-1]
+            manipulability[a, index] = float(np.prod(singular_values))
+        arm_distance[index], arm_pair[index] = _min_distances(model, data, scene.arm_pairs)
+    return KinematicFigures(min_distance, closest, sigma_min, manipulability, arm_distance,
+                            arm_pair)
+
+
+def _kinematic_checks(
+    scene: RobotScene, trajectory: JointTrajectory, thresholds: FeasibilityThresholds
+) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]:
+    """Per waypoint, the needle arm: min distance (m), index of the closest pair, sigma_min,
+    Yoshikawa w (kinematic_figures' first arm)."""
+    figures = kinematic_figures(scene, trajectory.q, thresholds)
+    return (figures.min_distance_m[0], figures.closest_pair[0], figures.sigma_min[0],
+            figures.manipulability[0])
 
 
 def _diagnose_ik_failure(
@@ -204,62 +307,187 @@ def _diagnose_ik_failure(
     trajectory: JointTrajectory,
     index: int,
     ik_settings: IkSettings,
+    arm: str = "needle",
 ) -> tuple[str, str]:
-    """Why did the IK miss waypoint ``index``? Returns (reason, detail)."""
+    """Why did the IK miss ``arm``'s target at waypoint ``index``? Returns (reason, detail).
+
+    A diagnostic IK of both arms' tasks without joint ranges and collisions, from the
+    previous waypoint: if ``arm`` does not reach its target there, ``unreachable``; if it
+    does with one of its joints out of range, ``joint_limit``; through an obstacle,
+    ``collision`` (``arm_collision`` when the other arm is in the way)."""
     frame = scene.frame
     target_position, _ = frame.needle_pose_to_world(
         trajectory.centre_mm[index], trajectory.theta_rad[index]
     )
     target_rotation = frame.needle_rotations_world(trajectory.theta_rad[index])[0]
+    grasp = None
+    if trajectory.grasp is not None:
+        positions, rotation = grasp_targets(scene, trajectory.grasp.centre_mm[index : index + 1])
+        grasp = GraspTarget(positions[0], rotation)
     q_start = scene.home_q.copy()
     if index > 0:
         q_start[scene.qpos_indices] = trajectory.q[index - 1]
     free_ik = NeedleIk(scene, ik_settings, enforce_joint_limits=False, avoid_collisions=False)
     solution = free_ik.solve(
-        target_position, target_rotation, ik_settings.max_initial_iterations, q_start=q_start
+        target_position, target_rotation, ik_settings.max_initial_iterations, q_start=q_start,
+        grasp=grasp,
     )
-    missed = (
-        f"IK error {trajectory.position_error_m[index] * 1e3:.3f} mm / "
-        f"{trajectory.orientation_error_rad[index] * 1e3:.2f} mrad"
-    )
-    if not solution.converged:
+    if arm == "grasper" and trajectory.grasp is not None:
+        errors = (trajectory.grasp.position_error_m[index],
+                  trajectory.grasp.orientation_error_rad[index])
+        free_errors = (solution.grasp_position_error_m or 0.0,
+                       solution.grasp_orientation_error_rad or 0.0)
+        reached = solution.grasp_converged
+    else:
+        errors = (trajectory.position_error_m[index], trajectory.orientation_error_rad[index])
+        free_errors = (solution.position_error_m, solution.orientation_error_rad)
+        reached = solution.needle_converged
+    missed = f"IK error {errors[0] * 1e3:.3f} mm / {errors[1] * 1e3:.2f} mrad"
+    if not reached:
         return "unreachable", (
             f"{missed}; the pose is out of reach even ignoring joint ranges and collisions "
-            f"(error {solution.position_error_m * 1e3:.1f} mm / "
-            f"{solution.orientation_error_rad * 1e3:.1f} mrad)"
+            f"(error {free_errors[0] * 1e3:.1f} mm / {free_errors[1] * 1e3:.1f} mrad)"
         )
     q = solution.q[scene.qpos_indices]
+    columns = scene.arm_columns.get(arm, np.arange(len(scene.joint_names)))
     margins = joint_margins(q[None], scene.joint_range_rad)[0]
-    worst = int(np.argmin(margins))
+    worst = int(columns[np.argmin(margins[columns])])
     if margins[worst] < 0.0:
         low, high = scene.joint_range_rad[worst]
         return "joint_limit", (
             f"{missed}; {scene.joint_names[worst]} would need {q[worst]:.4f} rad, "
             f"range [{low:.4f}, {high:.4f}]"
         )
-    probe = JointTrajectory(
-        joint_names=trajectory.joint_names,
-        step_time_s=trajectory.step_time_s,
-        step=trajectory.step[index : index + 1],
-        time_s=trajectory.time_s[index : index + 1],
-        theta_rad=trajectory.theta_rad[index : index + 1],
-        centre_mm=trajectory.centre_mm[index : index + 1],
-        q=q[None],
-        needle_centre_world_m=trajectory.needle_centre_world_m[index : index + 1],
-        needle_quat_world=trajectory.needle_quat_world[index : index + 1],
-        ik_iterations=trajectory.ik_iterations[index : index + 1],
-        position_error_m=trajectory.position_error_m[index : index + 1],
-        orientation_error_rad=trajectory.orientation_error_rad[index : index + 1],
-        converged=trajectory.converged[index : index + 1],
-        needle_tip_world_m=None,
-    )
-    distance, closest, _, _ = _kinematic_checks(scene, probe, FeasibilityThresholds())
-    if distance[0] < 0.0:
-        arm, other = scene.collision_geom_names[int(closest[0])]
+    figures = kinematic_figures(scene, q[None], FeasibilityThresholds())
+    a = scene.arms.index(arm) if arm in scene.arms else 0
+    if figures.min_distance_m[a, 0] < 0.0:
+        geom, other = scene.collision_geom_names[int(figures.closest_pair[a, 0])]
         return "collision", (
-            f"{missed}; reachable only with {arm} {-distance[0] * 1e3:.1f} mm into {other}"
+            f"{missed}; reachable only with {geom} {-figures.min_distance_m[a, 0] * 1e3:.1f} mm "
+            f"into {other}"
+        )
+    if len(scene.arm_pairs) and figures.arm_distance_m[0] < 0.0:
+        geom, other = scene.arm_pair_names[int(figures.arm_pair[0])]
+        return "arm_collision", (
+            f"{missed}; reachable only with {geom} {-figures.arm_distance_m[0] * 1e3:.1f} mm "
+            f"into {other}"
         )
     return "unreachable", f"{missed}; the IK stalled although a solution within limits exists"
+
+
+@dataclass(frozen=True)
+class _ArmArrays:
+    """One arm's measured quantities per waypoint (internal to check_trajectory)."""
+
+    name: str
+    columns: NDArray[np.int64]
+    reachable: NDArray[np.bool_]
+    position_error_m: NDArray[np.float64]
+    orientation_error_rad: NDArray[np.float64]
+    margins: NDArray[np.float64]  # (M, k)
+    velocity_ratio_all: NDArray[np.float64]  # (M, k)
+    min_distance_m: NDArray[np.float64]
+    closest: NDArray[np.int64]
+    sigma_min: NDArray[np.float64]
+    manipulability: NDArray[np.float64]
+    tracking_error_mm: NDArray[np.float64]
+    torque_ratio: NDArray[np.float64]
+
+    @property
+    def margin_min(self) -> NDArray[np.float64]:
+        return self.margins.min(axis=1)
+
+    @property
+    def velocity_ratio(self) -> NDArray[np.float64]:
+        return self.velocity_ratio_all.max(axis=1)
+
+
+def _arm_arrays(
+    scene: RobotScene,
+    trajectory: JointTrajectory,
+    replay: ReplayResult,
+    figures: KinematicFigures,
+) -> list[_ArmArrays]:
+    velocity_all = np.abs(joint_velocities(trajectory.q, trajectory.time_s)) / (
+        scene.velocity_limit_rad_s
+    )
+    margins_all = joint_margins(trajectory.q, scene.joint_range_rad)
+    out = []
+    for a, arm in enumerate(scene.arms):
+        columns = scene.arm_columns[arm]
+        if arm == "grasper" and trajectory.grasp is not None:
+            g = trajectory.grasp
+            reachable = g.converged
+            position, orientation = g.position_error_m, g.orientation_error_rad
+            tracking = replay.grasp_tracking_error_mm
+            if tracking is None:
+                tracking = np.zeros(len(trajectory))
+        else:
+            reachable = (trajectory.converged if trajectory.grasp is None
+                         else trajectory.grasp.needle_converged)
+            position, orientation = trajectory.position_error_m, trajectory.orientation_error_rad
+            tracking = replay.tracking_error_mm
+        torque = (replay.torque_ratio if len(scene.arms) == 1
+                  else replay.torque_ratio_of(columns))
+        out.append(_ArmArrays(
+            name=arm, columns=columns, reachable=np.asarray(reachable, dtype=bool),
+            position_error_m=position, orientation_error_rad=orientation,
+            margins=margins_all[:, columns], velocity_ratio_all=velocity_all[:, columns],
+            min_distance_m=figures.min_distance_m[a], closest=figures.closest_pair[a],
+            sigma_min=figures.sigma_min[a], manipulability=figures.manipulability[a],
+            tracking_error_mm=tracking, torque_ratio=torque))
+    return out
+
+
+def _arm_failures(
+    arm: _ArmArrays, arm_distance_m: NDArray[np.float64] | None,
+    replay: ReplayResult, thresholds: FeasibilityThresholds,
+) -> list[list[str]]:
+    """The failed checks of one arm at each waypoint (in REASONS order)."""
+    failures = []
+    margin_min, velocity_ratio = arm.margin_min, arm.velocity_ratio
+    for index in range(len(arm.reachable)):
+        failed = []
+        if not arm.reachable[index]:
+            failed.append("unreachable")  # refined by the diagnosis below if first
+        if margin_min[index] < thresholds.min_joint_margin_rad:
+            failed.append("joint_limit")
+        if arm.min_distance_m[index] < thresholds.min_clearance_m:
+            failed.append("collision")
+        if arm_distance_m is not None and arm_distance_m[index] < thresholds.min_clearance_m:
+            failed.append("arm_collision")
+        if arm.sigma_min[index] < thresholds.min_singular_value_m:
+            failed.append("singular")
+        if velocity_ratio[index] > thresholds.max_velocity_ratio:
+            failed.append("velocity")
+        if arm.torque_ratio[index] > thresholds.max_torque_ratio:
+            failed.append("force")
+        failures.append(failed)
+    return failures
+
+
+def _arm_summary(arm: _ArmArrays, trajectory: JointTrajectory, replay: ReplayResult,
+                 names: tuple[str, ...]) -> dict[str, Any]:
+    arm_names = [names[c] for c in arm.columns]
+    limits = replay.torque_limit_nm[arm.columns]
+    return {
+        "waypoints": len(trajectory),
+        "max_position_error_m": float(arm.position_error_m.max()),
+        "max_orientation_error_rad": float(arm.orientation_error_rad.max()),
+        "max_ik_iterations_after_first": int(trajectory.ik_iterations[1:].max(initial=0)),
+        "initial_ik_iterations": int(trajectory.ik_iterations[0]),
+        "min_joint_margin_rad": dict(zip(arm_names, arm.margins.min(axis=0).tolist(),
+                                         strict=True)),
+        "max_velocity_ratio": dict(zip(arm_names, arm.velocity_ratio_all.max(axis=0).tolist(),
+                                       strict=True)),
+        "min_distance_m": float(arm.min_distance_m.min()),
+        "min_singular_value_m": float(arm.sigma_min.min()),
+        "min_manipulability": float(arm.manipulability.min()),
+        "max_tracking_error_mm": float(arm.tracking_error_mm.max()),
+        "max_torque_ratio": float(arm.torque_ratio.max()),
+        "max_torque_ratio_per_joint": dict(zip(
+            arm_names, (replay.max_torque_nm[arm.columns] / limits).tolist(), strict=True)),
+    }
 
 
 def check_trajectory(
@@ -269,120 +497,100 @@ def check_trajectory(
     ik_settings: IkSettings | None = None,
     thresholds: FeasibilityThresholds | None = None,
 ) -> FeasibilityReport:
-    """Run the checks of the module docstring on an IK trajectory and its replay."""
+    """Run the checks of the module docstring on an IK trajectory and its replay, for
+    every arm of the scene (and between the two arms)."""
     ik_settings = ik_settings or IkSettings()
     thresholds = thresholds or FeasibilityThresholds()
     names = scene.joint_names
-    margins = joint_margins(trajectory.q, scene.joint_range_rad)
-    margin_min = margins.min(axis=1)
-    margin_joint = margins.argmin(axis=1)
-    velocity_ratio_all = np.abs(joint_velocities(trajectory.q, trajectory.time_s)) / (
-        scene.velocity_limit_rad_s
-    )
-    velocity_ratio = velocity_ratio_all.max(axis=1)
-    fastest = velocity_ratio_all.argmax(axis=1)
-    min_distance, closest, sigma_min, manipulability = _kinematic_checks(
-        scene, trajectory, thresholds
-    )
+    figures = kinematic_figures(scene, trajectory.q, thresholds)
+    arms = _arm_arrays(scene, trajectory, replay, figures)
+    two = len(arms) > 1
+    arm_distance = figures.arm_distance_m if two else None
+    failures = [_arm_failures(arm, arm_distance, replay, thresholds) for arm in arms]
     pair_names = scene.collision_geom_names
 
-    failures_per_waypoint: list[tuple[str, ...]] = []
-    for index in range(len(trajectory)):
-        failed = []
-        if not trajectory.converged[index]:
-            failed.append("unreachable")  # refined by the diagnosis below if first
-        if margin_min[index] < thresholds.min_joint_margin_rad:
-            failed.append("joint_limit")
-        if min_distance[index] < thresholds.min_clearance_m:
-            failed.append("collision")
-        if sigma_min[index] < thresholds.min_singular_value_m:
-            failed.append("singular")
-        if velocity_ratio[index] > thresholds.max_velocity_ratio:
-            failed.append("velocity")
-        if replay.torque_ratio[index] > thresholds.max_torque_ratio:
-            failed.append("force")
-        failures_per_waypoint.append(tuple(failed))
-
-    failing = [i for i, failed in enumerate(failures_per_waypoint) if failed]
-    first = failing[0] if failing else None
+    first: int | None = None
+    first_arm: str | None = None
     reason: str | None = None
     detail = "all waypoints pass"
-    if first is not None:
-        failed = failures_per_waypoint[first]
-        reason = min(failed, key=REASONS.index)
+    for index in range(len(trajectory)):
+        failing = [(min(f[index], key=REASONS.index), a) for a, f in enumerate(failures)
+                   if f[index]]
+        if not failing:
+            continue
+        first = index
+        reason, a = min(failing, key=lambda item: (REASONS.index(item[0]), item[1]))
+        arm = arms[a]
+        first_arm = "both" if reason == "arm_collision" else arm.name
         if reason == "unreachable":
-            reason, detail = _diagnose_ik_failure(scene, trajectory, first, ik_settings)
-            failures_per_waypoint[first] = tuple(
-                sorted(set(failed) - {"unreachable"} | {reason}, key=REASONS.index)
-            )
+            reason, detail = _diagnose_ik_failure(scene, trajectory, index, ik_settings, arm.name)
+            failed = failures[a][index]
+            failures[a][index] = sorted(set(failed) - {"unreachable"} | {reason},
+                                        key=REASONS.index)
+            if reason == "arm_collision":
+                first_arm = "both"
         else:
-            detail = _describe(
-                reason,
-                first,
-                trajectory,
-                scene,
-                margins,
-                margin_joint,
-                velocity_ratio,
-                fastest,
-                min_distance,
-                closest,
-                sigma_min,
-                replay,
-                thresholds,
-            )
+            detail = _describe(reason, index, trajectory, scene, arm, figures, replay,
+                               thresholds)
+        break
 
-    checks = [
-        WaypointCheck(
-            index=i,
-            step=float(trajectory.step[i]),
-            time_s=float(trajectory.time_s[i]),
-            theta_rad=float(trajectory.theta_rad[i]),
-            reachable=bool(trajectory.converged[i]),
-            position_error_m=float(trajectory.position_error_m[i]),
-            orientation_error_rad=float(trajectory.orientation_error_rad[i]),
-            ik_iterations=int(trajectory.ik_iterations[i]),
-            joint_margin_rad=float(margin_min[i]),
-            nearest_limit_joint=names[int(margin_joint[i])],
-            velocity_ratio=float(velocity_ratio[i]),
-            fastest_joint=names[int(fastest[i])],
-            min_distance_m=float(min_distance[i]),
-            closest_pair=pair_names[int(closest[i])] if pair_names else ("", ""),
-            min_singular_value_m=float(sigma_min[i]),
-            manipulability=float(manipulability[i]),
-            tracking_error_mm=float(replay.tracking_error_mm[i]),
-            torque_ratio=float(replay.torque_ratio[i]),
-            failures=failures_per_waypoint[i],
-        )
-        for i in range(len(trajectory))
-    ]
-    per_joint_margin = margins.min(axis=0)
-    summary = {
-        "waypoints": len(trajectory),
-        "max_position_error_m": float(trajectory.position_error_m.max()),
-        "max_orientation_error_rad": float(trajectory.orientation_error_rad.max()),
-        "max_ik_iterations_after_first": int(trajectory.ik_iterations[1:].max(initial=0)),
-        "initial_ik_iterations": int(trajectory.ik_iterations[0]),
-        "min_joint_margin_rad": dict(zip(names, per_joint_margin.tolist(), strict=True)),
-        "max_velocity_ratio": dict(
-            zip(names, velocity_ratio_all.max(axis=0).tolist(), strict=True)
-        ),
-        "min_distance_m": float(min_distance.min()),
-        "min_singular_value_m": float(sigma_min.min()),
-        "min_manipulability": float(manipulability.min()),
-        "max_tracking_error_mm": float(replay.tracking_error_mm.max()),
-        "max_torque_ratio": float(replay.torque_ratio.max()),
-    }
+    def checks_of(a: int) -> list[WaypointCheck]:
+        arm = arms[a]
+        return [
+            WaypointCheck(
+                index=i,
+                step=float(trajectory.step[i]),
+                time_s=float(trajectory.time_s[i]),
+                theta_rad=float(trajectory.theta_rad[i]),
+                reachable=bool(arm.reachable[i]),
+                position_error_m=float(arm.position_error_m[i]),
+                orientation_error_rad=float(arm.orientation_error_rad[i]),
+                ik_iterations=int(trajectory.ik_iterations[i]),
+                joint_margin_rad=float(arm.margin_min[i]),
+                nearest_limit_joint=names[int(arm.columns[np.argmin(arm.margins[i])])],
+                velocity_ratio=float(arm.velocity_ratio[i]),
+                fastest_joint=names[int(arm.columns[np.argmax(arm.velocity_ratio_all[i])])],
+                min_distance_m=float(arm.min_distance_m[i]),
+                closest_pair=pair_names[int(arm.closest[i])] if pair_names else ("", ""),
+                min_singular_value_m=float(arm.sigma_min[i]),
+                manipulability=float(arm.manipulability[i]),
+                tracking_error_mm=float(arm.tracking_error_mm[i]),
+                torque_ratio=float(arm.torque_ratio[i]),
+                failures=tuple(failures[a][i]),
+                arm_distance_m=float(figures.arm_distance_m[i]) if two else None,
+                arm_pair=scene.arm_pair_names[int(figures.arm_pair[i])] if two else None,
+            )
+            for i in range(len(trajectory))
+        ]
+
+    summary = _arm_summary(arms[0], trajectory, replay, names)
+    if not two:
+        # one arm: today's figures over all (= its) joints
+        summary.pop("max_torque_ratio_per_joint")
+    grasper = None
+    arm_to_arm: dict[str, Any] = {}
+    if two:
+        grasper = ArmReport(tuple(names[c] for c in arms[1].columns), checks_of(1),
+                            _arm_summary(arms[1], trajectory, replay, names))
+        worst = int(np.argmin(figures.arm_distance_m))
+        arm_to_arm = {"min_distance_m": float(figures.arm_distance_m[worst]),
+                      "waypoint": worst,
+                      "closest_pair": list(scene.arm_pair_names[int(figures.arm_pair[worst])])}
+        summary["min_arm_distance_m"] = arm_to_arm["min_distance_m"]
     return FeasibilityReport(
         verdict="feasible" if first is None else "infeasible",
         first_failing_waypoint=first,
         reason=reason,
         detail=detail,
-        waypoints=checks,
+        waypoints=checks_of(0),
         summary=summary,
-        joint_names=names,
+        joint_names=names if not two else tuple(names[c] for c in arms[0].columns),
         thresholds=thresholds,
         replay=replay.to_dict(),
+        arm=first_arm if two else None,
+        grasper=grasper,
+        arm_to_arm=arm_to_arm,
+        all_joint_names=names,
     )
 
 
@@ -391,40 +599,43 @@ def _describe(
     index: int,
     trajectory: JointTrajectory,
     scene: RobotScene,
-    margins: NDArray[np.float64],
-    margin_joint: NDArray[np.int64],
-    velocity_ratio: NDArray[np.float64],
-    fastest: NDArray[np.int64],
-    min_distance: NDArray[np.float64],
-    closest: NDArray[np.int64],
-    sigma_min: NDArray[np.float64],
+    arm: _ArmArrays,
+    figures: KinematicFigures,
     replay: ReplayResult,
     thresholds: FeasibilityThresholds,
 ) -> str:
     names = scene.joint_names
     if reason == "joint_limit":
-        joint = int(margin_joint[index])
+        joint = int(arm.columns[np.argmin(arm.margins[index])])
         low, high = scene.joint_range_rad[joint]
         return (
             f"{names[joint]} = {trajectory.q[index, joint]:.4f} rad is "
-            f"{margins[index, joint]:.4f} rad from its range [{low:.4f}, {high:.4f}]"
+            f"{arm.margins[index].min():.4f} rad from its range [{low:.4f}, {high:.4f}]"
         )
     if reason == "collision":
-        arm, other = scene.collision_geom_names[int(closest[index])]
-        return f"{arm} is {min_distance[index] * 1e3:.1f} mm from {other}"
+        geom, other = scene.collision_geom_names[int(arm.closest[index])]
+        return f"{geom} is {arm.min_distance_m[index] * 1e3:.1f} mm from {other}"
+    if reason == "arm_collision":
+        geom, other = scene.arm_pair_names[int(figures.arm_pair[index])]
+        distance = figures.arm_distance_m[index] * 1e3
+        return (f"{geom} (needle arm) is {'into' if distance < 0 else 'at'} {other} "
+                f"(grasper): distance {distance:.1f} mm")
     if reason == "singular":
         return (
-            f"sigma_min(J) = {sigma_min[index]:.4f} m/rad < "
+            f"sigma_min(J) = {arm.sigma_min[index]:.4f} m/rad < "
             f"{thresholds.min_singular_value_m:g} m/rad"
         )
     if reason == "velocity":
-        joint = int(fastest[index])
+        joint = int(arm.columns[np.argmax(arm.velocity_ratio_all[index])])
         return (
-            f"{names[joint]} needs {velocity_ratio[index] * scene.velocity_limit_rad_s[joint]:.3f} "
+            f"{names[joint]} needs "
+            f"{arm.velocity_ratio[index] * scene.velocity_limit_rad_s[joint]:.3f} "
             f"rad/s, limit {scene.velocity_limit_rad_s[joint]:.3f} rad/s "
             f"(step_time_s = {trajectory.step_time_s:g})"
         )
-    joint = int(np.argmax(replay.torque_nm[index] / replay.torque_limit_nm))
+    columns = arm.columns
+    ratios = replay.torque_nm[index, columns] / replay.torque_limit_nm[columns]
+    joint = int(columns[np.argmax(ratios)])
     return (
         f"{names[joint]} needs {replay.torque_nm[index, joint]:.2f} N m, "
         f"limit {replay.torque_limit_nm[joint]:.2f} N m"
@@ -438,14 +649,15 @@ def feasibility_scene(
     needle: NeedleGeometry | None = None,
 ) -> RobotScene:
     """The scene check_feasibility builds for a stitch: its direction, the close-up camera on
-    its first centre, and ``needle`` (default: the SH needle's arc and wire at the stitch's
-    radius)."""
+    its first centre, ``needle`` (default: the SH needle's arc and wire at the stitch's
+    radius), and the second arm with the forceps when the stitch has a grasp."""
     return build_scene(
         block,
         config or RobotConfig(),
         direction=stitch.direction,
         bite_point_mm=tuple(stitch.centre_mm[0]),
         needle=needle or NeedleGeometry(radius_mm=stitch.radius_mm),
+        grasp_width_mm=stitch.grasp_width_mm if stitch.has_grasp else None,
     )
 
 
@@ -475,7 +687,8 @@ def check_feasibility(
 
 def result_scene(result, config: RobotConfig | None = None) -> RobotScene:
     """The scene check_result_feasibility checks a result on: the result's scenario (block,
-    needle, bite), the stitch's direction, ``config`` (None: the scenario's [robot])."""
+    needle, bite), the stitch's direction, ``config`` (None: the scenario's [robot]), and
+    the second arm when the result's plan has a grasp (``result.path.grasp``)."""
     from stitchsim.robot.stitch import stitch_from_result
 
     stitch = stitch_from_result(result)
@@ -484,6 +697,7 @@ def result_scene(result, config: RobotConfig | None = None) -> RobotScene:
         config,
         direction=stitch.direction,
         bite_point_mm=tuple(stitch.centre_mm[0]),
+        grasp_width_mm=stitch.grasp_width_mm if stitch.has_grasp else None,
     )
 
 
@@ -522,33 +736,50 @@ def feasibility_from_arrays(
     return report
 
 
+def _summary_lines(summary: dict[str, Any], thresholds: FeasibilityThresholds,
+                   who: str) -> list[str]:
+    margins = summary["min_joint_margin_rad"]
+    velocity = summary["max_velocity_ratio"]
+    return [
+        f"  {who}worst IK error: {summary['max_position_error_m'] * 1e3:.4f} mm, "
+        f"{summary['max_orientation_error_rad'] * 1e3:.4f} mrad",
+        f"  {who}min joint-limit margin (rad): "
+        + ", ".join(f"{name} {value:.3f}" for name, value in margins.items()),
+        f"  {who}max joint speed / limit: "
+        + ", ".join(f"{name} {value:.2f}" for name, value in velocity.items()),
+        f"  {who}min clearance arm-environment: {summary['min_distance_m'] * 1e3:.1f} mm",
+        f"  {who}min sigma(J) {summary['min_singular_value_m']:.4f} m/rad "
+        f"(threshold {thresholds.min_singular_value_m:g}), "
+        f"min Yoshikawa {summary['min_manipulability']:.2e}",
+        f"  {who}replay: max tracking error {summary['max_tracking_error_mm']:.3f} mm, "
+        f"max torque / limit {summary['max_torque_ratio']:.2f}",
+    ]
+
+
 def feasibility_report_lines(report: FeasibilityReport) -> list[str]:
-    """Human-readable summary, one line per item."""
+    """Human-readable summary, one line per item (two arms: each line says which arm)."""
     summary = report.summary
     lines = [f"robot feasibility: {report.verdict.upper()}"]
     if report.first_failing_waypoint is not None:
         check = report.waypoints[report.first_failing_waypoint]
+        arm = "" if report.arm is None else (
+            "both arms: " if report.arm == "both" else f"{report.arm} arm: ")
         lines.append(
             f"  first failure: waypoint {check.index} (insertion step {check.step:.1f}, "
-            f"theta {check.theta_rad:.3f} rad): {report.reason}: {report.detail}"
+            f"theta {check.theta_rad:.3f} rad): {arm}{report.reason}: {report.detail}"
         )
-    margins = summary["min_joint_margin_rad"]
-    velocity = summary["max_velocity_ratio"]
-    lines += [
+    lines.append(
         f"  waypoints: {summary['waypoints']}, IK iterations: first "
         f"{summary['initial_ik_iterations']}, then at most "
-        f"{summary['max_ik_iterations_after_first']}",
-        f"  worst IK error: {summary['max_position_error_m'] * 1e3:.4f} mm, "
-        f"{summary['max_orientation_error_rad'] * 1e3:.4f} mrad",
-        "  min joint-limit margin (rad): "
-        + ", ".join(f"{name} {value:.3f}" for name, value in margins.items()),
-        "  max joint speed / limit: "
-        + ", ".join(f"{name} {value:.2f}" for name, value in velocity.items()),
-        f"  min clearance arm-environment: {summary['min_distance_m'] * 1e3:.1f} mm",
-        f"  min sigma(J) {summary['min_singular_value_m']:.4f} m/rad "
-        f"(threshold {report.thresholds.min_singular_value_m:g}), "
-        f"min Yoshikawa {summary['min_manipulability']:.2e}",
-        f"  replay: max tracking error {summary['max_tracking_error_mm']:.3f} mm, "
-        f"max torque / limit {summary['max_torque_ratio']:.2f}",
-    ]
+        f"{summary['max_ik_iterations_after_first']}"
+    )
+    if report.grasper is None:
+        return lines + _summary_lines(summary, report.thresholds, "")
+    lines += _summary_lines(summary, report.thresholds, "needle arm: ")
+    lines += _summary_lines(report.grasper.summary, report.thresholds, "grasper arm: ")
+    pair = report.arm_to_arm.get("closest_pair", ["", ""])
+    lines.append(
+        f"  min clearance arm-arm: {report.arm_to_arm['min_distance_m'] * 1e3:.1f} mm "
+        f"({pair[0]} - {pair[1]}, waypoint {report.arm_to_arm['waypoint']})"
+    )
     return lines

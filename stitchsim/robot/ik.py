@@ -1,4 +1,5 @@
-"""Inverse kinematics of a stitch with mink: the needle_centre site follows the needle pose.
+"""Inverse kinematics of a stitch with mink: the needle_centre site follows the needle pose
+(and, with a second arm, the forceps' grasp_centre site follows the plan's grasp).
 
 Each waypoint is solved by iterating mink's differential IK (a QP solved by daqp):
 
@@ -21,6 +22,14 @@ Collision avoidance keeps the arm links and the proximal driver shaft >= 5 mm fr
 table, the tissue and the clamp; the needle, the jaws and the shaft segments over the block
 are left out because they touch the tissue by design (stitchsim.robot.scene).
 
+Two arms (a plan with a grasp): both arms are one mink Configuration (14 joints) and each
+iteration is ONE QP over both: a second frame task ``grasp_centre`` (same costs; target:
+the jaws' centre from the plan through TissueFrame, orientation world_R_tissue, constant),
+the posture task, configuration and velocity limits over all joints, and collision
+avoidance between each arm and the environment and between the two arms
+(stitchsim.robot.scene lists the pairs; jaws, needle and the tool ends over the tissue are
+left out by design). A waypoint has converged when both sites are within tolerance.
+
 Each waypoint starts from the previous solution (warm start); the first starts from the
 keyframe "home" (and, if that stalls, from the solution of an unconstrained IK when it lies
 within the joint ranges). The result is deterministic: same inputs, same floating-point operations.
@@ -28,6 +37,7 @@ within the joint ranges). The result is deterministic: same inputs, same floatin
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -39,7 +49,7 @@ from numpy.typing import NDArray
 from stitchsim.robot.frames import rotations_to_quats
 from stitchsim.robot.scene import RobotScene
 from stitchsim.robot.stitch import DEFAULT_WAYPOINTS_PER_STEP, Stitch, interpolate_stitch
-from stitchsim.robot.trajectory import JointTrajectory
+from stitchsim.robot.trajectory import GraspTrajectory, JointTrajectory
 
 QP_SOLVER = "daqp"
 
@@ -64,14 +74,29 @@ class IkSettings:
 
 
 @dataclass(frozen=True)
+class GraspTarget:
+    """World pose of the grasp_centre site: position (3,) m and rotation (3, 3)."""
+
+    position_m: NDArray[np.float64]
+    rotation: NDArray[np.float64]
+
+
+@dataclass(frozen=True)
 class WaypointSolution:
-    """Result of the IK for one target pose."""
+    """Result of the IK for one target pose (grasp errors: None without a grasp).
+
+    ``converged``: every site within tolerance; ``needle_converged`` / ``grasp_converged``
+    per arm (grasp_converged is True without a grasp)."""
 
     q: NDArray[np.float64]
     iterations: int
     position_error_m: float
     orientation_error_rad: float
     converged: bool
+    grasp_position_error_m: float | None = None
+    grasp_orientation_error_rad: float | None = None
+    needle_converged: bool = True
+    grasp_converged: bool = True
 
 
 def rotation_error_rad(
@@ -91,7 +116,8 @@ def rotation_error_rad(
 
 
 class NeedleIk:
-    """Iterative differential IK of the ``needle_centre`` site of a RobotScene.
+    """Iterative differential IK of the ``needle_centre`` site of a RobotScene (and of the
+    ``grasp_centre`` site when the scene has the second arm: both in one QP).
 
     Args:
         scene: the compiled scene.
@@ -121,6 +147,16 @@ class NeedleIk:
         self.posture_task = mink.PostureTask(model, cost=self.settings.posture_cost)
         self.posture_task.set_target(scene.home_q)
         self.tasks = [self.frame_task, self.posture_task]
+        self.grasp_task: mink.FrameTask | None = None
+        if scene.grasper is not None:
+            self.grasp_task = mink.FrameTask(
+                "grasp_centre",
+                "site",
+                position_cost=self.settings.position_cost,
+                orientation_cost=self.settings.orientation_cost,
+                lm_damping=self.settings.lm_damping,
+            )
+            self.tasks.insert(1, self.grasp_task)
         self.limits: list[mink.Limit] = [
             mink.VelocityLimit(
                 model,
@@ -130,23 +166,34 @@ class NeedleIk:
         if enforce_joint_limits:
             self.limits.append(mink.ConfigurationLimit(model))
         if avoid_collisions and len(scene.collision_pairs):
-            arm = sorted({int(a) for a in scene.collision_pairs[:, 0]})
-            environment = sorted({int(b) for b in scene.collision_pairs[:, 1]})
+            geom_pairs = []
+            for index in range(len(scene.arms)):
+                rows = scene.collision_pairs[scene.collision_pair_arm == index]
+                if len(rows):
+                    geom_pairs.append((sorted({int(a) for a in rows[:, 0]}),
+                                       sorted({int(b) for b in rows[:, 1]})))
+            if len(scene.arm_pairs):
+                geom_pairs.append((sorted({int(a) for a in scene.arm_pairs[:, 0]}),
+                                   sorted({int(b) for b in scene.arm_pairs[:, 1]})))
             self.limits.append(
                 mink.CollisionAvoidanceLimit(
                     model,
-                    geom_pairs=[(arm, environment)],
+                    geom_pairs=geom_pairs,
                     minimum_distance_from_collisions=self.settings.collision_min_distance_m,
                     collision_detection_distance=self.settings.collision_detection_distance_m,
                 )
             )
 
     def pose_errors(
-        self, target_position: NDArray[np.float64], target_rotation: NDArray[np.float64]
+        self,
+        target_position: NDArray[np.float64],
+        target_rotation: NDArray[np.float64],
+        site: int | None = None,
     ) -> tuple[float, float]:
-        """(|p - p*| in m, rotation angle of R*^T R in rad) at the current configuration."""
+        """(|p - p*| in m, rotation angle of R*^T R in rad) of ``site`` (default
+        needle_centre) at the current configuration."""
         data = self.configuration.data
-        site = self.scene.needle_centre_site
+        site = self.scene.needle_centre_site if site is None else site
         position_error = float(np.linalg.norm(data.site_xpos[site] - target_position))
         rotation = data.site_xmat[site].reshape(3, 3)
         return position_error, rotation_error_rad(target_rotation, rotation)
@@ -157,9 +204,13 @@ class NeedleIk:
         target_rotation: NDArray[np.float64],
         max_iterations: int,
         q_start: NDArray[np.float64] | None = None,
+        grasp: GraspTarget | None = None,
     ) -> WaypointSolution:
-        """Iterate from q_start (default: the current configuration) toward the target pose."""
+        """Iterate from q_start (default: the current configuration) toward the target pose
+        (and the grasp's, required when the scene has the second arm)."""
         settings = self.settings
+        if (grasp is None) != (self.grasp_task is None):
+            raise ValueError("a grasp target is needed exactly when the scene has the forceps")
         if q_start is not None:
             self.configuration.update(np.asarray(q_start, dtype=float).copy())
         self.frame_task.set_target(
@@ -167,13 +218,28 @@ class NeedleIk:
                 mink.SO3.from_matrix(target_rotation), target_position
             )
         )
+        if grasp is not None and self.grasp_task is not None:
+            self.grasp_task.set_target(
+                mink.SE3.from_rotation_and_translation(
+                    mink.SO3.from_matrix(grasp.rotation), grasp.position_m
+                )
+            )
+        grasp_site = None if self.scene.grasper is None else self.scene.grasper.grasp_centre_site
+
+        def within(errors: tuple[float, float]) -> bool:
+            return (errors[0] <= settings.position_tolerance_m
+                    and errors[1] <= settings.orientation_tolerance_rad)
+
         iterations = 0
+        grasp_errors: tuple[float, float] | None = None
         while True:
             position_error, orientation_error = self.pose_errors(target_position, target_rotation)
-            converged = (
-                position_error <= settings.position_tolerance_m
-                and orientation_error <= settings.orientation_tolerance_rad
-            )
+            needle_ok = within((position_error, orientation_error))
+            grasp_ok = True
+            if grasp is not None:
+                grasp_errors = self.pose_errors(grasp.position_m, grasp.rotation, grasp_site)
+                grasp_ok = within(grasp_errors)
+            converged = needle_ok and grasp_ok
             if converged or iterations >= max_iterations:
                 break
             try:
@@ -195,6 +261,10 @@ class NeedleIk:
             position_error_m=position_error,
             orientation_error_rad=orientation_error,
             converged=converged,
+            grasp_position_error_m=None if grasp_errors is None else grasp_errors[0],
+            grasp_orientation_error_rad=None if grasp_errors is None else grasp_errors[1],
+            needle_converged=needle_ok,
+            grasp_converged=grasp_ok,
         )
 
 
@@ -204,36 +274,62 @@ def solve_initial_waypoint(
     target_position: NDArray[np.float64],
     target_rotation: NDArray[np.float64],
     settings: IkSettings,
+    grasp: GraspTarget | None = None,
 ) -> WaypointSolution:
     """First waypoint from the home posture; if that stalls (a joint limit or an obstacle
     in the way), retry from the solution of an IK that ignores joint ranges and collisions,
     when that solution lies within the joint ranges."""
     solution = ik.solve(
-        target_position, target_rotation, settings.max_initial_iterations, q_start=scene.home_q
+        target_position, target_rotation, settings.max_initial_iterations, q_start=scene.home_q,
+        grasp=grasp,
     )
     if solution.converged:
         return solution
     free_ik = NeedleIk(scene, settings, enforce_joint_limits=False, avoid_collisions=False)
     free = free_ik.solve(
-        target_position, target_rotation, settings.max_initial_iterations, q_start=scene.home_q
+        target_position, target_rotation, settings.max_initial_iterations, q_start=scene.home_q,
+        grasp=grasp,
     )
     q = free.q[scene.qpos_indices]
     within = np.all((q >= scene.joint_range_rad[:, 0]) & (q <= scene.joint_range_rad[:, 1]))
     if free.converged and within:
         retry = ik.solve(
-            target_position, target_rotation, settings.max_initial_iterations, q_start=free.q
+            target_position, target_rotation, settings.max_initial_iterations, q_start=free.q,
+            grasp=grasp,
         )
         if retry.converged:
-            return WaypointSolution(
-                q=retry.q,
-                iterations=solution.iterations + free.iterations + retry.iterations,
-                position_error_m=retry.position_error_m,
-                orientation_error_rad=retry.orientation_error_rad,
-                converged=True,
-            )
+            return dataclasses.replace(
+                retry, iterations=solution.iterations + free.iterations + retry.iterations)
     # Keep the best effort from home; the next waypoints warm-start from it.
     ik.configuration.update(solution.q)
     return solution
+
+
+def site_poses(
+    scene: RobotScene, q_rows: NDArray[np.float64], site: int
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """mj_kinematics of each row of q (actuated joints): world position (M, 3) m and
+    quaternion (M, 4) (w, x, y, z), w >= 0, of ``site``."""
+    model = scene.model
+    data = mujoco.MjData(model)
+    positions = np.empty((len(q_rows), 3))
+    rotations = np.empty((len(q_rows), 3, 3))
+    qpos = scene.home_q.copy()
+    for index, q in enumerate(q_rows):
+        qpos[scene.qpos_indices] = q
+        data.qpos[:] = qpos
+        mujoco.mj_kinematics(model, data)
+        positions[index] = data.site_xpos[site]
+        rotations[index] = data.site_xmat[site].reshape(3, 3)
+    return positions, rotations_to_quats(rotations)
+
+
+def grasp_targets(scene: RobotScene, grasp_centre_mm: NDArray[np.float64]
+                  ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """World targets of the grasp_centre site for jaws' centres (M, 2) in the tissue plane
+    (mm, mid-depth): positions (M, 3) m through TissueFrame.points_to_world, and the one
+    constant rotation world_R_tissue (3, 3) (the jaws do not rotate)."""
+    return scene.frame.points_to_world(grasp_centre_mm), scene.frame.world_R_tissue.copy()
 
 
 def needle_site_poses(
@@ -284,9 +380,23 @@ def solve_stitch_ik(
             f"stitch's needle radius {stitch.radius_mm:g} mm differs from the scene's needle "
             f"({scene.needle.radius_mm:g} mm)"
         )
+    if stitch.has_grasp != (scene.grasper is not None):
+        raise ValueError(
+            "a stitch with a grasp needs the scene with the second arm (build_scene("
+            "grasp_width_mm=...)), and one without a grasp the one-arm scene"
+        )
     waypoints = interpolate_stitch(stitch, scene.config.step_time_s, settings.waypoints_per_step)
     target_positions, _ = scene.frame.needle_pose_to_world(waypoints.centre_mm, waypoints.theta_rad)
     target_rotations = scene.frame.needle_rotations_world(waypoints.theta_rad)
+    grasp_positions = grasp_rotation = None
+    if waypoints.grasp_centre_mm is not None:
+        grasp_positions, grasp_rotation = grasp_targets(scene, waypoints.grasp_centre_mm)
+
+    def grasp_at(index: int) -> GraspTarget | None:
+        if grasp_positions is None or grasp_rotation is None:
+            return None
+        return GraspTarget(grasp_positions[index], grasp_rotation)
+
     ik = NeedleIk(scene, settings)
     count = len(waypoints)
     q_full = np.empty((count, scene.model.nq))
@@ -294,25 +404,47 @@ def solve_stitch_ik(
     position_errors = np.empty(count)
     orientation_errors = np.empty(count)
     converged = np.empty(count, dtype=bool)
+    grasp_position_errors = np.zeros(count)
+    grasp_orientation_errors = np.zeros(count)
+    needle_converged = np.empty(count, dtype=bool)
+    grasp_converged = np.empty(count, dtype=bool)
     for index in range(count):
         if index == 0:
             solution = solve_initial_waypoint(
-                scene, ik, target_positions[0], target_rotations[0], settings
+                scene, ik, target_positions[0], target_rotations[0], settings, grasp_at(0)
             )
         else:
             # posture = the previous waypoint's joints: the redundant (elbow) motion stays
             # small between waypoints instead of drifting toward the home posture
             ik.posture_task.set_target(q_full[index - 1])
             solution = ik.solve(
-                target_positions[index], target_rotations[index], settings.max_iterations
+                target_positions[index], target_rotations[index], settings.max_iterations,
+                grasp=grasp_at(index),
             )
         q_full[index] = solution.q
         iterations[index] = solution.iterations
         position_errors[index] = solution.position_error_m
         orientation_errors[index] = solution.orientation_error_rad
         converged[index] = solution.converged
+        needle_converged[index] = solution.needle_converged
+        grasp_converged[index] = solution.grasp_converged
+        if solution.grasp_position_error_m is not None:
+            grasp_position_errors[index] = solution.grasp_position_error_m
+            grasp_orientation_errors[index] = float(solution.grasp_orientation_error_rad or 0.0)
     q = q_full[:, scene.qpos_indices]
     positions, quats, tips = needle_site_poses_and_tips(scene, q)
+    grasp = None
+    if scene.grasper is not None and waypoints.grasp_centre_mm is not None:
+        grasp_world, grasp_quats = site_poses(scene, q, scene.grasper.grasp_centre_site)
+        grasp = GraspTrajectory(
+            centre_mm=waypoints.grasp_centre_mm,
+            centre_world_m=grasp_world,
+            quat_world=grasp_quats,
+            position_error_m=grasp_position_errors,
+            orientation_error_rad=grasp_orientation_errors,
+            converged=grasp_converged,
+            needle_converged=needle_converged,
+        )
     return JointTrajectory(
         joint_names=scene.joint_names,
         step_time_s=scene.config.step_time_s,
@@ -328,4 +460,5 @@ def solve_stitch_ik(
         orientation_error_rad=orientation_errors,
         converged=converged,
         needle_tip_world_m=tips,
+        grasp=grasp,
     )

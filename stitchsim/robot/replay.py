@@ -26,6 +26,13 @@ centre are mapped to the world by stitchsim.robot.frames and applied with
 ``xfrc_applied`` on the needle body, which MuJoCo applies at the body's centre of mass:
 force F_w, torque M_w + (c - com) x F_w, with c the needle centre.
 
+With the second arm (a plan with a grasp) both arms are servoed the same way, and the
+tissue pushes the forceps with minus the jaws' force on the tissue, -f_grasp (tissue plane,
+N, stitchsim.robot.stitch), applied likewise on the forceps body at grasp_centre (no
+moment: the plan's grasp force is a resultant at the jaws). The needle's load acts on the
+needle arm only, the grasp's on the grasper only; each arm's actuator forces are read
+against its own limits.
+
 Contacts are switched off in the replay: the tissue acts through the applied load, and the
 arm's clearance from the environment is checked kinematically (stitchsim.robot.feasibility).
 """
@@ -77,6 +84,8 @@ class ReplayResult:
         waypoint_time_s: (M,) re-timed time at which waypoint m is planned to be reached, s.
         duration_s: simulated time, s.
         n_steps: number of mj_step calls.
+        grasp_tracking_error_mm: (M,) |p_grasp_centre(t_m) - p_planned_m|, mm; None
+            without a grasp.
     """
 
     tracking_error_mm: NDArray[np.float64]
@@ -90,6 +99,11 @@ class ReplayResult:
     waypoint_time_s: NDArray[np.float64]
     duration_s: float
     n_steps: int
+    grasp_tracking_error_mm: NDArray[np.float64] | None = None
+
+    def torque_ratio_of(self, columns: NDArray[np.int64]) -> NDArray[np.float64]:
+        """(M,) max over the joints ``columns`` (one arm) of |tau_j| / tau_max_j."""
+        return np.max(self.torque_nm[:, columns] / self.torque_limit_nm[columns], axis=1)
 
     @property
     def saturated(self) -> bool:
@@ -108,6 +122,8 @@ class ReplayResult:
                 zip(self.joint_names, self.torque_limit_nm.tolist(), strict=True)
             ),
             "max_torque_ratio": float(np.max(self.torque_ratio)),
+            **({} if self.grasp_tracking_error_mm is None else {
+                "max_grasp_tracking_error_mm": float(np.max(self.grasp_tracking_error_mm))}),
         }
 
 
@@ -127,6 +143,17 @@ def _waypoint_loads(
     if stitch.needle_moment_Nmm is not None:
         moment = scene.frame.moments_to_world(np.interp(step, knots, stitch.needle_moment_Nmm))
     return force, moment
+
+
+def _grasp_reaction(
+    scene: RobotScene, stitch: Stitch | None, step: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """World force (n, 3) N of the tissue on the forceps, -f_grasp, at fractional steps."""
+    if stitch is None or stitch.grasp_force_N is None:
+        return np.zeros((step.size, 3))
+    knots = np.arange(stitch.n_steps + 1, dtype=float)
+    planar = np.column_stack([np.interp(step, knots, c) for c in stitch.grasp_force_N.T])
+    return -scene.frame.forces_to_world(planar)
 
 
 def trapezoid_time_scaling(
@@ -231,6 +258,8 @@ def _simulate(
 
     step_of_command = path_time / trajectory.step_time_s
     force_world, moment_world = _waypoint_loads(scene, stitch, step_of_command)
+    forceps = scene.grasper
+    grasp_world = _grasp_reaction(scene, stitch, step_of_command)
 
     qpos = scene.home_q.copy()
     qpos[scene.qpos_indices] = trajectory.q[0]
@@ -246,6 +275,7 @@ def _simulate(
     torque = np.empty((n_steps, n_joints))
     positions = np.empty((n_steps, 3))
     rotations = np.empty((n_steps, 3, 3))
+    grasp_positions = np.empty((n_steps, 3))
     for k in range(n_steps):
         q_before = data.qpos[q_idx].copy()
         qdot_before = data.qvel[v_idx].copy()
@@ -253,11 +283,17 @@ def _simulate(
         lever = data.site_xpos[centre_site] - data.xipos[needle]
         data.xfrc_applied[needle, :3] = force_world[k]
         data.xfrc_applied[needle, 3:] = moment_world[k] + np.cross(lever, force_world[k])
+        if forceps is not None:
+            arm = data.site_xpos[forceps.grasp_centre_site] - data.xipos[forceps.body]
+            data.xfrc_applied[forceps.body, :3] = grasp_world[k]
+            data.xfrc_applied[forceps.body, 3:] = np.cross(arm, grasp_world[k])
         mujoco.mj_step(model, data)
         servo = kp * (command[k] - q_before) - kv * qdot_before
         torque[k] = servo + data.qfrc_gravcomp[v_idx]
         positions[k] = data.site_xpos[centre_site]
         rotations[k] = data.site_xmat[centre_site].reshape(3, 3)
+        if forceps is not None:
+            grasp_positions[k] = data.site_xpos[forceps.grasp_centre_site]
 
     sample_index = np.searchsorted(sample_times, waypoint_times - 1e-12, side="left")
     sample_index = np.clip(sample_index, 0, n_steps - 1)
@@ -275,6 +311,14 @@ def _simulate(
     orientation = rotation_angle_between(
         rotations_to_quats(sampled_rotations), trajectory.needle_quat_world
     )
+
+    grasp_tracking = None
+    if forceps is not None and trajectory.grasp is not None:
+        sampled_grasp = grasp_positions[np.maximum(sample_index, 0)]
+        sampled_grasp[0] = first.site_xpos[forceps.grasp_centre_site]
+        grasp_tracking = (
+            np.linalg.norm(sampled_grasp - trajectory.grasp.centre_world_m, axis=1) * M_TO_MM
+        )
 
     torque_abs = np.abs(torque)
     limits = scene.torque_limit_nm
@@ -300,4 +344,5 @@ def _simulate(
         waypoint_time_s=waypoint_times,
         duration_s=n_steps * dt,
         n_steps=n_steps,
+        grasp_tracking_error_mm=grasp_tracking,
     )

@@ -13,6 +13,19 @@
   body over local angles [0, arc]; counter-clockwise: the mirrored needle, body over
   [-arc, 0], so that the site frame's z axis stays +n_t).
 
+* for a plan with a grasp (counter-traction), a second arm of the same kind (the same arm
+  file, every name prefixed ``grasper_``) is placed at ``RobotConfig.grasper``; its needle
+  driver is replaced by a forceps built in code (``_build_forceps``): an adapter, a straight
+  shaft of FORCEPS_LENGTH_M and two flat jaws that close along n_t on the block's near and
+  far faces, holding the top surface strip of the grasp's width between them. The site
+  ``grasp_centre`` is the jaws' centre: on the top surface, in the tissue plane (mid-depth,
+  halfway between the jaws), with the tissue's axes (x = x_t along the surface, y = y_t up,
+  z = n_t the closing direction), so that the grasp's target orientation is world_R_tissue
+  for the whole stitch (the jaws do not rotate). The shaft leaves the jaws upward, tilted
+  FORCEPS_TILT_DEG from y_t toward -x_t (away from the needle, over the free-edge side).
+  Sites ``grasp_jaw_tip_near`` / ``grasp_jaw_tip_far`` mark the jaw tips (-n_t / +n_t face).
+  One arm is built when the plan has no grasp: exactly today's scene.
+
 ``models/scene.xml`` is what this module builds for the default scenario
 (``scenarios/block_10x10.toml``), written by ``python -m stitchsim.robot.scene --write
 models/scene.xml``; ``write_scene_xml`` writes any built scene (``stitchsim feasibility
@@ -27,11 +40,20 @@ Collision pairs for the IK and the feasibility check: every arm geom (links, ada
 proximal shaft) against the environment (table and legs, tissue, clamp). Left out, because
 they touch or overhang the tissue by design: the needle, the jaws and the shaft segments
 that run over the block (those nearer than thickness/2 + 5 mm to the needle plane).
+
+With the second arm: its geoms (links, adapter, the forceps shaft but the last
+FORCEPS_TIP_CLEARANCE_MM before the jaws) against the environment, except its base body
+(mounted on the table top by default, touching it by design), and every geom of one arm
+that is checked against the environment against every one of the other arm (base
+included). Contact bits: the second arm's geoms get contype=4, conaffinity=3, so that they
+pass MuJoCo's (and mink's) contype/conaffinity test against the environment (contype 1)
+and the needle arm (contype 2) but not against themselves.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 import xml.etree.ElementTree as ElementTree
@@ -46,7 +68,7 @@ from numpy.typing import NDArray
 
 from stitchsim.errors import InputError
 from stitchsim.needles import DEFAULT_NEEDLE, NEEDLE_PRESETS
-from stitchsim.robot.config import RobotConfig
+from stitchsim.robot.config import GrasperConfig, RobotConfig
 from stitchsim.robot.frames import MM_TO_M, TissueFrame
 
 ROOT_DIR = Path(__file__).resolve().parents[2]
@@ -87,6 +109,44 @@ NEEDLE_DENSITY_KG_M3 = 7850.0
 NEEDLE_RGBA = (0.85, 0.85, 0.9, 1.0)
 NEEDLE_CENTRE_SITE_SIZE_M = 0.001
 NEEDLE_SITE_SIZE_M = 0.0006
+
+GRASPER_PREFIX = "grasper_"
+"""Prefix of every element of the second arm (the forceps' arm) in the scene."""
+
+ARM_NAMES = ("needle", "grasper")
+"""The arms of a scene, in the order of their joints and actuators."""
+
+GRASPER_HOME_Q = (0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785)
+"""The second arm's start posture (rad): the Panda's "ready" posture, flange pointing down."""
+
+FORCEPS_LENGTH_M = 0.2
+"""Flange to the jaws' centre (grasp_centre) along the forceps shaft, m [EST]."""
+
+FORCEPS_TILT_DEG = 30.0
+"""The forceps shaft leaves the jaws tilted this far from y_t (up) toward -x_t, degrees."""
+
+FORCEPS_SHAFT_RADIUS_MM = 2.5
+FORCEPS_ADAPTER_RADIUS_MM = 25.0
+FORCEPS_ADAPTER_LENGTH_MM = 20.0
+FORCEPS_SHAFT_SEGMENTS = 6
+FORCEPS_SHAFT_START_MM = 4.0
+"""The shaft starts this far above the jaws' centre (on the hinge over the top surface)."""
+
+JAW_HALF_THICKNESS_MM = 0.4
+JAW_DEPTH_MM = 3.0
+"""How far the jaws reach down the block's faces below the top surface, mm."""
+
+JAW_TOP_MM = 1.0
+"""Jaw tops (and the hinge's underside) this far above the top surface, mm."""
+
+FORCEPS_TIP_CLEARANCE_MM = 25.0
+"""Forceps shaft segments nearer than this to grasp_centre are not collision-checked."""
+
+FORCEPS_RGBA = (0.7, 0.72, 0.76, 1.0)
+JAW_RGBA = (0.35, 0.55, 0.85, 1.0)
+
+GRASPER_CONTYPE = 4
+GRASPER_CONAFFINITY = 3
 
 ENVIRONMENT_GEOMS = (
     "table",
@@ -197,6 +257,12 @@ class RobotScene:
         needle_radius_m: needle radius R (|needle_tip - needle_centre|).
         needle: the needle the scene was built with.
         spec: the edited MjSpec that ``model`` was compiled from (for ``write_scene_xml``).
+        arm_columns: arm name -> (k,) columns of that arm's joints in ``joint_names``
+            ({"needle": 0..6} for one arm; "grasper" too with the second arm).
+        collision_pair_arm: (m,) the arm (index into ARM_NAMES) of each collision pair.
+        arm_pairs: (p, 2) geom ids (needle-arm geom, grasper geom) to keep apart; (0, 2)
+            for one arm.
+        grasper: the second arm's forceps, or None for one arm.
     """
 
     model: mujoco.MjModel
@@ -220,6 +286,12 @@ class RobotScene:
     needle_radius_m: float
     needle: NeedleGeometry
     spec: mujoco.MjSpec
+    arm_columns: dict[str, NDArray[np.int64]] = dataclasses.field(default_factory=dict)
+    collision_pair_arm: NDArray[np.int64] = dataclasses.field(
+        default_factory=lambda: np.zeros(0, dtype=np.int64))
+    arm_pairs: NDArray[np.int64] = dataclasses.field(
+        default_factory=lambda: np.zeros((0, 2), dtype=np.int64))
+    grasper: Forceps | None = None
 
     @property
     def collision_geom_names(self) -> list[tuple[str, str]]:
@@ -228,6 +300,38 @@ class RobotScene:
             (self.model.geom(int(a)).name, self.model.geom(int(b)).name)
             for a, b in self.collision_pairs
         ]
+
+    @property
+    def arm_pair_names(self) -> list[tuple[str, str]]:
+        """Names of the arm-to-arm pairs (needle-arm geom, grasper geom)."""
+        return [
+            (self.model.geom(int(a)).name, self.model.geom(int(b)).name)
+            for a, b in self.arm_pairs
+        ]
+
+    @property
+    def arms(self) -> tuple[str, ...]:
+        """The scene's arms: ("needle",) or ("needle", "grasper")."""
+        return tuple(name for name in ARM_NAMES if name in self.arm_columns)
+
+
+@dataclass(frozen=True)
+class Forceps:
+    """The second arm's forceps in a compiled scene.
+
+    Attributes:
+        grasp_centre_site: site at the jaws' centre (tissue axes, see the module docstring).
+        jaw_tip_sites: (near, far) jaw tip sites.
+        body: the forceps body (for the grasp's reaction, xfrc_applied).
+        width_mm: jaw width along x_t (the grasp's width), mm.
+        opening_mm: distance between the jaws' inner faces (the block thickness), mm.
+    """
+
+    grasp_centre_site: int
+    jaw_tip_sites: tuple[int, int]
+    body: int
+    width_mm: float
+    opening_mm: float
 
 
 def base_rotation_in_tissue(yaw_deg: float) -> NDArray[np.float64]:
@@ -387,6 +491,136 @@ def _build_needle(
             jaw.pos = [sign * (wire_radius + jaw.size[0]), jaw.pos[1], jaw.pos[2]]
 
 
+def _table_footprint_mm(block: TissueBlock) -> tuple[tuple[float, float], tuple[float, float]]:
+    """(x_t range, n_t range) of the table top, mm (as _resize_environment builds it)."""
+    edge = -(0.5 * block.thickness_mm + TABLE_EDGE_GAP_MM)
+    half_x = 0.5 * block.width_mm + TABLE_MARGIN_X_MM
+    return ((0.5 * block.width_mm - half_x, 0.5 * block.width_mm + half_x),
+            (edge, edge + TABLE_DEPTH_MM))
+
+
+def _place_grasper(
+    spec: mujoco.MjSpec, frame: TissueFrame, block: TissueBlock, config: GrasperConfig,
+    arm_file: str | None,
+) -> NDArray[np.float64]:
+    """Attach a second copy of the arm (names prefixed GRASPER_PREFIX) at ``config``, on a
+    pedestal from the floor (beside the table) or from the table top (over the table), with
+    its needle driver removed. Returns the base position (world, m)."""
+    field_name = "robot.grasper.base_offset_mm"
+    x_t, y_t, n_t = config.base_offset_mm
+    (x_low, x_high), (n_low, n_high) = _table_footprint_mm(block)
+    over_table = x_low < x_t < x_high and n_low < n_t < n_high
+    if over_table and y_t < 0.0:
+        raise InputError(f"{field_name}: the base ({x_t:g}, {y_t:g}, {n_t:g}) mm would be "
+                         f"{-y_t:g} mm inside the table (over the table y_t must be >= 0)")
+    position, quat = frame.body_pose_to_world(
+        config.base_offset_mm, base_rotation_in_tissue(config.base_yaw_deg))
+    if position[2] < 0.0:
+        raise InputError(f"{field_name}: the base would be {-position[2]:.3f} m below the floor")
+    arm_spec = mujoco.MjSpec.from_file(str(Path(arm_file).resolve() if arm_file else ARM_FILE))
+    base = spec.worldbody.add_frame().attach_body(arm_spec.body("base"), GRASPER_PREFIX, "")
+    base.pos = position
+    _set_quat(base, quat)
+    driver = spec.body(GRASPER_PREFIX + "driver")
+    if driver is None:
+        raise InputError("the second arm has no body 'driver' to replace by the forceps")
+    spec.delete(driver)
+    for geom in base.find_all(mujoco.mjtObj.mjOBJ_GEOM):
+        if geom.contype or geom.conaffinity:
+            geom.contype = GRASPER_CONTYPE
+            geom.conaffinity = GRASPER_CONAFFINITY
+    floor_z = position[2] - frame.offsets_to_world([0.0, y_t, 0.0])[0][2] if over_table else 0.0
+    half_height = 0.5 * (position[2] - floor_z)
+    if half_height > 1e-4:
+        pedestal = spec.worldbody.add_body(name=GRASPER_PREFIX + "pedestal")
+        pedestal.add_geom(
+            name=GRASPER_PREFIX + "pedestal", type=mujoco.mjtGeom.mjGEOM_BOX,
+            pos=[position[0], position[1], floor_z + half_height],
+            size=[PEDESTAL_HALF_WIDTH_M, PEDESTAL_HALF_WIDTH_M, half_height], quat=quat,
+            contype=1, conaffinity=2, rgba=[0.2, 0.2, 0.22, 1.0])
+    return position
+
+
+def forceps_rotation_in_flange() -> NDArray[np.float64]:
+    """(3, 3) flange_R_forceps: the forceps frame (= grasp_centre: x_t, y_t, n_t at the
+    target) in the flange frame.
+
+    In forceps axes the shaft runs from the jaws to the flange along
+    d = (-sin b, cos b, 0), b = FORCEPS_TILT_DEG; the flange's z axis (toward the tool) is
+    -d, its x axis n_t = (0, 0, 1), its y axis z x x = (-cos b, -sin b, 0). The columns of
+    forceps_R_flange are those axes; flange_R_forceps is its transpose."""
+    tilt = math.radians(FORCEPS_TILT_DEG)
+    x_f = np.array([0.0, 0.0, 1.0])
+    z_f = np.array([math.sin(tilt), -math.cos(tilt), 0.0])
+    forceps_R_flange = np.column_stack([x_f, np.cross(z_f, x_f), z_f])
+    return forceps_R_flange.T
+
+
+def _build_forceps(spec: mujoco.MjSpec, block: TissueBlock, width_mm: float) -> None:
+    """The forceps on the second arm's flange (see the module docstring), in metres.
+
+    Body frame = the grasp_centre site frame: x = x_t, y = y_t, z = n_t at the target, so
+    the body sits at (0, 0, FORCEPS_LENGTH_M) on the flange's z axis with
+    flange_R_forceps. Jaws: boxes width_mm (x) by JAW_TOP_MM + JAW_DEPTH_MM (y) by
+    2 JAW_HALF_THICKNESS_MM (z), inner faces on the block's faces n_t = -+thickness/2; a
+    hinge box joins them over the top surface; the shaft (capsules) runs along d to the
+    adapter at the flange. Jaws and hinge: contype = conaffinity = 0 (they hold the tissue
+    by design; the tissue's reaction is an applied force)."""
+    flange = spec.body(GRASPER_PREFIX + "flange")
+    if flange is None:
+        raise InputError("the second arm has no body 'flange' to carry the forceps")
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, forceps_rotation_in_flange().ravel())
+    body = flange.add_body(name="forceps", pos=[0.0, 0.0, FORCEPS_LENGTH_M], quat=quat,
+                           gravcomp=1.0)
+    mm = MM_TO_M
+    half_open = 0.5 * block.thickness_mm * mm
+    jaw_half = [0.5 * width_mm * mm, 0.5 * (JAW_TOP_MM + JAW_DEPTH_MM) * mm,
+                JAW_HALF_THICKNESS_MM * mm]
+    jaw_y = 0.5 * (JAW_TOP_MM - JAW_DEPTH_MM) * mm
+    jaw_z = half_open + JAW_HALF_THICKNESS_MM * mm
+    for name, sign in (("near", -1.0), ("far", 1.0)):
+        body.add_geom(name=f"grasp_jaw_{name}", type=mujoco.mjtGeom.mjGEOM_BOX,
+                      pos=[0.0, jaw_y, sign * jaw_z], size=jaw_half, contype=0,
+                      conaffinity=0, group=1, density=NEEDLE_DENSITY_KG_M3, rgba=list(JAW_RGBA))
+        body.add_site(name=f"grasp_jaw_tip_{name}", pos=[0.0, -JAW_DEPTH_MM * mm, sign * jaw_z],
+                      size=[NEEDLE_SITE_SIZE_M, 0, 0], rgba=[1.0, 1.0, 0.0, 1.0])
+    hinge_half_y = 0.5 * (FORCEPS_SHAFT_START_MM - JAW_TOP_MM) * mm
+    body.add_geom(name="grasp_hinge", type=mujoco.mjtGeom.mjGEOM_BOX,
+                  pos=[0.0, JAW_TOP_MM * mm + hinge_half_y, 0.0],
+                  size=[jaw_half[0], hinge_half_y, jaw_z + jaw_half[2]], contype=0,
+                  conaffinity=0, group=1, density=NEEDLE_DENSITY_KG_M3, rgba=list(JAW_RGBA))
+    body.add_site(name="grasp_centre", size=[NEEDLE_CENTRE_SITE_SIZE_M, 0, 0],
+                  rgba=[0.0, 1.0, 1.0, 1.0])
+    tilt = math.radians(FORCEPS_TILT_DEG)
+    d = np.array([-math.sin(tilt), math.cos(tilt), 0.0])
+    start = FORCEPS_SHAFT_START_MM * mm / math.cos(tilt)
+    end = FORCEPS_LENGTH_M - FORCEPS_ADAPTER_LENGTH_MM * mm
+    stations = np.linspace(start, end, FORCEPS_SHAFT_SEGMENTS + 1)
+    for index, (a, b) in enumerate(zip(stations[:-1], stations[1:], strict=True)):
+        body.add_geom(name=f"forceps_shaft_{index}", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+                      fromto=[*(a * d), *(b * d)], size=[FORCEPS_SHAFT_RADIUS_MM * mm, 0, 0],
+                      contype=GRASPER_CONTYPE, conaffinity=GRASPER_CONAFFINITY, group=1,
+                      density=NEEDLE_DENSITY_KG_M3, rgba=list(FORCEPS_RGBA))
+    body.add_geom(name="forceps_adapter", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                  fromto=[*(end * d), *(FORCEPS_LENGTH_M * d)],
+                  size=[FORCEPS_ADAPTER_RADIUS_MM * mm, 0, 0], contype=GRASPER_CONTYPE,
+                  conaffinity=GRASPER_CONAFFINITY, group=1, density=2700.0,
+                  rgba=[0.3, 0.3, 0.32, 1.0])
+
+
+def _merge_home_keys(spec: mujoco.MjSpec, needle_q: list[float], needle_ctrl: list[float]
+                     ) -> None:
+    """One keyframe "home" for both arms: the needle arm's home (read before the second arm
+    was attached: attaching clears the keyframes' values), then GRASPER_HOME_Q."""
+    home = spec.key("home")
+    other = spec.key(GRASPER_PREFIX + "home")
+    home.qpos = list(needle_q) + list(GRASPER_HOME_Q)
+    home.ctrl = needle_ctrl + list(GRASPER_HOME_Q)
+    if other is not None:
+        spec.delete(other)
+
+
 def _look_at_quat(
     eye: NDArray[np.float64], target: NDArray[np.float64], up: NDArray[np.float64]
 ) -> NDArray[np.float64]:
@@ -407,7 +641,14 @@ def _aim_cameras(
     block: TissueBlock,
     bite_point_mm: tuple[float, float],
     base_position: NDArray[np.float64],
+    grasper_base: NDArray[np.float64] | None = None,
 ) -> None:
+    """Close-up along -n_t at the bite; overview of the arm(s) and the table.
+
+    One arm: from the clamp side, beyond the table, above (tissue direction (0.55, 0.55,
+    0.63)). Two arms (one on each side of the table): from the clamp side (+x_t) and above,
+    between the arms (tissue direction (0.8, 0.55, 0.25)), so that neither arm is between
+    the camera and the bite."""
     closeup = spec.camera("closeup")
     closeup.pos = [
         bite_point_mm[0] * MM_TO_M,
@@ -416,9 +657,14 @@ def _aim_cameras(
     ]
     _set_quat(closeup, np.array([1.0, 0.0, 0.0, 0.0]))
     bite_world = frame.points_to_world(np.array([bite_point_mm]))[0]
-    target = 0.5 * (bite_world + base_position) + np.array([0.0, 0.0, 0.1])
-    # From the clamp side, beyond the table, above: sees the arm across the table.
-    view_direction = frame.offsets_to_world(np.array([[0.55, 0.55, 0.63]]))[0]
+    if grasper_base is None:
+        target = 0.5 * (bite_world + base_position) + np.array([0.0, 0.0, 0.1])
+        # From the clamp side, beyond the table, above: sees the arm across the table.
+        view_direction = frame.offsets_to_world(np.array([[0.55, 0.55, 0.63]]))[0]
+    else:
+        target = (0.5 * bite_world + 0.25 * (base_position + grasper_base)
+                  + np.array([0.0, 0.0, 0.1]))
+        view_direction = frame.offsets_to_world(np.array([[0.8, 0.55, 0.25]]))[0]
     view_direction /= np.linalg.norm(view_direction)
     eye = target + OVERVIEW_DISTANCE_M * view_direction
     overview = spec.camera("overview")
@@ -445,8 +691,9 @@ def _subtree_bodies(model: mujoco.MjModel, root: int) -> set[int]:
 
 def _collision_pairs(
     model: mujoco.MjModel, block: TissueBlock, needle_centre_site: int
-) -> NDArray[np.int64]:
-    """Arm geoms (see module docstring) x environment geoms, as geom id pairs."""
+) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
+    """(arm geom, environment geom) pairs, the arm (index into ARM_NAMES) of each, and the
+    (needle-arm geom, grasper geom) pairs, as geom ids (see the module docstring)."""
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
     arm_bodies = _subtree_bodies(model, model.body("base").id)
@@ -469,7 +716,35 @@ def _collision_pairs(
                 continue
         arm_geoms.append(geom)
     environment = [model.geom(name).id for name in ENVIRONMENT_GEOMS]
-    return np.array([(a, e) for a in arm_geoms for e in environment], dtype=np.int64)
+    pairs = [(a, e) for a in arm_geoms for e in environment]
+    owner = [0] * len(pairs)
+    arm_pairs: list[tuple[int, int]] = []
+    grasper_base = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, GRASPER_PREFIX + "base")
+    if grasper_base >= 0:
+        grasper_bodies = _subtree_bodies(model, grasper_base)
+        site = model.site("grasp_centre").id
+        tip = data.site_xpos[site]
+        clearance = FORCEPS_TIP_CLEARANCE_MM * MM_TO_M
+        grasper_geoms = []
+        for geom in range(model.ngeom):
+            if int(model.geom_bodyid[geom]) not in grasper_bodies:
+                continue
+            if model.geom_contype[geom] == 0 and model.geom_conaffinity[geom] == 0:
+                continue
+            if model.geom(geom).name.startswith("forceps_shaft_"):
+                half_length = model.geom_size[geom, 1]
+                geom_axis = data.geom_xmat[geom].reshape(3, 3)[:, 2]
+                ends = data.geom_xpos[geom] + np.outer([-half_length, half_length], geom_axis)
+                if np.min(np.linalg.norm(ends - tip, axis=1)) < clearance:
+                    continue
+            grasper_geoms.append(geom)
+        for geom in grasper_geoms:
+            if int(model.geom_bodyid[geom]) != grasper_base:  # mounted: touches by design
+                pairs += [(geom, e) for e in environment]
+                owner += [1] * len(environment)
+        arm_pairs = [(a, g) for a in arm_geoms for g in grasper_geoms]
+    return (np.array(pairs, dtype=np.int64).reshape(-1, 2), np.array(owner, dtype=np.int64),
+            np.array(arm_pairs, dtype=np.int64).reshape(-1, 2))
 
 
 def _absolute_asset_paths(spec: mujoco.MjSpec, base_dir: Path) -> None:
@@ -499,6 +774,7 @@ def build_scene(
     bite_point_mm: tuple[float, float] | None = None,
     edit_spec: Callable[[mujoco.MjSpec], None] | None = None,
     needle: NeedleGeometry | None = None,
+    grasp_width_mm: float | None = None,
 ) -> RobotScene:
     """Compile the scene for a block size, a robot configuration and a stitch direction.
 
@@ -510,6 +786,8 @@ def build_scene(
         edit_spec: called with the edited spec just before it is compiled, to add elements
             that do not change the arm or the environment (e.g. the renderer's tissue mesh).
         needle: the needle the driver holds (default NeedleGeometry(): the SH 1/2 circle).
+        grasp_width_mm: jaw width (mm) of the forceps on a second arm placed at
+            ``config.grasper``; None (default): one arm, no forceps.
     """
     block = block or TissueBlock()
     config = config or RobotConfig()
@@ -524,8 +802,17 @@ def build_scene(
     _resize_environment(spec, block)
     base_position = _place_base(spec, frame, config)
     _build_needle(spec, needle, config.grasp_from_swage_rad, direction)
+    grasper_base = None
+    if grasp_width_mm is not None:
+        if not (math.isfinite(grasp_width_mm) and grasp_width_mm > 0.0):
+            raise InputError(f"grasp: width_mm must be > 0, got {grasp_width_mm!r}")
+        home = spec.key("home")
+        needle_q, needle_ctrl = list(home.qpos), list(home.ctrl)
+        grasper_base = _place_grasper(spec, frame, block, config.grasper, config.arm_file)
+        _build_forceps(spec, block, grasp_width_mm)
+        _merge_home_keys(spec, needle_q, needle_ctrl)
     bite = bite_point_mm or (0.25 * block.width_mm, block.height_mm)
-    _aim_cameras(spec, frame, block, bite, base_position)
+    _aim_cameras(spec, frame, block, bite, base_position, grasper_base)
     if edit_spec is not None:
         edit_spec(spec)
     arm_dir = Path(config.arm_file).resolve().parent if config.arm_file else MODELS_DIR
@@ -537,26 +824,46 @@ def build_scene(
     frame = TissueFrame.from_model(model, data, block.width_mm, block.height_mm, block.thickness_mm)
     joint_ids = _actuated_joints(model)
     velocity_limits = np.asarray(model.numeric("joint_velocity_limit").data, dtype=float)
+    if grasp_width_mm is not None:
+        velocity_limits = np.concatenate([velocity_limits, np.asarray(
+            model.numeric(GRASPER_PREFIX + "joint_velocity_limit").data, dtype=float)])
     if velocity_limits.shape != joint_ids.shape:
         raise InputError(
             f"numeric joint_velocity_limit has {velocity_limits.size} values for "
             f"{joint_ids.size} actuated joints"
         )
     needle_centre_site = model.site("needle_centre").id
+    pairs, pair_arm, arm_pairs = _collision_pairs(model, block, needle_centre_site)
+    joint_names = tuple(model.joint(int(j)).name for j in joint_ids)
+    grasper_columns = np.array([k for k, name in enumerate(joint_names)
+                                if name.startswith(GRASPER_PREFIX)], dtype=np.int64)
+    arm_columns = {"needle": np.array([k for k, name in enumerate(joint_names)
+                                       if not name.startswith(GRASPER_PREFIX)], dtype=np.int64)}
+    forceps = None
+    if grasp_width_mm is not None:
+        arm_columns["grasper"] = grasper_columns
+        forceps = Forceps(
+            grasp_centre_site=model.site("grasp_centre").id,
+            jaw_tip_sites=(model.site("grasp_jaw_tip_near").id,
+                           model.site("grasp_jaw_tip_far").id),
+            body=model.body("forceps").id,
+            width_mm=float(grasp_width_mm),
+            opening_mm=float(block.thickness_mm),
+        )
     return RobotScene(
         model=model,
         frame=frame,
         block=block,
         config=config,
         direction=direction,
-        joint_names=tuple(model.joint(int(j)).name for j in joint_ids),
+        joint_names=joint_names,
         qpos_indices=model.jnt_qposadr[joint_ids].astype(np.int64),
         dof_indices=model.jnt_dofadr[joint_ids].astype(np.int64),
         joint_range_rad=model.jnt_range[joint_ids].copy(),
         velocity_limit_rad_s=velocity_limits,
         torque_limit_nm=model.actuator_forcerange[:, 1].copy(),
         home_q=model.key("home").qpos.copy(),
-        collision_pairs=_collision_pairs(model, block, needle_centre_site),
+        collision_pairs=pairs,
         needle_centre_site=needle_centre_site,
         needle_tip_site=model.site("needle_tip").id,
         needle_grasp_site=model.site("needle_grasp").id,
@@ -569,6 +876,10 @@ def build_scene(
         ),
         needle=needle,
         spec=spec,
+        arm_columns=arm_columns,
+        collision_pair_arm=pair_arm,
+        arm_pairs=arm_pairs,
+        grasper=forceps,
     )
 
 
@@ -578,6 +889,7 @@ def build_scenario_scene(
     direction: int | None = None,
     bite_point_mm: tuple[float, float] | None = None,
     edit_spec: Callable[[mujoco.MjSpec], None] | None = None,
+    grasp_width_mm: float | None = None,
 ) -> RobotScene:
     """build_scene for a Scenario: its block, its [robot] (or ``config``), its needle.
 
@@ -589,6 +901,7 @@ def build_scenario_scene(
         bite_point_mm: close-up camera aim (None: the bite centre on the top surface,
             (bite.centre_x_mm, H), as the feasibility check uses).
         edit_spec: see build_scene.
+        grasp_width_mm: see build_scene (the plan's ``path.grasp.width_mm``; None: one arm).
     """
     tissue = scenario.tissue
     return build_scene(
@@ -598,6 +911,7 @@ def build_scenario_scene(
         bite_point_mm=bite_point_mm or (scenario.bite.centre_x_mm, tissue.height_mm),
         edit_spec=edit_spec,
         needle=NeedleGeometry.of(scenario.needle),
+        grasp_width_mm=grasp_width_mm,
     )
 
 

@@ -6,6 +6,11 @@ counter-clockwise from +x_t about the tissue normal n_t), the needle centre ``ce
 that the tissue exerts on the needle. Each step n -> n+1 lasts ``step_time_s``; the needle's
 radius R (mm, the scenario's ``needle.radius_mm``) sets how far a centre motion is, in
 insertion steps of R * step_rad of tip travel.
+
+A counter-traction plan adds the grasper: per step the jaws' centre ``grasp_centre_mm[n]``
+(tissue plane, mm: the plan's ``GraspPath.centre_mm``, the reference position before the
+first step) and the force ``grasp_force_N[n]`` (N, tissue plane) of the jaws on the tissue;
+the tissue pushes the forceps with minus that force.
 """
 
 from __future__ import annotations
@@ -41,6 +46,10 @@ class Stitch:
         nominal_step_rad: the insertion's step_rad (rad; sets the needle's turn rate).
         radius_mm: the needle's radius R, mm (a centre motion of R * nominal_step_rad takes
             one step's time).
+        grasp_centre_mm: (N+1, 2) the forceps jaws' centre in the tissue plane, mm; None
+            without a grasp.
+        grasp_force_N: (N+1, 2) force of the jaws on the tissue (tissue plane, N); or None.
+        grasp_width_mm: the jaws' width along the surface, mm (with a grasp).
     """
 
     theta_rad: NDArray[np.float64]
@@ -49,6 +58,9 @@ class Stitch:
     needle_moment_Nmm: NDArray[np.float64] | None = None
     nominal_step_rad: float = NOMINAL_STEP_RAD
     radius_mm: float = DEFAULT_RADIUS_MM
+    grasp_centre_mm: NDArray[np.float64] | None = None
+    grasp_force_N: NDArray[np.float64] | None = None
+    grasp_width_mm: float | None = None
 
     def __post_init__(self) -> None:
         theta = np.asarray(self.theta_rad, dtype=float).reshape(-1)
@@ -85,6 +97,26 @@ class Stitch:
                     f"got {moment.shape}"
                 )
             object.__setattr__(self, "needle_moment_Nmm", moment)
+        for name in ("grasp_centre_mm", "grasp_force_N"):
+            value = getattr(self, name)
+            if value is None:
+                continue
+            array = np.asarray(value, dtype=float)
+            if array.shape != (theta.size, 2) or not np.all(np.isfinite(array)):
+                raise InputError(f"stitch: {name} must be finite with shape ({theta.size}, 2), "
+                                 f"got {array.shape}")
+            object.__setattr__(self, name, array)
+        if self.grasp_force_N is not None and self.grasp_centre_mm is None:
+            raise InputError("stitch: grasp_force_N without grasp_centre_mm")
+        if self.grasp_centre_mm is not None:
+            width = self.grasp_width_mm
+            if width is None or not (np.isfinite(width) and width > 0.0):
+                raise InputError(f"stitch: grasp_width_mm must be > 0 with a grasp, got {width!r}")
+
+    @property
+    def has_grasp(self) -> bool:
+        """True for a counter-traction stitch (the forceps on a second arm)."""
+        return self.grasp_centre_mm is not None
 
     @property
     def n_steps(self) -> int:
@@ -143,6 +175,8 @@ class StitchWaypoints:
         centre_mm: (M, 2) needle centre (linear in time within each step).
         needle_force_N: (M, 2) or None, linearly interpolated.
         needle_moment_Nmm: (M,) or None, linearly interpolated.
+        grasp_centre_mm: (M, 2) or None: the jaws' centre, linearly interpolated.
+        grasp_force_N: (M, 2) or None: the jaws' force on the tissue, linearly interpolated.
     """
 
     step: NDArray[np.float64]
@@ -151,6 +185,8 @@ class StitchWaypoints:
     centre_mm: NDArray[np.float64]
     needle_force_N: NDArray[np.float64] | None
     needle_moment_Nmm: NDArray[np.float64] | None
+    grasp_centre_mm: NDArray[np.float64] | None = None
+    grasp_force_N: NDArray[np.float64] | None = None
 
     def __len__(self) -> int:
         return self.step.size
@@ -194,13 +230,22 @@ def interpolate_stitch(
         needle_moment_Nmm=(
             None if stitch.needle_moment_Nmm is None else resample(stitch.needle_moment_Nmm)
         ),
+        grasp_centre_mm=(
+            None if stitch.grasp_centre_mm is None else resample(stitch.grasp_centre_mm)
+        ),
+        grasp_force_N=None if stitch.grasp_force_N is None else resample(stitch.grasp_force_N),
     )
 
 
 def stitch_from_result(result, with_loads: bool = False) -> Stitch:
     """The needle poses of an insertion result: step 0 (centre on the surface, tip at the
     entry point) then the pose after each step; optionally the tissue's load on the needle
-    (zero before the first step). The step and radius are the scenario's needle's."""
+    (zero before the first step). The step and radius are the scenario's needle's.
+
+    A plan with a grasp (``result.path.grasp``) adds the jaws' centre per step: the
+    grasp's reference point at step 0, then ``grasp.centre_mm[k - 1]`` after step k (path
+    pose k - 1 is the pose of step k), and with the loads the jaws' force on the tissue
+    (``grasp_force_N`` of each step, zero before the first)."""
     sc = result.scenario
     centre0 = np.array([sc.bite.centre_x_mm, sc.tissue.height_mm])
     entry = np.asarray(result.track_reference_mm[0], dtype=float)
@@ -209,8 +254,22 @@ def stitch_from_result(result, with_loads: bool = False) -> Stitch:
     centre = np.vstack([centre0] + [np.asarray(s.centre_mm, dtype=float) for s in result.steps])
     step = sc.needle.step_rad
     radius = sc.needle.radius_mm
+    grasp = getattr(result.path, "grasp", None)
+    grasp_centre = grasp_width = grasp_force = None
+    if grasp is not None:
+        n_steps = len(result.steps)
+        if len(grasp.centre_mm) < n_steps:
+            raise InputError(f"stitch: the plan's grasp has {len(grasp.centre_mm)} poses for "
+                             f"{n_steps} steps")
+        grasp_centre = np.vstack([grasp.reference_mm, grasp.centre_mm[:n_steps]])
+        grasp_width = grasp.width_mm
+        if with_loads:
+            grasp_force = np.vstack([np.zeros(2)] + [np.asarray(s.grasp_force_N, dtype=float)
+                                                     for s in result.steps])
+    extra = {"nominal_step_rad": step, "radius_mm": radius, "grasp_centre_mm": grasp_centre,
+             "grasp_force_N": grasp_force, "grasp_width_mm": grasp_width}
     if not with_loads:
-        return Stitch(theta, centre, nominal_step_rad=step, radius_mm=radius)
+        return Stitch(theta, centre, **extra)
     force = np.vstack([np.zeros(2)] + [np.asarray(s.needle_force_N) for s in result.steps])
     moment = np.array([0.0] + [s.needle_moment_Nmm for s in result.steps])
-    return Stitch(theta, centre, force, moment, nominal_step_rad=step, radius_mm=radius)
+    return Stitch(theta, centre, force, moment, **extra)

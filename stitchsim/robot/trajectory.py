@@ -15,6 +15,30 @@ from stitchsim.files import atomic_write_text
 
 
 @dataclass(frozen=True)
+class GraspTrajectory:
+    """The forceps' part of a two-arm trajectory, one row per waypoint (M waypoints).
+
+    Attributes:
+        centre_mm: (M, 2) the plan's jaws' centre (tissue plane, mm).
+        centre_world_m: (M, 3) position of site grasp_centre given by mj_kinematics for the
+            trajectory's q on the compiled scene, m.
+        quat_world: (M, 4) its orientation, quaternion (w, x, y, z), w >= 0.
+        position_error_m: (M,) |p_site - p_target| after the IK, m.
+        orientation_error_rad: (M,) angle of R_target^T R_site after the IK, rad.
+        converged: (M,) the grasp site within the IK tolerances.
+        needle_converged: (M,) the needle site within the IK tolerances.
+    """
+
+    centre_mm: NDArray[np.float64]
+    centre_world_m: NDArray[np.float64]
+    quat_world: NDArray[np.float64]
+    position_error_m: NDArray[np.float64]
+    orientation_error_rad: NDArray[np.float64]
+    converged: NDArray[np.bool_]
+    needle_converged: NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
 class JointTrajectory:
     """Joint positions along a stitch, one row per waypoint (M waypoints, n joints).
 
@@ -34,6 +58,7 @@ class JointTrajectory:
         orientation_error_rad: (M,) angle of R_target^T R_site after the IK, rad.
         converged: (M,) both errors within the IK tolerances.
         needle_tip_world_m: (M, 3) position of site needle_tip for q, m; or None.
+        grasp: the forceps' poses (two arms: q holds both arms' joints), or None.
     """
 
     joint_names: tuple[str, ...]
@@ -50,6 +75,7 @@ class JointTrajectory:
     orientation_error_rad: NDArray[np.float64]
     converged: NDArray[np.bool_]
     needle_tip_world_m: NDArray[np.float64] | None = None
+    grasp: GraspTrajectory | None = None
 
     def __len__(self) -> int:
         return self.step.size
@@ -76,6 +102,14 @@ class JointTrajectory:
         if self.needle_tip_world_m is not None:
             for row, tip in zip(rows, self.needle_tip_world_m, strict=True):
                 row["needle_tip_world_m"] = tip.tolist()
+        if self.grasp is not None:
+            g = self.grasp
+            for i, row in enumerate(rows):
+                row["grasp_centre_mm"] = g.centre_mm[i].tolist()
+                row["grasp_centre_world_m"] = g.centre_world_m[i].tolist()
+                row["grasp_quat_world"] = g.quat_world[i].tolist()
+                row["grasp_position_error_m"] = float(g.position_error_m[i])
+                row["grasp_orientation_error_rad"] = float(g.orientation_error_rad[i])
         return rows
 
     def to_dict(self) -> dict[str, Any]:
@@ -92,7 +126,11 @@ class JointTrajectory:
         return _write_atomic(Path(path), json.dumps(self.to_dict(), indent=1) + "\n")
 
     def csv_header(self) -> list[str]:
-        """Column names of the CSV file."""
+        """Column names of the CSV file (with a grasp: the grasp_* columns after q)."""
+        grasp = [] if self.grasp is None else [
+            "grasp_centre_x_mm", "grasp_centre_y_mm", "grasp_x_m", "grasp_y_m", "grasp_z_m",
+            "grasp_qw", "grasp_qx", "grasp_qy", "grasp_qz", "grasp_position_error_m",
+            "grasp_orientation_error_rad"]
         return [
             "step",
             "time_s",
@@ -107,6 +145,7 @@ class JointTrajectory:
             "needle_qx",
             "needle_qy",
             "needle_qz",
+            *grasp,
             "ik_iterations",
             "position_error_m",
             "orientation_error_rad",
@@ -124,6 +163,9 @@ class JointTrajectory:
                 self.q,
                 self.needle_centre_world_m,
                 self.needle_quat_world,
+                *([] if self.grasp is None else [
+                    self.grasp.centre_mm, self.grasp.centre_world_m, self.grasp.quat_world,
+                    self.grasp.position_error_m, self.grasp.orientation_error_rad]),
             ]
         )
         lines = [",".join(self.csv_header())]

@@ -497,7 +497,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 def _setup_feasibility(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", help="scenario TOML file (its [robot] table places the arm)")
     _plan_arguments(p)
-    p.add_argument("--from-result", metavar="R.npz", help="a stored insertion result")
+    p.add_argument("--from-result", metavar="R.npz|R.json",
+                   help="a stored insertion result (run --save-result) or a result written "
+                        "as JSON (run --json, plan-stitch --json; extra keys are ignored) of "
+                        "SCENARIO; a plan with a grasp is checked with both arms")
     p.add_argument("--json", metavar="OUT.json", help="the report, per waypoint")
     p.add_argument("--trajectory", metavar="OUT.csv|OUT.json", help="the joint trajectory")
     p.add_argument("--scene-out", metavar="OUT.xml",
@@ -509,14 +512,20 @@ def _setup_feasibility(p: argparse.ArgumentParser) -> None:
 @command("feasibility", "can the robot arm execute the stitch? (mink IK + replay)",
          _setup_feasibility)
 def cmd_feasibility(args: argparse.Namespace) -> int:
+    import json
+    import zipfile
+
     from stitchsim.results import check_writable, load_result, write_json
     from stitchsim.robot.config import RobotConfig
     from stitchsim.robot.feasibility import (
+        check_feasibility,
         check_result_feasibility,
         feasibility_report_lines,
+        feasibility_scene,
         result_scene,
     )
-    from stitchsim.robot.scene import write_scene_xml
+    from stitchsim.robot.scene import NeedleGeometry, TissueBlock, write_scene_xml
+    from stitchsim.robot.stitch import stitch_from_result_dict
     from stitchsim.runner import run_plan
     from stitchsim.scenario import load_scenario
 
@@ -529,17 +538,35 @@ def cmd_feasibility(args: argparse.Namespace) -> int:
         raise InputError(f"--trajectory: {args.trajectory}: use a .csv or .json file")
     if args.scene_out and Path(args.scene_out).suffix.lower() != ".xml":
         raise InputError(f"--scene-out: {args.scene_out}: use a .xml file")
-    if args.from_result:
-        result = load_result(args.from_result)
+    config = scenario.robot or RobotConfig()
+    source = args.from_result
+    if source and Path(source).is_file() and not zipfile.is_zipfile(source):
+        try:
+            data = json.loads(Path(source).read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise InputError(f"{source}: not a stitchsim result ({exc.__class__.__name__})"
+                             ) from None
+        stitch = stitch_from_result_dict(data, scenario, source)
+        block = TissueBlock.of(scenario.tissue)
+        scene = feasibility_scene(stitch, block, config, NeedleGeometry.of(scenario.needle))
+        report, trajectory = check_feasibility(stitch, block, config, scene=scene)
+        plan = data.get("plan") if isinstance(data.get("plan"), str) else "stored"
+        exit_error = data.get("exit_error_mm")
+        scenario_name, plan_name = scenario.name, plan
     else:
-        with _bar(f"{scenario.name} [{args.plan}]", args.quiet) as bar:
-            result = run_plan(scenario, args.plan, progress=bar, true_tissue=true,
-                              noise_mm=args.noise_mm)
-    scene = result_scene(result, scenario.robot or RobotConfig())
-    report, trajectory = check_result_feasibility(result, scene=scene)
+        if source:
+            result = load_result(source)
+        else:
+            with _bar(f"{scenario.name} [{args.plan}]", args.quiet) as bar:
+                result = run_plan(scenario, args.plan, progress=bar, true_tissue=true,
+                                  noise_mm=args.noise_mm)
+        scene = result_scene(result, config)
+        report, trajectory = check_result_feasibility(result, scene=scene)
+        exit_error, scenario_name, plan_name = (result.exit_error_mm, result.scenario.name,
+                                                result.plan)
     if args.json:
-        write_json(args.json, {"scenario": scenario.name, "plan": result.plan,
-                               "exit_error_mm": result.exit_error_mm, **report.to_dict()})
+        write_json(args.json, {"scenario": scenario.name, "plan": plan_name,
+                               "exit_error_mm": exit_error, **report.to_dict()})
     if args.trajectory:
         if args.trajectory.lower().endswith(".csv"):
             trajectory.write_csv(args.trajectory)
@@ -547,10 +574,11 @@ def cmd_feasibility(args: argparse.Namespace) -> int:
             trajectory.write_json(args.trajectory)
     if args.scene_out:
         write_scene_xml(scene, args.scene_out,
-                        f"stitchsim feasibility scene: scenario {result.scenario.name}, "
-                        f"plan {result.plan}.\n"
+                        f"stitchsim feasibility scene: scenario {scenario_name}, "
+                        f"plan {plan_name}.\n"
                         "Set the joints of a waypoint of the trajectory file and run "
-                        "mj_kinematics:\nthe needle_centre site is where the check put it.")
+                        "mj_kinematics:\nthe needle_centre (and grasp_centre) site is where "
+                        "the check put it.")
     if not args.quiet:
         print("\n".join(feasibility_report_lines(report)))
     return 0 if report.feasible else 1

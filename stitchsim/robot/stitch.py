@@ -16,6 +16,7 @@ the tissue pushes the forceps with minus that force.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -273,3 +274,56 @@ def stitch_from_result(result, with_loads: bool = False) -> Stitch:
     force = np.vstack([np.zeros(2)] + [np.asarray(s.needle_force_N) for s in result.steps])
     moment = np.array([0.0] + [s.needle_moment_Nmm for s in result.steps])
     return Stitch(theta, centre, force, moment, **extra)
+
+
+def stitch_from_result_dict(data: Any, scenario, source: str, with_loads: bool = True
+                            ) -> Stitch:
+    """stitch_from_result for a result written as JSON (``InsertionResult.to_dict()``, e.g.
+    ``stitchsim run --json``; extra top-level keys are ignored) of ``scenario``: the needle
+    poses of its ``steps``, the loads, and the grasp of ``path.grasp`` if any. The entry
+    point is the scenario's (the JSON has no track). InputError (one line naming
+    ``source``) for a file that is not such a result or is of another scenario."""
+    from stitchsim.needle_path import GraspPath
+
+    if not isinstance(data, dict):
+        raise InputError(f"{source}: not a stitchsim result (a JSON object is expected)")
+    name = data.get("scenario")
+    if isinstance(name, dict):  # the stored-result layout: {"scenario": {...}, "result": {...}}
+        name, data = name.get("name"), data.get("result", {})
+    if name is not None and name != scenario.name:
+        raise InputError(f"{source}: a result of scenario {name!r}, not {scenario.name!r}")
+    try:
+        steps = data["steps"]
+        sc = scenario
+        centre0 = np.array([sc.bite.centre_x_mm, sc.tissue.height_mm])
+        entry = np.asarray(sc.entry_point_mm, dtype=float)
+        theta0 = float(np.arctan2(entry[1] - centre0[1], entry[0] - centre0[0]))
+        theta = np.array([theta0] + [float(s["theta_rad"]) for s in steps])
+        centre = np.vstack([centre0] + [np.asarray(s["centre_mm"], dtype=float).reshape(2)
+                                        for s in steps])
+        grasp_data = (data.get("path") or {}).get("grasp")
+        grasp = None if grasp_data is None else GraspPath.from_dict(grasp_data)
+        extra: dict[str, Any] = {"nominal_step_rad": sc.needle.step_rad,
+                                 "radius_mm": sc.needle.radius_mm}
+        if grasp is not None:
+            if len(grasp.centre_mm) < len(steps):
+                raise ValueError(f"the grasp has {len(grasp.centre_mm)} poses for "
+                                 f"{len(steps)} steps")
+            extra["grasp_centre_mm"] = np.vstack([grasp.reference_mm,
+                                                  grasp.centre_mm[: len(steps)]])
+            extra["grasp_width_mm"] = grasp.width_mm
+        if not with_loads:
+            return Stitch(theta, centre, **extra)
+        force = np.vstack([np.zeros(2)] + [np.asarray(s["needle_force_N"], dtype=float)
+                                           for s in steps])
+        moment = np.array([0.0] + [float(s["needle_moment_Nmm"]) for s in steps])
+        if grasp is not None:
+            extra["grasp_force_N"] = np.vstack(
+                [np.zeros(2)] + [np.asarray(s.get("grasp_force_N", [0.0, 0.0]), dtype=float)
+                                 for s in steps])
+        return Stitch(theta, centre, force, moment, **extra)
+    except InputError:
+        raise
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise InputError(f"{source}: not a stitchsim result ({exc.__class__.__name__}: "
+                         f"{exc})") from None

@@ -28,7 +28,11 @@ the jaws' centre from the plan through TissueFrame, orientation world_R_tissue, 
 the posture task, configuration and velocity limits over all joints, and collision
 avoidance between each arm and the environment and between the two arms
 (stitchsim.robot.scene lists the pairs; jaws, needle and the tool ends over the tissue are
-left out by design). A waypoint has converged when both sites are within tolerance.
+left out by design). A waypoint has converged when both sites are within tolerance. The
+Levenberg-Marquardt term is then per arm, mu_a = lm_damping |W_f e_a|^2 on arm a's joints
+only (a mink DampingTask updated every iteration; the frame tasks' own lm_damping, which
+mink adds on every joint, is off), so that a grasp far from its target does not slow the
+needle arm down, nor the other way round.
 
 Each waypoint starts from the previous solution (warm start); the first starts from the
 keyframe "home" (and, if that stalls, from the solution of an unconstrained IK when it lies
@@ -157,6 +161,14 @@ class NeedleIk:
                 lm_damping=self.settings.lm_damping,
             )
             self.tasks.insert(1, self.grasp_task)
+            self.frame_task.lm_damping = 0.0
+            self.grasp_task.lm_damping = 0.0
+            self.arm_damping = mink.DampingTask(model, np.zeros(model.nv))
+            self.tasks.append(self.arm_damping)
+            self._arm_dofs = [
+                (self.frame_task, scene.dof_indices[scene.arm_columns["needle"]]),
+                (self.grasp_task, scene.dof_indices[scene.arm_columns["grasper"]]),
+            ]
         self.limits: list[mink.Limit] = [
             mink.VelocityLimit(
                 model,
@@ -242,6 +254,8 @@ class NeedleIk:
             converged = needle_ok and grasp_ok
             if converged or iterations >= max_iterations:
                 break
+            if self.grasp_task is not None:
+                self._update_arm_damping()
             try:
                 velocity = mink.solve_ik(
                     self.configuration,
@@ -266,6 +280,15 @@ class NeedleIk:
             needle_converged=needle_ok,
             grasp_converged=grasp_ok,
         )
+
+
+    def _update_arm_damping(self) -> None:
+        """Per-arm LM damping: lambda_i = sqrt(lm_damping |W_f e_a|^2) on arm a's dofs."""
+        cost = np.zeros(self.scene.model.nv)
+        for task, dofs in self._arm_dofs:
+            weighted = task.cost * task.compute_error(self.configuration)
+            cost[dofs] = math.sqrt(self.settings.lm_damping * float(weighted @ weighted))
+        self.arm_damping.set_cost(cost)
 
 
 def solve_initial_waypoint(

@@ -10,6 +10,7 @@ between the waypoints around it.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -26,16 +27,27 @@ CLOSEUP_DEPTH_FRACTION = 0.4
 """The close-up camera aims at this fraction of the needle radius below the bite centre."""
 
 
-def build_render_scene(result, edit_spec: Callable[[mujoco.MjSpec], None] | None = None
-                       ) -> RobotScene:
+def grasp_width_mm(results) -> float | None:
+    """The jaw width of the first of ``results`` whose plan has a grasp (None: none has)."""
+    for result in results:
+        grasp = getattr(result.path, "grasp", None)
+        if grasp is not None:
+            return float(grasp.width_mm)
+    return None
+
+
+def build_render_scene(result, edit_spec: Callable[[mujoco.MjSpec], None] | None = None,
+                       grasp_width: float | None = None) -> RobotScene:
     """The robot scene of a result's scenario (block, placement, direction, needle), with
-    the close-up camera aimed at the bite; ``edit_spec`` adds the renderer's elements."""
+    the close-up camera aimed at the bite; ``edit_spec`` adds the renderer's elements;
+    ``grasp_width`` (mm) adds the second arm with the forceps (a panel of a plan without
+    a grasp hides it)."""
     sc = result.scenario
     direction = stitch_from_result(result).direction
     bite = (sc.bite.centre_x_mm,
             sc.tissue.height_mm - CLOSEUP_DEPTH_FRACTION * sc.needle.radius_mm)
     return build_scenario_scene(sc, direction=direction, bite_point_mm=bite,
-                                edit_spec=edit_spec)
+                                edit_spec=edit_spec, grasp_width_mm=grasp_width)
 
 
 @dataclass(frozen=True)
@@ -62,6 +74,17 @@ class ArmMotion:
 
 
 def solve_arm_motion(scene: RobotScene, result) -> ArmMotion:
-    """IK of the result's stitch on ``scene`` (which must be built for its scenario)."""
-    trajectory = solve_stitch_ik(scene, stitch_from_result(result))
+    """IK of the result's stitch on ``scene`` (which must be built for its scenario). A
+    plan without a grasp on a two-arm scene (side by side with a counter-traction plan)
+    is solved on its own one-arm scene, the same for the needle arm; the second arm then
+    stays at home (hidden in that panel)."""
+    stitch = stitch_from_result(result)
+    if scene.grasper is not None and not stitch.has_grasp:
+        one = build_render_scene(result)
+        trajectory = solve_stitch_ik(one, stitch)
+        q = np.tile(scene.home_q[scene.qpos_indices], (len(trajectory), 1))
+        q[:, scene.arm_columns["needle"]] = trajectory.q
+        trajectory = dataclasses.replace(trajectory, joint_names=scene.joint_names, q=q)
+    else:
+        trajectory = solve_stitch_ik(scene, stitch)
     return ArmMotion(trajectory, scene.home_q.copy(), scene.qpos_indices.copy())

@@ -10,6 +10,12 @@ stderr and exit code 2, raised before any simulation or rendering, and no file i
 ``--step`` can only be checked against the result's step count once the result exists: from
 ``--from-result`` that is immediate, otherwise right after the simulation, still before any
 rendering.
+
+A scenario with a ``[grasp]`` (counter-traction) is rendered with both arms, the forceps
+closed on the tissue at the grasp and the grasp force in the overlay; with
+``--side-by-side`` the left panel is the needle-only plan (the same ``--plan`` on the
+scenario without its grasp) and the right one the counter-traction plan. A stored result
+with a grasp (``path.grasp``) goes to the counter-traction panel, one without to the other.
 """
 
 from __future__ import annotations
@@ -75,12 +81,19 @@ def _checked_output(path_text: str) -> Path:
     return check_writable(path)
 
 
-def _plans(args: argparse.Namespace) -> list[str]:
+def _plans(args: argparse.Namespace, with_grasp: bool = False) -> list[tuple[str, bool]]:
+    """The panels as (plan, with the scenario's grasp) pairs, left to right."""
     if not args.side_by_side:
-        return [args.plan]
+        return [(args.plan, with_grasp)]
+    if with_grasp:
+        return [(args.plan, False), (args.plan, True)]
     if args.plan == "none":
         raise InputError("--side-by-side: give --plan other than 'none' (the right panel)")
-    return ["none", args.plan]
+    return [("none", False), (args.plan, False)]
+
+
+def _label(panel: tuple[str, bool]) -> str:
+    return f"{panel[0]!r}" + (" with the grasp" if panel[1] else "")
 
 
 def cmd_render(args: argparse.Namespace) -> int:
@@ -104,7 +117,6 @@ def cmd_render(args: argparse.Namespace) -> int:
         raise InputError("--step: only for a PNG output (a video shows every step)")
     if args.step is not None and args.step < 0:
         raise InputError(f"--step: must be >= 0, got {args.step}")
-    plans = _plans(args)
 
     from stitchsim.progress import ProgressBar
     from stitchsim.render.renderer import check_gl_context
@@ -113,23 +125,27 @@ def cmd_render(args: argparse.Namespace) -> int:
     from stitchsim.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
+    plans = _plans(args, scenario.grasp is not None)
+    needle_only = scenario.replace(grasp=None) if scenario.grasp is not None else scenario
     if args.step is not None:
         limit = 2 * math.ceil(math.pi / scenario.needle.step_rad) + 5  # the simulation's cap
         if args.step > limit:
             raise InputError(f"--step: must be in [0, N] with N <= {limit} for this "
                              f"scenario, got {args.step}")
-    stored = {}
+    stored: dict[tuple[str, bool], object] = {}
     for path in args.from_result:
         result = load_result(path)
-        if result.scenario.to_dict() != scenario.to_dict():
+        key = (result.plan, result.path.grasp is not None)
+        expected = scenario if key[1] else needle_only
+        if result.scenario.to_dict() not in (expected.to_dict(), scenario.to_dict()):
             raise InputError(f"{path}: stored for scenario {result.scenario.name!r} "
                              f"({result.scenario.source}), not {args.scenario}")
-        if result.plan not in plans:
-            raise InputError(f"{path}: a result of plan {result.plan!r}; this render needs "
-                             f"{' and '.join(repr(p) for p in plans)}")
-        if result.plan in stored:
-            raise InputError(f"{path}: a second stored result of plan {result.plan!r}")
-        stored[result.plan] = result
+        if key not in plans:
+            raise InputError(f"{path}: a result of plan {_label(key)}; this render needs "
+                             f"{' and '.join(_label(p) for p in plans)}")
+        if key in stored:
+            raise InputError(f"{path}: a second stored result of plan {_label(key)}")
+        stored[key] = result
     if args.step is not None:
         for result in stored.values():
             if args.step > len(result.steps):
@@ -139,11 +155,13 @@ def cmd_render(args: argparse.Namespace) -> int:
 
     show = None if not args.quiet else False
     results = []
-    for plan in plans:
-        if plan not in stored:
-            with ProgressBar(f"{scenario.name} [{plan}] simulate", enabled=show) as bar:
-                stored[plan] = run_plan(scenario, plan, progress=bar)
-        results.append(stored[plan])
+    for plan, grasp in plans:
+        if (plan, grasp) not in stored:
+            label = f"{scenario.name} [{plan}{' + grasp' if grasp else ''}] simulate"
+            with ProgressBar(label, enabled=show) as bar:
+                stored[(plan, grasp)] = run_plan(scenario if grasp else needle_only, plan,
+                                                 progress=bar)
+        results.append(stored[(plan, grasp)])
 
     from stitchsim.render.video import check_step, prepare_views, render_png, render_video
 

@@ -28,6 +28,7 @@ from stitchsim.render.overlay import (
 )
 from stitchsim.render.stitch_view import FrameState, StitchView
 from stitchsim.render.tissue_mesh import HIDDEN_GEOM_GROUP
+from stitchsim.robot.scene import GRASPER_GEOM_GROUP
 
 MULTISAMPLES = 4
 """Off-screen multisampling with antialiasing on."""
@@ -171,6 +172,8 @@ class StitchRenderer:
         self.scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = segmentation
         lookups = []
         for viewport, panel in zip(self.viewports(len(panels)), panels, strict=True):
+            # the forceps' arm only in the panels of a plan with a grasp
+            self.option.geomgroup[GRASPER_GEOM_GROUP] = int(panel.view.shows_grasper)
             data = panel.view.apply(panel.state)
             mujoco.mjr_uploadMesh(self.model, con, self.mesh_id)
             mujoco.mjv_updateScene(self.model, data, self.option, None, self.camera,

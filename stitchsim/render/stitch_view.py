@@ -69,6 +69,8 @@ class FrameState:
         exit_estimate_mm: reference abscissa where the needle would leave now, or None.
         exit_error_estimate_mm: |exit estimate - desired exit| (reference), or None.
         final: s is the last step.
+        grasp_force_N: (2,) force of the forceps' jaws on the tissue at s (tissue plane, N),
+            or None for a plan without a grasp.
     """
 
     step: float
@@ -84,6 +86,7 @@ class FrameState:
     exit_estimate_mm: float | None
     exit_error_estimate_mm: float | None
     final: bool
+    grasp_force_N: NDArray[np.float64] | None = None
 
 
 class StitchView:
@@ -113,9 +116,14 @@ class StitchView:
         self.radius_mm = sc.needle.radius_mm
         self.front_mm = decoration_front_mm(sc.needle.wire_diameter_mm)
         self.n_steps = len(result.steps)
-        stitch = stitch_from_result(result)
+        stitch = stitch_from_result(result, with_loads=True)
         self.theta_rad = stitch.theta_rad
         self.centre_mm = stitch.centre_mm
+        self.grasp_centre_mm = stitch.grasp_centre_mm
+        self.grasp_force_N = stitch.grasp_force_N
+        self.grasp_width_mm = stitch.grasp_width_mm
+        #: the panel shows the second arm (the scene has it and this plan uses it)
+        self.shows_grasper = stitch.has_grasp
         self.grid_field = FieldHistory(result, mesh.grid.points_mm)
         self.track_reference_mm = np.asarray(result.track_reference_mm, dtype=float)
         self.track_field = FieldHistory(result, self.track_reference_mm)
@@ -130,6 +138,27 @@ class StitchView:
         self.ik_misses = int(np.count_nonzero(~arm.trajectory.converged))
         W, H = sc.tissue.width_mm, sc.tissue.height_mm
         self.outline_mm = np.array([[0.0, 0.0], [W, 0.0], [W, H], [0.0, H], [0.0, 0.0]])
+
+    def framing_points_mm(self, points_per_step: int = 1) -> NDArray[np.float64]:
+        """Tissue-plane points (mm, drawn positions) the close-up must show in every frame:
+        the deformed tissue around the bite (reference |X - c| <= 2.5 R, Y >= H - 3 R),
+        the needle's circle (centre +- R) and the forceps' jaws, at every step."""
+        sc = self.result.scenario
+        c, H, R = sc.bite.centre_x_mm, sc.tissue.height_mm, self.radius_mm
+        grid = self.mesh.grid.points_mm
+        near = (np.abs(grid[:, 0] - c) <= 2.5 * R) & (grid[:, 1] >= H - 3.0 * R)
+        history = FieldHistory(self.result, grid[near])
+        out = []
+        for s in np.linspace(0.0, self.n_steps, self.n_steps * points_per_step + 1):
+            out.append(grid[near] + self.magnify * history.at(s))
+            centre = np.array([np.interp(s, np.arange(self.n_steps + 1.0), self.centre_mm[:, k])
+                               for k in range(2)])
+            out.append(centre + R * np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.0, -1.0]]))
+        if self.grasp_centre_mm is not None and self.grasp_width_mm is not None:
+            w = 0.5 * self.grasp_width_mm
+            for g in self.grasp_centre_mm:
+                out.append(g + np.array([[-w, -4.0], [w, 6.0]]))
+        return np.vstack(out)
 
     def max_displacement_mm(self) -> float:
         """Largest |u| on the grid over all steps, mm (true scale)."""
@@ -164,7 +193,9 @@ class StitchView:
             exit_mm=markers[2] if in_last_step else None, exit_estimate_mm=crossing,
             exit_error_estimate_mm=(None if crossing is None
                                     else abs(crossing - self.desired_exit_x_mm)),
-            final=final)
+            final=final,
+            grasp_force_N=(None if self.grasp_force_N is None else np.array(
+                [np.interp(s, knots, self.grasp_force_N[:, c]) for c in range(2)])))
 
     # ------------------------------------------------------------- drawing
     def apply(self, state: FrameState) -> mujoco.MjData:
@@ -225,6 +256,10 @@ class StitchView:
             ("deformation", "true scale" if self.magnify == 1.0
              else f"x {self.magnify:g} (magnified)"),
         ]
+        if state.grasp_force_N is not None:
+            fx, fy = state.grasp_force_N
+            lines.append(("grasp force", f"{math.hypot(fx, fy):.2f} N on the tissue "
+                          f"({fx:+.2f}, {fy:+.2f})"))
         if self.ik_misses:
             lines.append(("arm", f"IK missed {self.ik_misses} waypoints"))
         return lines

@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from stitchsim.errors import InputError
 from stitchsim.files import atomic_path, atomic_write_bytes
-from stitchsim.render.arm import build_render_scene, solve_arm_motion
+from stitchsim.render.arm import build_render_scene, grasp_width_mm, solve_arm_motion
 from stitchsim.render.colormap import nice_upper_bound
 from stitchsim.render.renderer import Panel, StitchRenderer, add_backdrop
 from stitchsim.render.settings import RenderSettings
@@ -28,7 +28,7 @@ from stitchsim.render.stitch_view import StitchView
 from stitchsim.render.timeline import Timeline
 from stitchsim.render.tissue_mesh import TissueMesh, tissue_grid
 from stitchsim.robot.frames import TissueFrame
-from stitchsim.robot.scene import RobotScene
+from stitchsim.robot.scene import RobotScene, aim_closeup
 
 Progress = Callable[[int, int, str], None]
 
@@ -53,11 +53,18 @@ class PreparedViews:
         return max(view.n_steps for view in self.views)
 
 
+def _without_grasp(scenario) -> dict:
+    out = scenario.to_dict()
+    out.pop("grasp", None)
+    return out
+
+
 def check_same_scenario(results: Sequence) -> None:
-    """InputError unless all results are of one scenario (they share one scene)."""
-    first = results[0].scenario.to_dict()
+    """InputError unless all results are of one scenario (they share one scene); a plan
+    with a grasp may sit beside the same scenario without it."""
+    first = _without_grasp(results[0].scenario)
     for other in results[1:]:
-        if other.scenario.to_dict() != first:
+        if _without_grasp(other.scenario) != first:
             raise InputError(f"side by side: results of different scenarios "
                              f"({results[0].scenario.name!r}, {other.scenario.name!r})")
 
@@ -78,12 +85,18 @@ def prepare_views(results: Sequence, settings: RenderSettings) -> PreparedViews:
         mesh.add_to_spec(spec, frame)
         add_backdrop(spec)
 
-    scene = build_render_scene(results[0], edit_spec)
+    scene = build_render_scene(results[0], edit_spec, grasp_width_mm(results))
     data = mujoco.MjData(scene.model)
     mujoco.mj_kinematics(scene.model, data)
     mesh.bind(scene.model, data)
     views = [StitchView(r, scene.model, scene.frame, mesh, solve_arm_motion(scene, r),
                         settings.magnify) for r in results]
+    # The close-up keeps the deformed tissue, the needle and the forceps in view in every
+    # frame of every panel (one fixed camera for the whole video).
+    points = np.vstack([view.framing_points_mm() for view in views])
+    panel_width = settings.width // len(results)
+    aim_closeup(scene.model, scene.block, points.min(axis=0), points.max(axis=0),
+                panel_width / settings.height)
     colour_max = nice_upper_bound(max(view.max_displacement_mm() for view in views))
     for view in views:
         view.colour_max_mm = colour_max
@@ -91,8 +104,11 @@ def prepare_views(results: Sequence, settings: RenderSettings) -> PreparedViews:
 
 
 def panel_title(result) -> str:
-    """Side-by-side label: plan name and final exit error."""
-    return f"plan {result.plan}: exit error {result.exit_error_mm:.2f} mm"
+    """Side-by-side label: plan name (and the grasp) and final exit error."""
+    grasp = getattr(result.path, "grasp", None)
+    name = result.plan if grasp is None else (
+        f"{result.plan} + grasp at x = {grasp.reference_mm[0]:g} mm")
+    return f"plan {name}: exit error {result.exit_error_mm:.2f} mm"
 
 
 def panels_at(prepared: PreparedViews, step: float) -> list[Panel]:

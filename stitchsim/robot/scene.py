@@ -145,6 +145,12 @@ FORCEPS_TIP_CLEARANCE_MM = 25.0
 FORCEPS_RGBA = (0.7, 0.72, 0.76, 1.0)
 JAW_RGBA = (0.35, 0.55, 0.85, 1.0)
 
+GRASPER_GEOM_GROUP = 2
+"""Geom group of the second arm and its forceps (a renderer can hide them per panel)."""
+
+CLOSEUP_MARGIN = 1.12
+"""aim_closeup leaves this factor of room around the box it frames."""
+
 GRASPER_CONTYPE = 4
 GRASPER_CONAFFINITY = 3
 
@@ -526,6 +532,7 @@ def _place_grasper(
         raise InputError("the second arm has no body 'driver' to replace by the forceps")
     spec.delete(driver)
     for geom in base.find_all(mujoco.mjtObj.mjOBJ_GEOM):
+        geom.group = GRASPER_GEOM_GROUP
         if geom.contype or geom.conaffinity:
             geom.contype = GRASPER_CONTYPE
             geom.conaffinity = GRASPER_CONAFFINITY
@@ -537,7 +544,7 @@ def _place_grasper(
             name=GRASPER_PREFIX + "pedestal", type=mujoco.mjtGeom.mjGEOM_BOX,
             pos=[position[0], position[1], floor_z + half_height],
             size=[PEDESTAL_HALF_WIDTH_M, PEDESTAL_HALF_WIDTH_M, half_height], quat=quat,
-            contype=1, conaffinity=2, rgba=[0.2, 0.2, 0.22, 1.0])
+            contype=1, conaffinity=2, group=GRASPER_GEOM_GROUP, rgba=[0.2, 0.2, 0.22, 1.0])
     return position
 
 
@@ -582,14 +589,16 @@ def _build_forceps(spec: mujoco.MjSpec, block: TissueBlock, width_mm: float) -> 
     for name, sign in (("near", -1.0), ("far", 1.0)):
         body.add_geom(name=f"grasp_jaw_{name}", type=mujoco.mjtGeom.mjGEOM_BOX,
                       pos=[0.0, jaw_y, sign * jaw_z], size=jaw_half, contype=0,
-                      conaffinity=0, group=1, density=NEEDLE_DENSITY_KG_M3, rgba=list(JAW_RGBA))
+                      conaffinity=0, group=GRASPER_GEOM_GROUP, density=NEEDLE_DENSITY_KG_M3,
+                      rgba=list(JAW_RGBA))
         body.add_site(name=f"grasp_jaw_tip_{name}", pos=[0.0, -JAW_DEPTH_MM * mm, sign * jaw_z],
                       size=[NEEDLE_SITE_SIZE_M, 0, 0], rgba=[1.0, 1.0, 0.0, 1.0])
     hinge_half_y = 0.5 * (FORCEPS_SHAFT_START_MM - JAW_TOP_MM) * mm
     body.add_geom(name="grasp_hinge", type=mujoco.mjtGeom.mjGEOM_BOX,
                   pos=[0.0, JAW_TOP_MM * mm + hinge_half_y, 0.0],
                   size=[jaw_half[0], hinge_half_y, jaw_z + jaw_half[2]], contype=0,
-                  conaffinity=0, group=1, density=NEEDLE_DENSITY_KG_M3, rgba=list(JAW_RGBA))
+                  conaffinity=0, group=GRASPER_GEOM_GROUP, density=NEEDLE_DENSITY_KG_M3,
+                      rgba=list(JAW_RGBA))
     body.add_site(name="grasp_centre", size=[NEEDLE_CENTRE_SITE_SIZE_M, 0, 0],
                   rgba=[0.0, 1.0, 1.0, 1.0])
     tilt = math.radians(FORCEPS_TILT_DEG)
@@ -600,12 +609,13 @@ def _build_forceps(spec: mujoco.MjSpec, block: TissueBlock, width_mm: float) -> 
     for index, (a, b) in enumerate(zip(stations[:-1], stations[1:], strict=True)):
         body.add_geom(name=f"forceps_shaft_{index}", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
                       fromto=[*(a * d), *(b * d)], size=[FORCEPS_SHAFT_RADIUS_MM * mm, 0, 0],
-                      contype=GRASPER_CONTYPE, conaffinity=GRASPER_CONAFFINITY, group=1,
+                      contype=GRASPER_CONTYPE, conaffinity=GRASPER_CONAFFINITY,
+                      group=GRASPER_GEOM_GROUP,
                       density=NEEDLE_DENSITY_KG_M3, rgba=list(FORCEPS_RGBA))
     body.add_geom(name="forceps_adapter", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
                   fromto=[*(end * d), *(FORCEPS_LENGTH_M * d)],
                   size=[FORCEPS_ADAPTER_RADIUS_MM * mm, 0, 0], contype=GRASPER_CONTYPE,
-                  conaffinity=GRASPER_CONAFFINITY, group=1, density=2700.0,
+                  conaffinity=GRASPER_CONAFFINITY, group=GRASPER_GEOM_GROUP, density=2700.0,
                   rgba=[0.3, 0.3, 0.32, 1.0])
 
 
@@ -670,6 +680,26 @@ def _aim_cameras(
     overview = spec.camera("overview")
     overview.pos = eye
     _set_quat(overview, _look_at_quat(eye, target, np.array([0.0, 0.0, 1.0])))
+
+
+def aim_closeup(model: mujoco.MjModel, block: TissueBlock, low_mm: NDArray[np.float64],
+                high_mm: NDArray[np.float64], aspect: float) -> None:
+    """Move the compiled model's ``closeup`` camera (it looks along -n_t, image x = x_t,
+    image y = y_t) so that the tissue-plane box [low_mm, high_mm] (mm) fills its view with
+    CLOSEUP_MARGIN to spare, for an image of width / height ``aspect``.
+
+    The camera is on the bench body, whose frame is the tissue frame (metres): it goes to
+    (centre_x, centre_y, D) with D = max(h, w / aspect) / tan(fovy / 2), h and w the box's
+    half height and half width times the margin; never nearer than the block's face plus
+    5 mm."""
+    camera = model.camera("closeup").id
+    low, high = np.asarray(low_mm, dtype=float), np.asarray(high_mm, dtype=float)
+    centre = 0.5 * (low + high)
+    half = 0.5 * (high - low) * CLOSEUP_MARGIN
+    tan_half = math.tan(math.radians(float(model.cam_fovy[camera])) / 2.0)
+    distance = max(half[1], half[0] / aspect) / tan_half
+    distance = max(distance, 0.5 * block.thickness_mm + 5.0)
+    model.cam_pos[camera] = np.array([centre[0], centre[1], distance]) * MM_TO_M
 
 
 def _actuated_joints(model: mujoco.MjModel) -> NDArray[np.int64]:

@@ -43,6 +43,14 @@ PRIMITIVE_STACKS = 10
 third more frame time with llvmpipe for no visible difference but on the largest
 cylinders in the close-up)."""
 
+TABLE_GEOM_GROUP = 3
+"""Geom group the renderer gives the table and its legs (prepare_views): hidden in the
+close-up, which looks along -n_t from in front of the block just above the table top, where
+the table top lies between the camera and any tissue that sags below y_t = 0 (the model has
+no support under the block); the overview shows it."""
+
+TABLE_GEOMS = ("table", "table_leg_0", "table_leg_1", "table_leg_2", "table_leg_3")
+
 MAX_USER_GEOMS = 2000
 """Room in the scene for decorations beyond the model's own geoms."""
 
@@ -62,6 +70,14 @@ class Panel:
 BACKDROP_TEXTURE = "render_backdrop"
 BACKDROP_TOP_RGB = (0.42, 0.5, 0.58)
 BACKDROP_BOTTOM_RGB = (0.1, 0.11, 0.13)
+
+
+def group_table(spec: mujoco.MjSpec) -> None:
+    """Put the table geoms in TABLE_GEOM_GROUP (before compiling)."""
+    for name in TABLE_GEOMS:
+        geom = spec.geom(name)
+        if geom is not None:
+            geom.group = TABLE_GEOM_GROUP
 
 
 def add_backdrop(spec: mujoco.MjSpec) -> None:
@@ -174,6 +190,8 @@ class StitchRenderer:
         for viewport, panel in zip(self.viewports(len(panels)), panels, strict=True):
             # the forceps' arm only in the panels of a plan with a grasp
             self.option.geomgroup[GRASPER_GEOM_GROUP] = int(panel.view.shows_grasper)
+            self.option.geomgroup[TABLE_GEOM_GROUP] = int(
+                self.camera.fixedcamid != self.model.camera(INSET_CAMERA).id)
             data = panel.view.apply(panel.state)
             mujoco.mjr_uploadMesh(self.model, con, self.mesh_id)
             mujoco.mjv_updateScene(self.model, data, self.option, None, self.camera,
@@ -213,8 +231,11 @@ class StitchRenderer:
         rect = self.inset_viewport(viewport)
         frame = mujoco.MjrRect(rect.left - 2, rect.bottom - 2, rect.width + 4, rect.height + 4)
         mujoco.mjr_rectangle(frame, 0.9, 0.9, 0.9, 1.0)
+        shown = self.option.geomgroup[TABLE_GEOM_GROUP]
+        self.option.geomgroup[TABLE_GEOM_GROUP] = 0
         mujoco.mjv_updateScene(self.model, data, self.option, None, self.inset_camera,
                                mujoco.mjtCatBit.mjCAT_ALL.value, self.scene)
+        self.option.geomgroup[TABLE_GEOM_GROUP] = shown
         panel.view.decorate(panel.state, self.scene)
         mujoco.mjr_render(rect, self.scene, self.context)
 

@@ -22,7 +22,7 @@ from stitchsim.errors import InputError
 from stitchsim.files import atomic_path, atomic_write_bytes
 from stitchsim.render.arm import build_render_scene, grasp_width_mm, solve_arm_motion
 from stitchsim.render.colormap import nice_upper_bound
-from stitchsim.render.renderer import Panel, StitchRenderer, add_backdrop
+from stitchsim.render.renderer import Panel, StitchRenderer, add_backdrop, group_table
 from stitchsim.render.settings import RenderSettings
 from stitchsim.render.stitch_view import StitchView
 from stitchsim.render.timeline import Timeline
@@ -84,6 +84,7 @@ def prepare_views(results: Sequence, settings: RenderSettings) -> PreparedViews:
                                       t.thickness_mm)
         mesh.add_to_spec(spec, frame)
         add_backdrop(spec)
+        group_table(spec)
 
     scene = build_render_scene(results[0], edit_spec, grasp_width_mm(results))
     data = mujoco.MjData(scene.model)

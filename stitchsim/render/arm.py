@@ -30,7 +30,7 @@ CLOSEUP_DEPTH_FRACTION = 0.4
 def grasp_width_mm(results) -> float | None:
     """The jaw width of the first of ``results`` whose plan has a grasp (None: none has)."""
     for result in results:
-        grasp = getattr(result.path, "grasp", None)
+        grasp = getattr(getattr(result, "path", None), "grasp", None)
         if grasp is not None:
             return float(grasp.width_mm)
     return None

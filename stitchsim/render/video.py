@@ -106,7 +106,7 @@ def prepare_views(results: Sequence, settings: RenderSettings) -> PreparedViews:
 
 def panel_title(result) -> str:
     """Side-by-side label: plan name (and the grasp) and final exit error."""
-    grasp = getattr(result.path, "grasp", None)
+    grasp = getattr(getattr(result, "path", None), "grasp", None)
     name = result.plan if grasp is None else (
         f"{result.plan} + grasp at x = {grasp.reference_mm[0]:g} mm")
     return f"plan {name}: exit error {result.exit_error_mm:.2f} mm"

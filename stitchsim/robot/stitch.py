@@ -255,7 +255,7 @@ def stitch_from_result(result, with_loads: bool = False) -> Stitch:
     centre = np.vstack([centre0] + [np.asarray(s.centre_mm, dtype=float) for s in result.steps])
     step = sc.needle.step_rad
     radius = sc.needle.radius_mm
-    grasp = getattr(result.path, "grasp", None)
+    grasp = getattr(getattr(result, "path", None), "grasp", None)
     grasp_centre = grasp_width = grasp_force = None
     if grasp is not None:
         n_steps = len(result.steps)

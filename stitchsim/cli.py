@@ -665,12 +665,16 @@ def cmd_feasibility(args: argparse.Namespace) -> int:
         raise InputError(f"--scene-out: {args.scene_out}: use a .xml file")
     config = scenario.robot or RobotConfig()
     source = args.from_result
+    data = None
     if source and Path(source).is_file() and not zipfile.is_zipfile(source):
         try:
             data = json.loads(Path(source).read_text())
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise InputError(f"{source}: not a stitchsim result ({exc.__class__.__name__})"
                              ) from None
+        if isinstance(data, dict) and "result_file" in data:
+            data = None  # plan-stitch --json: its stored result (load_result reads it)
+    if data is not None:
         stitch = stitch_from_result_dict(data, scenario, source)
         block = TissueBlock.of(scenario.tissue)
         scene = feasibility_scene(stitch, block, config, NeedleGeometry.of(scenario.needle))

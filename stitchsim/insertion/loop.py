@@ -308,7 +308,9 @@ class InsertionLoop:
             needle_force_N=on_needle.sum(axis=0), needle_moment_Nmm=moment,
             newton_iterations=eq.iterations,
             constraint_violation_mm=float(np.max(np.abs(ts.rho - tissue.radius))),
-            grasp_force_N=grasp_force)
+            grasp_force_N=grasp_force,
+            grasp_centre_mm=None if self.grasp is None else self.grasp.reference_mm
+            + np.asarray(grasp_offset, dtype=float))
         state = InsertionState(
             track=track, d_free=eq.d_free, multipliers=eq.multipliers, centre=centre.copy(),
             forces=forces, tip_loads=tip_loads, turn_rad=turn, theta_rad=tip_angle,

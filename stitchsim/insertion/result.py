@@ -40,6 +40,8 @@ class StepRecord:
     constraint_violation_mm: float  # max | |x_i - O| - R | over the track
     #: force of the grasper's jaws on the tissue, whole object (2,) N; zero without a grasp
     grasp_force_N: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(2))
+    #: the jaws' centre at this step (deformed, tissue plane, mm); None without a grasp
+    grasp_centre_mm: np.ndarray | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -55,6 +57,8 @@ class StepRecord:
             "newton_iterations": self.newton_iterations,
             "constraint_violation_mm": self.constraint_violation_mm,
             "grasp_force_N": self.grasp_force_N.tolist(),
+            **({} if self.grasp_centre_mm is None else
+               {"grasp_centre_mm": self.grasp_centre_mm.tolist()}),
         }
 
     @classmethod
@@ -68,7 +72,9 @@ class StepRecord:
                    needle_moment_Nmm=float(s["needle_moment_Nmm"]),
                    newton_iterations=int(s["newton_iterations"]),
                    constraint_violation_mm=float(s["constraint_violation_mm"]),
-                   grasp_force_N=np.array(s.get("grasp_force_N", [0.0, 0.0]), dtype=float))
+                   grasp_force_N=np.array(s.get("grasp_force_N", [0.0, 0.0]), dtype=float),
+                   grasp_centre_mm=None if s.get("grasp_centre_mm") is None
+                   else np.array(s["grasp_centre_mm"], dtype=float))
 
 
 class DisplacementField:

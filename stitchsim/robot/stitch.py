@@ -244,9 +244,10 @@ def stitch_from_result(result, with_loads: bool = False) -> Stitch:
     (zero before the first step). The step and radius are the scenario's needle's.
 
     A plan with a grasp (``result.path.grasp``) adds the jaws' centre per step: the
-    grasp's reference point at step 0, then ``grasp.centre_mm[k - 1]`` after step k (path
-    pose k - 1 is the pose of step k), and with the loads the jaws' force on the tissue
-    (``grasp_force_N`` of each step, zero before the first)."""
+    grasp's reference point at step 0, then each step record's ``grasp_centre_mm`` (the
+    records, like the needle poses here, are the steps the tissue kept: a creep step
+    replaces the one before, so record k is not path pose k), and with the loads the
+    jaws' force on the tissue (``grasp_force_N`` of each step, zero before the first)."""
     sc = result.scenario
     centre0 = np.array([sc.bite.centre_x_mm, sc.tissue.height_mm])
     entry = np.asarray(result.track_reference_mm[0], dtype=float)
@@ -258,11 +259,10 @@ def stitch_from_result(result, with_loads: bool = False) -> Stitch:
     grasp = getattr(getattr(result, "path", None), "grasp", None)
     grasp_centre = grasp_width = grasp_force = None
     if grasp is not None:
-        n_steps = len(result.steps)
-        if len(grasp.centre_mm) < n_steps:
-            raise InputError(f"stitch: the plan's grasp has {len(grasp.centre_mm)} poses for "
-                             f"{n_steps} steps")
-        grasp_centre = np.vstack([grasp.reference_mm, grasp.centre_mm[:n_steps]])
+        if any(s.grasp_centre_mm is None for s in result.steps):
+            raise InputError("stitch: a plan with a grasp whose steps lack grasp_centre_mm")
+        grasp_centre = np.vstack([grasp.reference_mm] + [s.grasp_centre_mm
+                                                         for s in result.steps])
         grasp_width = grasp.width_mm
         if with_loads:
             grasp_force = np.vstack([np.zeros(2)] + [np.asarray(s.grasp_force_N, dtype=float)
@@ -305,12 +305,10 @@ def stitch_from_result_dict(data: Any, scenario, source: str, with_loads: bool =
         grasp = None if grasp_data is None else GraspPath.from_dict(grasp_data)
         extra: dict[str, Any] = {"nominal_step_rad": sc.needle.step_rad,
                                  "radius_mm": sc.needle.radius_mm}
-        if grasp is not None:
-            if len(grasp.centre_mm) < len(steps):
-                raise ValueError(f"the grasp has {len(grasp.centre_mm)} poses for "
-                                 f"{len(steps)} steps")
-            extra["grasp_centre_mm"] = np.vstack([grasp.reference_mm,
-                                                  grasp.centre_mm[: len(steps)]])
+        if grasp is not None:  # per step record (see stitch_from_result)
+            extra["grasp_centre_mm"] = np.vstack(
+                [grasp.reference_mm] + [np.asarray(s["grasp_centre_mm"], dtype=float)
+                                        for s in steps])
             extra["grasp_width_mm"] = grasp.width_mm
         if not with_loads:
             return Stitch(theta, centre, **extra)

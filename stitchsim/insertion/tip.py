@@ -21,6 +21,11 @@ from stitchsim.insertion.problem import NeedleTissue
 from stitchsim.insertion.state import InsertionState
 from stitchsim.needle import initial_tip_guess
 
+#: When LM stalls, restarts from the guess's direction turned by +-k RESTART_DEGREES,
+#: k = 1 ... RESTARTS (the cut direction is within 60 degrees of eq. 11's).
+RESTART_DEGREES = 15.0
+RESTARTS = 4
+
 
 def find_new_tip(tissue: NeedleTissue, state: InsertionState, turn_new: float,
                  base: np.ndarray | None = None, segment: float | None = None,
@@ -51,13 +56,33 @@ def find_new_tip(tissue: NeedleTissue, state: InsertionState, turn_new: float,
         d = X - prev_tip
         return np.vstack([rel @ F[0] / np.linalg.norm(rel), d / np.linalg.norm(d)])
 
+    def solve(start: np.ndarray):
+        return least_squares(residual, start, jac=jacobian, method="lm", xtol=1e-14,
+                             ftol=1e-14, gtol=1e-14)
+
     t = time.perf_counter()
     try:
-        sol = least_squares(residual, guess, jac=jacobian, method="lm", xtol=1e-14,
-                            ftol=1e-14, gtol=1e-14)
+        sol = solve(guess)
     except ValueError:  # the candidate left every particle's support: it is outside
         tissue.timer.totals["lm"] += time.perf_counter() - t
         return guess
+    if np.max(np.abs(sol.fun)) > 1e-8:
+        # LM stalled in a local minimum of C (a strongly distorted pull-back of the circle):
+        # start again from points at distance IS around the last tip, nearest the guess first
+        step = guess - prev_tip
+        angles = [a for k in range(1, RESTARTS + 1) for a in (k, -k)]
+        for angle in np.radians(RESTART_DEGREES) * np.array(angles, dtype=float):
+            c, s = np.cos(angle), np.sin(angle)
+            start = prev_tip + segment * np.array([c * step[0] - s * step[1],
+                                                   s * step[0] + c * step[1]]) / max(
+                np.linalg.norm(step), 1e-300)
+            try:
+                retry = solve(start)
+            except ValueError:
+                continue
+            if np.max(np.abs(retry.fun)) <= 1e-8:
+                sol = retry
+                break
     tissue.timer.totals["lm"] += time.perf_counter() - t
     if np.max(np.abs(sol.fun)) > 1e-8:
         raise ConvergenceError(

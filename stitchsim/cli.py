@@ -27,6 +27,8 @@ from stitchsim.errors import ConvergenceError, InputError
 MAX_ITERATIVE_RUNS = 100
 #: Most insertions of the whole-stitch optimiser per strategy (``--max-insertions``).
 MAX_OPTIMISER_INSERTIONS = 1000
+#: Video frames per insertion step in the main job (3: it stays within its 5 minutes).
+DEMO_FRAMES_PER_STEP = 3
 #: The objects whose main-job video compares the needle-only and counter-traction plans.
 THIN_OBJECTS = ("3x10",)
 #: Most worker processes (``--workers``).
@@ -755,7 +757,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from stitchsim.render.settings import RenderSettings
     from stitchsim.render.video import render_video
 
-    settings = RenderSettings(width=1280, height=480)
+    settings = RenderSettings(width=1280, height=480, frames_per_step=DEMO_FRAMES_PER_STEP)
     for r in rows:
         if r.unplanned is None or r.planned is None:
             print(f"  block_{r.object}: no video ({r.failure})")

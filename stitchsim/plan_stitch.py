@@ -133,14 +133,14 @@ class StitchPlan:
                 "tried": [o.to_dict() for o in self.tried]}
 
 
-def grasp_candidates(scenario: Scenario, width_mm: float = DEFAULT_JAW_WIDTH_MM
-                     ) -> list[GraspSpec]:
-    """Hold-in-place grasps just outside the desired exit point, nearest first (those
-    whose jaws fit on the top edge)."""
+def grasp_candidates(scenario: Scenario, width_mm: float = DEFAULT_JAW_WIDTH_MM,
+                     gaps_mm: tuple[float, ...] = GRASP_CLEARANCES_MM) -> list[GraspSpec]:
+    """Hold-in-place grasps just outside the desired exit point, ``gaps_mm`` from it,
+    nearest first (those whose jaws fit on the top edge)."""
     exit_x = scenario.desired_exit_mm[0]
     outward = scenario.bite.turn_sign  # the exit lies at centre + turn_sign * R
     out = []
-    for gap in GRASP_CLEARANCES_MM:
+    for gap in gaps_mm:
         position = exit_x + outward * (max(gap, GRASP_BITE_CLEARANCE_MM) + width_mm / 2)
         if width_mm / 2 <= position <= scenario.tissue.width_mm - width_mm / 2:
             out.append(GraspSpec(position_mm=round(position, 6), width_mm=width_mm))

@@ -13,6 +13,7 @@ from pathlib import Path
 from stitchsim.errors import ConvergenceError
 from stitchsim.insertion import InsertionResult
 from stitchsim.plan_stitch import (
+    GRASP_CLEARANCES_MM,
     Outcome,
     best_outcome,
     grasp_candidates,
@@ -32,6 +33,9 @@ PAPER_TABLE1_MM = {
     "3x10": (4.35, 0.01),
 }
 SCENARIO_FILES = {key: f"block_{key}.toml" for key in PAPER_TABLE1_MM}
+#: The counter-traction candidates of Table 1: the two nearest of ``plan-stitch``'s (1, 3
+#: and 6 mm outside the exit), so that the main job stays within its 5 minutes.
+TABLE1_GRASP_GAPS_MM = GRASP_CLEARANCES_MM[:2]
 
 
 @dataclass
@@ -125,7 +129,7 @@ def table1(scenarios: dict[str, Scenario], workers: int | None = None,
     jobs: list[Job] = []
     if countertraction:
         jobs += [(key, scenario, "grasp", spec) for key, scenario in scenarios.items()
-                 for spec in grasp_candidates(scenario)]
+                 for spec in grasp_candidates(scenario, gaps_mm=TABLE1_GRASP_GAPS_MM)]
     jobs += [(key, scenario, plan, None) for plan in ("open-loop", "none")
              for key, scenario in scenarios.items()]
     results: dict[tuple[str, str], tuple[InsertionResult | None, str]] = {}

@@ -244,7 +244,8 @@ def test_robustness_names_each_outcome_and_counts_only_numerical_failures(monkey
 
     monkeypatch.setattr(rb, "simulate", fake_simulate)
     monkeypatch.setattr(rb, "execute", lambda *a, **k: Done())
-    sample = rb._run_sample((0, small_block(), None, {p: 0.0 for p in rb.PARAMETERS}, 0.0))
+    sample = rb._run_sample((0, small_block(), None, {p: 0.0 for p in rb.PARAMETERS}, 0.0,
+                               None))
     assert sample.outcomes == {"none": "left_tissue", "open-loop": "exit",
                                "closed-loop": "numerical"}
     study = rb.RobustnessStudy("small", 0.3, 0, 0.0, 0.0, [sample])
@@ -276,7 +277,7 @@ def test_the_softest_robustness_samples_complete(changes):
     with pytest.raises(ConvergenceError, match="insertion step 1"):
         simulate(perturbed(nominal, changes))
     path = simulate(nominal, OpenLoopPlanner()).path
-    sample = rb._run_sample((0, nominal, path, changes, 0.0))
+    sample = rb._run_sample((0, nominal, path, changes, 0.0, None))
     assert sample.outcomes == {s: "exit" for s in rb.STRATEGIES}, sample.failures
     assert "none" in sample.fallbacks
     assert all(0 <= sample.errors_mm[s] < 17.76 for s in rb.STRATEGIES)

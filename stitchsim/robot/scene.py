@@ -719,6 +719,27 @@ def _subtree_bodies(model: mujoco.MjModel, root: int) -> set[int]:
     return bodies
 
 
+def _colliding_geoms(model: mujoco.MjModel, data: mujoco.MjData, bodies: set[int],
+                     shaft_prefix: str, shaft_kept: Callable[[np.ndarray], bool]) -> list[int]:
+    """The collision geoms of ``bodies``; a shaft segment (name ``shaft_prefix*``, a
+    capsule) only where ``shaft_kept(its two end points (2, 3) m)``: the segments that run
+    over the tissue touch it by design."""
+    geoms = []
+    for geom in range(model.ngeom):
+        if int(model.geom_bodyid[geom]) not in bodies:
+            continue
+        if model.geom_contype[geom] == 0 and model.geom_conaffinity[geom] == 0:
+            continue
+        if model.geom(geom).name.startswith(shaft_prefix):
+            half_length = model.geom_size[geom, 1]
+            geom_axis = data.geom_xmat[geom].reshape(3, 3)[:, 2]
+            ends = data.geom_xpos[geom] + np.outer([-half_length, half_length], geom_axis)
+            if not shaft_kept(ends):
+                continue
+        geoms.append(geom)
+    return geoms
+
+
 def _collision_pairs(
     model: mujoco.MjModel, block: TissueBlock, needle_centre_site: int
 ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
@@ -731,20 +752,9 @@ def _collision_pairs(
     centre = data.site_xpos[needle_centre_site]
     axis = data.site_xmat[needle_centre_site].reshape(3, 3)[:, 2]
     min_shaft_distance = (0.5 * block.thickness_mm + SHAFT_CLEARANCE_MM) * MM_TO_M
-    arm_geoms = []
-    for geom in range(model.ngeom):
-        body = int(model.geom_bodyid[geom])
-        if body not in arm_bodies or body in excluded_bodies:
-            continue
-        if model.geom_contype[geom] == 0 and model.geom_conaffinity[geom] == 0:
-            continue
-        if model.geom(geom).name.startswith("driver_shaft_"):
-            half_length = model.geom_size[geom, 1]
-            geom_axis = data.geom_xmat[geom].reshape(3, 3)[:, 2]
-            ends = data.geom_xpos[geom] + np.outer([-half_length, half_length], geom_axis)
-            if np.min(np.abs((ends - centre) @ axis)) < min_shaft_distance:
-                continue
-        arm_geoms.append(geom)
+    arm_geoms = _colliding_geoms(
+        model, data, arm_bodies - excluded_bodies, "driver_shaft_",
+        lambda ends: np.min(np.abs((ends - centre) @ axis)) >= min_shaft_distance)
     environment = [model.geom(name).id for name in ENVIRONMENT_GEOMS]
     pairs = [(a, e) for a in arm_geoms for e in environment]
     owner = [0] * len(pairs)
@@ -755,19 +765,9 @@ def _collision_pairs(
         site = model.site("grasp_centre").id
         tip = data.site_xpos[site]
         clearance = FORCEPS_TIP_CLEARANCE_MM * MM_TO_M
-        grasper_geoms = []
-        for geom in range(model.ngeom):
-            if int(model.geom_bodyid[geom]) not in grasper_bodies:
-                continue
-            if model.geom_contype[geom] == 0 and model.geom_conaffinity[geom] == 0:
-                continue
-            if model.geom(geom).name.startswith("forceps_shaft_"):
-                half_length = model.geom_size[geom, 1]
-                geom_axis = data.geom_xmat[geom].reshape(3, 3)[:, 2]
-                ends = data.geom_xpos[geom] + np.outer([-half_length, half_length], geom_axis)
-                if np.min(np.linalg.norm(ends - tip, axis=1)) < clearance:
-                    continue
-            grasper_geoms.append(geom)
+        grasper_geoms = _colliding_geoms(
+            model, data, grasper_bodies, "forceps_shaft_",
+            lambda ends: np.min(np.linalg.norm(ends - tip, axis=1)) >= clearance)
         for geom in grasper_geoms:
             if int(model.geom_bodyid[geom]) != grasper_base:  # mounted: touches by design
                 pairs += [(geom, e) for e in environment]

@@ -128,6 +128,12 @@ def test_plan_stitch_json_and_exit_codes(tmp_path):
     assert len(data["plan"]["centre_mm"]) == len(data["plan"]["kind"])
     stored = load_result(out)  # what feasibility / render --from-result read
     assert stored.exit_error_mm == pytest.approx(data["exit_error_mm"])
+    png = tmp_path / "frame.png"
+    frame = subprocess.run([sys.executable, "-m", "stitchsim", "render", str(sc),
+                            "--from-result", str(out), "-o", str(png), "--quiet"],
+                           capture_output=True, text=True, timeout=600)
+    assert frame.returncode == 0, frame.stderr
+    assert png.stat().st_size > 10_000
     # a tolerance centre motion cannot meet, no optimiser, no grasp: exit 1 with the reason
     miss = subprocess.run([sys.executable, "-m", "stitchsim", "plan-stitch", str(sc),
                            "--no-grasp", "--tol-mm", "1e-12", "--max-insertions", "0",

@@ -41,10 +41,12 @@ def setup_render(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", help="scenario TOML file")
     p.add_argument("-o", "--output", required=True, metavar="OUT.mp4|OUT.png",
                    help="video (H.264 MP4) or one frame (PNG)")
-    p.add_argument("--plan", default="none", choices=PLANS, help="path planner (default none)")
-    p.add_argument("--from-result", action="append", default=[], metavar="R.npz",
-                   help="use a stored result (stitchsim run --save-result) instead of "
-                        "simulating; repeat for --side-by-side (one per plan)")
+    p.add_argument("--plan", default=None, choices=PLANS,
+                   help="path planner (default none; with --from-result: the stored plans)")
+    p.add_argument("--from-result", action="append", default=[], metavar="R.npz|P.json",
+                   help="use a stored result (stitchsim run --save-result, or a plan-stitch "
+                        "--json file) instead of simulating; repeat for --side-by-side (one "
+                        "per plan)")
     p.add_argument("--camera", default=d.camera, help=f"{' | '.join(CAMERAS)} "
                    f"(default {d.camera}: along the needle axis at the bite)")
     p.add_argument("--size", default=None, metavar="WxH",
@@ -125,7 +127,20 @@ def cmd_render(args: argparse.Namespace) -> int:
     from stitchsim.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
-    plans = _plans(args, scenario.grasp is not None)
+    loaded = [(path, load_result(path)) for path in args.from_result]
+    # a stored plan with a grasp (plan-stitch) brings its grasp: the scenario need not say it
+    with_grasp = scenario.grasp is not None or any(r.path.grasp is not None for _, r in loaded)
+    if args.plan is None and loaded:  # the panels are the stored results, in their order
+        plans = [(r.plan, r.path.grasp is not None) for _, r in loaded]
+        if args.side_by_side and len(plans) != 2:
+            raise InputError("--side-by-side: give --plan other than 'none', or two stored "
+                             f"results (--from-result) for the two panels, got {len(plans)}")
+        if not args.side_by_side and len(plans) != 1:
+            raise InputError(f"--from-result: one stored result without --side-by-side, got "
+                             f"{len(plans)}")
+    else:
+        args.plan = args.plan or "none"
+        plans = _plans(args, with_grasp)
     needle_only = scenario.replace(grasp=None) if scenario.grasp is not None else scenario
     if args.step is not None:
         limit = 2 * math.ceil(math.pi / scenario.needle.step_rad) + 5  # the simulation's cap
@@ -133,11 +148,10 @@ def cmd_render(args: argparse.Namespace) -> int:
             raise InputError(f"--step: must be in [0, N] with N <= {limit} for this "
                              f"scenario, got {args.step}")
     stored: dict[tuple[str, bool], object] = {}
-    for path in args.from_result:
-        result = load_result(path)
+    for path, result in loaded:
         key = (result.plan, result.path.grasp is not None)
-        expected = scenario if key[1] else needle_only
-        if result.scenario.to_dict() not in (expected.to_dict(), scenario.to_dict()):
+        # the tissue, needle and bite must be the scenario's; the grasp is the plan's
+        if result.scenario.replace(grasp=None).to_dict() != needle_only.to_dict():
             raise InputError(f"{path}: stored for scenario {result.scenario.name!r} "
                              f"({result.scenario.source}), not {args.scenario}")
         if key not in plans:

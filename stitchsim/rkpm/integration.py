@@ -17,6 +17,7 @@ background cells does not satisfy it, which is why it misses the patch test.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -126,18 +127,27 @@ def voronoi_cells(
     sentinels = np.array([[-span, -span], [span + width, -span], [-span, span + height],
                           [span + width, span + height]])
     vor = Voronoi(np.vstack([particles, *mirrors, sentinels]))
-    cells = []
-    for i in range(len(particles)):
-        region = vor.regions[vor.point_region[i]]
-        verts = vor.vertices[[v for v in region if v >= 0]]
-        centre = verts.mean(axis=0)
-        order = np.argsort(np.arctan2(verts[:, 1] - centre[1], verts[:, 0] - centre[0]))
-        verts = verts[order]
-        outside = ((verts[:, 0] < -tol) | (verts[:, 0] > width + tol) | (verts[:, 1] < -tol)
-                   | (verts[:, 1] > height + tol))
-        if outside.any() or -1 in region:
-            verts = _clip_to_rectangle(verts, width, height)
-        cells.append(verts)
+    n = len(particles)
+    # all cells at once: flat vertex lists, per-cell centres (vertex means) and the
+    # vertices sorted by angle about them (a stable sort: ties keep Qhull's order)
+    regions = [vor.regions[r] for r in vor.point_region[:n]]
+    flat = np.fromiter(itertools.chain.from_iterable(regions), dtype=np.int64)
+    cell = np.repeat(np.arange(n), [len(r) for r in regions])
+    unbounded = np.zeros(n, dtype=bool)
+    unbounded[cell[flat < 0]] = True
+    cell, flat = cell[flat >= 0], flat[flat >= 0]
+    verts = vor.vertices[flat]
+    counts = np.bincount(cell, minlength=n)
+    centre = np.stack([np.bincount(cell, weights=verts[:, a], minlength=n) for a in (0, 1)],
+                      axis=1) / counts[:, None]
+    angle = np.arctan2(verts[:, 1] - centre[cell, 1], verts[:, 0] - centre[cell, 0])
+    verts = verts[np.lexsort((angle, cell))]
+    outside = ((verts[:, 0] < -tol) | (verts[:, 0] > width + tol) | (verts[:, 1] < -tol)
+               | (verts[:, 1] > height + tol))
+    clip = unbounded | (np.bincount(cell, weights=outside, minlength=n) > 0)
+    cells = np.split(verts, np.cumsum(counts)[:-1])
+    for i in np.flatnonzero(clip):
+        cells[i] = _clip_to_rectangle(cells[i], width, height)
     return cells
 
 

@@ -193,15 +193,17 @@ class ConstraintTerms:
     basis: sp.csc_matrix | None = None  # E (n, p)
     basis_coefficients: sp.csr_matrix | None = None  # B (p, k)
     low_rank_basis: tuple[tuple[sp.csc_matrix, np.ndarray], ...] = ()  # (E_j (n, q), b_j)
-    curvature: tuple[np.ndarray, np.ndarray] | None = None  # (V (n, k), w (k,))
+    curvature: tuple[np.ndarray | sp.csr_matrix, np.ndarray] | None = None  # (V (n, k), w (k,))
     add_curvature: Callable[[sp.csr_matrix], None] | None = None
 
 
 def _normal_coefficients(normal: np.ndarray) -> sp.csr_matrix:
     """B (2 m, m) with B[2 i + a, i] = normal[i, a]: E B = U for E = ``Track.component_basis``."""
     m = len(normal)
-    return sp.csr_matrix((normal.ravel(), (np.arange(2 * m), np.repeat(np.arange(m), 2))),
-                         shape=(2 * m, m))
+    # one entry per row: CSR directly (no COO conversion)
+    return sp.csr_matrix((np.ascontiguousarray(normal, dtype=float).ravel(),
+                          np.repeat(np.arange(m, dtype=np.int32), 2),
+                          np.arange(2 * m + 1, dtype=np.int32)), shape=(2 * m, m))
 
 
 @dataclass(frozen=True)
@@ -247,11 +249,14 @@ class NeedleTrack:
             rows.append(turn * tl.magnitude / ts.rho[tl.point] * ts.V[:, tl.point])
             low_rank_basis.append((tl.component_basis, ts.normal[tl.point].copy()))
         weights = lam / ts.rho
+        # V = E B_tau, sparse: the lazy tangent's curvature product at a shape-function
+        # row's cost per track point (the dense V stays for the assembled tangent)
+        v_sparse = (self.track.component_basis @ _normal_coefficients(ts.tangent)).tocsr()
         return residual, ConstraintTerms(
             ts.U, ts.rho - self.radius, (turn * self.forces / ts.rho)[:, None] * ts.V.T,
             cols, rows, basis=self.track.component_basis,
             basis_coefficients=_normal_coefficients(ts.normal),
-            low_rank_basis=tuple(low_rank_basis), curvature=(ts.V, weights),
+            low_rank_basis=tuple(low_rank_basis), curvature=(v_sparse, weights),
             add_curvature=lambda K: self.track.add_curvature(K, ts.V, weights))
 
     def needle_forces_on_tissue(self, d_free: np.ndarray, lam: np.ndarray
@@ -350,12 +355,13 @@ def equilibrium_problem(tissue: NeedleTissue, constraints: tuple[Constraint, ...
         if not (lazy and tangent):
             return lin
         moduli = asm.moduli
-        curvatures = [t.curvature for t in terms if t.curvature is not None]
+        curvatures = [(V, sp.csr_matrix(V.T) if sp.issparse(V) else V.T, w)
+                      for V, w in (t.curvature for t in terms if t.curvature is not None)]
 
         def matvec(v: np.ndarray) -> np.ndarray:
             out = tissue.tangent_product(moduli, v)
-            for V, w in curvatures:
-                out += V @ (w * (v @ V))
+            for V, V_t, w in curvatures:
+                out += V @ (w * (V_t @ v))
             return out
 
         def assemble_stiffness() -> sp.csr_matrix:
@@ -364,13 +370,33 @@ def equilibrium_problem(tissue: NeedleTissue, constraints: tuple[Constraint, ...
         lin.matvec = matvec
         lin.assemble_stiffness = assemble_stiffness
         if all(t.basis is not None for t in terms):
-            bases = [t.basis for t in terms] + [e for t in terms for e, _ in t.low_rank_basis]
-            coefficients = [t.basis_coefficients for t in terms] + [
-                sp.csr_matrix(b[:, None]) for t in terms for _, b in t.low_rank_basis]
-            lin.border_basis = sp.hstack(bases, format="csc")
-            lin.border_coefficients = sp.block_diag(coefficients, format="csr")
+            if "basis" not in border:  # E is constant: the same columns for every x
+                bases = [t.basis for t in terms] + [e for t in terms
+                                                    for e, _ in t.low_rank_basis]
+                border["basis"] = sp.hstack(bases, format="csc")
+            lin.border_basis = border["basis"]
+            lin.border_coefficients = _block_diagonal(
+                [t.basis_coefficients for t in terms]
+                + [b[:, None] for t in terms for _, b in t.low_rank_basis])
         return lin
+    border: dict[str, sp.csc_matrix] = {}
     return linearize
+
+
+def _block_diagonal(blocks: list[sp.spmatrix | np.ndarray]) -> sp.csr_matrix:
+    """The block-diagonal CSR matrix of sparse or dense blocks (``sp.block_diag`` at a
+    fraction of its overhead for the few small blocks of a border)."""
+    rows, cols, vals = [], [], []
+    r0 = c0 = 0
+    for block in blocks:
+        coo = sp.coo_matrix(block)
+        rows.append(coo.row + r0)
+        cols.append(coo.col + c0)
+        vals.append(coo.data)
+        r0 += block.shape[0]
+        c0 += block.shape[1]
+    return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                         shape=(r0, c0))
 
 
 def _add_curvatures(K: sp.csr_matrix, terms: list[ConstraintTerms]) -> sp.csr_matrix:

@@ -111,8 +111,10 @@ class SparseSolver:
         self.factorizations = 0
         self.krylov_iterations = 0  # GMRES iterations, over ``krylov_solves`` solves
         self.krylov_solves = 0
-        #: K^-1 e per constant column e of the current factorisation (``solve_cached``)
-        self._cache: dict[bytes, np.ndarray] = {}
+        #: K^-1 e per constant column e of the current factorisation (``solve_cached``):
+        #: the key's row of ``_store`` (rows: solutions)
+        self._cache: dict[bytes, int] = {}
+        self._store: np.ndarray | None = None
         if self.backend == "pardiso":
             _locate_mkl_runtime()
             self._pardiso = _pypardiso.PyPardisoSolver(mtype=-2 if symmetric else 11)
@@ -228,29 +230,59 @@ class SparseSolver:
         x = self._call(33, rhs if rhs.ndim == 2 else rhs[:, None])
         return np.ascontiguousarray(x) if rhs.ndim == 2 else x[:, 0]
 
-    def solve_cached(self, columns: sp.csc_matrix) -> np.ndarray:
-        """K^-1 E (n, p) for sparse columns E, each column solved once per factorisation:
-        columns seen since the last ``factorize`` (same indices and values) come from a
-        cache, the others are solved together. Entries unused by this call are dropped
-        when the cache holds more than 8 besides this call's, so it holds what the
-        current constraints need (two columns per track point) and little more."""
+    def _cached_slots(self, columns: sp.csc_matrix) -> np.ndarray:
+        """Rows of ``self._store`` that hold K^-1 e for each column e of ``columns`` (solved
+        now for the columns not yet seen since the last ``factorize``, duplicates once).
+        Entries unused by this call are dropped when the cache holds more than 8 besides
+        this call's, so it holds what the current constraints need (two columns per track
+        point) and little more."""
         columns = sp.csc_matrix(columns)
         columns.sort_indices()
         keys = [columns.indices[a:b].tobytes() + columns.data[a:b].tobytes()
                 for a, b in zip(columns.indptr[:-1], columns.indptr[1:], strict=True)]
-        missing = sorted({j for j, key in enumerate(keys) if key not in self._cache})
-        if missing:
-            # duplicates among the missing keys are solved once
-            first = {}
-            for j in missing:
-                first.setdefault(keys[j], j)
-            todo = list(first.values())
-            sol = self.solve(columns[:, todo].toarray())
-            for j, x in zip(todo, sol.T, strict=True):
-                self._cache[keys[j]] = np.ascontiguousarray(x)
-        out = np.column_stack([self._cache[key] for key in keys]) if keys else np.zeros(
-            (columns.shape[0], 0))
-        if len(self._cache) > len(set(keys)) + 8:
-            used = set(keys)
-            self._cache = {key: x for key, x in self._cache.items() if key in used}
-        return out
+        cache = self._cache
+        todo: dict[bytes, int] = {}
+        for j, key in enumerate(keys):
+            if key not in cache and key not in todo:
+                todo[key] = j
+        if todo:
+            sol = self.solve(columns[:, list(todo.values())].toarray())
+            used = len(cache)
+            need = used + len(todo)
+            n = columns.shape[0]
+            if self._store is None or self._store.shape[1] != n or self._store.shape[0] < need:
+                grown = np.empty((max(2 * need, 64), n))
+                if self._store is not None and self._store.shape[1] == n:
+                    grown[:used] = self._store[:used]
+                self._store = grown
+            self._store[used:need] = sol.T
+            for i, key in enumerate(todo):
+                cache[key] = used + i
+        if len(cache) > len(set(keys)) + 8:  # compact the store to this call's entries
+            kept = list(dict.fromkeys(keys))
+            rows = np.fromiter((cache[key] for key in kept), dtype=np.int64, count=len(kept))
+            self._store[:len(rows)] = self._store[rows]
+            self._cache = cache = {key: i for i, key in enumerate(kept)}
+        return np.fromiter((cache[key] for key in keys), dtype=np.int64, count=len(keys))
+
+    def solve_cached(self, columns: sp.csc_matrix) -> np.ndarray:
+        """K^-1 E (n, p) for sparse columns E, each column solved once per factorisation:
+        columns seen since the last ``factorize`` (same indices and values) come from a
+        cache, the others are solved together (see ``_cached_slots``)."""
+        slots = self._cached_slots(columns)
+        if len(slots) == 0:
+            return np.zeros((columns.shape[0], 0))
+        return np.ascontiguousarray(self._store[slots].T)
+
+    def solve_cached_combination(self, columns: sp.csc_matrix, coefficients: sp.spmatrix
+                                 ) -> np.ndarray:
+        """K^-1 E C (n, k) for sparse columns E (n, p) (cached as in ``solve_cached``) and
+        sparse coefficients C (p, k): one sparse product with the cached solutions, whose
+        rows C^T picks by remapping its column indices (no gather of K^-1 E)."""
+        slots = self._cached_slots(columns)
+        ct = sp.csr_matrix(coefficients.T)
+        if len(slots) == 0 or ct.nnz == 0:
+            return np.zeros((columns.shape[0], ct.shape[0]), order="F")
+        used = len(self._cache)
+        picked = sp.csr_matrix((ct.data, slots[ct.indices], ct.indptr), shape=(ct.shape[0], used))
+        return (picked @ self._store[:used]).T

@@ -268,12 +268,53 @@ def _border(lin: Linearization) -> tuple[np.ndarray, np.ndarray, int]:
             np.vstack(rows) if rows else np.zeros((0, n)), m)
 
 
+class _Border:
+    """The border of the bordered system: columns [U P] (n, m + k) and rows [U^T; Q]
+    (m + k, n), applied to vectors or matrices. With a factored border ([U P] = E C,
+    ``Linearization.border_basis``) the columns are applied as E (C z) and U^T as
+    C_U^T (E^T z): E has a shape-function row's few nonzeros per column, so this is a
+    fraction of the dense products (n (m + k) each, 4 per GMRES iteration)."""
+
+    def __init__(self, lin: Linearization):
+        U = lin.constraint_gradient
+        self.m = 0 if U is None else U.shape[1]
+        self.n = len(lin.residual)
+        self.factored = lin.border_basis is not None and lin.border_coefficients is not None
+        if self.factored:
+            self.E = sp.csr_matrix(lin.border_basis)
+            self.E_t = sp.csr_matrix(lin.border_basis.T)
+            self.C = sp.csr_matrix(lin.border_coefficients)
+            self.C_t = sp.csr_matrix(lin.border_coefficients.T)
+            self.size = self.C.shape[1]
+            Q = lin.low_rank_rows
+            self.Q = None if Q is None or Q.shape[0] == 0 else np.asarray(Q)
+        else:
+            self.cols, self.rows, _ = _border(lin)
+            self.size = self.cols.shape[1]
+        self.k = self.size - self.m
+
+    def columns(self, z: np.ndarray) -> np.ndarray:
+        """[U P] z."""
+        if self.factored:
+            return self.E @ (self.C @ z)
+        return self.cols @ z
+
+    def rows_times(self, v: np.ndarray) -> np.ndarray:
+        """[U^T; Q] v for v (n,) or (n, j)."""
+        if not self.factored:
+            return self.rows @ v
+        out = self.C_t @ (self.E_t @ v)  # [U^T; P^T] v
+        if self.k:
+            out[self.m:] = self.Q @ v
+        return out
+
+
 def _krylov_step(lin: Linearization, solver: SparseSolver, settings: NewtonSettings,
                  length_scale: float, eta: float) -> tuple[np.ndarray, np.ndarray]:
     """The Newton step (dx, dlam) by preconditioned GMRES (see the module docstring)."""
     n = len(lin.residual)
-    cols, rows, m = _border(lin)
-    k = cols.shape[1] - m
+    border = _Border(lin)
+    m, k = border.m, border.k
     g = np.zeros(0) if lin.constraint_value is None else lin.constraint_value
     # rows scaled like the merit: force rows as they are, constraint rows by f / h
     scale = np.concatenate([np.ones(n), np.full(m, lin.force_scale / length_scale),
@@ -286,25 +327,24 @@ def _krylov_step(lin: Linearization, solver: SparseSolver, settings: NewtonSetti
 
     def apply_system(z: np.ndarray) -> np.ndarray:
         z1, z2 = z[:n], z[n:]
-        top = lin.apply_stiffness(z1) + cols @ z2
-        return np.concatenate([top, rows @ z1 - d_border * z2]) * scale
+        top = lin.apply_stiffness(z1) + border.columns(z2)
+        return np.concatenate([top, border.rows_times(z1) - d_border * z2]) * scale
 
     def preconditioner():
-        if cols.shape[1] == 0:
+        if border.size == 0:
             return lambda r: solver.solve(r / scale)
-        if lin.border_basis is not None:
-            W = np.asarray(lin.border_coefficients.T @ solver.solve_cached(
-                lin.border_basis).T).T
+        if border.factored:
+            W = solver.solve_cached_combination(lin.border_basis, lin.border_coefficients)
         else:
-            W = solver.solve_cached(sp.csc_matrix(cols))
-        schur = rows @ W
+            W = solver.solve_cached(sp.csc_matrix(border.cols))
+        schur = border.rows_times(W)
         schur[m:, m:] += np.eye(k)
         schur_lu = _lu_factor(schur)
 
         def apply(r: np.ndarray) -> np.ndarray:
             r = r / scale
             y = solver.solve(r[:n])
-            z2 = _lu_solve(schur_lu, rows @ y - r[n:])
+            z2 = _lu_solve(schur_lu, border.rows_times(y) - r[n:])
             return np.concatenate([y - W @ z2, z2])
         return apply
 

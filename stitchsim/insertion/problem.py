@@ -251,7 +251,7 @@ class NeedleTrack:
         weights = lam / ts.rho
         # V = E B_tau, sparse: the lazy tangent's curvature product at a shape-function
         # row's cost per track point (the dense V stays for the assembled tangent)
-        v_sparse = (self.track.component_basis @ _normal_coefficients(ts.tangent)).tocsr()
+        v_sparse = self.track.dof_columns(ts.tangent)
         return residual, ConstraintTerms(
             ts.U, ts.rho - self.radius, (turn * self.forces / ts.rho)[:, None] * ts.V.T,
             cols, rows, basis=self.track.component_basis,
@@ -355,7 +355,7 @@ def equilibrium_problem(tissue: NeedleTissue, constraints: tuple[Constraint, ...
         if not (lazy and tangent):
             return lin
         moduli = asm.moduli
-        curvatures = [(V, sp.csr_matrix(V.T) if sp.issparse(V) else V.T, w)
+        curvatures = [(V, V.T, w)  # a CSC V's transpose is CSR, no copy
                       for V, w in (t.curvature for t in terms if t.curvature is not None)]
 
         def matvec(v: np.ndarray) -> np.ndarray:
@@ -377,26 +377,34 @@ def equilibrium_problem(tissue: NeedleTissue, constraints: tuple[Constraint, ...
             lin.border_basis = border["basis"]
             lin.border_coefficients = _block_diagonal(
                 [t.basis_coefficients for t in terms]
-                + [b[:, None] for t in terms for _, b in t.low_rank_basis])
+                + [_column(b) for t in terms for _, b in t.low_rank_basis])
         return lin
     border: dict[str, sp.csc_matrix] = {}
     return linearize
 
 
-def _block_diagonal(blocks: list[sp.spmatrix | np.ndarray]) -> sp.csr_matrix:
-    """The block-diagonal CSR matrix of sparse or dense blocks (``sp.block_diag`` at a
-    fraction of its overhead for the few small blocks of a border)."""
-    rows, cols, vals = [], [], []
-    r0 = c0 = 0
+def _column(b: np.ndarray) -> sp.csr_matrix:
+    """b (p,) as a (p, 1) CSR matrix (its zeros kept: harmless in a product)."""
+    p = len(b)
+    return sp.csr_matrix((np.asarray(b, dtype=float), np.zeros(p, dtype=np.int32),
+                          np.arange(p + 1, dtype=np.int32)), shape=(p, 1))
+
+
+def _block_diagonal(blocks: list[sp.csr_matrix | np.ndarray]) -> sp.csr_matrix:
+    """The block-diagonal CSR matrix of CSR or dense blocks, built from their CSR arrays
+    (``sp.block_diag`` converts each block through COO: 5x the time for a border's few)."""
+    indptr, indices, data = [np.zeros(1, dtype=np.int64)], [], []
+    nnz = r0 = c0 = 0
     for block in blocks:
-        coo = sp.coo_matrix(block)
-        rows.append(coo.row + r0)
-        cols.append(coo.col + c0)
-        vals.append(coo.data)
-        r0 += block.shape[0]
-        c0 += block.shape[1]
-    return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                         shape=(r0, c0))
+        b = sp.csr_matrix(block) if not sp.issparse(block) else block.tocsr()
+        indptr.append(b.indptr[1:].astype(np.int64) + nnz)
+        indices.append(b.indices.astype(np.int64) + c0)
+        data.append(b.data)
+        nnz += b.nnz
+        r0 += b.shape[0]
+        c0 += b.shape[1]
+    return sp.csr_matrix((np.concatenate(data), np.concatenate(indices),
+                          np.concatenate(indptr)), shape=(r0, c0))
 
 
 def _add_curvatures(K: sp.csr_matrix, terms: list[ConstraintTerms]) -> sp.csr_matrix:

@@ -77,6 +77,21 @@ class Track:
         component a (the constant columns of the constraint gradients, ``problem``)."""
         return component_basis(self.rows)
 
+    @cached_property
+    def _dof_pattern(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(row of each entry, dof indices 2 J + a interleaved, indptr) of E^T's rows
+        grouped per point: the pattern of ``dof_columns``, made once per track."""
+        row, col, _ = self.coo
+        dofs = np.stack([2 * col, 2 * col + 1], axis=1).ravel()
+        return row, dofs, 2 * self.rows.indptr
+
+    def dof_columns(self, direction: np.ndarray) -> sp.csc_matrix:
+        """(2 n_free, m) sparse, column i = Ntilde_i^T direction_i: point i's shape-function
+        row times its (m, 2) ``direction`` (the normal: U, the tangent: V), on E's pattern."""
+        row, dofs, indptr = self._dof_pattern
+        data = (self.coo[2][:, None] * direction[row]).ravel()
+        return sp.csc_matrix((data, dofs, indptr), shape=(2 * self.rows.shape[1], len(self)))
+
     def add_curvature(self, K: sp.csr_matrix, V: np.ndarray, weights: np.ndarray) -> None:
         """K += sum_i weights_i v_i v_i^T in place on K's fixed pattern (v_i = V[:, i]).
 

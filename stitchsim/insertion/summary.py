@@ -66,15 +66,19 @@ def exit_crossing(tissue: NeedleTissue, state: InsertionState, near: float | Non
 def tissue_load(tissue: NeedleTissue, state: InsertionState) -> TissueLoad:
     """What the insertion did to the tissue over all its steps (``TissueLoad``)."""
     disc = tissue.disc
-    peak_u, stretch, jacobian = 0.0, 1.0, 1.0
     values = disc.shape.evaluate(disc.particles).values
-    for d_free in state.history:
-        d_full = disc.expand(d_free)
-        peak_u = max(peak_u, float(np.max(np.linalg.norm(values @ d_full, axis=1))))
-        F = disc.displacement_gradient(d_full) + np.eye(2)
-        C = np.einsum("cki,ckj->cij", F, F)
-        stretch = max(stretch, float(np.sqrt(np.max(np.linalg.eigvalsh(C)[:, -1]))))
-        jacobian = min(jacobian, float(np.min(np.linalg.det(F))))
+    # every step at once: d (N, 2 S), the steps' components side by side
+    d_all = np.hstack([disc.expand(d_free) for d_free in state.history])
+    u = values @ d_all
+    peak_u = max(0.0, float(np.max(np.hypot(u[:, 0::2], u[:, 1::2]))))
+    gx, gy = disc._grad_trial  # F = I + grad u per cell and step
+    dx, dy = gx @ d_all, gy @ d_all
+    f11, f21, f12, f22 = 1.0 + dx[:, 0::2], dx[:, 1::2], dy[:, 0::2], 1.0 + dy[:, 1::2]
+    # C = F^T F (2 x 2, symmetric): largest eigenvalue in closed form
+    c11, c22, c12 = f11**2 + f21**2, f12**2 + f22**2, f11 * f12 + f21 * f22
+    lam_max = 0.5 * (c11 + c22) + np.hypot(0.5 * (c11 - c22), c12)
+    stretch = max(1.0, float(np.sqrt(np.max(lam_max))))
+    jacobian = min(1.0, float(np.min(f11 * f22 - f12 * f21)))
     forces = [np.linalg.norm(r.needle_force_N) for r in state.records]
     grasp = [np.linalg.norm(r.grasp_force_N) for r in state.records]
     return TissueLoad(peak_u, stretch, jacobian, float(max(forces, default=0.0)),

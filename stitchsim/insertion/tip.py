@@ -45,13 +45,25 @@ def find_new_tip(tissue: NeedleTissue, state: InsertionState, turn_new: float,
     if segment is None:
         segment = radius * abs(turn_new - state.turn_rad)
 
+    last: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+
+    def evaluate(X):
+        """u and F at X; LM asks for the Jacobian where it evaluated the residual, so the
+        last point's are kept (u is the same with or without the gradients)."""
+        key = X.tobytes()
+        if key not in last:
+            last.clear()
+            u, F = disc.evaluate(X[None, :], d_full, gradients=True)
+            last[key] = (u, F)
+        return last[key]
+
     def residual(X):
-        u, _ = disc.evaluate(X[None, :], d_full)
+        u, _ = evaluate(X)
         return np.array([np.linalg.norm(X + u[0] - centre) - radius,
                          np.linalg.norm(X - prev_tip) - segment])
 
     def jacobian(X):
-        u, F = disc.evaluate(X[None, :], d_full, gradients=True)
+        u, F = evaluate(X)
         rel = X + u[0] - centre
         d = X - prev_tip
         return np.vstack([rel @ F[0] / np.linalg.norm(rel), d / np.linalg.norm(d)])

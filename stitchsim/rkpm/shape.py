@@ -74,9 +74,9 @@ class RKShapeFunctions:
         Sorted by point then particle, so every result built from them is deterministic.
         """
         points = np.atleast_2d(np.asarray(points, dtype=float))
-        if len(points) <= 16:
-            # a few points (a track point, the tip search): the particle tree's ball query,
-            # without building a tree of the points (a third of the time of one point)
+        if len(points) <= 256:
+            # fewer points than a tenth of the particles (a track point, the tip search, a
+            # tip load's bump): the particle tree's ball query per point, no tree of points
             found = self._tree.query_ball_point(points, self._max_dilation, p=np.inf)
             point_idx = np.repeat(np.arange(len(points), dtype=np.int64),
                                   [len(f) for f in found])

@@ -25,11 +25,19 @@ from stitchsim.rkpm.discretization import Discretization
 def component_basis(rows: sp.csr_matrix) -> sp.csc_matrix:
     """E (2 n_free, 2 m) with column 2 i + a = row i of ``rows`` (m, n_free) on displacement
     component a (dofs 2 J + a)."""
-    coo = rows.tocoo()
+    rows = sp.csr_matrix(rows)
+    if not rows.has_canonical_format:  # sorted, unique column indices (as COO -> CSC gave)
+        rows = rows.copy()
+        rows.sum_duplicates()
     n_dof, m = 2 * rows.shape[1], rows.shape[0]
-    r = np.concatenate([2 * coo.col, 2 * coo.col + 1])
-    c = np.concatenate([2 * coo.row, 2 * coo.row + 1])
-    return sp.csc_matrix((np.concatenate([coo.data, coo.data]), (r, c)), shape=(n_dof, 2 * m))
+    # CSC straight from the CSR rows: column 2 i + a holds row i's entries at dofs 2 J + a
+    per_column = np.repeat(np.diff(rows.indptr), 2)
+    indptr = np.concatenate([[0], np.cumsum(per_column)])
+    col = np.repeat(np.arange(2 * m), per_column)
+    pos = (np.arange(indptr[-1]) - np.repeat(indptr[:-1], per_column)
+           + np.repeat(np.repeat(rows.indptr[:-1], 2), per_column))
+    indices = 2 * rows.indices[pos] + col % 2
+    return sp.csc_matrix((rows.data[pos], indices, indptr), shape=(n_dof, 2 * m))
 
 
 @dataclass(frozen=True)

@@ -80,7 +80,7 @@ class RKShapeFunctions:
             found = self._tree.query_ball_point(points, self._max_dilation, p=np.inf)
             point_idx = np.repeat(np.arange(len(points), dtype=np.int64),
                                   [len(f) for f in found])
-            particle_idx = np.fromiter((j for f in found for j in f), dtype=np.int64,
+            particle_idx = np.fromiter(itertools.chain.from_iterable(found), dtype=np.int64,
                                        count=len(point_idx))
         else:
             # many points (the integration points): each particle's own support square

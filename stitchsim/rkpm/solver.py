@@ -281,10 +281,9 @@ class _Border:
         self.n = len(lin.residual)
         self.factored = lin.border_basis is not None and lin.border_coefficients is not None
         if self.factored:
-            self.E = sp.csr_matrix(lin.border_basis)
-            self.E_t = sp.csr_matrix(lin.border_basis.T)
-            self.C = sp.csr_matrix(lin.border_coefficients)
-            self.C_t = sp.csr_matrix(lin.border_coefficients.T)
+            # as given (CSC E, CSR C) and their transposes (views): no conversions
+            self.E, self.E_t = lin.border_basis, lin.border_basis.T
+            self.C, self.C_t = lin.border_coefficients, lin.border_coefficients.T
             self.size = self.C.shape[1]
             Q = lin.low_rank_rows
             self.Q = None if Q is None or Q.shape[0] == 0 else np.asarray(Q)

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
-from scipy.spatial import Voronoi
+from scipy.spatial import Voronoi, cKDTree
 
 from stitchsim.rkpm.shape import RKShapeFunctions
 
@@ -112,14 +112,20 @@ def voronoi_cells(
 ) -> list[NDArray[np.float64]]:
     """Voronoi cells of the particles clipped to the rectangle, as CCW vertex arrays.
 
-    Particles are mirrored across the four edges (a mirror point never takes
-    territory inside the rectangle from its original) and four far sentinels
-    bound every region; cells that poke out are clipped exactly.
+    Particles within 4 nearest-neighbour gaps of an edge are mirrored across it (a
+    mirror point never takes territory inside the rectangle from its original; one
+    farther off is no Voronoi neighbour of a cell that reaches the edge) and four far
+    sentinels bound every region; cells that poke out are clipped exactly.
     """
     tol = 1e-9 * max(width, height)
+    # only particles near an edge are mirrored across it: a cell is decided by its
+    # Voronoi neighbours, within a few spacings (4 x the largest nearest-neighbour gap)
+    gap, _ = cKDTree(particles).query(particles, k=2)
+    reach = 4.0 * float(gap[:, 1].max())
     mirrors = []
     for axis, bound in ((0, 0.0), (0, width), (1, 0.0), (1, height)):
-        off_edge = np.abs(particles[:, axis] - bound) > tol
+        distance = np.abs(particles[:, axis] - bound)
+        off_edge = (distance > tol) & (distance < reach)
         m = particles[off_edge].copy()
         m[:, axis] = 2 * bound - m[:, axis]
         mirrors.append(m)

@@ -392,8 +392,9 @@ def _gmres(apply_a: Callable[[np.ndarray], np.ndarray],
     beta = float(np.linalg.norm(b))
     if beta <= tol:
         return np.zeros_like(b), 0, True
-    V = np.zeros((max_iterations + 1, len(b)))
-    Z = np.zeros((max_iterations, len(b)))
+    # rows are written before they are read (V[j + 1] only when the loop goes on)
+    V = np.empty((max_iterations + 1, len(b)))
+    Z = np.empty((max_iterations, len(b)))
     H = np.zeros((max_iterations + 1, max_iterations))
     cs, sn = np.zeros(max_iterations), np.zeros(max_iterations)
     rhs = np.zeros(max_iterations + 1)

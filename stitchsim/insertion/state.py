@@ -25,11 +25,19 @@ from stitchsim.rkpm.discretization import Discretization
 def component_basis(rows: sp.csr_matrix) -> sp.csc_matrix:
     """E (2 n_free, 2 m) with column 2 i + a = row i of ``rows`` (m, n_free) on displacement
     component a (dofs 2 J + a)."""
-    coo = rows.tocoo()
+    rows = sp.csr_matrix(rows)
+    if not rows.has_canonical_format:  # sorted, unique column indices (as COO -> CSC gave)
+        rows = rows.copy()
+        rows.sum_duplicates()
     n_dof, m = 2 * rows.shape[1], rows.shape[0]
-    r = np.concatenate([2 * coo.col, 2 * coo.col + 1])
-    c = np.concatenate([2 * coo.row, 2 * coo.row + 1])
-    return sp.csc_matrix((np.concatenate([coo.data, coo.data]), (r, c)), shape=(n_dof, 2 * m))
+    # CSC straight from the CSR rows: column 2 i + a holds row i's entries at dofs 2 J + a
+    per_column = np.repeat(np.diff(rows.indptr), 2)
+    indptr = np.concatenate([[0], np.cumsum(per_column)])
+    col = np.repeat(np.arange(2 * m), per_column)
+    pos = (np.arange(indptr[-1]) - np.repeat(indptr[:-1], per_column)
+           + np.repeat(np.repeat(rows.indptr[:-1], 2), per_column))
+    indices = 2 * rows.indices[pos] + col % 2
+    return sp.csc_matrix((rows.data[pos], indices, indptr), shape=(n_dof, 2 * m))
 
 
 @dataclass(frozen=True)
@@ -76,6 +84,21 @@ class Track:
         """E (2 n_free, 2 m): column 2 i + a is point i's shape-function row on displacement
         component a (the constant columns of the constraint gradients, ``problem``)."""
         return component_basis(self.rows)
+
+    @cached_property
+    def _dof_pattern(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(row of each entry, dof indices 2 J + a interleaved, indptr) of E^T's rows
+        grouped per point: the pattern of ``dof_columns``, made once per track."""
+        row, col, _ = self.coo
+        dofs = np.stack([2 * col, 2 * col + 1], axis=1).ravel()
+        return row, dofs, 2 * self.rows.indptr
+
+    def dof_columns(self, direction: np.ndarray) -> sp.csc_matrix:
+        """(2 n_free, m) sparse, column i = Ntilde_i^T direction_i: point i's shape-function
+        row times its (m, 2) ``direction`` (the normal: U, the tangent: V), on E's pattern."""
+        row, dofs, indptr = self._dof_pattern
+        data = (self.coo[2][:, None] * direction[row]).ravel()
+        return sp.csc_matrix((data, dofs, indptr), shape=(2 * self.rows.shape[1], len(self)))
 
     def add_curvature(self, K: sp.csr_matrix, V: np.ndarray, weights: np.ndarray) -> None:
         """K += sum_i weights_i v_i v_i^T in place on K's fixed pattern (v_i = V[:, i]).

@@ -95,6 +95,7 @@ def test_written_joints_reproduce_needle_and_grasp_poses(tmp_path: Path) -> None
                                   jaws_quat).max() < 1e-4
 
 
+@pytest.mark.slow  # 15-40 s of IK on this machine
 def test_grasp_out_of_the_second_arms_reach_is_unreachable_for_the_grasper() -> None:
     stitch = grasped(synthetic_stitch(30.0), 30.0)
     config = RobotConfig(grasper=GrasperConfig((-550.0, 0.0, 2500.0), 130.0))  # 2.5 m away
@@ -107,6 +108,7 @@ def test_grasp_out_of_the_second_arms_reach_is_unreachable_for_the_grasper() -> 
     assert "waypoint 0" in line and "grasper arm: unreachable" in line
 
 
+@pytest.mark.slow  # 25-40 s of IK on this machine
 def test_bases_that_make_the_arms_cross_are_arm_collision() -> None:
     stitch = grasped(synthetic_stitch(30.0), 30.0)
     # The grasper stands 130 mm beside the needle arm, turned the same way: the elbows meet.

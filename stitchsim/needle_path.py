@@ -98,6 +98,19 @@ class NeedlePath:
         mask = np.array([k == kind for k in self.kind], dtype=bool).reshape(-1)
         return self.centre_mm[mask], self.theta_rad[mask]
 
+    def pose_index(self, step: int, kind: str, creep_index: int = 0) -> int:
+        """The pose (index into the path) for insertion step ``step`` of ``kind``: the exit
+        pose; the ``creep_index``-th creep pose (beyond them the last); else cut pose
+        ``step`` (beyond them the last). A path without creep or exit poses answers with
+        its cut poses."""
+        if kind == "exit" and self.exit_pose is not None:
+            return len(self) - 1
+        creep = np.flatnonzero([k == "creep" for k in self.kind])
+        if kind == "creep" and len(creep):
+            return int(creep[min(creep_index, len(creep)) - 1])
+        cut = np.flatnonzero([k == "cut" for k in self.kind])
+        return int(cut[min(step, len(cut)) - 1])
+
     @property
     def exit_pose(self) -> tuple[np.ndarray, float] | None:
         """(centre, angle) of the exit pose, or None if the path has none."""

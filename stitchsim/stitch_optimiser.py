@@ -83,18 +83,10 @@ class CentreSchedule:
 class _ScheduleRun:
     def __init__(self, planner: CentreSchedule):
         self.planner = planner
-        kinds = planner.base.kind
-        self.cut = np.flatnonzero([k == "cut" for k in kinds])
-        self.creep = np.flatnonzero([k == "creep" for k in kinds])
 
     def next_centre(self, ctx: PlannerContext) -> np.ndarray:
         base = self.planner.base
-        if ctx.kind == "exit" and base.exit_pose is not None:
-            index = len(base) - 1
-        elif ctx.kind == "creep" and len(self.creep):
-            index = int(self.creep[min(ctx.creep_index, len(self.creep)) - 1])
-        else:
-            index = int(self.cut[min(ctx.step, len(self.cut)) - 1])
+        index = base.pose_index(ctx.step, ctx.kind, ctx.creep_index)
         phi = index / max(1, len(base) - 1)
         return base.centre_mm[index] + self.planner.correction(phi)
 

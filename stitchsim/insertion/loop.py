@@ -176,23 +176,13 @@ class PathFollower:
         self.path = path
         self.turn = turn_sign
         self.centres, self.angles = path.poses("cut")
-        self.cut_index = np.flatnonzero([k == "cut" for k in path.kind])
-        self.creep_index = np.flatnonzero([k == "creep" for k in path.kind])
         if len(self.angles) == 0:
             raise ValueError("the needle path has no cut pose")
-
-    def _pose_index(self, step: int, kind: str, creep_index: int) -> int:
-        """The path pose (index into the whole path) that step ``step`` of ``kind`` takes."""
-        if kind == "exit" and self.path.exit_pose is not None:
-            return len(self.path) - 1
-        if kind == "creep" and len(self.creep_index):
-            return int(self.creep_index[min(creep_index, len(self.creep_index)) - 1])
-        return int(self.cut_index[min(step, len(self.cut_index)) - 1])
 
     def grasp_offset(self, step, kind, creep_index, turn_rad):
         if self.path.grasp is None:
             return np.zeros(2)
-        return self.path.grasp.offsets_mm[self._pose_index(step, kind, creep_index)].copy()
+        return self.path.grasp.offsets_mm[self.path.pose_index(step, kind, creep_index)].copy()
 
     def target_theta_rad(self, step: int, turn_rad: float) -> float:
         if step <= len(self.angles):
@@ -201,8 +191,8 @@ class PathFollower:
                      * (step - len(self.angles)))
 
     def next_centre(self, context: PlannerContext) -> np.ndarray:
-        return self.path.centre_mm[self._pose_index(context.step, context.kind,
-                                                    context.creep_index)].copy()
+        return self.path.centre_mm[self.path.pose_index(context.step, context.kind,
+                                                        context.creep_index)].copy()
 
     def report(self):
         return None

@@ -69,6 +69,38 @@ def _locate_mkl_runtime() -> None:
         os.environ["PYPARDISO_MKL_RT"] = found[0]
 
 
+class _MKLThreads:
+    """MKL's thread count through its C interface (the lower-case names of ``mkl_rt`` are
+    the Fortran ones, which take pointers)."""
+
+    def __init__(self, lib):
+        import ctypes
+
+        self._get = lib.MKL_Get_Max_Threads
+        self._get.restype = ctypes.c_int
+        self._get.argtypes = []
+        self._set_local = lib.MKL_Set_Num_Threads_Local
+        self._set_local.restype = ctypes.c_int
+        self._set_local.argtypes = [ctypes.c_int]
+
+    def get_max_threads(self) -> int:
+        return int(self._get())
+
+    def set_local(self, threads: int) -> int:
+        """This thread's MKL thread count (0: the global one again); returns the previous."""
+        return int(self._set_local(int(threads)))
+
+
+_MKL_THREADS: dict[int, _MKLThreads] = {}
+
+
+def _mkl_threading(lib) -> _MKLThreads:
+    key = id(lib)
+    if key not in _MKL_THREADS:
+        _MKL_THREADS[key] = _MKLThreads(lib)
+    return _MKL_THREADS[key]
+
+
 def available_backends() -> list[str]:
     """Linear-solver backends usable on this machine, fastest first."""
     return (["pardiso"] if _HAVE_PARDISO else []) + ["superlu"]
@@ -120,13 +152,21 @@ class SparseSolver:
             self._pardiso = _pypardiso.PyPardisoSolver(mtype=-2 if symmetric else 11)
             # iparm(1) = 1: use the settings below; (2) = 2: METIS nested dissection;
             # (10): pivot perturbation 1e-8 (symmetric) / 1e-13 (non-symmetric);
-            # (24) = 0, (25) = 0: classic factorisation and solve. Scaling and weighted
-            # matching (11, 13) are for saddle-point matrices; ours are not, and they
-            # cost 8-15 % here.
+            # (24) = 1: the two-level factorisation, whose factor layout makes a
+            # one-vector solve 3x faster here (1.6 against 5.3 ms on the 10x10 tangent,
+            # the same factor size and residual); (25) = 0: sequential solve. Scaling and
+            # weighted matching (11, 13) are for saddle-point matrices; ours are not,
+            # and they cost 8-15 % here.
             for index, value in ((1, 1), (2, 2), (10, 8 if symmetric else 13), (11, 0),
-                                 (13, 0), (24, 0), (25, 0)):
+                                 (13, 0), (24, 1), (25, 0)):
                 self._pardiso.set_iparm(index, value)
             self._analysed = False
+            # The two-level factors must be solved with the thread count they were made
+            # with (MKL gives a wrong solution otherwise: residual 1e2 instead of 1e-12
+            # here, factored on 2 threads and solved on 1, e.g. under a threadpoolctl
+            # limit). Every call of this solver runs on the count MKL had when it was made.
+            self._mkl = _mkl_threading(self._pardiso.libmkl)
+            self._threads = self._mkl.get_max_threads()
 
     def factorize(self, matrix: sp.csr_matrix) -> None:
         if not np.all(np.isfinite(matrix.data)):
@@ -158,7 +198,15 @@ class SparseSolver:
         self._analysed = True
 
     def _call(self, phase: int, b: np.ndarray) -> np.ndarray:
-        """One PARDISO call (pypardiso's ``_call_pardiso`` with the cached index arrays)."""
+        """One PARDISO call (pypardiso's ``_call_pardiso`` with the cached index arrays),
+        on the thread count of the factors."""
+        previous = self._mkl.set_local(self._threads)
+        try:
+            return self._call_pardiso(phase, b)
+        finally:
+            self._mkl.set_local(previous)
+
+    def _call_pardiso(self, phase: int, b: np.ndarray) -> np.ndarray:
         import ctypes
 
         p = self._pardiso

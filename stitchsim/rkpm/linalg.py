@@ -147,6 +147,9 @@ class SparseSolver:
         #: the key's row of ``_store`` (rows: solutions)
         self._cache: dict[bytes, int] = {}
         self._store: np.ndarray | None = None
+        #: (the columns of the last ``_cached_slots`` call, their slots): the same sparse
+        #: matrix object again, with no factorisation between, has the same slots
+        self._slots_memo: tuple[sp.spmatrix, np.ndarray] | None = None
         if self.backend == "pardiso":
             _locate_mkl_runtime()
             self._pardiso = _pypardiso.PyPardisoSolver(mtype=-2 if symmetric else 11)
@@ -172,6 +175,7 @@ class SparseSolver:
         if not np.all(np.isfinite(matrix.data)):
             raise FloatingPointError("non-finite entries in the stiffness matrix")
         self._cache.clear()
+        self._slots_memo = None
         self.needs_factor = False
         self.factorizations += 1
         if self.backend == "superlu":
@@ -283,7 +287,13 @@ class SparseSolver:
         now for the columns not yet seen since the last ``factorize``, duplicates once).
         Entries unused by this call are dropped when the cache holds more than 8 besides
         this call's, so it holds what the current constraints need (two columns per track
-        point) and little more."""
+        point) and little more. A caller passes the same matrix object only for the same
+        columns (a constraint set's E is constant): its slots are then reused without
+        hashing the columns again."""
+        memo = self._slots_memo
+        if memo is not None and memo[0] is columns:  # the same E again (a step's Newton)
+            return memo[1]
+        given = columns
         columns = sp.csc_matrix(columns)
         columns.sort_indices()
         keys = [columns.indices[a:b].tobytes() + columns.data[a:b].tobytes()
@@ -311,7 +321,9 @@ class SparseSolver:
             rows = np.fromiter((cache[key] for key in kept), dtype=np.int64, count=len(kept))
             self._store[:len(rows)] = self._store[rows]
             self._cache = cache = {key: i for i, key in enumerate(kept)}
-        return np.fromiter((cache[key] for key in keys), dtype=np.int64, count=len(keys))
+        slots = np.fromiter((cache[key] for key in keys), dtype=np.int64, count=len(keys))
+        self._slots_memo = (given, slots)
+        return slots
 
     def solve_cached(self, columns: sp.csc_matrix) -> np.ndarray:
         """K^-1 E (n, p) for sparse columns E, each column solved once per factorisation:

@@ -282,3 +282,22 @@ def test_a_damaged_result_file_is_one_input_error(plan, tmp_path):
     np.savez(bad, **arrays)
     with pytest.raises(InputError, match="bad.npz: damaged result file"):
         load_result(bad)
+
+
+def test_the_tip_point_solves_eq_10_as_levenberg_marquardt_does(mid_insertion, monkeypatch):
+    # Newton on the two equations of eq. 10 finds the root LM finds from the same start
+    import stitchsim.insertion.tip as tip_module
+    from stitchsim.needle import initial_tip_guess
+
+    tissue, state = mid_insertion
+    turn = state.turn_rad + tissue.turn * tissue.step_angle
+    tip = tip_module.find_new_tip(tissue, state, turn)
+    segment = tissue.radius * abs(turn - state.turn_rad)
+    u, _ = tissue.disc.evaluate(tip[None, :], tissue.disc.expand(state.d_free))
+    assert abs(np.linalg.norm(tip + u[0] - state.centre) - tissue.radius) <= 1e-12
+    assert abs(np.linalg.norm(tip - state.track.points[-1]) - segment) <= 1e-12
+    guess = initial_tip_guess(state.track.points[-1], state.turn_rad, turn, tissue.radius)
+    assert 0 < np.linalg.norm(tip - guess)  # a real solve, not the start
+    monkeypatch.setattr(tip_module, "_newton_root", lambda *args: None)  # LM only
+    by_lm = tip_module.find_new_tip(tissue, state, turn)
+    assert np.max(np.abs(tip - by_lm)) <= 1e-12

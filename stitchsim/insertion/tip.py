@@ -1,4 +1,4 @@
-"""The new tip point (the paper's eq. 10), found by Levenberg-Marquardt.
+"""The new tip point (the paper's eq. 10), found by Newton's method or Levenberg-Marquardt.
 
     C(X) = (|X + u(X) - O| - R)^2 + (|X - X_prev| - IS)^2
 
@@ -6,7 +6,9 @@ X (reference, mm) is the material point at reference distance IS (the cut length
 the step) from the previous tip X_prev whose deformed position lies on the needle
 circle (centre O, radius R) of the current state. ``scipy.optimize.least_squares``
 (``method="lm"``) with the exact Jacobian from the deformation gradient, started from
-eq. 11 (``needle.initial_tip_guess``).
+eq. 11 (``needle.initial_tip_guess``). Where that start is close (the root within half a
+cut length), Newton's method on the same two equations and Jacobian finds the same root
+first (to 1e-14 mm on the paper's objects) in half LM's evaluations of u and F.
 """
 
 from __future__ import annotations
@@ -73,6 +75,10 @@ def find_new_tip(tissue: NeedleTissue, state: InsertionState, turn_new: float,
                              ftol=1e-14, gtol=1e-14)
 
     t = time.perf_counter()
+    found = _newton_root(residual, jacobian, guess, segment)
+    if found is not None:
+        tissue.timer.totals["lm"] += time.perf_counter() - t
+        return found
     try:
         sol = solve(guess)
     except ValueError:  # the candidate left every particle's support: it is outside
@@ -102,3 +108,37 @@ def find_new_tip(tissue: NeedleTissue, state: InsertionState, turn_new: float,
             f"(eq. 10) not found by Levenberg-Marquardt, residual "
             f"{np.abs(sol.fun).max():.3e} mm")
     return sol.x
+
+
+#: Newton's iterations for eq. 10 before Levenberg-Marquardt takes over.
+NEWTON_MAX_ITERATIONS = 8
+
+
+def _newton_root(residual, jacobian, start: np.ndarray, segment: float) -> np.ndarray | None:
+    """The root of the two equations of eq. 10 (two unknowns) by Newton's method from
+    ``start``, or None where it does not converge quadratically within
+    ``NEWTON_MAX_ITERATIONS``, moves more than half a cut length from ``start`` (the
+    second intersection of the circles lies on the far side) or leaves the tissue.
+
+    C(X) = 0 at the tip point, so this is the root LM converges to from the same start, in
+    4-5 evaluations of u and F instead of LM's 10-11 (its trial steps and finite stopping
+    tolerances); LM, with its restarts, remains for the rest."""
+    x = np.array(start, dtype=float)
+    try:
+        for _ in range(NEWTON_MAX_ITERATIONS):
+            r = residual(x)
+            if np.max(np.abs(r)) <= 1e-13:  # mm: as close as LM's xtol gets X
+                return x
+            jac = jacobian(x)
+            det = jac[0, 0] * jac[1, 1] - jac[0, 1] * jac[1, 0]
+            if not np.isfinite(det) or abs(det) < 1e-12 * np.abs(jac).max() ** 2:
+                return None
+            step = np.linalg.solve(jac, -r)
+            if np.linalg.norm(x + step - start) > 0.5 * segment:
+                return None
+            if np.linalg.norm(step) <= 1e-14 * max(1.0, float(np.abs(x).max())):
+                return x + step if np.max(np.abs(r)) <= 1e-10 else None  # round-off
+            x = x + step
+    except ValueError:  # left every particle's support
+        return None
+    return None

@@ -15,7 +15,8 @@ may use, at most one per job)::
 jobs in this process, one after the other (no pool). Which worker runs a job never changes
 its result, but the BLAS/PARDISO thread count can, at round-off: the 10 x 10 block's exit
 error is 1.8884878807155232 mm with one MKL thread, ...5019 with two (each reproducible).
-Pass the same ``threads`` (e.g. 1) to get bitwise the same results for any ``workers``.
+The map functions therefore run every job on one thread by default (``threads=1``): bitwise
+the same results for any ``workers``; ``threads=None`` gives each worker cores // workers.
 Example::
 
     from stitchsim.pool import map_ordered
@@ -237,10 +238,12 @@ def process_pool(workers: int | None = None, threads: int | None = None
 
 
 def map_unordered(fn: Callable[[J], R], jobs: Iterable[J], workers: int | None = None,
-                  progress: Progress | None = None, threads: int | None = None
+                  progress: Progress | None = None, threads: int | None = 1
                   ) -> Iterator[tuple[int, R]]:
     """``(index, fn(job))`` for every job, as they finish (in job order with one worker);
-    ``threads`` per job: default cores // workers (all cores, uncapped, with one worker)."""
+    ``threads`` per job: default one, whatever the workers and the jobs, so that a study's
+    results are bitwise the same for any ``workers`` (MKL's PARDISO rounds differently on
+    one thread and on two); None: cores // workers (all cores, uncapped, with one worker)."""
     jobs = list(jobs)
     total = len(jobs)
     if not jobs:
@@ -265,7 +268,7 @@ def map_unordered(fn: Callable[[J], R], jobs: Iterable[J], workers: int | None =
 
 
 def map_ordered(fn: Callable[[J], R], jobs: Iterable[J], workers: int | None = None,
-                progress: Progress | None = None, threads: int | None = None) -> Iterator[R]:
+                progress: Progress | None = None, threads: int | None = 1) -> Iterator[R]:
     """``fn(job)`` for every job, in job order (each as soon as it and those before it are
     done); ``progress`` counts finished jobs."""
     ready: dict[int, R] = {}

@@ -12,11 +12,14 @@ every Newton iteration: ``[solver] linear_solver = "direct"``) in the same proce
 alternating with the new ones, and prints the ratio of the medians. ``--against DIR``
 does the same with another checkout of stitchsim (e.g. ``git worktree add /tmp/old
 HEAD~5``), each of its runs in a subprocess: the old code, not only its settings.
-``--memory`` adds one run under ``tracemalloc``: its peak, and the traced memory after
+Each run builds the tissue model anew; ``--warm`` reuses it after the first (the
+process's model cache, as a planner's or a study's later insertions do). ``--memory`` adds
+one run under ``tracemalloc``: its peak, and the traced memory after
 each step against the results stored so far (what a step may keep).
 
     python bench/insertion.py [SCENARIO.toml] [--plan none|open-loop] [--repeat N]
         [--baseline] [--against DIR [--against-env KEY=VALUE]] [--spacing MM] [--memory]
+        [--warm]
 """
 
 from __future__ import annotations
@@ -87,9 +90,15 @@ def _planner(name: str):
     return OpenLoopPlanner()
 
 
-def run_here(scenario, plan: str, progress=None) -> Run:
-    """One insertion in this process; counts from the tissue's solver."""
+def run_here(scenario, plan: str, progress=None, warm: bool = False) -> Run:
+    """One insertion in this process; counts from the tissue's solver. The tissue model is
+    built anew (``warm``: taken from the process's cache where an earlier run built it, as
+    the later insertions of a planner or a study do)."""
     import stitchsim.insertion.loop as loop
+    from stitchsim.insertion.problem import clear_tissue_models
+
+    if not warm:
+        clear_tissue_models()
 
     seen = {}
 
@@ -203,15 +212,18 @@ def main() -> None:
     parser.add_argument("--spacing", type=float, default=None,
                         help="background spacing (mm); the needle zone's stays")
     parser.add_argument("--memory", action="store_true")
+    parser.add_argument("--warm", action="store_true",
+                        help="reuse the tissue model after the first run (no set-up), as a "
+                             "planner's or a study's later insertions do")
     args = parser.parse_args()
     scenario = _scenario(args.scenario, args.spacing)
     old = dataclasses.replace(scenario, solver=dataclasses.replace(scenario.solver,
                                                                    linear_solver="direct"))
     new_runs, base_runs, other_runs = [], [], []
     for _ in range(args.repeat):
-        new_runs.append(run_here(scenario, args.plan))
+        new_runs.append(run_here(scenario, args.plan, warm=args.warm))
         if args.baseline:
-            base_runs.append(run_here(old, args.plan))
+            base_runs.append(run_here(old, args.plan, warm=args.warm))
         if args.against:
             other_runs.append(run_other(args.against, args.scenario, args.plan, args.spacing,
                                         dict(kv.split("=", 1) for kv in args.against_env)))

@@ -301,3 +301,22 @@ def test_the_tip_point_solves_eq_10_as_levenberg_marquardt_does(mid_insertion, m
     monkeypatch.setattr(tip_module, "_newton_root", lambda *args: None)  # LM only
     by_lm = tip_module.find_new_tip(tissue, state, turn)
     assert np.max(np.abs(tip - by_lm)) <= 1e-12
+
+
+def test_insertions_of_one_tissue_share_its_model_and_give_the_same_result():
+    from stitchsim.insertion.problem import clear_tissue_models, tissue_model
+
+    clear_tissue_models()
+    scenario = small_block()
+    cold = simulate(scenario)
+    model = tissue_model(scenario)
+    warm = simulate(scenario)
+    assert tissue_model(scenario) is model  # built once
+    assert warm.timing_s["setup"] < cold.timing_s["setup"]
+    np.testing.assert_array_equal(warm.displacement_field.coefficients,
+                                  cold.displacement_field.coefficients)
+    # another material is another model (its stiffness is in the discretisation)
+    softer = dataclasses.replace(scenario, tissue=dataclasses.replace(
+        scenario.tissue, mu_MPa=0.5 * scenario.tissue.mu_MPa))
+    assert tissue_model(softer) is not model
+    assert tissue_model(softer).discretization.material.mu != model.discretization.material.mu

@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -67,6 +68,37 @@ def build_tissue(scenario: Scenario) -> RKPMModel:
     if t.supported_edge != "none":
         model.support_edge(t.supported_edge, t.support_stiffness_MPa_per_mm)
     return model
+
+
+#: Tissue models kept per process (``tissue_model``): the most recent this many.
+MODEL_CACHE_SIZE = 2
+_MODELS: OrderedDict[tuple, RKPMModel] = OrderedDict()
+
+
+def tissue_model(scenario: Scenario) -> RKPMModel:
+    """``build_tissue(scenario)`` with its discretisation built, shared by the insertions
+    of one process on the same tissue (same ``[tissue]`` table and needle zones: Table 1's
+    three runs of an object, an optimiser's or a planner's insertions), the
+    ``MODEL_CACHE_SIZE`` most recent kept. The model is never changed after it is built
+    (the discretisation's lazily built product operators are the same for every caller),
+    so sharing it changes no result; ``clear_tissue_models`` empties the cache (a benchmark
+    of the set-up)."""
+    key = (scenario.tissue, tuple(needle_zones(scenario)))
+    model = _MODELS.get(key)
+    if model is None:
+        model = build_tissue(scenario)
+        model.discretization  # noqa: B018 (build it now: the set-up's time)
+        _MODELS[key] = model
+        while len(_MODELS) > MODEL_CACHE_SIZE:
+            _MODELS.popitem(last=False)
+    else:
+        _MODELS.move_to_end(key)
+    return model
+
+
+def clear_tissue_models() -> None:
+    """Forget the tissue models ``tissue_model`` keeps."""
+    _MODELS.clear()
 
 
 class Timer:
@@ -120,7 +152,7 @@ class NeedleTissue:
         started = time.perf_counter()
         self.scenario = scenario
         self.timer = Timer()
-        self.model = build_tissue(scenario)
+        self.model = tissue_model(scenario)
         self.disc: Discretization = self.model.discretization
         self.assemble = self.timer.wrap("assembly", self.disc.assemble)
         self.stiffness_from_moduli = self.timer.wrap("assembly", self.disc.stiffness_from_moduli)

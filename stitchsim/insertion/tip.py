@@ -74,40 +74,44 @@ def find_new_tip(tissue: NeedleTissue, state: InsertionState, turn_new: float,
         return least_squares(residual, start, jac=jacobian, method="lm", xtol=1e-14,
                              ftol=1e-14, gtol=1e-14)
 
+    def search() -> np.ndarray:
+        found = _newton_root(residual, jacobian, guess, segment)
+        if found is not None:
+            return found
+        try:
+            sol = solve(guess)
+        except ValueError:  # the candidate left every particle's support: it is outside
+            return guess
+        if np.max(np.abs(sol.fun)) > 1e-8:
+            # LM stalled in a local minimum of C (a strongly distorted pull-back of the
+            # circle): start again from points at distance IS around the last tip, nearest
+            # the guess first
+            step = guess - prev_tip
+            angles = [a for k in range(1, RESTARTS + 1) for a in (k, -k)]
+            for angle in np.radians(RESTART_DEGREES) * np.array(angles, dtype=float):
+                c, s = np.cos(angle), np.sin(angle)
+                start = prev_tip + segment * np.array([c * step[0] - s * step[1],
+                                                       s * step[0] + c * step[1]]) / max(
+                    np.linalg.norm(step), 1e-300)
+                try:
+                    retry = solve(start)
+                except ValueError:
+                    continue
+                if np.max(np.abs(retry.fun)) <= 1e-8:
+                    sol = retry
+                    break
+        if np.max(np.abs(sol.fun)) > 1e-8:
+            raise ConvergenceError(
+                f"{tissue.scenario.source}: step {len(state.track)}: new tip point "
+                f"(eq. 10) not found by Levenberg-Marquardt, residual "
+                f"{np.abs(sol.fun).max():.3e} mm")
+        return sol.x
+
     t = time.perf_counter()
-    found = _newton_root(residual, jacobian, guess, segment)
-    if found is not None:
-        tissue.timer.totals["lm"] += time.perf_counter() - t
-        return found
     try:
-        sol = solve(guess)
-    except ValueError:  # the candidate left every particle's support: it is outside
+        return search()
+    finally:
         tissue.timer.totals["lm"] += time.perf_counter() - t
-        return guess
-    if np.max(np.abs(sol.fun)) > 1e-8:
-        # LM stalled in a local minimum of C (a strongly distorted pull-back of the circle):
-        # start again from points at distance IS around the last tip, nearest the guess first
-        step = guess - prev_tip
-        angles = [a for k in range(1, RESTARTS + 1) for a in (k, -k)]
-        for angle in np.radians(RESTART_DEGREES) * np.array(angles, dtype=float):
-            c, s = np.cos(angle), np.sin(angle)
-            start = prev_tip + segment * np.array([c * step[0] - s * step[1],
-                                                   s * step[0] + c * step[1]]) / max(
-                np.linalg.norm(step), 1e-300)
-            try:
-                retry = solve(start)
-            except ValueError:
-                continue
-            if np.max(np.abs(retry.fun)) <= 1e-8:
-                sol = retry
-                break
-    tissue.timer.totals["lm"] += time.perf_counter() - t
-    if np.max(np.abs(sol.fun)) > 1e-8:
-        raise ConvergenceError(
-            f"{tissue.scenario.source}: step {len(state.track)}: new tip point "
-            f"(eq. 10) not found by Levenberg-Marquardt, residual "
-            f"{np.abs(sol.fun).max():.3e} mm")
-    return sol.x
 
 
 #: Newton's iterations for eq. 10 before Levenberg-Marquardt takes over.

@@ -91,16 +91,6 @@ class _MKLThreads:
         return int(self._set_local(int(threads)))
 
 
-_MKL_THREADS: dict[int, _MKLThreads] = {}
-
-
-def _mkl_threading(lib) -> _MKLThreads:
-    key = id(lib)
-    if key not in _MKL_THREADS:
-        _MKL_THREADS[key] = _MKLThreads(lib)
-    return _MKL_THREADS[key]
-
-
 def available_backends() -> list[str]:
     """Linear-solver backends usable on this machine, fastest first."""
     return (["pardiso"] if _HAVE_PARDISO else []) + ["superlu"]
@@ -168,7 +158,7 @@ class SparseSolver:
             # with (MKL gives a wrong solution otherwise: residual 1e2 instead of 1e-12
             # here, factored on 2 threads and solved on 1, e.g. under a threadpoolctl
             # limit). Every call of this solver runs on the count MKL had when it was made.
-            self._mkl = _mkl_threading(self._pardiso.libmkl)
+            self._mkl = _MKLThreads(self._pardiso.libmkl)
             self._threads = self._mkl.get_max_threads()
 
     def factorize(self, matrix: sp.csr_matrix) -> None:

@@ -194,8 +194,8 @@ class Discretization:
             grad_test[row, col_slot, 1] = ty.data[entry]
             self._buckets.append({"cells": cells, "support": support, "grad": grad,
                                   "grad_test": grad_test})
-        self._test_x_t = tx.T.tocsr()
-        self._test_y_t = ty.T.tocsr()
+        # [G_test,x^T G_test,y^T] (N, 2 cells): f_a = this @ [P_a0; P_a1]
+        self._test_t = sp.hstack([tx.T, ty.T], format="csr")
         self.stabilization = float(stabilization)
         # constant quadratic terms: (particle-level matrix, displacement components it acts on)
         self._constant_terms: list[tuple[sp.csr_matrix, tuple[int, ...]]] = []
@@ -205,6 +205,7 @@ class Discretization:
             self._constant_terms.append(self._foundation_matrix(edge, stiffness))
         self._build_pattern()
         self._product_operators = None  # built at the first ``tangent_product``
+        self._moduli_by_cell: tuple[np.ndarray, np.ndarray] | None = None  # (A, A^T)
 
     def _stabilization_matrix(self) -> sp.csr_matrix:
         """alpha mu sum_k A_k (D_k^T D_k) per displacement component, particle level (N, N)."""
@@ -248,10 +249,25 @@ class Discretization:
         return sum(0.5 * float(d_full[:, a] @ (m @ d_full[:, a]))
                    for m, comps in self._constant_terms for a in comps)
 
-    def _add_constant_force(self, f_full: np.ndarray, d_full: np.ndarray) -> None:
+    def _add_constant_force(self, f_full: np.ndarray, d_full: np.ndarray) -> float:
+        """f_a += M d_a for each constant term; returns their energy sum 1/2 d_a . M d_a."""
+        energy = 0.0
         for m, comps in self._constant_terms:
             for a in comps:
-                f_full[:, a] += m @ d_full[:, a]
+                d_a = np.ascontiguousarray(d_full[:, a])
+                force = m @ d_a
+                f_full[:, a] += force
+                energy += 0.5 * float(d_a @ force)
+        return energy
+
+    def _test_product(self, P: np.ndarray) -> np.ndarray:
+        """sum_c P_c g^test_cI (N, 2) for stresses P (cells, 2, 2) [c, a, K], one component
+        at a time (a CSR product with a contiguous vector: 2-5x faster than with (n, 2))."""
+        by_component = np.ascontiguousarray(P.transpose(1, 2, 0)).reshape(2, -1)  # a; K c
+        f = np.empty((self._test_t.shape[0], 2))
+        for a in range(2):
+            f[:, a] = self._test_t @ by_component[a]
+        return f
 
     def _transformation(self) -> sp.csr_matrix:
         """T (N, n_free) at particle level: d = T d_F (same for both components)."""
@@ -462,8 +478,10 @@ class Discretization:
     def displacement_gradient(self, d_full: NDArray[np.float64]) -> np.ndarray:
         """Smoothed grad_X u at every cell (N, 2, 2): [c, i, J] = du_i/dX_J."""
         grad_u = np.empty((len(self.particles), 2, 2))
-        grad_u[:, :, 0] = self._grad_trial[0] @ d_full
-        grad_u[:, :, 1] = self._grad_trial[1] @ d_full
+        d_by_component = d_full.T.copy()  # contiguous vectors: see ``_test_product``
+        for i in range(2):
+            for J in range(2):
+                grad_u[:, i, J] = self._grad_trial[J] @ d_by_component[i]
         return grad_u
 
     def strain_energy(self, d_full: NDArray[np.float64]) -> float:
@@ -476,7 +494,7 @@ class Discretization:
         """f_int,I = sum_c A_c P_c g^test_cI in the full space (N, 2), N per mm thickness."""
         _, _, P = self.material.stress(self.displacement_gradient(d_full))
         P = P * self.integration.areas[:, None, None]
-        f = self._test_x_t @ P[:, :, 0] + self._test_y_t @ P[:, :, 1]
+        f = self._test_product(P)
         self._add_constant_force(f, d_full)
         return f
 
@@ -495,10 +513,9 @@ class Discretization:
         areas = self.integration.areas
         energy = float(areas @ W)
         Pa = P * areas[:, None, None]
-        f_full = self._test_x_t @ Pa[:, :, 0] + self._test_y_t @ Pa[:, :, 1]
+        f_full = self._test_product(Pa)
         if self._constant_terms:
-            self._add_constant_force(f_full, d_full)
-            energy += self._constant_energy(d_full)
+            energy += self._add_constant_force(f_full, d_full)
         f_red = self.reduce(f_full)
         if not tangent:
             return Assembly(f_red, f_full, None, energy, *jac_info)
@@ -554,26 +571,31 @@ class Discretization:
             self._product_operators = self._build_product_operators()
         grad_op, test_op, constant = self._product_operators
         n = len(self.particles)
-        v = np.asarray(v_free, dtype=float).reshape(-1, 2)
-        gv = grad_op @ v  # rows L n + c: d v_b / dX_L at cell c, columns b
-        grad_v = np.stack([gv[:n], gv[n:]], axis=2).reshape(n, 4)  # (c, b L)
-        # (c, a, K); einsum: 2.4x faster than a batched matmul of 4 x 4 by 4 x 1, same sums
-        dP = np.einsum("cij,cj->ci", A.reshape(n, 4, 4), grad_v).reshape(n, 2, 2)
-        out = test_op @ np.concatenate([dP[:, :, 0], dP[:, :, 1]])
+        # one component at a time, each a contiguous vector: SciPy's product of a CSR matrix
+        # and an (n, 2) array is 2-5x slower than two single-vector products
+        v = np.asarray(v_free, dtype=float).reshape(-1, 2).T.copy()  # (2, n_free): b, J
+        grad_v = np.empty((2, 2 * n))
+        for b in range(2):
+            grad_v[b] = grad_op @ v[b]  # rows L n + c: d v_b / dX_L at cell c
+        if self._moduli_by_cell is None or self._moduli_by_cell[0] is not A:
+            # A as (a K, b L, c), kept for the products with the same A: 4x faster sums
+            self._moduli_by_cell = (A, np.ascontiguousarray(A.reshape(n, 4, 4).transpose(1, 2, 0)))
+        # dP[a K, c] = sum_{b L} A[c, a K, b L] grad_v[b L, c]
+        dP = np.einsum("ijc,jc->ic", self._moduli_by_cell[1], grad_v.reshape(4, n))
+        out = np.empty_like(v)
+        for a in range(2):
+            out[a] = test_op @ dP[2 * a:2 * a + 2].ravel()  # rows K n + c
         for matrix, comps in constant:
-            if comps == (0, 1):
-                out += matrix @ v  # both components in one product
-                continue
             for a in comps:
-                out[:, a] += matrix @ v[:, a]
-        return out.ravel()
+                out[a] += matrix @ v[a]
+        return out.T.ravel()
 
     def _build_product_operators(self):
         """(G T (2N, n_free): trial gradients of free coefficients, x then y rows; T^T
         G_test^T (n_free, 2N); the constant terms T^T M T on their components)."""
         T = self._transformation()
         grad_op = sp.vstack([self._grad_trial[0] @ T, self._grad_trial[1] @ T]).tocsr()
-        test_op = (T.T @ sp.hstack([self._test_x_t, self._test_y_t])).tocsr()
+        test_op = (T.T @ self._test_t).tocsr()
         constant = [((T.T @ m @ T).tocsr(), comps) for m, comps in self._constant_terms]
         return grad_op, test_op, constant
 

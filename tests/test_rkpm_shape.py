@@ -56,6 +56,25 @@ def test_gradients_are_exact_not_finite_differences(jittered_shape, rng):
         assert np.abs(fd - grad).max() < 1e-7 * scale
 
 
+def test_interpolate_is_the_shape_function_products(jittered_shape, rng):
+    """``interpolate`` (the tip search's path, no sparse matrices) gives evaluate's sums,
+    and reproduces a linear field and its gradient exactly."""
+    pts = rng.uniform([0, 0], [W, H], size=(25, 2))
+    d = rng.standard_normal((jittered_shape.n_particles, 2))
+    sv = jittered_shape.evaluate(pts, gradients=True)
+    u, grad = jittered_shape.interpolate(pts, d, gradients=True)
+    assert grad.shape == (25, 2, 2)
+    assert np.abs(u - sv.values @ d).max() < 1e-14 * np.abs(d).max()
+    assert np.abs(grad[:, :, 0] - sv.grad_x @ d).max() < 1e-13 * np.abs(d).max()
+    assert np.abs(grad[:, :, 1] - sv.grad_y @ d).max() < 1e-13 * np.abs(d).max()
+    A = np.array([[0.3, -1.2], [0.7, 0.4]])
+    X = jittered_shape.particles
+    u_lin, grad_lin = jittered_shape.interpolate(pts[:1], X @ A.T + [1.0, -2.0], True)
+    assert np.abs(u_lin - (pts[:1] @ A.T + [1.0, -2.0])).max() < 1e-10
+    assert np.abs(grad_lin[0] - A).max() < 1e-9
+    assert jittered_shape.interpolate(pts, d)[1] is None
+
+
 def test_shape_functions_do_not_interpolate(jittered_shape):
     """Why the clamp needs a proper method: N_I(X_J) != delta_IJ."""
     X = jittered_shape.particles

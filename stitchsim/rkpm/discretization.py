@@ -603,12 +603,7 @@ class Discretization:
     def evaluate(self, points: NDArray[np.float64], d_full: NDArray[np.float64],
                  gradients: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
         """u (n, 2) mm at reference points and, optionally, F (n, 2, 2) there."""
-        sv = self.shape.evaluate(points, gradients=gradients)
-        u = sv.values @ d_full
-        if not gradients:
+        u, grad_u = self.shape.interpolate(points, d_full, gradients=gradients)
+        if grad_u is None:
             return u, None
-        F = np.empty((len(u), 2, 2))
-        F[:, :, 0] = sv.grad_x @ d_full
-        F[:, :, 1] = sv.grad_y @ d_full
-        F += np.eye(2)
-        return u, F
+        return u, grad_u + np.eye(2)

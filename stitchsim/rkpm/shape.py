@@ -101,6 +101,35 @@ class RKShapeFunctions:
     def evaluate(self, points: NDArray[np.float64], gradients: bool = False) -> ShapeValues:
         """Shape functions (and optionally their gradients) at reference points (n, 2) mm."""
         points = np.atleast_2d(np.asarray(points, dtype=float))
+        indptr, i_idx, values, grads = self._pair_values(points, gradients)
+        shape = (len(points), self.n_particles)
+        to_csr = lambda data: sp.csr_matrix((data, i_idx, indptr), shape=shape)  # noqa: E731
+        if not gradients:
+            return ShapeValues(to_csr(values))
+        return ShapeValues(to_csr(values), to_csr(grads[0]), to_csr(grads[1]))
+
+    def interpolate(self, points: NDArray[np.float64], coefficients: NDArray[np.float64],
+                    gradients: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
+        """u(X_p) = sum_I N_I(X_p) d_I (n, c) for coefficients d (N, c) and, optionally,
+        grad u (n, c, 2) [p, i, J] = du_i/dX_J: ``evaluate``'s products without its sparse
+        matrices (whose construction costs more than the sums for a few points, as in the
+        tip search)."""
+        points = np.atleast_2d(np.asarray(points, dtype=float))
+        indptr, i_idx, values, grads = self._pair_values(points, gradients)
+        d = np.asarray(coefficients, dtype=float)[i_idx]  # (pairs, c)
+        starts = indptr[:-1]
+        u = np.add.reduceat(values[:, None] * d, starts, axis=0)
+        if not gradients:
+            return u, None
+        grad = np.stack([np.add.reduceat(g[:, None] * d, starts, axis=0) for g in grads],
+                        axis=2)
+        return u, grad
+
+    def _pair_values(self, points: np.ndarray, gradients: bool
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[np.ndarray]]:
+        """(CSR row pointer over the points, particle of each pair, N_I(X_p) per pair, and
+        with ``gradients`` [dN_I/dX, dN_I/dY] per pair) for the (point, particle) pairs of
+        ``neighbour_pairs`` (sorted by point)."""
         n_points = len(points)
         p_idx, i_idx = self.neighbour_pairs(points)
         a = self.dilation[i_idx]
@@ -140,12 +169,10 @@ class RKShapeFunctions:
         b_pair = correction[p_idx]
         bh = np.einsum("pk,pk->p", b_pair, basis)
         values = bh * phi
-        shape = (n_points, self.n_particles)
         # p_idx is sorted, so the CSR row pointer follows from the counts.
         indptr = np.concatenate([[0], np.cumsum(counts)])
-        to_csr = lambda data: sp.csr_matrix((data, i_idx, indptr), shape=shape)  # noqa: E731
         if not gradients:
-            return ShapeValues(to_csr(values))
+            return indptr, i_idx, values, []
 
         grads = []
         for k, dphi in ((1, dphi_x), (2, dphi_y)):
@@ -161,8 +188,8 @@ class RKShapeFunctions:
                 + np.einsum("pk,pk->p", b_pair, dbasis) * phi
                 + bh * dphi
             )
-            grads.append(to_csr(dvalues))
-        return ShapeValues(to_csr(values), grads[0], grads[1])
+            grads.append(dvalues)
+        return indptr, i_idx, values, grads
 
 
 def _condition_bound(moment: np.ndarray) -> np.ndarray:

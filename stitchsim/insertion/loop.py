@@ -8,7 +8,7 @@ Each cut step n = 1, 2, ...:
 2. the new tip material point (eq. 10, ``tip.find_new_tip``);
 3. the driver (a planner, a path, or a fixed centre) chooses the needle centre;
 4. the equilibrium with every track point on the needle's arc (``problem``), warm-started
-   by linear extrapolation of the last two steps.
+   by the last increment moved with the tip (``predictor``).
 
 The cut steps end when the next tip point would lie within ``needle.breakthrough_mm`` of
 the top edge. A step that fails with its tip that close to the surface (within
@@ -33,6 +33,7 @@ import numpy as np
 
 from stitchsim.errors import ConvergenceError, InsertionEnded
 from stitchsim.insertion.grasp import Grasp, spec_offset
+from stitchsim.insertion.predictor import step_guess
 from stitchsim.insertion.problem import Equilibrium, NeedleTissue, NeedleTrack, solve_equilibrium
 from stitchsim.insertion.result import InsertionResult, PlanReport, StepRecord
 from stitchsim.insertion.state import InsertionState
@@ -234,8 +235,9 @@ class InsertionLoop:
         tip_load = tissue.tip_load(tip, len(track) - 1)
         if kind == "exit":
             tip_load = tip_load.scaled(0.0)
-        history = state.history  # linear extrapolation of the last two steps
-        guess = history[-1] if len(history) < 2 else 2.0 * history[-1] - history[-2]
+        # a cut step's last increment moves with the tip; creep and exit extrapolate linearly
+        guess = step_guess(tissue.disc, state.history,
+                           state.track.points[-1] if kind == "cut" else None, tip)
         where = f"{sc.source}: insertion step {n}"
         cache: dict[tuple, Equilibrium] = {}
         offset = self.driver.grasp_offset(n, kind, creep_index, turn_new)

@@ -63,6 +63,13 @@ class RKShapeFunctions:
         self.dilation = np.broadcast_to(np.asarray(dilation, dtype=float), (n,)).copy()
         self._tree = cKDTree(self.particles)
         self._max_dilation = float(self.dilation.max())
+        # particles grouped by dilation (a refined model has a few values), a tree each: a
+        # few points query each group at its own radius, not all at the largest (which
+        # near the needle returned 10x the pairs kept)
+        values = np.unique(self.dilation)
+        self._dilation_groups = [] if len(values) > 8 else [
+            (float(a), members, cKDTree(self.particles[members]))
+            for a in values for members in [np.flatnonzero(self.dilation == a)]]
 
     @property
     def n_particles(self) -> int:
@@ -76,12 +83,18 @@ class RKShapeFunctions:
         points = np.atleast_2d(np.asarray(points, dtype=float))
         if len(points) <= 256:
             # fewer points than a tenth of the particles (a track point, the tip search, a
-            # tip load's bump): the particle tree's ball query per point, no tree of points
-            found = self._tree.query_ball_point(points, self._max_dilation, p=np.inf)
-            point_idx = np.repeat(np.arange(len(points), dtype=np.int64),
-                                  [len(f) for f in found])
-            particle_idx = np.fromiter(itertools.chain.from_iterable(found), dtype=np.int64,
-                                       count=len(point_idx))
+            # tip load's bump): the particle trees' ball query per point, no tree of points
+            groups = self._dilation_groups or [(self._max_dilation, None, self._tree)]
+            point_parts, particle_parts = [], []
+            for a, members, tree in groups:
+                found = tree.query_ball_point(points, a, p=np.inf)
+                counts = np.fromiter(map(len, found), dtype=np.int64, count=len(found))
+                point_parts.append(np.repeat(np.arange(len(points), dtype=np.int64), counts))
+                local = np.fromiter(itertools.chain.from_iterable(found), dtype=np.int64,
+                                    count=int(counts.sum()))
+                particle_parts.append(local if members is None else members[local])
+            point_idx = np.concatenate(point_parts)
+            particle_idx = np.concatenate(particle_parts)
         else:
             # many points (the integration points): each particle's own support square
             # queried on a tree of the points (3x faster than a tree-tree distance matrix

@@ -64,7 +64,7 @@ def step_guess(disc: Discretization, history: Sequence[np.ndarray],
         return guess
     weight = cubic_bspline(distance[near] / radius_mm)[0] / cubic_bspline(np.zeros(1))[0]
     moved_from = np.clip(X[near] - shift, 0.0, [disc.width, disc.height])
-    increment_full = disc.expand(d_n) - disc.expand(d_prev)
+    increment_full = disc.expand(increment, load_factor=0.0)  # T Dd: no prescribed part
     moved, _ = disc.shape.interpolate(moved_from, increment_full)
     guess[near] += weight[:, None] * (moved - increment[near])
     return guess

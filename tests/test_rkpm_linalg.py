@@ -47,3 +47,21 @@ def test_symmetric_and_general_factors_solve_the_same_system(backend: str) -> No
         solver = SparseSolver(backend, symmetric=symmetric)
         solver.factorize(matrix)
         np.testing.assert_allclose(solver.solve(rhs), reference, rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.skipif("pardiso" not in available_backends(), reason="needs pypardiso (MKL)")
+@pytest.mark.parametrize("symmetric", [True, False])
+def test_single_precision_factors_solve_to_single_precision(symmetric: bool) -> None:
+    # a preconditioner's factors: float64 in and out, about 1e-7 relative inside (float32
+    # rounding), not the 1e-15 of double-precision factors
+    matrix = _laplacian(30)
+    rhs = np.sin(np.arange(matrix.shape[0], dtype=float))
+    solver = SparseSolver("pardiso", symmetric=symmetric, single_precision=True)
+    for scale in (1.0, 3.0):  # a second factorisation reads the new values
+        solver.factorize(scale * matrix)
+        one = solver.solve(rhs)
+        several = solver.solve(np.column_stack([rhs, -rhs]))
+        assert one.dtype == several.dtype == np.float64
+        for x, b in ((one, rhs), (several[:, 1], -rhs)):
+            residual = np.linalg.norm(scale * matrix @ x - b) / np.linalg.norm(b)
+            assert 1e-12 < residual < 1e-5

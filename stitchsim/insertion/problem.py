@@ -123,8 +123,8 @@ class Timer:
 class _TimedSolver(SparseSolver):
     """A SparseSolver whose factorize / solve time goes to a ``Timer``."""
 
-    def __init__(self, timer: Timer, symmetric: bool):
-        super().__init__(symmetric=symmetric)
+    def __init__(self, timer: Timer, symmetric: bool, single_precision: bool = False):
+        super().__init__(symmetric=symmetric, single_precision=single_precision)
         self._timer = timer
 
     def factorize(self, matrix: sp.csr_matrix) -> None:
@@ -170,8 +170,10 @@ class NeedleTissue:
         #: lazy linearisations (the tangent applied matrix-free, assembled on demand)
         self.lazy = scenario.solver.linear_solver == "krylov"
         # the Krylov path's preconditioner factors the tangent's symmetric part (the
-        # clamp's Petrov-Galerkin term is K's only asymmetry, 1e-3 of its entries)
-        self.solver = _TimedSolver(self.timer, symmetric=self.disc.symmetric or self.lazy)
+        # clamp's Petrov-Galerkin term is K's only asymmetry, 1e-3 of its entries), in
+        # single precision: a preconditioner needs no more (see SparseSolver)
+        self.solver = _TimedSolver(self.timer, symmetric=self.disc.symmetric or self.lazy,
+                                   single_precision=self.lazy)
         self.centre0 = np.array([scenario.bite.centre_x_mm, t.height_mm])
         self.theta0 = 0.0 if self.turn < 0 else math.pi
         self.entry = np.array(scenario.entry_point_mm)

@@ -114,11 +114,17 @@ class SparseSolver:
     ``factorize(K)`` takes the full (both triangles) CSR matrix with sorted indices;
     ``solve(b)`` solves K x = b for one (n,) or several (n, m) right-hand sides.
     ``symmetric=True`` promises K = K^T (only the upper triangle is then used).
+    ``single_precision=True`` (PARDISO only; SuperLU ignores it) factors and solves in
+    single precision (iparm 28): solutions to about 1e-5 relative, for a preconditioner
+    (the Krylov path's GMRES on the exact tangent needs no more: 473 GMRES iterations on
+    the 10x10 insertion either way), at 10-15 % less time per solve.
     """
 
-    def __init__(self, backend: str | None = None, symmetric: bool = True):
+    def __init__(self, backend: str | None = None, symmetric: bool = True,
+                 single_precision: bool = False):
         self.backend = backend or default_backend()
         self.symmetric = symmetric
+        self.single_precision = bool(single_precision)
         if self.backend not in available_backends():
             raise ValueError(f"linear solver backend {self.backend!r} is not available")
         self._pattern: tuple[np.ndarray, np.ndarray] | None = None
@@ -151,7 +157,8 @@ class SparseSolver:
             # weighted matching (11, 13) are for saddle-point matrices; ours are not,
             # and they cost 8-15 % here.
             for index, value in ((1, 1), (2, 2), (10, 8 if symmetric else 13), (11, 0),
-                                 (13, 0), (24, 1), (25, 0)):
+                                 (13, 0), (24, 1), (25, 0),
+                                 (28, 1 if self.single_precision else 0)):
                 self._pardiso.set_iparm(index, value)
             self._analysed = False
             # The two-level factors must be solved with the thread count they were made
@@ -188,6 +195,9 @@ class SparseSolver:
             # makes them at every call: two 1 MB copies, 6 of the 9 ms of a solve here)
             self._one_based = (self._upper.indptr.astype(np.int32) + 1,
                                self._upper.indices.astype(np.int32) + 1)
+        # the values PARDISO reads, in the factors' precision (converted once per factorisation)
+        self._values = self._upper.data.astype(np.float32 if self.single_precision
+                                               else np.float64, copy=False)
         self._call(22 if self._analysed else 12, np.zeros((matrix.shape[0], 1)))
         self._analysed = True
 
@@ -206,7 +216,9 @@ class SparseSolver:
         p = self._pardiso
         A = self._upper
         ia, ja = self._one_based
-        b = np.asfortranarray(b, dtype=float)
+        data = self._values
+        dtype = data.dtype
+        b = np.asfortranarray(b, dtype=dtype)
         x = np.zeros_like(b)
         error = ctypes.c_int32(0)
         i32 = ctypes.POINTER(ctypes.c_int32)
@@ -216,14 +228,14 @@ class SparseSolver:
             return ctypes.byref(ctypes.c_int32(value))
 
         p._mkl_pardiso(p.pt.ctypes.data_as(ctypes.POINTER(p._pt_type[0])), c(1), c(1),
-                       c(p.mtype), c(phase), c(A.shape[0]), A.data.ctypes.data_as(f64),
+                       c(p.mtype), c(phase), c(A.shape[0]), data.ctypes.data_as(f64),
                        ia.ctypes.data_as(i32), ja.ctypes.data_as(i32),
                        p.perm.ctypes.data_as(i32), c(1 if b.ndim == 1 else b.shape[1]),
                        p.iparm.ctypes.data_as(i32), c(0), b.ctypes.data_as(f64),
                        x.ctypes.data_as(f64), ctypes.byref(error))
         if error.value != 0:
             raise _pypardiso.pardiso_wrapper.PyPardisoError(error.value)
-        return x
+        return x if dtype == np.float64 else x.astype(np.float64)
 
     def factorize_symmetric_part(self, matrix: sp.csr_matrix) -> None:
         """Factor (K + K^T) / 2 of a structurally symmetric K (a symmetric solver only):

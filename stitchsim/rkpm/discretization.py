@@ -311,8 +311,7 @@ class Discretization:
         # them too and never changes during a simulation.
         # (supports are open squares: strictly closer than a_I + a_J)
         a = self.shape.dilation
-        pairs = self.shape._tree.query_pairs(2.0 * float(a.max()), p=np.inf,
-                                             output_type="ndarray")
+        pairs = self._support_pairs()
         gap = np.abs(self.particles[pairs[:, 0]] - self.particles[pairs[:, 1]]).max(axis=1)
         pairs = pairs[gap < (a[pairs[:, 0]] + a[pairs[:, 1]]) * (1 - 1e-12)]
         pi = np.concatenate([pairs[:, 0], pairs[:, 1], np.arange(len(self.particles))])
@@ -347,7 +346,7 @@ class Discretization:
             cols_p.append(nc2.ravel())
         prow = np.concatenate(rows_p)
         pcol = np.concatenate(cols_p)
-        pair_key = np.unique(prow * self.n_free + pcol)
+        pair_key = _sorted_unique(prow * self.n_free + pcol)
         prow, pcol = pair_key // self.n_free, pair_key % self.n_free
         # expand particle pairs to 2x2 dof blocks
         a = np.array([0, 0, 1, 1])
@@ -373,6 +372,9 @@ class Discretization:
         off_bb = off_bf + n_fb
         dump = off_bb + (2 * k) ** 2
         self._split = (off_fb, off_bf, off_bb, dump)
+        a5 = np.arange(2)[None, None, :, None, None]
+        b5 = np.arange(2)[None, None, None, :, None]
+        row_length = np.diff(self._pattern_indptr)[0::2]  # of dof rows 2p and 2p + 1 alike
         for bucket in self._buckets:
             fidx, bidx = bucket["fidx"], bucket["bidx"]
             n_cells, width = fidx.shape
@@ -381,19 +383,25 @@ class Discretization:
             fj5 = np.broadcast_to(fidx[:, None, None, None, :], shape5)
             bi5 = np.broadcast_to(bidx[:, :, None, None, None], shape5)
             bj5 = np.broadcast_to(bidx[:, None, None, None, :], shape5)
-            a5 = np.broadcast_to(np.arange(2)[None, None, :, None, None], shape5)
-            b5 = np.broadcast_to(np.arange(2)[None, None, None, :, None], shape5)
-            target = np.full(shape5, dump, dtype=np.int64)
-            m = (fi5 >= 0) & (fj5 >= 0)
-            target[m] = locate(2 * fi5[m] + a5[m], 2 * fj5[m] + b5[m])
+            # free-free: the pattern holds whole 2x2 blocks with sorted columns, so entry
+            # (2p + a, 2q + b) lies at that of (2p, 2q) + a * (row 2p's length) + b: one
+            # search per particle pair, not per dof pair
+            ff = (fidx[:, :, None] >= 0) & (fidx[:, None, :] >= 0)
+            first = np.zeros(ff.shape, dtype=np.int64)
+            fi3 = np.broadcast_to(fidx[:, :, None], ff.shape)[ff]
+            first[ff] = locate(2 * fi3, 2 * np.broadcast_to(fidx[:, None, :], ff.shape)[ff])
+            length = row_length[np.maximum(fidx, 0)][:, :, None, None, None]
+            target = np.where(ff[:, :, None, None, :],
+                              first[:, :, None, None, :] + a5 * length + b5, dump)
             if k:
+                ai, bi = (np.broadcast_to(v, shape5) for v in (a5, b5))
                 m = (fi5 >= 0) & (bj5 >= 0)
-                target[m] = off_fb + (2 * fnear_pos[fi5[m]] + a5[m]) * (2 * k) + 2 * bj5[m] + b5[m]
+                target[m] = off_fb + (2 * fnear_pos[fi5[m]] + ai[m]) * (2 * k) + 2 * bj5[m] + bi[m]
                 m = (bi5 >= 0) & (fj5 >= 0)
-                target[m] = off_bf + (2 * bi5[m] + a5[m]) * (2 * len(fnear)) + (
-                    2 * fnear_pos[fj5[m]] + b5[m])
+                target[m] = off_bf + (2 * bi5[m] + ai[m]) * (2 * len(fnear)) + (
+                    2 * fnear_pos[fj5[m]] + bi[m])
                 m = (bi5 >= 0) & (bj5 >= 0)
-                target[m] = off_bb + (2 * bi5[m] + a5[m]) * (2 * k) + 2 * bj5[m] + b5[m]
+                target[m] = off_bb + (2 * bi5[m] + ai[m]) * (2 * k) + 2 * bj5[m] + bi[m]
             bucket["target"] = target.ravel().astype(np.int32 if dump < 2**31 - 1 else np.int64)
             del bucket["fidx"], bucket["bidx"]
 
@@ -415,6 +423,25 @@ class Discretization:
             self._idx_yt = locate(cc.T.ravel(), rr.T.ravel())
             r2, c2 = np.meshgrid(nc_dof, nc_dof, indexing="ij")
             self._idx_z = locate(r2.ravel(), c2.ravel())
+
+    def _support_pairs(self) -> np.ndarray:
+        """Particle pairs (I, J), I != J, in one order or both, with |X_I - X_J|_inf <=
+        a_I + a_J and maybe more (the caller keeps those strictly closer and both orders):
+        per pair of dilation groups at the sum of
+        their dilations (a single query at twice the largest returned 3x the pairs on
+        the refined models), else one query at twice the largest."""
+        groups = self.shape._dilation_groups
+        if not groups:
+            return self.shape._tree.query_pairs(2.0 * float(self.shape.dilation.max()),
+                                                p=np.inf, output_type="ndarray")
+        parts = []
+        for g, (a_g, members_g, tree_g) in enumerate(groups):
+            for a_h, members_h, tree_h in groups[g:]:
+                near = tree_g.sparse_distance_matrix(tree_h, a_g + a_h, p=np.inf,
+                                                     output_type="ndarray")
+                i, j = members_g[near["i"]], members_h[near["j"]]
+                parts.append(np.column_stack([i, j])[i != j])
+        return np.concatenate(parts)
 
     def locate(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         """Positions in the reduced stiffness's data array of dof entries (rows, cols)."""
@@ -607,3 +634,10 @@ class Discretization:
         if grad_u is None:
             return u, None
         return u, grad_u + np.eye(2)
+
+
+def _sorted_unique(keys: np.ndarray) -> np.ndarray:
+    """``np.unique(keys)`` for integer keys by one sort (NumPy 2's hash-based unique took
+    8x the time on the pattern's 350 000 keys)."""
+    keys = np.sort(keys)
+    return keys[np.concatenate([[True], keys[1:] != keys[:-1]])] if len(keys) else keys

@@ -161,18 +161,7 @@ class RKShapeFunctions:
         a = self.dilation[i_idx]
         d = points[p_idx] - self.particles[i_idx]  # X - X_I
         phi, dphi_x, dphi_y = tensor_kernel(d[:, 0], d[:, 1], a)
-        basis = np.stack([np.ones_like(a), d[:, 0] / a, d[:, 1] / a], axis=1)  # H(Y_I)
-
-        def per_point_sum(weights_per_pair: np.ndarray) -> np.ndarray:
-            """Sum (pairs, 3, 3) matrices over the pairs of each point -> (n_points, 3, 3)."""
-            flat = weights_per_pair.reshape(len(p_idx), 9)
-            out = np.empty((n_points, 9))
-            for k in range(9):
-                out[:, k] = np.bincount(p_idx, weights=flat[:, k], minlength=n_points)
-            return out.reshape(n_points, 3, 3)
-
-        hh = basis[:, :, None] * basis[:, None, :]
-        moment = per_point_sum(hh * phi[:, None, None])
+        y1, y2 = d[:, 0] / a, d[:, 1] / a  # H(Y_I) = [1, y1, y2]
         counts = np.bincount(p_idx, minlength=n_points)
         if np.any(counts < 3):
             bad = int(np.flatnonzero(counts < 3)[0])
@@ -180,8 +169,18 @@ class RKShapeFunctions:
                 f"point {points[bad].tolist()} is covered by {counts[bad]} particle supports; "
                 "the linear basis needs at least 3 (increase the dilation or check the point)"
             )
-        rhs = np.zeros((n_points, 3))
-        rhs[:, 0] = 1.0
+
+        def symmetric_sum(entries: tuple[np.ndarray, ...]) -> np.ndarray:
+            """(n_points, 3, 3) symmetric matrices from the per-pair weights of their six
+            distinct entries (00, 01, 02, 11, 12, 22), summed over each point's pairs."""
+            out = np.empty((n_points, 3, 3))
+            for (i, j), weights in zip(_UPPER, entries, strict=True):
+                out[:, i, j] = np.bincount(p_idx, weights=weights, minlength=n_points)
+                out[:, j, i] = out[:, i, j]
+            return out
+
+        y11, y12, y22 = y1 * y1, y1 * y2, y2 * y2
+        moment = symmetric_sum((phi, y1 * phi, y2 * phi, y11 * phi, y12 * phi, y22 * phi))
         cond = _condition_bound(moment)
         if not np.all(np.isfinite(cond)) or np.max(cond) > 1e12:
             cond = np.linalg.cond(moment)  # the bound is not enough: the exact 2-norm one
@@ -191,31 +190,38 @@ class RKShapeFunctions:
                 f"singular RK moment matrix at point {points[bad].tolist()} "
                 "(particles in its support are collinear; increase the dilation)"
             )
-        correction = np.linalg.solve(moment, rhs[:, :, None])[:, :, 0]  # b(X), (n, 3)
+        rhs = np.zeros((n_points, 3, 1))
+        rhs[:, 0] = 1.0
+        correction = np.linalg.solve(moment, rhs)[:, :, 0]  # b(X), (n, 3)
         b_pair = correction[p_idx]
-        bh = np.einsum("pk,pk->p", b_pair, basis)
+        bh = b_pair[:, 0] + b_pair[:, 1] * y1 + b_pair[:, 2] * y2  # b^T H_I
         values = bh * phi
         # p_idx is sorted, so the CSR row pointer follows from the counts.
         indptr = np.concatenate([[0], np.cumsum(counts)])
         if not gradients:
             return indptr, i_idx, values, []
 
+        # d_k M = sum_I (d_k H_I H_I^T + H_I d_k H_I^T) phi_I + H_I H_I^T d_k phi_I, with
+        # d_k H_I = e_k / a_I; both d_k b = -M^-1 (d_k M) b from one batched solve
+        inv_a = 1.0 / a
+        dmoment_x = symmetric_sum((dphi_x, inv_a * phi + y1 * dphi_x, y2 * dphi_x,
+                                   2.0 * inv_a * y1 * phi + y11 * dphi_x,
+                                   inv_a * y2 * phi + y12 * dphi_x, y22 * dphi_x))
+        dmoment_y = symmetric_sum((dphi_y, y1 * dphi_y, inv_a * phi + y2 * dphi_y,
+                                   y11 * dphi_y, inv_a * y1 * phi + y12 * dphi_y,
+                                   2.0 * inv_a * y2 * phi + y22 * dphi_y))
+        dm_b = np.stack([np.einsum("nij,nj->ni", dm, correction)
+                         for dm in (dmoment_x, dmoment_y)], axis=2)
+        dcorrection = -np.linalg.solve(moment, dm_b)[p_idx]  # (pairs, 3, 2)
         grads = []
-        for k, dphi in ((1, dphi_x), (2, dphi_y)):
-            dbasis = np.zeros_like(basis)
-            dbasis[:, k] = 1.0 / a
-            dhh = dbasis[:, :, None] * basis[:, None, :] + basis[:, :, None] * dbasis[:, None, :]
-            dmoment = per_point_sum(dhh * phi[:, None, None] + hh * dphi[:, None, None])
-            dcorrection = -np.linalg.solve(
-                moment, np.einsum("nij,nj->ni", dmoment, correction)[:, :, None]
-            )[:, :, 0]
-            dvalues = (
-                np.einsum("pk,pk->p", dcorrection[p_idx], basis) * phi
-                + np.einsum("pk,pk->p", b_pair, dbasis) * phi
-                + bh * dphi
-            )
-            grads.append(dvalues)
+        for k, dphi in ((0, dphi_x), (1, dphi_y)):
+            db_h = dcorrection[:, 0, k] + dcorrection[:, 1, k] * y1 + dcorrection[:, 2, k] * y2
+            # (d_k b)^T H_I phi_I + b^T (d_k H_I) phi_I + b^T H_I d_k phi_I
+            grads.append(db_h * phi + b_pair[:, 1 + k] * inv_a * phi + bh * dphi)
         return indptr, i_idx, values, grads
+
+
+_UPPER = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))  # a symmetric 3x3's distinct entries
 
 
 def _condition_bound(moment: np.ndarray) -> np.ndarray:

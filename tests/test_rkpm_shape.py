@@ -106,3 +106,23 @@ def test_scni_divergence_consistency_and_linear_gradients(jittered_shape):
 def test_point_outside_all_supports_is_an_error(jittered_shape):
     with pytest.raises(ValueError, match="covered by"):
         jittered_shape.evaluate(np.array([[W + 50.0, H + 50.0]]))
+
+
+@pytest.mark.parametrize("dilations", [2, 12])  # per-group trees; more groups than 8: one tree
+@pytest.mark.parametrize("n_points", [1, 40, 600])
+def test_neighbour_pairs_are_the_supports_that_hold_each_point(dilations, n_points, rng):
+    # particles of several dilations (a refined model's mix), points anywhere and exactly
+    # on support edges (open squares: an edge point is outside)
+    particles = jittered_particles(W, H, h, amplitude=0.3, seed=3)
+    dilation = 2.0 * h * (1.0 + np.arange(len(particles)) % dilations / dilations)
+    shape = RKShapeFunctions(particles, dilation)
+    points = rng.uniform([0.0, 0.0], [W, H], (n_points, 2))
+    on_edge = rng.integers(0, len(particles), n_points // 2)
+    points[:len(on_edge)] = particles[on_edge] + dilation[on_edge, None] * rng.choice(
+        [-1.0, 0.0, 1.0], (len(on_edge), 2))
+    point_idx, particle_idx = shape.neighbour_pairs(points)
+    inside = np.all(np.abs(points[:, None, :] - particles[None]) < dilation[None, :, None],
+                    axis=2)
+    expected_point, expected_particle = np.nonzero(inside)  # by point, then particle
+    np.testing.assert_array_equal(point_idx, expected_point)
+    np.testing.assert_array_equal(particle_idx, expected_particle)

@@ -63,9 +63,9 @@ class RKShapeFunctions:
         self.dilation = np.broadcast_to(np.asarray(dilation, dtype=float), (n,)).copy()
         self._tree = cKDTree(self.particles)
         self._max_dilation = float(self.dilation.max())
-        # particles grouped by dilation (a refined model has a few values), a tree each: a
-        # few points query each group at its own radius, not all at the largest (which
-        # near the needle returned 10x the pairs kept)
+        # particles grouped by dilation (a refined model has a few values), a tree each:
+        # points are paired with each group at its own radius, not all at the largest
+        # (which near the needle returned 10x the pairs kept)
         values = np.unique(self.dilation)
         self._dilation_groups = [] if len(values) > 8 else [
             (float(a), members, cKDTree(self.particles[members]))
@@ -81,24 +81,12 @@ class RKShapeFunctions:
         Sorted by point then particle, so every result built from them is deterministic.
         """
         points = np.atleast_2d(np.asarray(points, dtype=float))
-        if len(points) <= 256:
-            # fewer points than a tenth of the particles (a track point, the tip search, a
-            # tip load's bump): the particle trees' ball query per point, no tree of points
-            groups = self._dilation_groups or [(self._max_dilation, None, self._tree)]
-            point_parts, particle_parts = [], []
-            for a, members, tree in groups:
-                found = tree.query_ball_point(points, a, p=np.inf)
-                counts = np.fromiter(map(len, found), dtype=np.int64, count=len(found))
-                point_parts.append(np.repeat(np.arange(len(points), dtype=np.int64), counts))
-                local = np.fromiter(itertools.chain.from_iterable(found), dtype=np.int64,
-                                    count=int(counts.sum()))
-                particle_parts.append(local if members is None else members[local])
-            point_idx = np.concatenate(point_parts)
-            particle_idx = np.concatenate(particle_parts)
-        elif self._dilation_groups:
-            # many points (the integration points): each dilation group's tree against a
-            # tree of the points at the group's radius, as (i, j) arrays (no Python lists:
-            # 2x faster than each particle's ball query)
+        if self._dilation_groups:
+            # each dilation group's tree against a tree of the points at the group's
+            # radius, as (i, j) arrays: no Python lists, and no pairs beyond a particle's
+            # own support radius. For 1 / 61 / 256 points 0.20 / 0.36 / 0.87 ms, against
+            # 0.25 / 1.15 / 3.5 ms for the particle trees' ball query per point; for the
+            # integration points 2x faster than each particle's ball query.
             point_tree = cKDTree(points)
             point_parts, particle_parts = [], []
             for a, members, tree in self._dilation_groups:
@@ -108,6 +96,14 @@ class RKShapeFunctions:
                 particle_parts.append(members[near["i"]])
             point_idx = np.concatenate(point_parts)
             particle_idx = np.concatenate(particle_parts)
+        elif len(points) <= 256:
+            # many dilations, a few points: the particle tree's ball query per point at
+            # the largest radius
+            found = self._tree.query_ball_point(points, self._max_dilation, p=np.inf)
+            counts = np.fromiter(map(len, found), dtype=np.int64, count=len(found))
+            point_idx = np.repeat(np.arange(len(points), dtype=np.int64), counts)
+            particle_idx = np.fromiter(itertools.chain.from_iterable(found), dtype=np.int64,
+                                       count=int(counts.sum()))
         else:
             # many points, many dilations: each particle's own support square queried on a
             # tree of the points

@@ -320,3 +320,46 @@ def test_insertions_of_one_tissue_share_its_model_and_give_the_same_result():
         scenario.tissue, mu_MPa=0.5 * scenario.tissue.mu_MPa))
     assert tissue_model(softer) is not model
     assert tissue_model(softer).discretization.material.mu != model.discretization.material.mu
+
+
+def test_screened_line_search_trials_change_nothing_but_the_work(mid_insertion):
+    """The line search asks for its trial states with ``screen=True``: an inverted one comes
+    back with only its reason (no material, constraints or tangent). Newton's iterates,
+    histories and verdicts are bitwise those of unscreened trials, on a centre move (4 mm)
+    whose line searches halve through inverted states and finally fail on them."""
+    from stitchsim.rkpm.linalg import SparseSolver
+    from stitchsim.rkpm.solver import newton
+
+    tissue, state = mid_insertion
+    track = NeedleTrack(state.track, state.centre + np.array([4.0, 0.0]), tissue.radius,
+                        tissue.turn, state.forces, state.tip_loads)
+    problem = equilibrium_problem(tissue, (track,))
+    screened = {"inverted": 0}
+
+    def counting(x, lam, tangent=True, screen=False):
+        lin = problem(x, lam, tangent, screen)
+        if lin.invalid:
+            screened["inverted"] += 1
+            assert screen and np.isnan(lin.residual).all() and lin.stiffness is None
+            full = problem(x, lam, tangent)  # the same reason from the full linearisation
+            assert full.invalid == lin.invalid and np.isfinite(full.residual).all()
+        return lin
+
+    def unscreened(x, lam, tangent=True, screen=False):
+        return problem(x, lam, tangent)
+
+    x0, lam0 = state.d_free.ravel(), state.multipliers
+    h = tissue.scenario.tissue.needle_spacing_mm
+    runs = [newton(p, x0, lam0, tissue.settings, SparseSolver(symmetric=True), length_scale=h)
+            for p in (counting, unscreened)]
+    assert screened["inverted"] >= 8  # halvings through inverted states, then a failure
+    fast, full = runs
+    assert not fast.converged and "material inverted" in fast.message
+    assert (fast.message, fast.iterations, fast.residual_history) == (
+        full.message, full.iterations, full.residual_history)
+    np.testing.assert_array_equal(fast.x, full.x)
+    np.testing.assert_array_equal(fast.multipliers, full.multipliers)
+    # an admissible state: screening changes nothing
+    a, b = problem(x0, lam0, True, screen=True), problem(x0, lam0, True)
+    assert not a.invalid
+    np.testing.assert_array_equal(a.residual, b.residual)

@@ -31,7 +31,12 @@ from stitchsim.insertion.state import InsertionState, TipLoad, Track
 from stitchsim.needle import TrackState, tip_load_points, track_state
 from stitchsim.rkpm.discretization import Discretization
 from stitchsim.rkpm.linalg import SparseSolver
-from stitchsim.rkpm.model import RKPMModel, graded_particles, inversion_message
+from stitchsim.rkpm.model import (
+    RKPMModel,
+    graded_particles,
+    inversion_message,
+    jacobian_message,
+)
 from stitchsim.rkpm.solver import Linearization, NewtonSettings, Problem, continuation, newton
 from stitchsim.scenario import Scenario
 
@@ -155,6 +160,7 @@ class NeedleTissue:
         self.model = tissue_model(scenario)
         self.disc: Discretization = self.model.discretization
         self.assemble = self.timer.wrap("assembly", self.disc.assemble)
+        self.displacement_gradient = self.timer.wrap("assembly", self.disc.displacement_gradient)
         self.stiffness_from_moduli = self.timer.wrap("assembly", self.disc.stiffness_from_moduli)
         n, t = scenario.needle, scenario.tissue
         self.radius = n.radius_mm
@@ -360,9 +366,17 @@ def equilibrium_problem(tissue: NeedleTissue, constraints: tuple[Constraint, ...
     force_scale = sum(c.force_scale for c in constraints)
     lazy = tissue.lazy
 
-    def linearize(x: np.ndarray, lam: np.ndarray, tangent: bool = True) -> Linearization:
+    def linearize(x: np.ndarray, lam: np.ndarray, tangent: bool = True,
+                  screen: bool = False) -> Linearization:
         d_free = x.reshape(-1, 2)
-        asm = tissue.assemble(disc.expand(d_free), tangent, lazy=lazy)
+        d_full = disc.expand(d_free)
+        grad_u = tissue.displacement_gradient(d_full)
+        if screen:  # an inverted trial state: rejected before the material and constraints
+            why = jacobian_message(*disc.smallest_jacobian(grad_u))
+            if why:
+                return Linearization(residual=np.full(len(x), np.nan), stiffness=None,
+                                     force_scale=max(force_scale, 1e-12), invalid=why)
+        asm = tissue.assemble(d_full, tangent, lazy=lazy, grad_u=grad_u)
         residual = asm.internal_force.ravel()
         K = asm.stiffness
         terms = []

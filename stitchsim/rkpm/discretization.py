@@ -511,6 +511,15 @@ class Discretization:
                 grad_u[:, i, J] = self._grad_trial[J] @ d_by_component[i]
         return grad_u
 
+    def smallest_jacobian(self, grad_u: NDArray[np.float64]) -> tuple[float, np.ndarray]:
+        """(min over the cells of det F, F = I + grad_u, and that cell's particle X (2,)
+        mm): an admissible state has it > 0. Cheaper than the material's evaluation, so a
+        line search can reject an inverted trial state first."""
+        jac = ((grad_u[:, 0, 0] + 1.0) * (grad_u[:, 1, 1] + 1.0)
+               - grad_u[:, 0, 1] * grad_u[:, 1, 0])
+        worst = int(np.argmin(jac))
+        return float(jac[worst]), self.particles[worst]
+
     def strain_energy(self, d_full: NDArray[np.float64]) -> float:
         """Total strain energy sum_c A_c W_c (N mm per mm thickness)."""
         grad_u = self.displacement_gradient(d_full)
@@ -526,17 +535,17 @@ class Discretization:
         return f
 
     def assemble(self, d_full: NDArray[np.float64], tangent: bool = True,
-                 lazy: bool = False) -> Assembly:
+                 lazy: bool = False, grad_u: NDArray[np.float64] | None = None) -> Assembly:
         """Reduced internal force T^T f_int and, optionally, the reduced tangent T^T K T.
 
         ``lazy``: the tangent is returned as the cells' moduli A_c A (``Assembly.moduli``)
         and not assembled: ``stiffness_from_moduli`` assembles it, ``tangent_product``
-        applies it to a vector without assembling (a Krylov solver needs only that)."""
-        grad_u = self.displacement_gradient(d_full)
+        applies it to a vector without assembling (a Krylov solver needs only that).
+        ``grad_u``: ``displacement_gradient(d_full)`` where the caller has it already."""
+        if grad_u is None:
+            grad_u = self.displacement_gradient(d_full)
         F, S, P, W, A = self.material.evaluate(grad_u, tangent)
-        jac = F[:, 0, 0] * F[:, 1, 1] - F[:, 0, 1] * F[:, 1, 0]
-        worst = int(np.argmin(jac))
-        jac_info = (float(jac[worst]), self.particles[worst])
+        jac_info = self.smallest_jacobian(grad_u)
         areas = self.integration.areas
         energy = float(areas @ W)
         Pa = P * areas[:, None, None]

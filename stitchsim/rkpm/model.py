@@ -415,7 +415,7 @@ class RKPMModel:
         solver = SparseSolver(solver_backend, symmetric=disc.symmetric)
 
         def problem_at(s: float):
-            def linearize(x, lam, tangent=True):
+            def linearize(x, lam, tangent=True, screen=False):  # (never screens)
                 d_full = disc.expand(x.reshape(-1, 2), s)
                 asm = disc.assemble(d_full, tangent)
                 scale = max(s * np.linalg.norm(f_ext), np.linalg.norm(asm.internal_force_full),
@@ -435,10 +435,15 @@ class RKPMModel:
 
 def inversion_message(asm) -> str:
     """Non-empty when the state inverts the material somewhere (det F <= 0): not admissible."""
-    if asm.min_jacobian > 0.0:
+    return jacobian_message(asm.min_jacobian, asm.min_jacobian_at)
+
+
+def jacobian_message(min_jacobian: float, at: np.ndarray) -> str:
+    """``inversion_message`` from the smallest det F and where it is (X, mm)."""
+    if min_jacobian > 0.0:
         return ""
-    x, y = asm.min_jacobian_at
-    return f"material inverted (det F = {asm.min_jacobian:.3g}) near X = ({x:.3g}, {y:.3g}) mm"
+    x, y = at
+    return f"material inverted (det F = {min_jacobian:.3g}) near X = ({x:.3g}, {y:.3g}) mm"
 
 
 def solution_from_coefficients(discretization: Discretization,

@@ -52,7 +52,10 @@ Two ways to solve it (``NewtonSettings.linear_solver``):
   Newton short of them: the convergence test is the same as the direct path's.
 
 Globalisation: a backtracking line search on the merit ||R||^2 + ||g||^2 / h^2
-(step halving, up to ``max_halvings`` times). ``continuation`` adds load
+(step halving, up to ``max_halvings`` times). Its trial states are linearised with
+``screen=True``: a problem may then return, for an inadmissible state (inverted
+material), a Linearization with only ``invalid`` set (residual NaN, never read) without
+the rest of the work; the step is halved as before. ``continuation`` adds load
 stepping: the problem is parametrised by s in [0, 1]; a failed increment is
 halved down to ``min_increment``. Failures raise ``ConvergenceError`` naming
 the load step, the iteration and the residual; a result never contains NaN.
@@ -140,7 +143,9 @@ class NewtonResult:
     message: str = ""
 
 
-Problem = Callable[[np.ndarray, np.ndarray, bool], Linearization]
+#: problem(x, lam, tangent, screen=False) -> Linearization (``screen``: see the module
+#: docstring's line search)
+Problem = Callable[..., Linearization]
 
 
 def _merit(lin: Linearization, length_scale: float) -> float:
@@ -200,7 +205,7 @@ def newton(
             return NewtonResult(x, lam, iteration, history, False, "non-finite Newton step")
         alpha = 1.0
         for _ in range(settings.max_halvings + 1):
-            trial = problem(x + alpha * dx, lam + alpha * dlam, True)
+            trial = problem(x + alpha * dx, lam + alpha * dlam, True, screen=True)
             ok = not trial.invalid and np.all(np.isfinite(trial.residual))
             if ok and (not settings.line_search or _merit(trial, length_scale)
                        <= (1.0 - 1e-4 * alpha) * merit0 or _converged(trial, settings)):

@@ -126,12 +126,15 @@ def table1(scenarios: dict[str, Scenario], workers: int | None = None,
     ``progress(done, total, message)`` after each run. A run that does not converge becomes
     a row with ``failure`` set (and None for its error), not an exception.
     """
-    jobs: list[Job] = []
+    # the longest first, so that no worker idles at the end: the open-loop plans (4x10's
+    # takes 40 s, its aim tries centres to the last step), the grasp candidates (11-17 s),
+    # the unplanned runs (4-7 s). On 2 workers 103 s, the job times' sum over 2 (it was
+    # 133 s with the plans after the grasps: 4x10's plan ran alone at the end)
+    jobs: list[Job] = [(key, scenario, "open-loop", None) for key, scenario in scenarios.items()]
     if countertraction:
         jobs += [(key, scenario, "grasp", spec) for key, scenario in scenarios.items()
                  for spec in grasp_candidates(scenario, gaps_mm=TABLE1_GRASP_GAPS_MM)]
-    jobs += [(key, scenario, plan, None) for plan in ("open-loop", "none")
-             for key, scenario in scenarios.items()]
+    jobs += [(key, scenario, "none", None) for key, scenario in scenarios.items()]
     results: dict[tuple[str, str], tuple[InsertionResult | None, str]] = {}
     grasped: dict[str, list[Outcome]] = {key: [] for key in scenarios}
     for job, outcome in zip(jobs, map_ordered(_run_job, jobs, workers, progress), strict=True):

@@ -310,10 +310,7 @@ class Discretization:
         # functionals (needle constraints, their Hessians) couple them, so the pattern holds
         # them too and never changes during a simulation.
         # (supports are open squares: strictly closer than a_I + a_J)
-        a = self.shape.dilation
-        pairs = self._support_pairs()
-        gap = np.abs(self.particles[pairs[:, 0]] - self.particles[pairs[:, 1]]).max(axis=1)
-        pairs = pairs[gap < (a[pairs[:, 0]] + a[pairs[:, 1]]) * (1 - 1e-12)]
+        pairs = self.shape.overlapping_pairs()
         pi = np.concatenate([pairs[:, 0], pairs[:, 1], np.arange(len(self.particles))])
         pj = np.concatenate([pairs[:, 1], pairs[:, 0], np.arange(len(self.particles))])
         pfi, pfj, pbj = self._free_index[pi], self._free_index[pj], fixed_index[pj]
@@ -394,14 +391,15 @@ class Discretization:
             target = np.where(ff[:, :, None, None, :],
                               first[:, :, None, None, :] + a5 * length + b5, dump)
             if k:
-                ai, bi = (np.broadcast_to(v, shape5) for v in (a5, b5))
+                a_5, b_5 = (np.broadcast_to(v, shape5) for v in (a5, b5))
                 m = (fi5 >= 0) & (bj5 >= 0)
-                target[m] = off_fb + (2 * fnear_pos[fi5[m]] + ai[m]) * (2 * k) + 2 * bj5[m] + bi[m]
+                target[m] = off_fb + (2 * fnear_pos[fi5[m]] + a_5[m]) * (2 * k) + (
+                    2 * bj5[m] + b_5[m])
                 m = (bi5 >= 0) & (fj5 >= 0)
-                target[m] = off_bf + (2 * bi5[m] + ai[m]) * (2 * len(fnear)) + (
-                    2 * fnear_pos[fj5[m]] + bi[m])
+                target[m] = off_bf + (2 * bi5[m] + a_5[m]) * (2 * len(fnear)) + (
+                    2 * fnear_pos[fj5[m]] + b_5[m])
                 m = (bi5 >= 0) & (bj5 >= 0)
-                target[m] = off_bb + (2 * bi5[m] + ai[m]) * (2 * k) + 2 * bj5[m] + bi[m]
+                target[m] = off_bb + (2 * bi5[m] + a_5[m]) * (2 * k) + 2 * bj5[m] + b_5[m]
             bucket["target"] = target.ravel().astype(np.int32 if dump < 2**31 - 1 else np.int64)
             del bucket["fidx"], bucket["bidx"]
 
@@ -423,25 +421,6 @@ class Discretization:
             self._idx_yt = locate(cc.T.ravel(), rr.T.ravel())
             r2, c2 = np.meshgrid(nc_dof, nc_dof, indexing="ij")
             self._idx_z = locate(r2.ravel(), c2.ravel())
-
-    def _support_pairs(self) -> np.ndarray:
-        """Particle pairs (I, J), I != J, in one order or both, with |X_I - X_J|_inf <=
-        a_I + a_J and maybe more (the caller keeps those strictly closer and both orders):
-        per pair of dilation groups at the sum of
-        their dilations (a single query at twice the largest returned 3x the pairs on
-        the refined models), else one query at twice the largest."""
-        groups = self.shape._dilation_groups
-        if not groups:
-            return self.shape._tree.query_pairs(2.0 * float(self.shape.dilation.max()),
-                                                p=np.inf, output_type="ndarray")
-        parts = []
-        for g, (a_g, members_g, tree_g) in enumerate(groups):
-            for a_h, members_h, tree_h in groups[g:]:
-                near = tree_g.sparse_distance_matrix(tree_h, a_g + a_h, p=np.inf,
-                                                     output_type="ndarray")
-                i, j = members_g[near["i"]], members_h[near["j"]]
-                parts.append(np.column_stack([i, j])[i != j])
-        return np.concatenate(parts)
 
     def locate(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         """Positions in the reduced stiffness's data array of dof entries (rows, cols)."""

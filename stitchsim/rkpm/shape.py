@@ -120,6 +120,28 @@ class RKShapeFunctions:
         order = np.argsort(point_idx * self.n_particles + particle_idx)
         return point_idx[order], particle_idx[order]
 
+    def overlapping_pairs(self) -> np.ndarray:
+        """Particle pairs (I, J), I != J, whose open support squares overlap,
+        |X_I - X_J|_inf < a_I + a_J, in one order or both (k, 2). Per pair of dilation
+        groups at the sum of their dilations (one query at twice the largest returned 3x
+        the pairs on the refined models), else one query at twice the largest."""
+        groups = self._dilation_groups
+        if not groups:
+            pairs = self._tree.query_pairs(2.0 * self._max_dilation, p=np.inf,
+                                           output_type="ndarray")
+        else:
+            parts = []
+            for g, (a_g, members_g, tree_g) in enumerate(groups):
+                for a_h, members_h, tree_h in groups[g:]:
+                    near = tree_g.sparse_distance_matrix(tree_h, a_g + a_h, p=np.inf,
+                                                         output_type="ndarray")
+                    i, j = members_g[near["i"]], members_h[near["j"]]
+                    parts.append(np.column_stack([i, j])[i != j])
+            pairs = np.concatenate(parts)
+        a = self.dilation
+        gap = np.abs(self.particles[pairs[:, 0]] - self.particles[pairs[:, 1]]).max(axis=1)
+        return pairs[gap < (a[pairs[:, 0]] + a[pairs[:, 1]]) * (1 - 1e-12)]
+
     def evaluate(self, points: NDArray[np.float64], gradients: bool = False) -> ShapeValues:
         """Shape functions (and optionally their gradients) at reference points (n, 2) mm."""
         points = np.atleast_2d(np.asarray(points, dtype=float))

@@ -1,7 +1,8 @@
 """Reproducing kernel (RK) shape functions with a linear basis, and their exact gradients.
 
-For particles X_I with kernel phi_a (``kernel.tensor_kernel``) and the linear
-basis H(Y) = [1, Y_1, Y_2]^T evaluated at the scaled offset Y_I = (X - X_I) / a:
+For particles X_I with kernels phi_I of half-width a_I (``kernel.tensor_kernel``) and
+the linear basis H(Y) = [1, Y_1, Y_2]^T evaluated at the scaled offset
+Y_I = (X - X_I) / s(X), with one length s(X) for all particles at an evaluation point:
 
     M(X)   = sum_I H(Y_I) H(Y_I)^T phi_I(X)                      (moment matrix, 3x3)
     b(X)   = M(X)^{-1} H(0)                                      (correction vector)
@@ -9,14 +10,21 @@ basis H(Y) = [1, Y_1, Y_2]^T evaluated at the scaled offset Y_I = (X - X_I) / a:
 
 The particle volumes dV_I of eq. 3 multiply both M and the kernel sum and so
 cancel in N_I; they are omitted. N_I reproduces every linear field exactly:
-sum_I N_I = 1 and sum_I N_I X_I = X.
+sum_I N_I = 1 and sum_I N_I X_I = X, also where a support mixes dilations.
+
+The length s only conditions M: with D = diag(1, 1/s, 1/s), H_s = D H_1, M_s = D M_1 D and
+b_s = D^-1 M_1^-1 e_0, so N_I = e_0^T M_1^-1 H_1 phi_I does not depend on s, and s(X) is
+taken as the largest a_I whose support holds X (so |Y_I| <= 1 at every pair). A basis
+scaled per particle, Y_I = (X - X_I) / a_I, is no basis of one space where the a_I differ:
+it keeps sum N_I = 1 but loses linear reproduction there.
 
 Gradients are exact, including the derivative of the moment matrix:
 
     d_k b   = -M^{-1} (d_k M) b
     d_k N_I = (d_k b)^T H_I phi_I + b^T (d_k H_I) phi_I + b^T H_I d_k phi_I,
 
-with d_k H_I = [0, delta_1k / a, delta_2k / a]^T. Everything is vectorised over
+with d_k H_I = [0, delta_1k / s, delta_2k / s]^T (s piecewise constant in X: N_I does not
+depend on it, so neither do its derivatives). Everything is vectorised over
 (evaluation point, particle) pairs found with a ``scipy.spatial.cKDTree``
 Chebyshev-ball query (the tensor-product kernel's support is a square).
 """
@@ -179,7 +187,6 @@ class RKShapeFunctions:
         a = self.dilation[i_idx]
         d = points[p_idx] - self.particles[i_idx]  # X - X_I
         phi, dphi_x, dphi_y = tensor_kernel(d[:, 0], d[:, 1], a)
-        y1, y2 = d[:, 0] / a, d[:, 1] / a  # H(Y_I) = [1, y1, y2]
         counts = np.bincount(p_idx, minlength=n_points)
         if np.any(counts < 3):
             bad = int(np.flatnonzero(counts < 3)[0])
@@ -187,6 +194,11 @@ class RKShapeFunctions:
                 f"point {points[bad].tolist()} is covered by {counts[bad]} particle supports; "
                 "the linear basis needs at least 3 (increase the dilation or check the point)"
             )
+        # p_idx is sorted, so the CSR row pointer follows from the counts.
+        indptr = np.concatenate([[0], np.cumsum(counts)])
+        # one basis length per point, s(X) = max a_I over its supports (module docstring)
+        basis_length = np.maximum.reduceat(a, indptr[:-1])[p_idx]
+        y1, y2 = d[:, 0] / basis_length, d[:, 1] / basis_length  # H(Y_I) = [1, y1, y2]
 
         def symmetric_sum(entries: tuple[np.ndarray, ...]) -> np.ndarray:
             """(n_points, 3, 3) symmetric matrices from the per-pair weights of their six
@@ -214,20 +226,18 @@ class RKShapeFunctions:
         b_pair = correction[p_idx]
         bh = b_pair[:, 0] + b_pair[:, 1] * y1 + b_pair[:, 2] * y2  # b^T H_I
         values = bh * phi
-        # p_idx is sorted, so the CSR row pointer follows from the counts.
-        indptr = np.concatenate([[0], np.cumsum(counts)])
         if not gradients:
             return indptr, i_idx, values, []
 
         # d_k M = sum_I (d_k H_I H_I^T + H_I d_k H_I^T) phi_I + H_I H_I^T d_k phi_I, with
-        # d_k H_I = e_k / a_I; both d_k b = -M^-1 (d_k M) b from one batched solve
-        inv_a = 1.0 / a
-        dmoment_x = symmetric_sum((dphi_x, inv_a * phi + y1 * dphi_x, y2 * dphi_x,
-                                   2.0 * inv_a * y1 * phi + y11 * dphi_x,
-                                   inv_a * y2 * phi + y12 * dphi_x, y22 * dphi_x))
-        dmoment_y = symmetric_sum((dphi_y, y1 * dphi_y, inv_a * phi + y2 * dphi_y,
-                                   y11 * dphi_y, inv_a * y1 * phi + y12 * dphi_y,
-                                   2.0 * inv_a * y2 * phi + y22 * dphi_y))
+        # d_k H_I = e_k / s; both d_k b = -M^-1 (d_k M) b from one batched solve
+        inv_s = 1.0 / basis_length
+        dmoment_x = symmetric_sum((dphi_x, inv_s * phi + y1 * dphi_x, y2 * dphi_x,
+                                   2.0 * inv_s * y1 * phi + y11 * dphi_x,
+                                   inv_s * y2 * phi + y12 * dphi_x, y22 * dphi_x))
+        dmoment_y = symmetric_sum((dphi_y, y1 * dphi_y, inv_s * phi + y2 * dphi_y,
+                                   y11 * dphi_y, inv_s * y1 * phi + y12 * dphi_y,
+                                   2.0 * inv_s * y2 * phi + y22 * dphi_y))
         dm_b = np.stack([np.einsum("nij,nj->ni", dm, correction)
                          for dm in (dmoment_x, dmoment_y)], axis=2)
         dcorrection = -np.linalg.solve(moment, dm_b)[p_idx]  # (pairs, 3, 2)
@@ -235,7 +245,7 @@ class RKShapeFunctions:
         for k, dphi in ((0, dphi_x), (1, dphi_y)):
             db_h = dcorrection[:, 0, k] + dcorrection[:, 1, k] * y1 + dcorrection[:, 2, k] * y2
             # (d_k b)^T H_I phi_I + b^T (d_k H_I) phi_I + b^T H_I d_k phi_I
-            grads.append(db_h * phi + b_pair[:, 1 + k] * inv_a * phi + bh * dphi)
+            grads.append(db_h * phi + b_pair[:, 1 + k] * inv_s * phi + bh * dphi)
         return indptr, i_idx, values, grads
 
 

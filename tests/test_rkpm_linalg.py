@@ -65,3 +65,22 @@ def test_single_precision_factors_solve_to_single_precision(symmetric: bool) -> 
         for x, b in ((one, rhs), (several[:, 1], -rhs)):
             residual = np.linalg.norm(scale * matrix @ x - b) / np.linalg.norm(b)
             assert 1e-12 < residual < 1e-5
+
+
+@pytest.mark.parametrize("backend", available_backends())
+def test_symmetric_part_of_a_matrix_beyond_int32_keys(backend: str) -> None:
+    # 60 000 dofs (30 000 particles): row * n + column exceeds 2^31 past 46 340 dofs; in
+    # int32 the mirror search overflowed ("the matrix is not structurally symmetric")
+    k = 245
+    matrix = _laplacian(k).tolil()
+    matrix[0, k * k - 1] = -0.25  # structurally symmetric, numerically not
+    matrix[k * k - 1, 0] = -0.75
+    matrix = matrix.tocsr()
+    matrix.sort_indices()
+    assert matrix.shape[0] > 46_340 and matrix.indices.dtype == np.int32
+    solver = SparseSolver(backend, symmetric=True)
+    solver.factorize_symmetric_part(matrix)
+    rhs = np.arange(matrix.shape[0], dtype=float) % 5
+    symmetric_part = 0.5 * (matrix + matrix.T)
+    x = solver.solve(rhs)
+    assert np.linalg.norm(symmetric_part @ x - rhs) < 1e-10 * np.linalg.norm(rhs)

@@ -91,6 +91,12 @@ class _MKLThreads:
         return int(self._set_local(int(threads)))
 
 
+#: MKL threads per PARDISO solver. One: the factors of these 5 000 - 60 000-dof tangents
+#: gain little from a second thread, and MKL's busy-waiting threads double the wall time as
+#: soon as another process shares the two cores (``bench/insertion.py --threads``).
+PARDISO_THREADS = 1
+
+
 def available_backends() -> list[str]:
     """Linear-solver backends usable on this machine, fastest first."""
     return (["pardiso"] if _HAVE_PARDISO else []) + ["superlu"]
@@ -118,10 +124,13 @@ class SparseSolver:
     single precision (iparm 28): solutions to about 1e-5 relative, for a preconditioner
     (the Krylov path's GMRES on the exact tangent needs no more: 473 GMRES iterations on
     the 10x10 insertion either way), at 10-15 % less time per solve.
+    ``threads``: MKL threads of PARDISO's calls (at most MKL's maximum); every call of
+    one solver runs on the same count, since two-level factors solved on another count give
+    wrong solutions.
     """
 
     def __init__(self, backend: str | None = None, symmetric: bool = True,
-                 single_precision: bool = False):
+                 single_precision: bool = False, threads: int = PARDISO_THREADS):
         self.backend = backend or default_backend()
         self.symmetric = symmetric
         self.single_precision = bool(single_precision)
@@ -166,7 +175,7 @@ class SparseSolver:
             # here, factored on 2 threads and solved on 1, e.g. under a threadpoolctl
             # limit). Every call of this solver runs on the count MKL had when it was made.
             self._mkl = _MKLThreads(self._pardiso.libmkl)
-            self._threads = self._mkl.get_max_threads()
+            self._threads = max(1, min(int(threads), self._mkl.get_max_threads()))
 
     def factorize(self, matrix: sp.csr_matrix) -> None:
         if not np.all(np.isfinite(matrix.data)):
@@ -245,10 +254,12 @@ class SparseSolver:
         if self._mirror is None or not self._same_pattern(matrix):
             n = matrix.shape[0]
             rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(matrix.indptr))
-            keys = rows * n + matrix.indices
-            mirror = np.searchsorted(keys, matrix.indices.astype(np.int64) * n + rows)
+            columns = matrix.indices.astype(np.int64)  # row * n overflows int32 past 46 340
+            keys = rows * n + columns
+            transposed = columns * n + rows
+            mirror = np.searchsorted(keys, transposed)
             if np.any(mirror >= len(keys)) or np.any(keys[np.minimum(mirror, len(keys) - 1)]
-                                                     != matrix.indices * n + rows):
+                                                     != transposed):
                 raise ValueError("the matrix is not structurally symmetric")
             self._mirror = (matrix.indptr.copy(), matrix.indices.copy(), mirror)
         indptr, indices, mirror = self._mirror

@@ -232,6 +232,16 @@ class InsertionResult:
     def centre_trajectory_mm(self) -> np.ndarray:
         return np.array([s.centre_mm for s in self.steps])
 
+    @property
+    def track_depth_mm(self) -> float:
+        """How deep the track runs under the top surface: max_i (H - Y_i) over the track's
+        reference points (mm). An unplanned bite in a held block reaches about the needle
+        radius; a track only a small fraction of it deep meets the surface at a grazing
+        angle, where the exit point is ill-conditioned (a small change of the track's depth
+        moves it by millimetres)."""
+        height = self.scenario.tissue.height_mm
+        return float(np.max(height - self.track_reference_mm[:, 1], initial=0.0))
+
     def to_dict(self) -> dict[str, Any]:
         out = {
             "scenario": self.scenario.name,
@@ -245,6 +255,7 @@ class InsertionResult:
             "desired_exit_mm": self.desired_exit_mm.tolist(),
             "desired_exit_deformed_mm": self.desired_exit_deformed_mm.tolist(),
             "exit_theta_rad": self.exit_theta_rad,
+            "track_depth_mm": self.track_depth_mm,
             "n_steps": len(self.steps),
             "newton_iterations": int(sum(s.newton_iterations for s in self.steps)),
             "centre_trajectory_mm": self.centre_trajectory_mm.tolist(),

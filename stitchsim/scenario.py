@@ -16,7 +16,7 @@ Layout (defaults in brackets; ``width_mm`` and ``height_mm`` are required)::
     [tissue]
     width_mm = 100.0                     # W: reference body [0, W] x [0, H]
     height_mm = 100.0                    # H
-    thickness_mm = 4.5506                # [DEFAULT_THICKNESS_MM, calibrated] depth
+    thickness_mm = 4.5808                # [DEFAULT_THICKNESS_MM, calibrated] depth
     lam_MPa = 0.189151                   # [paper] Lamé lambda
     mu_MPa = 0.147688                    # [paper] Lamé mu
     spacing_mm = 2.5                     # [2.5] particle spacing h away from the needle
@@ -104,7 +104,7 @@ PAPER_CUTTING_FORCE_N = 0.7
 #: unplanned error (1.89 mm) by ``stitchsim calibrate`` (see README); the other
 #: objects are predictions. The paper scenario files carry the same calibrated value, so a
 #: scenario that leaves thickness_mm out gets the calibrated forces.
-DEFAULT_THICKNESS_MM = 4.5506
+DEFAULT_THICKNESS_MM = 4.5808
 
 #: Largest particle count a scenario may ask for, estimated from the block, the spacings and
 #: the refinement zones around the bite before anything is built. Measured: one assembly and

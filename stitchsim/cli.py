@@ -64,6 +64,8 @@ OPTION_OF_PARAMETER: dict[tuple[str, str | None], str] = {
     ("check_step", "step"): "--step",
     ("select_gl_backend", "name"): "--gl",
     ("check_gl_context", "backend"): "--gl",
+    ("convergence_study", "levels"): "--levels",
+    ("convergence_study", "plan"): "--plan",
 }
 
 
@@ -77,6 +79,7 @@ def number_options() -> dict[str, dict[str, Any]]:
     """Option dest -> the checks of ``stitchsim.config.check_number`` (every int and float
     option of every subcommand has one; a test holds the parser to that)."""
     from stitchsim.config import rule_of
+    from stitchsim.convergence import MAX_LEVELS
     from stitchsim.render.settings import RenderSettings
     from stitchsim.robustness import MAX_SAMPLES
 
@@ -99,6 +102,7 @@ def number_options() -> dict[str, dict[str, Any]]:
         "frames_per_step": like(RenderSettings, "frames_per_step", True),
         "magnify": like(RenderSettings, "magnify", False),
         "step": {"integer": True, "ge": 0},
+        "levels": {"integer": True, "ge": 2, "le": MAX_LEVELS},
     }
 
 
@@ -257,6 +261,8 @@ def cmd_run(args: argparse.Namespace) -> int:
               f"{result.desired_exit_mm[0]:.3f} mm)")
         print(f"  exit error   {result.exit_error_mm:.4f} mm reference (under-bite "
               f"{result.underbite_mm:+.4f} mm), {result.exit_error_deformed_mm:.4f} mm deformed")
+        print(f"  track depth  {result.track_depth_mm:.3f} mm under the surface (needle "
+              f"radius {result.scenario.needle.radius_mm:g} mm)")
         report = result.report
         if report is not None and report.iterative_errors_mm is not None:
             print("  iterative    " + ", ".join(f"{e:.5f}" for e in
@@ -350,6 +356,69 @@ def run_table1(args: argparse.Namespace):
 def cmd_table1(args: argparse.Namespace) -> int:
     rows = run_table1(args)
     return 1 if any(r.failure for r in rows) else 0
+
+
+# ------------------------------------------------------------------- converge
+def _setup_converge(p: argparse.ArgumentParser) -> None:
+    from stitchsim.convergence import REFINEMENTS
+    from stitchsim.runner import PLANS
+
+    p.add_argument("scenario", help="scenario TOML file")
+    p.add_argument("--levels", type=int, default=3,
+                   help="resolutions: the scenario's, then each with the spacings and the "
+                        "step halved again (default 3)")
+    p.add_argument("--plan", default="none", choices=PLANS, help="path planner (default none)")
+    p.add_argument("--refine", default="all", choices=REFINEMENTS,
+                   help="what each level halves: all (both spacings and the step, default), "
+                        "spacings, background, needle-zone or step")
+    p.add_argument("--json", metavar="OUT.json", help="write the study as JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress")
+
+
+@command("converge", "is the exit error converged? the scenario at successively halved "
+         "spacings and step", _setup_converge)
+def cmd_converge(args: argparse.Namespace) -> int:
+    from stitchsim.convergence import check_levels, convergence_study
+    from stitchsim.results import check_writable, write_json
+    from stitchsim.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    check_levels(scenario, args.levels, args.refine)
+    if args.json:
+        check_writable(args.json)
+    bars = _Bars(args.quiet)
+    log = None if args.quiet else (lambda line: _stderr(bars, line))
+    study = convergence_study(scenario, args.levels, args.plan, args.refine,
+                              progress=bars, log=log)
+    bars.close()
+    print(f"{scenario.name} [{args.plan}]: exit error (mm) per resolution (halving: "
+          f"{args.refine})")
+    print(f"  {'level':>5}  {'spacing':>8}  {'needle':>7}  {'step':>6}  {'particles':>9}  "
+          f"{'exit error':>10}  {'depth':>6}  {'time':>7}")
+    for lv in study.levels:
+        value = "failed" if lv.exit_error_mm is None else f"{lv.exit_error_mm:.4f}"
+        depth = "" if lv.track_depth_mm is None else f"{lv.track_depth_mm:.2f}"
+        print(f"  {lv.level:>5}  {lv.spacing_mm:>8.4g}  {lv.needle_spacing_mm:>7.4g}  "
+              f"{lv.step_rad:>6.4g}  {lv.particles:>9}  {value:>10}  {depth:>6}  "
+              f"{lv.wall_time_s:>6.1f}s")
+    if study.order is not None:
+        print(f"  observed order {study.order:.2f}, Richardson estimate "
+              f"{study.estimate_mm:.4f} mm")
+    if study.default_error_mm is not None:
+        print(f"  resolution error of level 0: {study.default_error_mm:.4f} mm")
+    if study.plan_on_finer_mm is not None:
+        print(f"  the level-0 plan on the model with both spacings halved: "
+              f"{study.plan_on_finer_mm:.4f} mm")
+    print(study.verdict())
+    if args.json:
+        write_json(args.json, study.to_dict())
+    return 0 if study.converged else 1
+
+
+def _stderr(bars: _Bars, line: str) -> None:
+    """A result line on stderr below the progress bar (progress stays off stdout)."""
+    bars.close()
+    print(line, file=sys.stderr, flush=True)
 
 
 # --------------------------------------------------------------------- table2

@@ -1,0 +1,286 @@
+"""Discretisation error of the exit error: the same run at successively halved resolution.
+
+Level k of a scenario halves, k times, the background particle spacing h, the needle
+zone's spacing h_n and the insertion step theta (each insertion step IS = R theta is a
+track point, so the track's point spacing refines with the particles). With e_k the exit
+error (mm) at level k and a refinement ratio of 2,
+
+    observed order   p = log2(|e_{k-2} - e_{k-1}| / |e_{k-1} - e_k|)
+    Richardson       e* = e_k + (e_k - e_{k-1}) / (2^p - 1),   error |e* - e_k|
+
+(Roache, *Verification and Validation in Computational Science and Engineering*, 1998,
+ch. 5), used where the differences shrink at an order p >= ``MIN_ORDER``. Otherwise the
+estimate is the finest level's value and its error the last difference, |e_k - e_{k-1}|,
+which is also what a single figure's "resolution error" means: the difference to the next
+finer level.
+
+A figure is converged when the last difference is within ``resolution_tolerance_mm``,
+max(0.05 mm, 2 %). One that is not gets its range across the levels and the measured
+reason: a level that failed, differences that do not shrink, or a track that runs so
+close under the surface (``InsertionResult.track_depth_mm`` below ``GRAZING_DEPTH_FRACTION``
+of the needle radius) that the needle meets the surface at a grazing angle, where a
+small change of depth moves the exit point by millimetres.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from stitchsim.errors import ConvergenceError, InputError
+from stitchsim.scenario import MAX_PARTICLES, Scenario, estimated_particle_count
+
+#: A figure converges when its change under halving is at most max(this, ...) mm ...
+RESOLUTION_TOL_MM = 0.05
+#: ... or this fraction of it.
+RESOLUTION_TOL_FRACTION = 0.02
+#: Richardson extrapolation only for differences that shrink at least at this order.
+MIN_ORDER = 0.5
+#: A track shallower than this fraction of the needle radius exits at a grazing angle.
+GRAZING_DEPTH_FRACTION = 0.25
+#: Most refinement levels ``convergence_study`` runs (level 0 included).
+MAX_LEVELS = 5
+
+Progress = Callable[[int, int, str], None]
+
+
+def resolution_tolerance_mm(exit_error_mm: float) -> float:
+    """max(0.05 mm, 2 % of the figure): how far a converged figure may move under halving."""
+    return max(RESOLUTION_TOL_MM, RESOLUTION_TOL_FRACTION * abs(exit_error_mm))
+
+
+#: What a level halves (``refined``): the resolution's three lengths, or some of them.
+REFINEMENTS: dict[str, tuple[str, ...]] = {
+    "all": ("tissue.spacing_mm", "tissue.needle_spacing_mm", "needle.step_rad"),
+    "spacings": ("tissue.spacing_mm", "tissue.needle_spacing_mm"),
+    "background": ("tissue.spacing_mm",),
+    "needle-zone": ("tissue.needle_spacing_mm",),
+    "step": ("needle.step_rad",),
+}
+
+
+def refined(scenario: Scenario, level: int, refine: str = "all") -> Scenario:
+    """``scenario`` with the fields ``REFINEMENTS[refine]`` divided by 2^level (``all``:
+    both particle spacings and the insertion step); level 0 is the scenario."""
+    if refine not in REFINEMENTS:
+        raise InputError("convergence_study", "refine",
+                         f"must be one of {', '.join(REFINEMENTS)}, got {refine!r}")
+    if level == 0:
+        return scenario
+    values: dict[str, float] = {}
+    for dotted in REFINEMENTS[refine]:
+        section, name = dotted.split(".")
+        values[dotted] = getattr(getattr(scenario, section), name) * 2.0**-level
+    return scenario.with_values(**values)
+
+
+@dataclass(frozen=True)
+class ConvergenceLevel:
+    """One resolution of a convergence study: its spacings (mm), step (rad), particle
+    count, and the run's exit error (mm), track depth (mm) and wall time (s); a run that
+    failed has ``failure`` and no exit error."""
+
+    level: int
+    spacing_mm: float
+    needle_spacing_mm: float
+    step_rad: float
+    particles: int
+    exit_error_mm: float | None
+    track_depth_mm: float | None
+    wall_time_s: float
+    failure: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class Richardson:
+    """The extrapolated figure of three levels or more: observed order p (None: fewer than
+    three levels, or differences that vanish or do not shrink at order ``MIN_ORDER``),
+    estimate e* (mm) and its error (mm)."""
+
+    order: float | None
+    estimate_mm: float
+    error_mm: float
+
+
+def richardson(values_mm: list[float]) -> Richardson:
+    """Observed order and extrapolation of values at refinement ratio 2 (module docstring);
+    with fewer than three values, or no usable order, the finest value and the last
+    difference."""
+    if not values_mm:
+        raise ValueError("richardson needs at least one value")
+    finest = values_mm[-1]
+    if len(values_mm) == 1:
+        return Richardson(None, finest, math.inf)
+    last = abs(values_mm[-1] - values_mm[-2])
+    if len(values_mm) >= 3:
+        before = abs(values_mm[-2] - values_mm[-3])
+        if last > 0.0 and before > last * 2.0**MIN_ORDER:
+            order = math.log2(before / last)
+            estimate = finest + (values_mm[-1] - values_mm[-2]) / (2.0**order - 1.0)
+            return Richardson(order, estimate, abs(estimate - finest))
+    return Richardson(None, finest, last)
+
+
+@dataclass(frozen=True)
+class ConvergenceStudy:
+    """A scenario's exit error (mm) under ``plan`` at successive resolutions, and the verdict.
+
+    ``converged``: the last two levels agree within ``resolution_tolerance_mm``;
+    ``estimate_mm`` +- ``error_mm``: the Richardson estimate where the order is usable,
+    else the finest value and the last difference; ``range_mm``: the exit errors' span
+    over the levels; ``default_error_mm``: level 0's difference to level 1 (the resolution
+    error of a figure quoted at the scenario's own resolution); ``reason``: why not
+    converged (empty when converged). ``plan_on_finer_mm``: a plan (``plan`` other than
+    none and closed-loop) made at level 0 and executed on the model with both spacings
+    halved (the same step: the plan's poses are per step), or None."""
+
+    scenario: str
+    plan: str
+    levels: tuple[ConvergenceLevel, ...]
+    converged: bool
+    estimate_mm: float | None
+    error_mm: float | None
+    order: float | None
+    range_mm: tuple[float, float] | None
+    default_error_mm: float | None
+    reason: str
+    plan_on_finer_mm: float | None = None
+    refine: str = "all"
+
+    def verdict(self) -> str:
+        """One line: "converged: 1.90 +- 0.01 mm" or "not converged: the exit ranges ..."."""
+        if self.converged:
+            order = "" if self.order is None else f", observed order {self.order:.2f}"
+            return f"converged: {self.estimate_mm:.3f} \u00b1 {self.error_mm:.3f} mm{order}"
+        if self.range_mm is None:
+            return f"not converged: {self.reason}"
+        lo, hi = self.range_mm
+        return (f"not converged: the exit error ranges {lo:.3f}\u2013{hi:.3f} mm across "
+                f"resolutions ({self.reason})")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"scenario": self.scenario, "plan": self.plan, "refine": self.refine,
+                "levels": [lv.to_dict() for lv in self.levels],
+                "converged": self.converged, "estimate_mm": self.estimate_mm,
+                "error_mm": self.error_mm, "order": self.order,
+                "range_mm": None if self.range_mm is None else list(self.range_mm),
+                "default_error_mm": self.default_error_mm, "reason": self.reason,
+                "plan_on_finer_mm": self.plan_on_finer_mm, "verdict": self.verdict()}
+
+
+def check_levels(scenario: Scenario, levels: int, refine: str = "all") -> None:
+    """InputError unless 2 <= levels <= MAX_LEVELS and every level is a valid scenario
+    whose model fits ``MAX_PARTICLES`` (checked before any work)."""
+    if not isinstance(levels, int) or not 2 <= levels <= MAX_LEVELS:
+        raise InputError("convergence_study", "levels",
+                         f"must be an integer in [2, {MAX_LEVELS}], got {levels!r}")
+    for level in range(levels):
+        t = dataclasses.replace(refined(scenario, level, refine).tissue)
+        sized = dataclasses.replace(scenario, tissue=t)
+        count = estimated_particle_count(sized)
+        if count > MAX_PARTICLES:
+            raise InputError("convergence_study", "levels",
+                             f"level {level} (spacing {t.spacing_mm:g} mm, needle zone "
+                             f"{t.needle_spacing_mm:g} mm) would have {count:.0f} "
+                             f"particles, more than {MAX_PARTICLES}; ask for fewer levels")
+
+
+def convergence_study(scenario: Scenario, levels: int = 3, plan: str = "none",
+                      refine: str = "all",
+                      progress: Callable[[str], Progress | None] | None = None,
+                      log: Callable[[str], None] | None = None) -> ConvergenceStudy:
+    """Run ``scenario`` under ``plan`` (``runner.PLANS``) at levels 0 .. levels-1 and judge
+    the exit error's convergence (module docstring); ``refine`` says what each level
+    halves (``REFINEMENTS``). ``progress(label)`` gives each run's
+    progress callback; ``log`` receives one line per finished level."""
+    from stitchsim.runner import PLANS, run_plan
+
+    if plan not in PLANS:
+        raise InputError("convergence_study", "plan", f"must be one of {', '.join(PLANS)}, "
+                         f"got {plan!r}")
+    check_levels(scenario, levels, refine)
+    runs: list[ConvergenceLevel] = []
+    for level in range(levels):
+        s = refined(scenario, level, refine)
+        t = s.tissue
+        label = (f"level {level} of 0-{levels - 1}: spacing {t.spacing_mm:g} / "
+                 f"{t.needle_spacing_mm:g} mm, step {s.needle.step_rad:g} rad")
+        started = time.perf_counter()
+        particles = int(estimated_particle_count(s))
+        try:
+            result = run_plan(s, plan, progress=progress(label) if progress else None)
+        except ConvergenceError as exc:
+            runs.append(ConvergenceLevel(level, t.spacing_mm, t.needle_spacing_mm,
+                                         s.needle.step_rad, particles, None, None,
+                                         time.perf_counter() - started, str(exc)))
+        else:
+            runs.append(ConvergenceLevel(level, t.spacing_mm, t.needle_spacing_mm,
+                                         s.needle.step_rad, particles, result.exit_error_mm,
+                                         result.track_depth_mm, result.wall_time_s))
+        if log:
+            lv = runs[-1]
+            what = (f"exit error {lv.exit_error_mm:.4f} mm, track depth "
+                    f"{lv.track_depth_mm:.2f} mm" if lv.failure is None
+                    else f"failed: {lv.failure}")
+            log(f"  {label}: {particles} particles, {what}, {lv.wall_time_s:.1f} s")
+    transfer = None
+    if plan in ("open-loop", "iterative") and runs[0].failure is None:
+        finer = refined(scenario, 1, "spacings")
+        label = "the level-0 plan executed on the model with both spacings halved"
+        try:
+            transfer = run_plan(scenario, plan, true_tissue=finer,
+                                progress=progress(label) if progress else None).exit_error_mm
+        except ConvergenceError as exc:
+            if log:
+                log(f"  {label}: failed: {exc}")
+        else:
+            if log:
+                log(f"  {label}: exit error {transfer:.4f} mm")
+    return judge(scenario, plan, runs, transfer, refine)
+
+
+def judge(scenario: Scenario, plan: str, runs: list[ConvergenceLevel],
+          plan_on_finer_mm: float | None = None, refine: str = "all") -> ConvergenceStudy:
+    """The verdict of a study's levels (module docstring)."""
+    failed = [lv for lv in runs if lv.failure is not None]
+    values = [lv.exit_error_mm for lv in runs if lv.failure is None]
+    span = (min(values), max(values)) if values else None
+    default_error = (abs(runs[0].exit_error_mm - runs[1].exit_error_mm)
+                     if len(runs) > 1 and not runs[0].failure and not runs[1].failure
+                     else None)
+    common = dict(scenario=scenario.name, plan=plan, levels=tuple(runs), range_mm=span,
+                  default_error_mm=default_error, plan_on_finer_mm=plan_on_finer_mm,
+                  refine=refine)
+    if failed:
+        first = failed[0]
+        return ConvergenceStudy(converged=False, estimate_mm=None, error_mm=None, order=None,
+                                reason=f"level {first.level} failed: {first.failure}", **common)
+    fit = richardson(values)
+    last_change = abs(values[-1] - values[-2])
+    converged = last_change <= resolution_tolerance_mm(values[-1])
+    reason = ""
+    if not converged:
+        radius = scenario.needle.radius_mm
+        depth = min(lv.track_depth_mm for lv in runs)
+        reasons = []
+        if depth < GRAZING_DEPTH_FRACTION * radius:
+            reasons.append(f"the track runs only {depth:.2f} mm under the surface (needle "
+                           f"radius {radius:g} mm): a grazing exit, which a small change of "
+                           "depth moves by millimetres")
+        if len(values) >= 3 and fit.order is None:
+            changes = ", ".join(f"{abs(b - a):.3f}" for a, b in zip(values, values[1:],
+                                                                      strict=False))
+            reasons.append(f"the changes under halving ({changes} mm) do not shrink")
+        reasons.append(f"the last halving moved it by {last_change:.3f} mm > "
+                       f"{resolution_tolerance_mm(values[-1]):.3f} mm")
+        reason = "; ".join(reasons)
+    return ConvergenceStudy(converged=converged, estimate_mm=fit.estimate_mm,
+                            error_mm=max(fit.error_mm, 0.0), order=fit.order, reason=reason,
+                            **common)

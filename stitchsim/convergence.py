@@ -9,7 +9,8 @@ error (mm) at level k and a refinement ratio of 2,
     Richardson       e* = e_k + (e_k - e_{k-1}) / (2^p - 1),   error |e* - e_k|
 
 (Roache, *Verification and Validation in Computational Science and Engineering*, 1998,
-ch. 5), used where the differences shrink at an order p >= ``MIN_ORDER``. Otherwise the
+ch. 5), used where the differences keep their sign (monotone convergence) and shrink at an
+order p >= ``MIN_ORDER``. Otherwise (oscillating or stagnating values) the
 estimate is the finest level's value and its error the last difference, |e_k - e_{k-1}|,
 which is also what a single figure's "resolution error" means: the difference to the next
 finer level.
@@ -32,7 +33,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from stitchsim.errors import ConvergenceError, InputError
-from stitchsim.scenario import MAX_PARTICLES, Scenario, estimated_particle_count
+from stitchsim.scenario import Scenario, estimated_particle_count
 
 #: A figure converges when its change under halving is at most max(this, ...) mm ...
 RESOLUTION_TOL_MM = 0.05
@@ -59,7 +60,6 @@ REFINEMENTS: dict[str, tuple[str, ...]] = {
     "spacings": ("tissue.spacing_mm", "tissue.needle_spacing_mm"),
     "background": ("tissue.spacing_mm",),
     "needle-zone": ("tissue.needle_spacing_mm",),
-    "step": ("needle.step_rad",),
 }
 
 
@@ -101,7 +101,8 @@ class ConvergenceLevel:
 @dataclass(frozen=True)
 class Richardson:
     """The extrapolated figure of three levels or more: observed order p (None: fewer than
-    three levels, or differences that vanish or do not shrink at order ``MIN_ORDER``),
+    three levels, or differences that vanish, change sign or do not shrink at order
+    ``MIN_ORDER``),
     estimate e* (mm) and its error (mm)."""
 
     order: float | None
@@ -121,7 +122,8 @@ def richardson(values_mm: list[float]) -> Richardson:
     last = abs(values_mm[-1] - values_mm[-2])
     if len(values_mm) >= 3:
         before = abs(values_mm[-2] - values_mm[-3])
-        if last > 0.0 and before > last * 2.0**MIN_ORDER:
+        monotone = (values_mm[-1] - values_mm[-2]) * (values_mm[-2] - values_mm[-3]) > 0.0
+        if monotone and before > last * 2.0**MIN_ORDER:
             order = math.log2(before / last)
             estimate = finest + (values_mm[-1] - values_mm[-2]) / (2.0**order - 1.0)
             return Richardson(order, estimate, abs(estimate - finest))
@@ -177,19 +179,20 @@ class ConvergenceStudy:
 
 def check_levels(scenario: Scenario, levels: int, refine: str = "all") -> None:
     """InputError unless 2 <= levels <= MAX_LEVELS and every level is a valid scenario
-    whose model fits ``MAX_PARTICLES`` (checked before any work)."""
+    (within ``MAX_PARTICLES``, needle zone within the track's segment; checked before any
+    work)."""
     if not isinstance(levels, int) or not 2 <= levels <= MAX_LEVELS:
         raise InputError("convergence_study", "levels",
                          f"must be an integer in [2, {MAX_LEVELS}], got {levels!r}")
-    for level in range(levels):
-        t = dataclasses.replace(refined(scenario, level, refine).tissue)
-        sized = dataclasses.replace(scenario, tissue=t)
-        count = estimated_particle_count(sized)
-        if count > MAX_PARTICLES:
+    for level in range(1, levels):
+        try:
+            refined(scenario, level, refine)
+        except InputError as exc:
             raise InputError("convergence_study", "levels",
-                             f"level {level} (spacing {t.spacing_mm:g} mm, needle zone "
-                             f"{t.needle_spacing_mm:g} mm) would have {count:.0f} "
-                             f"particles, more than {MAX_PARTICLES}; ask for fewer levels")
+                             f"level {level} (the scenario's "
+                             f"{', '.join(REFINEMENTS[refine])} / 2^{level}) is not a valid "
+                             f"model: {exc.field}: {exc.problem}; ask for fewer levels"
+                             ) from None
 
 
 def convergence_study(scenario: Scenario, levels: int = 3, plan: str = "none",
@@ -277,7 +280,8 @@ def judge(scenario: Scenario, plan: str, runs: list[ConvergenceLevel],
         if len(values) >= 3 and fit.order is None:
             changes = ", ".join(f"{abs(b - a):.3f}" for a, b in zip(values, values[1:],
                                                                       strict=False))
-            reasons.append(f"the changes under halving ({changes} mm) do not shrink")
+            reasons.append(f"the changes under halving ({changes} mm) do not shrink "
+                           "monotonically")
         reasons.append(f"the last halving moved it by {last_change:.3f} mm > "
                        f"{resolution_tolerance_mm(values[-1]):.3f} mm")
         reason = "; ".join(reasons)

@@ -1,0 +1,190 @@
+"""The convergence study: Richardson extrapolation, the verdict and its reasons, the refined
+scenarios, input checks before any work, and ``stitchsim converge`` end to end on a cheap
+block and (slow) on the paper's objects."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+import stitchsim.cli as cli
+from stitchsim.convergence import (
+    ConvergenceLevel,
+    check_levels,
+    judge,
+    refined,
+    resolution_tolerance_mm,
+    richardson,
+)
+from stitchsim.errors import InputError
+from stitchsim.scenario import load_scenario
+from tests.sweep_support import CHEAP_BASE
+
+
+def level(k: int, exit_mm: float | None, depth_mm: float | None = 6.0,
+          failure: str | None = None) -> ConvergenceLevel:
+    return ConvergenceLevel(k, 2.5 / 2**k, 0.625 / 2**k, 0.08 / 2**k, 1000 * 4**k, exit_mm,
+                            depth_mm, 1.0, failure)
+
+
+@pytest.fixture(scope="module")
+def block():
+    return load_scenario("scenarios/block_10x10.toml")
+
+
+@pytest.mark.parametrize("order", [1.0, 2.0, 3.0])
+def test_richardson_recovers_the_limit_and_the_order_of_a_power_law(order):
+    limit, c = 1.9, 0.4
+    values = [limit + c * h**order for h in (1.0, 0.5, 0.25)]
+    fit = richardson(values)
+    assert fit.order == pytest.approx(order, abs=1e-12)
+    assert fit.estimate_mm == pytest.approx(limit, abs=1e-12)
+    assert fit.error_mm == pytest.approx(values[-1] - limit, abs=1e-12)
+
+
+def test_richardson_without_a_shrinking_difference_keeps_the_finest_value():
+    fit = richardson([3.279, 2.725, 2.989])  # the needle zone's non-monotone sequence
+    assert fit.order is None
+    assert fit.estimate_mm == 2.989
+    assert fit.error_mm == pytest.approx(abs(2.989 - 2.725))
+    two = richardson([1.9133, 1.9120])
+    assert two.order is None and two.error_mm == pytest.approx(0.0013)
+    assert math.isinf(richardson([1.0]).error_mm)
+    with pytest.raises(ValueError):
+        richardson([])
+
+
+def test_tolerance_is_the_larger_of_50_microns_and_two_percent():
+    assert resolution_tolerance_mm(1.0) == 0.05
+    assert resolution_tolerance_mm(10.0) == pytest.approx(0.2)
+    assert resolution_tolerance_mm(-10.0) == pytest.approx(0.2)
+
+
+def test_a_converged_study(block):
+    study = judge(block, "none", [level(0, 1.9133), level(1, 1.9120)])
+    assert study.converged and study.reason == ""
+    assert study.default_error_mm == pytest.approx(0.0013)
+    assert study.estimate_mm == 1.9120 and study.error_mm == pytest.approx(0.0013)
+    assert study.verdict() == "converged: 1.912 \u00b1 0.001 mm"
+    data = study.to_dict()
+    assert [lv["exit_error_mm"] for lv in data["levels"]] == [1.9133, 1.9120]
+    assert {"levels", "converged", "estimate_mm", "error_mm", "order"} <= data.keys()
+    json.dumps(data, allow_nan=False)
+
+
+def test_a_change_over_the_tolerance_is_not_converged_and_says_by_how_much(block):
+    study = judge(block, "none", [level(0, 9.39), level(1, 10.458)])
+    assert not study.converged
+    assert study.range_mm == (9.39, 10.458)
+    assert "moved it by 1.068 mm > 0.209 mm" in study.reason
+    assert study.verdict().startswith("not converged: the exit error ranges 9.390\u201310.458")
+
+
+def test_a_grazing_track_is_named_as_the_reason(block):
+    study = judge(block, "none", [level(0, 6.6, depth_mm=1.1), level(1, 4.1, depth_mm=0.9)])
+    assert not study.converged
+    assert "the track runs only 0.90 mm under the surface" in study.reason
+    deep = judge(block, "none", [level(0, 6.6), level(1, 4.1)])
+    assert "track runs" not in deep.reason
+
+
+def test_differences_that_do_not_shrink_are_named(block):
+    study = judge(block, "none", [level(0, 3.279), level(1, 2.725), level(2, 2.989)])
+    assert not study.converged and study.order is None
+    assert "(0.554, 0.264 mm) do not shrink monotonically" in study.reason
+
+
+def test_a_failed_level_is_not_converged_and_gives_no_estimate(block):
+    study = judge(block, "none", [level(0, 1.9), level(1, None, None,
+                                                        "material inverted near X=(34,100)")])
+    assert not study.converged and study.estimate_mm is None
+    assert study.reason == "level 1 failed: material inverted near X=(34,100)"
+    assert study.default_error_mm is None and study.range_mm == (1.9, 1.9)
+
+
+def test_refined_halves_exactly_the_named_lengths(block):
+    assert refined(block, 0) is block
+    two = refined(block, 2)
+    assert two.tissue.spacing_mm == block.tissue.spacing_mm / 4
+    assert two.tissue.needle_spacing_mm == block.tissue.needle_spacing_mm / 4
+    assert two.needle.step_rad == block.needle.step_rad / 4
+    background = refined(block, 1, "background")
+    assert background.tissue.spacing_mm == block.tissue.spacing_mm / 2
+    assert background.tissue.needle_spacing_mm == block.tissue.needle_spacing_mm
+    assert background.needle.step_rad == block.needle.step_rad
+    zone = refined(block, 1, "needle-zone")
+    assert zone.tissue.spacing_mm == block.tissue.spacing_mm
+    assert zone.tissue.needle_spacing_mm == block.tissue.needle_spacing_mm / 2
+    with pytest.raises(InputError, match="refine"):
+        refined(block, 1, "everything")
+
+
+@pytest.mark.parametrize("levels, words", [(1, "in [2, 5], got 1"), (6, "in [2, 5], got 6"),
+                                           (5, "more than")])
+def test_levels_are_checked_before_any_work(block, levels, words):
+    with pytest.raises(InputError, match=r"levels") as info:
+        check_levels(block, levels)
+    assert words in str(info.value)
+
+
+def test_converge_refuses_bad_levels_in_one_line(tmp_path, capsys, monkeypatch):
+    import stitchsim.runner
+
+    def no_work(*args, **kwargs):
+        raise AssertionError("the command started a simulation")
+
+    monkeypatch.setattr(stitchsim.runner, "run_plan", no_work)
+    path = tmp_path / "small.toml"
+    path.write_text(CHEAP_BASE)
+    for argv in (["converge", str(path), "--levels", "1"],
+                 ["converge", str(path), "--levels", "6"],
+                 # level 3 of the 10x10 object needs more than 60 000 particles
+                 ["converge", "scenarios/block_10x10.toml", "--levels", "4"]):
+        assert cli.main(argv) == 2
+        lines = capsys.readouterr().err.strip().splitlines()
+        assert len(lines) == 1 and "--levels" in lines[0], lines
+    with pytest.raises(SystemExit) as info:
+        cli.main(["converge", str(path), "--refine", "x"])
+    assert info.value.code == 2 and "--refine: invalid choice" in capsys.readouterr().err
+
+
+def test_converge_on_a_cheap_block_end_to_end(tmp_path, capsys):
+    path = tmp_path / "cheap.toml"
+    path.write_text(CHEAP_BASE)
+    out = tmp_path / "study.json"
+    code = cli.main(["converge", str(path), "--levels", "2", "--refine", "background",
+                     "--json", str(out), "--quiet"])
+    data = json.loads(out.read_text())
+    assert code == (0 if data["converged"] else 1)
+    assert [lv["spacing_mm"] for lv in data["levels"]] == [2.5, 1.25]
+    assert [lv["needle_spacing_mm"] for lv in data["levels"]] == [1.25, 1.25]
+    assert data["levels"][1]["particles"] > data["levels"][0]["particles"]
+    assert all(lv["failure"] is None for lv in data["levels"])
+    change = abs(data["levels"][1]["exit_error_mm"] - data["levels"][0]["exit_error_mm"])
+    assert data["default_error_mm"] == pytest.approx(change)
+    stdout = capsys.readouterr().out
+    assert data["verdict"] in stdout and "particles" in stdout
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["10x10", "5x10"])
+def test_the_thick_objects_converge_under_background_refinement(name):
+    from stitchsim.convergence import convergence_study
+
+    study = convergence_study(load_scenario(f"scenarios/block_{name}.toml"), 2,
+                              refine="background")
+    assert study.converged, study.verdict()
+    assert study.default_error_mm <= resolution_tolerance_mm(study.levels[1].exit_error_mm)
+
+
+@pytest.mark.slow
+def test_the_3x10_exit_is_declared_not_converged_with_its_reason():
+    from stitchsim.convergence import convergence_study
+
+    study = convergence_study(load_scenario("scenarios/block_3x10.toml"), 2,
+                              refine="background")
+    assert not study.converged
+    assert study.range_mm[1] - study.range_mm[0] > resolution_tolerance_mm(study.range_mm[1])
+    assert "moved it by" in study.reason

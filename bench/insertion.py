@@ -19,7 +19,7 @@ each step against the results stored so far (what a step may keep).
 
     python bench/insertion.py [SCENARIO.toml] [--plan none|open-loop] [--repeat N]
         [--baseline] [--against DIR [--against-env KEY=VALUE]] [--spacing MM] [--memory]
-        [--warm]
+        [--warm] [--threads N]
 """
 
 from __future__ import annotations
@@ -211,11 +211,17 @@ def main() -> None:
                         help="environment of the --against runs (repeatable)")
     parser.add_argument("--spacing", type=float, default=None,
                         help="background spacing (mm); the needle zone's stays")
+    parser.add_argument("--threads", type=int, default=None,
+                        help="MKL threads of PARDISO (default: linalg.PARDISO_THREADS)")
     parser.add_argument("--memory", action="store_true")
     parser.add_argument("--warm", action="store_true",
                         help="reuse the tissue model after the first run (no set-up), as a "
                              "planner's or a study's later insertions do")
     args = parser.parse_args()
+    if args.threads is not None:
+        import stitchsim.rkpm.linalg as linalg
+
+        linalg.PARDISO_THREADS = args.threads
     scenario = _scenario(args.scenario, args.spacing)
     old = dataclasses.replace(scenario, solver=dataclasses.replace(scenario.solver,
                                                                    linear_solver="direct"))

@@ -124,13 +124,14 @@ class SparseSolver:
     single precision (iparm 28): solutions to about 1e-5 relative, for a preconditioner
     (the Krylov path's GMRES on the exact tangent needs no more: 473 GMRES iterations on
     the 10x10 insertion either way), at 10-15 % less time per solve.
-    ``threads``: MKL threads of PARDISO's calls (at most MKL's maximum); every call of
+    ``threads``: MKL threads of PARDISO's calls (default ``PARDISO_THREADS``, read when the
+    solver is made; at most MKL's maximum); every call of
     one solver runs on the same count, since two-level factors solved on another count give
     wrong solutions.
     """
 
     def __init__(self, backend: str | None = None, symmetric: bool = True,
-                 single_precision: bool = False, threads: int = PARDISO_THREADS):
+                 single_precision: bool = False, threads: int | None = None):
         self.backend = backend or default_backend()
         self.symmetric = symmetric
         self.single_precision = bool(single_precision)
@@ -175,7 +176,8 @@ class SparseSolver:
             # here, factored on 2 threads and solved on 1, e.g. under a threadpoolctl
             # limit). Every call of this solver runs on the count MKL had when it was made.
             self._mkl = _MKLThreads(self._pardiso.libmkl)
-            self._threads = max(1, min(int(threads), self._mkl.get_max_threads()))
+            count = PARDISO_THREADS if threads is None else int(threads)
+            self._threads = max(1, min(count, self._mkl.get_max_threads()))
 
     def factorize(self, matrix: sp.csr_matrix) -> None:
         if not np.all(np.isfinite(matrix.data)):

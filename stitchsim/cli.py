@@ -370,7 +370,7 @@ def _setup_converge(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plan", default="none", choices=PLANS, help="path planner (default none)")
     p.add_argument("--refine", default="all", choices=REFINEMENTS,
                    help="what each level halves: all (both spacings and the step, default), "
-                        "spacings, background, needle-zone or step")
+                        "spacings, background or needle-zone")
     p.add_argument("--json", metavar="OUT.json", help="write the study as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress")
 
@@ -407,8 +407,9 @@ def cmd_converge(args: argparse.Namespace) -> int:
     if study.default_error_mm is not None:
         print(f"  resolution error of level 0: {study.default_error_mm:.4f} mm")
     if study.plan_on_finer_mm is not None:
-        print(f"  the level-0 plan on the model with both spacings halved: "
-              f"{study.plan_on_finer_mm:.4f} mm")
+        finer = study.levels[1]
+        print(f"  the level-0 plan executed on the model at spacing {finer.spacing_mm:g} / "
+              f"{finer.needle_spacing_mm:g} mm: {study.plan_on_finer_mm:.4f} mm")
     print(study.verdict())
     if args.json:
         write_json(args.json, study.to_dict())

@@ -140,8 +140,8 @@ class ConvergenceStudy:
     over the levels; ``default_error_mm``: level 0's difference to level 1 (the resolution
     error of a figure quoted at the scenario's own resolution); ``reason``: why not
     converged (empty when converged). ``plan_on_finer_mm``: a plan (``plan`` other than
-    none and closed-loop) made at level 0 and executed on the model with both spacings
-    halved (the same step: the plan's poses are per step), or None."""
+    none and closed-loop) made at level 0 and executed on level 1's model (with ``all``:
+    both spacings halved, the same step, since the plan's poses are per step), or None."""
 
     scenario: str
     plan: str
@@ -235,8 +235,10 @@ def convergence_study(scenario: Scenario, levels: int = 3, plan: str = "none",
             log(f"  {label}: {particles} particles, {what}, {lv.wall_time_s:.1f} s")
     transfer = None
     if plan in ("open-loop", "iterative") and runs[0].failure is None:
-        finer = refined(scenario, 1, "spacings")
-        label = "the level-0 plan executed on the model with both spacings halved"
+        # the plan's poses are per insertion step: the finer model keeps the step
+        finer = refined(scenario, 1, "spacings" if refine == "all" else refine)
+        label = (f"the level-0 plan executed on the model at spacing "
+                 f"{finer.tissue.spacing_mm:g} / {finer.tissue.needle_spacing_mm:g} mm")
         try:
             transfer = run_plan(scenario, plan, true_tissue=finer,
                                 progress=progress(label) if progress else None).exit_error_mm
@@ -254,7 +256,7 @@ def judge(scenario: Scenario, plan: str, runs: list[ConvergenceLevel],
     """The verdict of a study's levels (module docstring)."""
     failed = [lv for lv in runs if lv.failure is not None]
     values = [lv.exit_error_mm for lv in runs if lv.failure is None]
-    span = (min(values), max(values)) if values else None
+    span = (min(values), max(values)) if len(values) >= 2 else None
     default_error = (abs(runs[0].exit_error_mm - runs[1].exit_error_mm)
                      if len(runs) > 1 and not runs[0].failure and not runs[1].failure
                      else None)

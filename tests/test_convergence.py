@@ -101,7 +101,8 @@ def test_a_failed_level_is_not_converged_and_gives_no_estimate(block):
                                                         "material inverted near X=(34,100)")])
     assert not study.converged and study.estimate_mm is None
     assert study.reason == "level 1 failed: material inverted near X=(34,100)"
-    assert study.default_error_mm is None and study.range_mm == (1.9, 1.9)
+    assert study.default_error_mm is None and study.range_mm is None
+    assert study.verdict() == "not converged: level 1 failed: material inverted near X=(34,100)"
 
 
 def test_refined_halves_exactly_the_named_lengths(block):

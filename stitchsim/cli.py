@@ -314,6 +314,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
 # --------------------------------------------------------------------- table1
 def _setup_table1(p: argparse.ArgumentParser) -> None:
+    from stitchsim.convergence import REFINEMENTS
+
     p.add_argument("--scenarios", default="scenarios", metavar="DIR",
                    help="folder with block_10x10.toml ... block_3x10.toml (default scenarios)")
     p.add_argument("--json", metavar="OUT.json")
@@ -321,6 +323,10 @@ def _setup_table1(p: argparse.ArgumentParser) -> None:
     p.add_argument("--verdicts", metavar="VERDICT.json", default=None,
                    help="the stored centre-only verdicts (default docs/centre_only_verdict"
                         ".json, written by 'stitchsim centre-verdict')")
+    p.add_argument("--refine", default=None, choices=REFINEMENTS,
+                   help="also every column at the next finer level (this halving: "
+                        "background is the one the needle zone allows), its difference "
+                        "shown as +-, and the plans executed on the finer model")
     p.add_argument("--quiet", action="store_true")
 
 
@@ -338,13 +344,16 @@ def run_table1(args: argparse.Namespace):
     verdicts = read_verdicts(verdict_file)
     scenarios = paper_scenarios(args.scenarios)
     with _bar("Table 1 (4 objects: unplanned, planned, counter-traction)", args.quiet) as bar:
-        rows = table1(scenarios, progress=bar, verdicts=verdicts)
+        rows = table1(scenarios, progress=bar, verdicts=verdicts,
+                      refine=getattr(args, "refine", None))
     print("Table 1: exit error (mm), unplanned vs planned (open-loop), ours beside the paper's;"
           " the centre-only best (stored verdict) and the plan with counter-traction")
     print(format_table(rows))
     for r in rows:
         if r.failure:
             print(f"  {r.object}: {r.failure}")
+        if r.finer_failure:
+            print(f"  {r.object}, finer level: {r.finer_failure}")
     if args.json:
         write_json(args.json, {"rows": [r.to_dict() for r in rows]})
     if args.markdown:

@@ -2,14 +2,22 @@
 and what the product adds: the best that centre motion alone reaches (the stored verdict,
 ``stitchsim.verdict``) and the plan with counter-traction (``plan_stitch``: the least
 invasive grasp candidate that meets the tolerance), each with what it does to the tissue
-(``TissueLoad``)."""
+(``TissueLoad``).
+
+With a refinement (``table1(..., refine="background")``) every column is also computed at
+the next finer level (``convergence.refined``, level 1): its resolution error is the
+difference to that level, and where that exceeds ``resolution_tolerance_mm`` the column
+gets its range [min, max] over the two levels; the planned and counter-traction plans made
+at the scenario's resolution are also executed on the finer model (``*_on_finer_mm``)."""
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
+from stitchsim.convergence import refined, resolution_tolerance_mm
 from stitchsim.errors import ConvergenceError
 from stitchsim.insertion import InsertionResult
 from stitchsim.plan_stitch import (
@@ -52,6 +60,33 @@ class Table1Row:
     centre_only: CentreVerdict | None = None
     #: the chosen counter-traction plan (None: no candidate met the tolerance)
     countertraction: Outcome | None = None
+    #: column -> its exit error (mm) at the next finer level (None: failed); empty without
+    #: a refinement
+    finer_mm: dict[str, float | None] = field(default_factory=dict)
+    #: column ("planned", "countertraction") -> the plan made here, executed on the finer
+    #: model (mm; None: failed)
+    on_finer_mm: dict[str, float | None] = field(default_factory=dict)
+    #: why a run at the finer level failed (its columns then have no resolution error)
+    finer_failure: str = ""
+
+    def value_mm(self, column: str) -> float | None:
+        """The exit error (mm) of ``column`` (``COLUMNS``) at the scenario's resolution."""
+        return {"unplanned": self.unplanned_mm, "planned": self.planned_mm,
+                "countertraction": self.countertraction_mm}[column]
+
+    def resolution_error_mm(self, column: str) -> float | None:
+        """|value - value at the next finer level| (mm); None without both."""
+        here, finer = self.value_mm(column), self.finer_mm.get(column)
+        return None if here is None or finer is None else abs(here - finer)
+
+    def range_mm(self, column: str) -> tuple[float, float] | None:
+        """[min, max] over the two levels where the resolution error exceeds
+        ``resolution_tolerance_mm`` (the figure is not converged), else None."""
+        error = self.resolution_error_mm(column)
+        here, finer = self.value_mm(column), self.finer_mm.get(column)
+        if error is None or error <= resolution_tolerance_mm(finer):
+            return None
+        return (min(here, finer), max(here, finer))
 
     @property
     def centre_only_best_mm(self) -> float | None:
@@ -89,9 +124,23 @@ class Table1Row:
                                 ("countertraction", None if self.countertraction is None
                                  else self.countertraction.result))},
         }
+        if self.finer_mm:
+            for column in COLUMNS:
+                out[f"{column}_resolution_error_mm"] = self.resolution_error_mm(column)
+                span = self.range_mm(column)
+                if span is not None:
+                    out[f"{column}_range_mm"] = list(span)
+            for column, value in self.on_finer_mm.items():
+                out[f"{column}_on_finer_mm"] = value
+            if self.finer_failure:
+                out["finer_failure"] = self.finer_failure
         if self.failure:
             out["failure"] = self.failure
         return out
+
+
+#: The columns that carry a resolution error.
+COLUMNS = ("unplanned", "planned", "countertraction")
 
 
 def paper_scenarios(folder: str | Path = "scenarios") -> dict[str, Scenario]:
@@ -99,64 +148,122 @@ def paper_scenarios(folder: str | Path = "scenarios") -> dict[str, Scenario]:
     return {key: load_scenario(folder / name) for key, name in SCENARIO_FILES.items()}
 
 
-Job = tuple[str, Scenario, str, GraspSpec | None]
+@dataclass(frozen=True)
+class Job:
+    """One Table 1 insertion: ``plan`` on ``scenario`` (with ``grasp``: a counter-traction
+    candidate, ``grasp_outcome``), executed on ``true_tissue`` if given; ``column`` names
+    what it fills ("none"/"open-loop"/"grasp" at the scenario's resolution, "finer:..." at
+    the next finer level, "on-finer:..." a plan executed on the finer model)."""
+
+    key: str
+    scenario: Scenario
+    plan: str
+    column: str
+    grasp: GraspSpec | None = None
+    true_tissue: Scenario | None = None
 
 
 def _run_job(job: Job) -> tuple[InsertionResult | Outcome | None, str]:
     """One Table 1 insertion (a pool worker): (result, "") or (None, why it failed); a
     counter-traction candidate gives its ``Outcome``."""
-    key, scenario, plan, grasp = job
-    if grasp is not None:
-        return grasp_outcome(scenario, grasp), ""
+    if job.grasp is not None:
+        return grasp_outcome(job.scenario, job.grasp), ""
     try:
-        return run_plan(scenario, plan), ""
+        return run_plan(job.scenario, job.plan, true_tissue=job.true_tissue), ""
     except ConvergenceError as exc:
-        return None, f"{plan}: {exc}"
+        return None, f"{job.column}: {exc}"
 
 
 def table1(scenarios: dict[str, Scenario], workers: int | None = None,
            progress: Callable[[int, int, str], None] | None = None,
            verdicts: dict[str, CentreVerdict] | None = None,
-           countertraction: bool = True) -> list[Table1Row]:
+           countertraction: bool = True, refine: str | None = None) -> list[Table1Row]:
     """Run unplanned and open-loop planned insertions of each object and (with
     ``countertraction``) each grasp candidate of ``plan_stitch.grasp_candidates``, on
     ``workers`` processes (``stitchsim.pool``; default: the cores), the longest first.
-    ``verdicts``: the stored centre-only verdicts by object.
+    ``verdicts``: the stored centre-only verdicts by object. ``refine`` (a
+    ``convergence.REFINEMENTS`` name): also each column at the next finer level and the
+    plans executed on the finer model (module docstring); then a second pass runs the
+    chosen counter-traction plan there.
 
     ``progress(done, total, message)`` after each run. A run that does not converge becomes
     a row with ``failure`` set (and None for its error), not an exception.
     """
-    # the longest first, so that no worker idles at the end: the open-loop plans (4x10's
-    # takes 40 s, its aim tries centres to the last step), the grasp candidates (11-17 s),
-    # the unplanned runs (4-7 s). On 2 workers 103 s, the job times' sum over 2 (it was
-    # 133 s with the plans after the grasps: 4x10's plan ran alone at the end)
-    jobs: list[Job] = [(key, scenario, "open-loop", None) for key, scenario in scenarios.items()]
+    finer = {key: refined(s, 1, refine) for key, s in scenarios.items()} if refine else {}
+    # the longest first, so that no worker idles at the end: the finer models' plans, the
+    # open-loop plans, the grasp candidates, the unplanned runs
+    jobs: list[Job] = []
+    for key, scenario in scenarios.items():
+        if key in finer:
+            jobs += [Job(key, finer[key], "open-loop", "finer:planned"),
+                     Job(key, scenario, "open-loop", "on-finer:planned",
+                         true_tissue=finer[key])]
+    jobs += [Job(key, scenario, "open-loop", "open-loop") for key, scenario in scenarios.items()]
     if countertraction:
-        jobs += [(key, scenario, "grasp", spec) for key, scenario in scenarios.items()
+        jobs += [Job(key, scenario, "grasp", "grasp", grasp=spec)
+                 for key, scenario in scenarios.items()
                  for spec in grasp_candidates(scenario, gaps_mm=TABLE1_GRASP_GAPS_MM)]
-    jobs += [(key, scenario, "none", None) for key, scenario in scenarios.items()]
+    jobs += [Job(key, finer[key], "none", "finer:unplanned") for key in finer]
+    jobs += [Job(key, scenario, "none", "none") for key, scenario in scenarios.items()]
     results: dict[tuple[str, str], tuple[InsertionResult | None, str]] = {}
     grasped: dict[str, list[Outcome]] = {key: [] for key in scenarios}
     for job, outcome in zip(jobs, map_ordered(_run_job, jobs, workers, progress), strict=True):
-        if job[3] is not None:
-            grasped[job[0]].append(outcome[0])
+        if job.grasp is not None:
+            grasped[job.key].append(outcome[0])
         else:
-            results[job[0], job[2]] = outcome
+            results[job.key, job.column] = outcome
+    chosen = {key: (least_invasive(grasped[key]) or best_outcome(grasped[key]))
+              if grasped[key] else None for key in scenarios}
+    second: list[Job] = []
+    for key, outcome in chosen.items():
+        if key in finer and outcome is not None and outcome.exit_error_mm is not None:
+            held = dataclasses.replace(scenarios[key], grasp=outcome.grasp)
+            held_finer = dataclasses.replace(finer[key], grasp=outcome.grasp)
+            second += [Job(key, held_finer, "open-loop", "finer:countertraction"),
+                       Job(key, held, "open-loop", "on-finer:countertraction",
+                           true_tissue=held_finer)]
+    if second:
+        for job, outcome in zip(second, map_ordered(_run_job, second, workers, progress),
+                                strict=True):
+            results[job.key, job.column] = outcome
     rows = []
     for key in scenarios:
         paper_u, paper_p = PAPER_TABLE1_MM[key]
         (u, fail_u), (p, fail_p) = results[key, "none"], results[key, "open-loop"]
         failure = "; ".join(f for f in (fail_u, fail_p) if f)
+        finer_mm: dict[str, float | None] = {}
+        on_finer_mm: dict[str, float | None] = {}
+        if key in finer:
+            for column in COLUMNS:
+                got = results.get((key, f"finer:{column}"))
+                finer_mm[column] = None if got is None or got[0] is None \
+                    else got[0].exit_error_mm
+            for column in ("planned", "countertraction"):
+                got = results.get((key, f"on-finer:{column}"))
+                on_finer_mm[column] = None if got is None or got[0] is None \
+                    else got[0].exit_error_mm
+        finer_failure = "; ".join(why for (k, c), (_, why) in results.items()
+                                  if k == key and why and c.startswith(("finer:", "on-finer:")))
         rows.append(Table1Row(key, u.exit_error_mm if u else None,
                               p.exit_error_mm if p else None, paper_u, paper_p, failure, u, p,
-                              (verdicts or {}).get(key),
-                              (least_invasive(grasped[key]) or best_outcome(grasped[key]))
-                              if grasped[key] else None))
+                              (verdicts or {}).get(key), chosen[key], finer_mm, on_finer_mm,
+                              finer_failure))
     return rows
 
 
 def _fmt(value: float | None, digits: int = 3) -> str:
     return "failed" if value is None else f"{value:.{digits}f}"
+
+
+def _with_error(r: Table1Row, column: str, digits: int) -> str:
+    """The column's figure, "± its resolution error" where the table has a finer level
+    ("± ?" where that level failed)."""
+    value = r.value_mm(column)
+    text = _fmt(value, digits)
+    if not r.finer_mm or value is None:
+        return text
+    error = r.resolution_error_mm(column)
+    return f"{text} \u00b1 {'?' if error is None else f'{error:.{digits}f}'}"
 
 
 def _opt(value: float | None, digits: int = 4) -> str:
@@ -175,7 +282,7 @@ def _grasp(r: Table1Row) -> tuple[str, str, str]:
     c = r.countertraction
     if c is None:
         return "-", "-", "-"
-    return (_opt(c.exit_error_mm) if c.exit_error_mm is not None else "failed",
+    return (_with_error(r, "countertraction", 4) if c.exit_error_mm is not None else "failed",
             f"{c.grasp.position_mm:.2f}", _opt(c.grasp_force_N, 3))
 
 
@@ -193,8 +300,9 @@ def format_table(rows: list[Table1Row]) -> str:
     for r in rows:
         red = "" if r.reduction_pct is None else f"{r.reduction_pct:.1f} %"
         ct, at, force = _grasp(r)
-        lines.append(f"{r.object:>7} | {_fmt(r.unplanned_mm):>12} {r.paper_unplanned_mm:>6.2f} | "
-                     f"{_fmt(r.planned_mm, 4):>10} {r.paper_planned_mm:>6.2f} | {red:>9} | "
+        lines.append(f"{r.object:>7} | {_with_error(r, 'unplanned', 3):>12} "
+                     f"{r.paper_unplanned_mm:>6.2f} | "
+                     f"{_with_error(r, 'planned', 4):>10} {r.paper_planned_mm:>6.2f} | {red:>9} | "
                      f"{_opt(r.centre_only_best_mm):>11} | {ct:>7} {at:>8} {force:>6} | "
                      f"{_loads(r, 'peak_displacement_mm', 1)}")
     return "\n".join(lines + [f"  {line}" for line in _verdict_lines(rows)])
@@ -211,14 +319,21 @@ def format_markdown(rows: list[Table1Row]) -> str:
     for r in rows:
         red = "" if r.reduction_pct is None else f"{r.reduction_pct:.1f} %"
         ct, at, force = _grasp(r)
-        lines.append(f"| {r.object} | {_fmt(r.unplanned_mm)} | {r.paper_unplanned_mm:.2f} | "
-                     f"{_fmt(r.planned_mm, 4)} | {r.paper_planned_mm:.2f} | {red} | "
+        lines.append(f"| {r.object} | {_with_error(r, 'unplanned', 3)} | "
+                     f"{r.paper_unplanned_mm:.2f} | "
+                     f"{_with_error(r, 'planned', 4)} | {r.paper_planned_mm:.2f} | {red} | "
                      f"{_opt(r.centre_only_best_mm)} | {ct} | {at} | {force} | "
                      f"{_loads(r, 'peak_displacement_mm', 1)} | "
                      f"{_loads(r, 'max_principal_stretch', 2)} | "
                      f"{_loads(r, 'peak_needle_force_N', 2)} |")
     verdicts = _verdict_lines(rows)
     notes = ["", "Tissue loads: unplanned / planned (aim rule) / counter-traction."]
+    if any(r.finer_mm for r in rows):
+        notes += ["", "\u00b1: the difference to the same column at the next finer level; "
+                  "plans made here and executed on the finer model: " + "; ".join(
+                      f"{r.object} " + ", ".join(
+                          f"{c} {_opt(v)} mm" for c, v in r.on_finer_mm.items())
+                      for r in rows if r.on_finer_mm)]
     if verdicts:
         notes += ["", "Centre-only verdicts (stored; `stitchsim centre-verdict` regenerates "
                   "them):"] + [f"- {line}" for line in verdicts]

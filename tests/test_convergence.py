@@ -189,3 +189,31 @@ def test_the_3x10_exit_is_declared_not_converged_with_its_reason():
     assert not study.converged
     assert study.range_mm[1] - study.range_mm[0] > resolution_tolerance_mm(study.range_mm[1])
     assert "moved it by" in study.reason
+
+
+def test_table1_rows_carry_the_resolution_error_and_the_range_where_not_converged():
+    from stitchsim.table1 import Table1Row, format_markdown, format_table
+
+    thick = Table1Row("10x10", 1.8886, 0.0001, 1.89, 0.01,
+                      finer_mm={"unplanned": 1.8874, "planned": 0.0003,
+                                "countertraction": None},
+                      on_finer_mm={"planned": 0.0012, "countertraction": None})
+    thin = Table1Row("3x10", 10.4087, 3.2, 4.35, 0.01,
+                     finer_mm={"unplanned": 4.9099, "planned": None, "countertraction": None},
+                     on_finer_mm={"planned": None}, finer_failure="finer:planned: diverged")
+    d = thick.to_dict()
+    assert d["unplanned_resolution_error_mm"] == pytest.approx(0.0012)
+    assert d["planned_resolution_error_mm"] == pytest.approx(0.0002)
+    assert d["countertraction_resolution_error_mm"] is None
+    assert "unplanned_range_mm" not in d and d["planned_on_finer_mm"] == 0.0012
+    t = thin.to_dict()
+    assert t["unplanned_range_mm"] == [4.9099, 10.4087]
+    assert t["planned_resolution_error_mm"] is None and t["finer_failure"]
+    text, md = format_table([thick, thin]), format_markdown([thick, thin])
+    for out in (text, md):
+        assert "1.889 \u00b1 0.001" in out and "10.409 \u00b1 5.499" in out
+        assert "3.2000 \u00b1 ?" in out
+    assert "planned 0.0012 mm" in md
+    json.dumps(t, allow_nan=False)
+    plain = Table1Row("10x10", 1.8886, 0.0001, 1.89, 0.01).to_dict()
+    assert not any("resolution" in key for key in plain)

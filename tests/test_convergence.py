@@ -217,3 +217,29 @@ def test_table1_rows_carry_the_resolution_error_and_the_range_where_not_converge
     json.dumps(t, allow_nan=False)
     plain = Table1Row("10x10", 1.8886, 0.0001, 1.89, 0.01).to_dict()
     assert not any("resolution" in key for key in plain)
+
+
+class _Enough(Exception):
+    pass
+
+
+@pytest.mark.slow
+def test_an_insertion_on_more_than_30000_particles_solves_its_first_steps():
+    """The uniform 0.5 mm model of the 10x10 object (40 401 particles, 80 802 dofs): past
+    the 46 340 dofs where int32 keys of the tangent's symmetric part overflowed."""
+    from stitchsim.insertion import simulate
+    from stitchsim.scenario import estimated_particle_count
+
+    fine = load_scenario("scenarios/block_10x10.toml").with_values(
+        **{"tissue.spacing_mm": 0.5, "tissue.needle_spacing_mm": 0.5})
+    assert estimated_particle_count(fine) > 30_000
+    steps = []
+
+    def progress(done, total, message):
+        steps.append(done)
+        if done >= 3:
+            raise _Enough
+
+    with pytest.raises(_Enough):
+        simulate(fine, progress=progress)
+    assert steps[-1] == 3

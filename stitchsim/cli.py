@@ -263,12 +263,18 @@ def cmd_run(args: argparse.Namespace) -> int:
               f"{result.underbite_mm:+.4f} mm), {result.exit_error_deformed_mm:.4f} mm deformed")
         print(f"  track depth  {result.track_depth_mm:.3f} mm under the surface (needle "
               f"radius {result.scenario.needle.radius_mm:g} mm)")
+        load = result.tissue_load
+        if load is not None and load.min_subcell_jacobian is not None:
+            print(f"  det F        smallest {load.min_jacobian:.3f} over the cells, "
+                  f"{load.min_subcell_jacobian:.3f} over their sub-cells")
         report = result.report
         if report is not None and report.iterative_errors_mm is not None:
             print("  iterative    " + ", ".join(f"{e:.5f}" for e in
                                                report.iterative_errors_mm) + " mm")
         if report is not None and report.nominal_exit_error_mm is not None:
             print(f"  on the nominal model the plan gave {report.nominal_exit_error_mm:.4f} mm")
+    if result.tissue_load is not None and result.tissue_load.folds:
+        print(f"stitchsim: warning: {result.tissue_load.fold_message()}", file=sys.stderr)
     failure = plan_failure_message(result)
     if failure:
         print(f"stitchsim: {failure}", file=sys.stderr)
@@ -577,7 +583,11 @@ def cmd_plan_stitch(args: argparse.Namespace) -> int:
     if load is not None:
         print(f"  tissue: peak displacement {load.peak_displacement_mm:.2f} mm, largest "
               f"stretch {load.max_principal_stretch:.3f}, smallest det F "
-              f"{load.min_jacobian:.3f}, peak needle force {load.peak_needle_force_N:.3f} N")
+              f"{load.min_jacobian:.3f} (sub-cells "
+              + ("-" if load.min_subcell_jacobian is None else f"{load.min_subcell_jacobian:.3f}")
+              + f"), peak needle force {load.peak_needle_force_N:.3f} N")
+        if load.folds:
+            print(f"stitchsim: warning: {load.fold_message()}", file=sys.stderr)
     if args.json and c.result is not None:
         stored = Path(args.json).with_suffix(".npz")
         save_result(c.result, stored)

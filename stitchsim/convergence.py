@@ -20,7 +20,9 @@ max(0.05 mm, 2 %). One that is not gets its range across the levels and the meas
 reason: a level that failed, differences that do not shrink, or a track that runs so
 close under the surface (``InsertionResult.track_depth_mm`` below ``GRAZING_DEPTH_FRACTION``
 of the needle radius) that the needle meets the surface at a grazing angle, where a
-small change of depth moves the exit point by millimetres.
+small change of depth moves the exit point by millimetres, or material that folds inside
+an integration cell (``TissueLoad.min_subcell_jacobian`` <= 0), which the cell's own
+det F does not show.
 """
 
 from __future__ import annotations
@@ -93,6 +95,8 @@ class ConvergenceLevel:
     track_depth_mm: float | None
     wall_time_s: float
     failure: str | None = None
+    #: the smallest det F over the integration's sub-cells and steps (``TissueLoad``)
+    min_subcell_jacobian: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -226,7 +230,9 @@ def convergence_study(scenario: Scenario, levels: int = 3, plan: str = "none",
         else:
             runs.append(ConvergenceLevel(level, t.spacing_mm, t.needle_spacing_mm,
                                          s.needle.step_rad, particles, result.exit_error_mm,
-                                         result.track_depth_mm, result.wall_time_s))
+                                         result.track_depth_mm, result.wall_time_s,
+                                         min_subcell_jacobian=None if result.tissue_load is None
+                                         else result.tissue_load.min_subcell_jacobian))
         if log:
             lv = runs[-1]
             what = (f"exit error {lv.exit_error_mm:.4f} mm, track depth "
@@ -279,6 +285,13 @@ def judge(scenario: Scenario, plan: str, runs: list[ConvergenceLevel],
             reasons.append(f"the track runs only {depth:.2f} mm under the surface (needle "
                            f"radius {radius:g} mm): a grazing exit, which a small change of "
                            "depth moves by millimetres")
+        folded = [lv for lv in runs if lv.min_subcell_jacobian is not None
+                  and lv.min_subcell_jacobian <= 0.0]
+        if folded:
+            worst = min(folded, key=lambda lv: lv.min_subcell_jacobian)
+            reasons.append(f"the material folds inside integration cells (sub-cell det F "
+                           f"{worst.min_subcell_jacobian:.3g} at level {worst.level}), which "
+                           "the cells' own det F does not show")
         if len(values) >= 3 and fit.order is None:
             changes = ", ".join(f"{abs(b - a):.3f}" for a, b in zip(values, values[1:],
                                                                       strict=False))

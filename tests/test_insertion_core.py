@@ -140,7 +140,11 @@ def test_a_plan_executed_on_another_tissue_reaches_its_needle_angles(plan):
     true = perturbed(small_block(), {"mu": -0.3, "cutting": 0.3})
     replay = execute(plan.path, true)
     commanded = plan.path.poses("cut")[1]
-    reached = np.array([s.theta_rad for s in replay.steps[:len(commanded) - 1]])
+    # the last step of either run is where the tip broke through, not a commanded angle
+    # (on the softer tissue the tip reaches the surface one cut early)
+    n_cuts = min(len(commanded), len(replay.steps)) - 1
+    assert n_cuts >= 10
+    reached = np.array([s.theta_rad for s in replay.steps[:n_cuts]])
     assert np.abs(reached - commanded[:len(reached)]).max() < 1e-6
     assert replay.pose_miss_max_rad < 1e-6
     # the rotation counts differ from the plan's: the softer tissue moves along the needle

@@ -124,20 +124,53 @@ class TissueLoad:
     """What an insertion does to the tissue, over all its steps: the largest displacement
     (mm, at the particles), the largest principal stretch (sqrt of the largest eigenvalue
     of C = F^T F over the integration cells), the smallest det F, and the peak needle and
-    grasp forces (magnitudes, whole object, N)."""
+    grasp forces (magnitudes, whole object, N).
+
+    ``min_subcell_jacobian``: the smallest det F over the stabilisation's sub-cells (the
+    integration evaluates F once per cell, so a cell with det F > 0 may fold inside); where
+    it is (the cell's particle X, mm) and after which step. None: not evaluated (a result
+    stored before it was)."""
 
     peak_displacement_mm: float
     max_principal_stretch: float
     min_jacobian: float
     peak_needle_force_N: float
     peak_grasp_force_N: float
+    min_subcell_jacobian: float | None = None
+    min_subcell_jacobian_at_mm: tuple[float, float] | None = None
+    min_subcell_jacobian_step: int | None = None
 
-    def to_dict(self) -> dict[str, float]:
-        return dataclasses.asdict(self)
+    @property
+    def folds(self) -> bool:
+        """Whether the material folds somewhere inside a cell (sub-cell det F <= 0)."""
+        return self.min_subcell_jacobian is not None and self.min_subcell_jacobian <= 0.0
+
+    def fold_message(self) -> str:
+        """One line on where the material folds, empty where it does not."""
+        if not self.folds:
+            return ""
+        x, y = self.min_subcell_jacobian_at_mm
+        return (f"the material folds inside an integration cell (sub-cell det F = "
+                f"{self.min_subcell_jacobian:.3g} near X = ({x:.3g}, {y:.3g}) mm after step "
+                f"{self.min_subcell_jacobian_step}) although every cell's det F is "
+                f"{'positive' if self.min_jacobian > 0 else 'not'}: the state is not physical")
+
+    def to_dict(self) -> dict[str, Any]:
+        out = dataclasses.asdict(self)
+        if self.min_subcell_jacobian_at_mm is not None:
+            out["min_subcell_jacobian_at_mm"] = list(self.min_subcell_jacobian_at_mm)
+        return out
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> TissueLoad:
-        return cls(**{f.name: float(data[f.name]) for f in dataclasses.fields(cls)})
+        at = data.get("min_subcell_jacobian_at_mm")
+        step = data.get("min_subcell_jacobian_step")
+        sub = data.get("min_subcell_jacobian")
+        return cls(*(float(data[f.name]) for f in dataclasses.fields(cls)[:5]),
+                   min_subcell_jacobian=None if sub is None else float(sub),
+                   min_subcell_jacobian_at_mm=None if at is None else (float(at[0]),
+                                                                       float(at[1])),
+                   min_subcell_jacobian_step=None if step is None else int(step))
 
 
 @dataclass

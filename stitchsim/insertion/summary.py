@@ -81,8 +81,10 @@ def tissue_load(tissue: NeedleTissue, state: InsertionState) -> TissueLoad:
     jacobian = min(1.0, float(np.min(f11 * f22 - f12 * f21)))
     forces = [np.linalg.norm(r.needle_force_N) for r in state.records]
     grasp = [np.linalg.norm(r.grasp_force_N) for r in state.records]
+    sub_jacobian, at, step = disc.smallest_subcell_jacobian(d_all)
     return TissueLoad(peak_u, stretch, jacobian, float(max(forces, default=0.0)),
-                      float(max(grasp, default=0.0)))
+                      float(max(grasp, default=0.0)), min(1.0, sub_jacobian),
+                      (float(at[0]), float(at[1])), step)
 
 
 def summarise(tissue: NeedleTissue, state: InsertionState, exit_point: np.ndarray,

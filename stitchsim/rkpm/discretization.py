@@ -499,6 +499,26 @@ class Discretization:
         worst = int(np.argmin(jac))
         return float(jac[worst]), self.particles[worst]
 
+    def smallest_subcell_jacobian(self, d_columns: NDArray[np.float64]
+                                  ) -> tuple[float, np.ndarray, int]:
+        """(min over the stabilisation's sub-cells k of det F_k, F_k = I + grad~_k u, that
+        sub-cell's cell particle X (2,) mm, and the state it is in) for states given side
+        by side as columns (N, 2 S): [u_x, u_y] of state 0, then state 1, ...
+
+        The nodal integration evaluates F only once per cell, so a state whose cells all
+        have det F > 0 may still fold inside a cell, where the sub-cells see it."""
+        ni = self.integration
+        if d_columns.ndim != 2 or d_columns.shape[0] != len(self.particles) \
+                or d_columns.shape[1] % 2:
+            raise ValueError("d_columns must be (particles, 2 * states)")
+        if len(ni.sub_cell) == 0:
+            return 1.0, self.particles[0], 0
+        dx, dy = ni.sub_grad_x @ d_columns, ni.sub_grad_y @ d_columns
+        jac = (1.0 + dx[:, 0::2]) * (1.0 + dy[:, 1::2]) - dy[:, 0::2] * dx[:, 1::2]
+        jac[ni.sub_areas <= 0.0] = 1.0  # degenerate sub-cells carry no gradient
+        sub, state = np.unravel_index(int(np.argmin(jac)), jac.shape)
+        return float(jac[sub, state]), self.particles[ni.sub_cell[sub]], int(state)
+
     def strain_energy(self, d_full: NDArray[np.float64]) -> float:
         """Total strain energy sum_c A_c W_c (N mm per mm thickness)."""
         grad_u = self.displacement_gradient(d_full)

@@ -180,7 +180,8 @@ def test_a_plan_that_misses_its_tolerance_says_so_and_exits_1(tmp_path):
     assert met.returncode == 0 and met.json["plan_converged"] is True, met.stderr
     assert met.json["plan_error_mm"] == met.json["exit_error_mm"] <= 0.05
     assert missed.returncode == 1 and missed.json["plan_converged"] is False
-    lines = missed.stderr.strip().splitlines()
+    lines = [line for line in missed.stderr.strip().splitlines()
+             if not line.startswith("stitchsim: warning: ")]  # e.g. a fold inside a cell
     assert len(lines) == 1 and "did not converge" in lines[0] and "steps" in lines[0]
     assert f"{missed.json['exit_error_mm']:.4f} mm" in lines[0]
 

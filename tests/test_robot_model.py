@@ -22,7 +22,7 @@ from stitchsim.robot.scene import (
     build_scene,
     write_scene_xml,
 )
-from stitchsim.scenario import load_scenario
+from stitchsim.scenario import DEFAULT_THICKNESS_MM, load_scenario
 
 # Franka Control Interface docs, "Robot and interface specifications"
 # (frankaemika.github.io/docs/control_parameters.html): DH table (Craig), Limits for Panda.
@@ -314,7 +314,8 @@ def test_shipped_scene_is_what_the_default_scenario_builds(tmp_path, monkeypatch
     shipped = mujoco.MjModel.from_xml_path(str(SCENE_FILE))
     _assert_same_model(shipped, built.model, atol=1e-9)
     tissue = shipped.geom("tissue")
-    np.testing.assert_allclose(tissue.size, [0.05, 0.05, 0.5 * 4.5506e-3], rtol=1e-12)
+    np.testing.assert_allclose(tissue.size, [0.05, 0.05, 0.5e-3 * DEFAULT_THICKNESS_MM],
+                               rtol=1e-12)
 
 
 def test_written_scene_loads_elsewhere_with_its_meshes(tmp_path, monkeypatch) -> None:

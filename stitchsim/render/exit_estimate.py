@@ -1,11 +1,12 @@
 """Where the needle would leave the tissue now: the exit point estimate of a frame.
 
 The needle circle (centre O, radius R) leaves the deformed top surface where
-|X + u(X) - O| = R for a top-edge point X = (s, H), scanning from the bite centre toward the
-exit side (as ``InsertionSimulation.exit_crossing`` does after the last step). Here u is
+|X + u(X) - O| = R for a top-edge point X = (s, H), scanning from the entry (R from the bite
+centre on the entry side) toward the exit side: a shallow track (a sagging strip) leaves
+the surface between the entry and the bite centre. Here u is
 the frame's (interpolated) field sampled at fixed top-edge points and the crossing is
 interpolated linearly between samples, so after the last step the estimate is the
-result's exit point to within the sampling error (~1e-4 mm for 401 samples).
+result's exit point to within the sampling error (~1e-4 mm for 561 samples).
 """
 
 from __future__ import annotations
@@ -13,24 +14,26 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-EXIT_SAMPLES = 401
-"""Top-edge samples between the bite centre and 2.5 R beyond it on the exit side."""
+EXIT_SAMPLES = 561
+"""Top-edge samples from the entry side's R to 2.5 R beyond the bite centre on the exit side."""
 
 
 def exit_side_samples(centre_x_mm: float, radius_mm: float, turn_sign: int, width_mm: float,
                       height_mm: float, count: int = EXIT_SAMPLES) -> NDArray[np.float64]:
-    """Reference top-edge points (count, 2) mm from the bite centre toward the exit side.
+    """Reference top-edge points (count, 2) mm from the entry (R from the bite centre on the
+    entry side) toward the exit side, to 2.5 R beyond the centre.
 
     turn_sign: -1 clockwise (exit at smaller x), +1 counter-clockwise."""
+    start = float(np.clip(centre_x_mm - turn_sign * radius_mm, 0.0, width_mm))
     end = float(np.clip(centre_x_mm + turn_sign * 2.5 * radius_mm, 0.0, width_mm))
-    s = np.linspace(centre_x_mm, end, count)
+    s = np.linspace(start, end, count)
     return np.column_stack([s, np.full(count, height_mm)])
 
 
 def exit_crossing_mm(samples_mm: NDArray[np.float64], displacement_mm: NDArray[np.float64],
                      centre_mm: NDArray[np.float64], radius_mm: float) -> float | None:
     """Reference abscissa s* (mm) where the needle circle crosses the deformed top surface,
-    from samples ordered away from the bite centre; None if it does not cross there."""
+    from samples ordered from the entry toward the exit side; None if it does not cross there."""
     rel = samples_mm + displacement_mm - np.asarray(centre_mm, dtype=float)
     gap = np.linalg.norm(rel, axis=1) - radius_mm
     crossings = np.flatnonzero((gap[:-1] < 0.0) & (gap[1:] >= 0.0))

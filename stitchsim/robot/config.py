@@ -46,6 +46,37 @@ see the closing note of the two-arm work), and the arms stay apart."""
 DEFAULT_GRASPER_BASE_YAW_DEG = 130.0
 """Default yaw of the second arm's base (deg): its x axis points about toward the bite."""
 
+ARM_KINDS = ("panda", "psm")
+"""The arms a scenario can use: the Franka Panda (default) or the dVRK PSM."""
+
+DEFAULT_PORT_MM: tuple[float, float, float] = (25.0, 150.0, -100.0)
+"""Default port (the PSM's remote centre of motion), tissue coordinates (x_t, y_t, n_t), mm:
+above the default bite centre (x_t = 25 mm), 150 mm above the block's bottom, 100 mm in
+front of its mid-plane on the robot side (-n_t), so that the shaft comes down toward the
+needle from the near side and the jaws reach the needle along its axis n_t."""
+
+DEFAULT_GRASPER_PORT_MM: tuple[float, float, float] = (-60.0, 150.0, 0.0)
+"""Default port of the second PSM (the forceps), tissue coordinates, mm: over the free-edge
+side (-x_t), in the tissue plane, 150 mm above the block's bottom; its forceps come down on
+the top surface from the free-edge side."""
+
+PORT_LIMIT_MM = 1000.0
+"""Largest accepted |component| of a port position (mm)."""
+
+
+def check_direction(value: Any, source: str | None, dotted: str) -> tuple[float, float, float]:
+    """``value`` as 3 finite numbers of non-zero length (a direction, any scale), else an
+    InputError naming ``dotted``."""
+    if (not isinstance(value, list | tuple) or len(value) != 3
+            or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)):
+        raise InputError(source, dotted, f"must be 3 numbers [x_t, y_t, n_t], got {value!r}")
+    direction = tuple(float(v) for v in value)
+    if not all(math.isfinite(v) for v in direction):
+        raise InputError(source, dotted, f"each component must be finite, got {list(value)!r}")
+    if math.hypot(*direction) < 1e-9:
+        raise InputError(source, dotted, f"must not be the zero vector, got {list(value)!r}")
+    return direction  # type: ignore[return-value]
+
 
 @dataclass(frozen=True)
 class GrasperConfig:
@@ -54,19 +85,37 @@ class GrasperConfig:
     Attributes:
         base_offset_mm: position (x_t, y_t, n_t) of its base frame origin relative to the
             tissue origin, tissue axes, mm (as RobotConfig.base_offset_mm). A base over the
-            table's footprint must be on or above the table top (y_t >= 0).
+            table's footprint must be on or above the table top (y_t >= 0). Panda only.
         base_yaw_deg: rotation of its base about y_t, degrees (as RobotConfig.base_yaw_deg:
-            the base x axis is (sin yaw, 0, cos yaw) in tissue axes).
+            the base x axis is (sin yaw, 0, cos yaw) in tissue axes). Panda only.
+        kind: "panda" or "psm"; None: the needle arm's kind (both arms are of one kind).
+        port_mm: PSM only: its port (remote centre of motion), tissue coordinates, mm.
+        shaft_direction: PSM only: the shaft's nominal direction (tissue axes, any length);
+            None: from the port toward the grasp's jaws on the top surface.
     """
 
     base_offset_mm: tuple[float, float, float] = setting(
         DEFAULT_GRASPER_BASE_OFFSET_MM, ge=-BASE_OFFSET_LIMIT_MM, le=BASE_OFFSET_LIMIT_MM,
         what="3 numbers [x_t, y_t, n_t] in mm")
     base_yaw_deg: float = setting(DEFAULT_GRASPER_BASE_YAW_DEG, ge=-180.0, le=180.0)
+    kind: str | None = setting(None, choices=ARM_KINDS)
+    port_mm: tuple[float, float, float] = setting(
+        DEFAULT_GRASPER_PORT_MM, ge=-PORT_LIMIT_MM, le=PORT_LIMIT_MM,
+        what="3 numbers [x_t, y_t, n_t] in mm")
+    shaft_direction: tuple[float, float, float] | None = setting(
+        None, what="3 numbers [x_t, y_t, n_t]")
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-type dictionary (TOML/JSON friendly)."""
-        return {"base_offset_mm": list(self.base_offset_mm), "base_yaw_deg": self.base_yaw_deg}
+        """Plain-type dictionary (TOML/JSON friendly); the PSM fields only when set."""
+        out: dict[str, Any] = {"base_offset_mm": list(self.base_offset_mm),
+                               "base_yaw_deg": self.base_yaw_deg}
+        if self.kind is not None:
+            out["kind"] = self.kind
+        if self.port_mm != DEFAULT_GRASPER_PORT_MM:
+            out["port_mm"] = list(self.port_mm)
+        if self.shaft_direction is not None:
+            out["shaft_direction"] = list(self.shaft_direction)
+        return out
 
 
 @dataclass(frozen=True)
@@ -91,6 +140,14 @@ class RobotConfig:
         grasp_from_swage_rad: angle along the needle arc from the swage end to the point
             where the driver's jaws hold the wire, radians.
         grasper: placement of the second arm (the ``[robot.grasper]`` table).
+        kind: "panda" (the Franka Panda, default) or "psm" (the dVRK PSM with the large
+            needle driver, stitchsim.robot.psm); base_offset_mm, base_yaw_deg and arm_file
+            are the Panda's, port_mm and shaft_direction the PSM's.
+        port_mm: the PSM's port (its remote centre of motion) relative to the tissue
+            origin, tissue coordinates (x_t, y_t, n_t), mm.
+        shaft_direction: the PSM shaft's nominal direction, tissue axes (any length): the
+            shaft points along it at outer_yaw = outer_pitch = 0; None: from the port toward
+            the bite centre on the top surface.
     """
 
     base_offset_mm: tuple[float, float, float] = setting(
@@ -101,10 +158,22 @@ class RobotConfig:
     arm_file: str | None = setting(None, nonempty=True)
     grasp_from_swage_rad: float = setting(0.35, gt=0.0, le=GRASP_FROM_SWAGE_MAX_RAD)
     grasper: GrasperConfig = field(default_factory=GrasperConfig)
+    kind: str = setting("panda", choices=ARM_KINDS)
+    port_mm: tuple[float, float, float] = setting(
+        DEFAULT_PORT_MM, ge=-PORT_LIMIT_MM, le=PORT_LIMIT_MM,
+        what="3 numbers [x_t, y_t, n_t] in mm")
+    shaft_direction: tuple[float, float, float] | None = setting(
+        None, what="3 numbers [x_t, y_t, n_t]")
+
+    @property
+    def grasper_kind(self) -> str:
+        """The second arm's kind: ``grasper.kind``, or the needle arm's when unset."""
+        return self.grasper.kind or self.kind
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-type dictionary (TOML/JSON friendly); arm_file omitted when None, grasper
-        when it is the default (so that results stored before it existed compare equal)."""
+        when it is the default, the PSM fields for a Panda at their defaults (so that
+        results stored before they existed compare equal)."""
         out: dict[str, Any] = {
             "base_offset_mm": list(self.base_offset_mm),
             "base_yaw_deg": self.base_yaw_deg,
@@ -115,6 +184,12 @@ class RobotConfig:
             out["arm_file"] = self.arm_file
         if self.grasper != GrasperConfig():
             out["grasper"] = self.grasper.to_dict()
+        if self.kind != "panda":
+            out["kind"] = self.kind
+        if self.kind != "panda" or self.port_mm != DEFAULT_PORT_MM:
+            out["port_mm"] = list(self.port_mm)
+        if self.shaft_direction is not None:
+            out["shaft_direction"] = list(self.shaft_direction)
         return out
 
 
@@ -138,6 +213,22 @@ def check_robot_config(config: RobotConfig, source: str | None) -> None:
     check_dataclass(config.grasper, source, "robot.grasper")
     if config.arm_file is not None:
         check_arm_file(config.arm_file, source)
+    for direction, dotted in ((config.shaft_direction, "robot.shaft_direction"),
+                              (config.grasper.shaft_direction, "robot.grasper.shaft_direction")):
+        if direction is not None:
+            check_direction(direction, source, dotted)
+    _check_kinds(config, source)
+
+
+def _check_kinds(config: RobotConfig, source: str | None) -> None:
+    """Both arms are of one kind; a PSM takes no arm file."""
+    if config.grasper_kind != config.kind:
+        raise InputError(source, "robot.grasper.kind",
+                         f"{config.grasper_kind!r} beside a {config.kind!r} needle arm: both "
+                         "arms must be of one kind")
+    if config.kind == "psm" and config.arm_file is not None:
+        raise InputError(source, "robot.arm_file",
+                         "is a Panda-contract arm; a PSM (kind = \"psm\") takes none")
 
 
 def robot_config_from_dict(
@@ -170,8 +261,15 @@ def robot_config_from_dict(
             path = Path(folder) / path
         return str(check_arm_file(path, source, dotted).resolve())
 
-    def grasper(value: Any, dotted: str) -> GrasperConfig:
-        return read_dataclass(GrasperConfig, value, source, dotted)
+    def direction(value: Any, dotted: str) -> tuple[float, float, float]:
+        return check_direction(value, source, dotted)
 
-    return read_dataclass(RobotConfig, d, source, "robot",
-                          convert={"arm_file": arm_file, "grasper": grasper})
+    def grasper(value: Any, dotted: str) -> GrasperConfig:
+        return read_dataclass(GrasperConfig, value, source, dotted,
+                              convert={"shaft_direction": direction})
+
+    config = read_dataclass(RobotConfig, d, source, "robot",
+                            convert={"arm_file": arm_file, "grasper": grasper,
+                                     "shaft_direction": direction})
+    _check_kinds(config, source)
+    return config

@@ -10,10 +10,16 @@ failure reason is chosen:
 ``joint_limit``  the pose is reachable only with a joint outside its range (the diagnostic
                  IK converges there), or the IK solution is closer than
                  ``min_joint_margin_rad`` to a joint limit.
+``insertion_limit``, ``wrist_limit`` (the dVRK PSM) the joint nearest its limit is
+                 outer_insertion (the shaft too short or too deep; its margin is in m, so
+                 ``min_joint_margin_rad`` = 0.01 means 10 mm), or outer_wrist_pitch /
+                 outer_wrist_yaw; ``joint_limit`` for the PSM's other joints.
 ``collision``    an arm geom (links, adapter, proximal shaft) is closer than
                  ``min_clearance_m`` to the table, the tissue or the clamp (the IK keeps
                  5 mm where it can), or the diagnostic IK reaches the pose only through a
                  collision.
+``shaft_tissue_collision`` (the dVRK PSM) the closest pair of a ``collision`` is a
+                 shaft capsule and the tissue: the shaft passes through the tissue.
 ``arm_collision`` (two arms) a geom of the needle arm is closer than ``min_clearance_m``
                  to one of the grasper arm (the IK keeps 5 mm); reported for both arms.
 ``singular``     sigma_min(J) < ``min_singular_value_m``, J = [J_v; l J_w] the 6 x n Jacobian
@@ -24,6 +30,10 @@ failure reason is chosen:
                  difference of the waypoints over their time step (waypoint 0: at rest).
 ``force``        max_j |tau_j| / tau_max_j > 1 in the dynamic replay (stitchsim.robot.replay)
                  over the steps leading to the waypoint.
+
+With the PSM the summary adds ``port_to_needle_mm`` (min and max distance from the port,
+the rcm site, to the needle_centre site; ``port_to_grasp_mm`` for the forceps arm), and
+the per-joint margins are in the joints' units (rad; m for outer_insertion).
 
 The verdict is ``feasible`` if no waypoint fails; otherwise ``infeasible`` with the first
 failing waypoint and its reason.
@@ -45,6 +55,7 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from stitchsim.robot import psm
 from stitchsim.robot.config import RobotConfig
 from stitchsim.robot.ik import (
     GraspTarget,
@@ -64,8 +75,8 @@ from stitchsim.robot.scene import (
 from stitchsim.robot.stitch import Stitch
 from stitchsim.robot.trajectory import JointTrajectory
 
-REASONS = ("unreachable", "joint_limit", "collision", "arm_collision", "singular", "velocity",
-           "force")
+REASONS = ("unreachable", "joint_limit", "insertion_limit", "wrist_limit", "collision",
+           "shaft_tissue_collision", "arm_collision", "singular", "velocity", "force")
 """Failure reasons, in the order of precedence at one waypoint."""
 
 DISTANCE_CUTOFF_M = 0.2
@@ -194,6 +205,30 @@ def joint_margins(
 ) -> NDArray[np.float64]:
     """(M, n) distance (rad) of each joint to its nearest limit; negative outside the range."""
     return np.minimum(q - joint_range_rad[:, 0], joint_range_rad[:, 1] - q)
+
+
+def limit_reason(scene: RobotScene, joint: int) -> str:
+    """The reason for joint ``joint`` (a column of scene.joint_names) at its limit:
+    ``insertion_limit`` / ``wrist_limit`` for the PSM's insertion / wrist joints, else
+    ``joint_limit``."""
+    if scene.config.kind != "psm":
+        return "joint_limit"
+    name = scene.joint_names[joint]
+    if name.endswith(psm.INSERTION_JOINT):
+        return "insertion_limit"
+    if name.endswith(psm.WRIST_JOINTS):
+        return "wrist_limit"
+    return "joint_limit"
+
+
+def collision_reason(scene: RobotScene, pair: int) -> str:
+    """The reason for collision pair ``pair`` (a row of scene.collision_pairs) too close:
+    ``shaft_tissue_collision`` for a PSM shaft capsule and the tissue, else ``collision``."""
+    if scene.config.kind == "psm":
+        geom, other = scene.collision_geom_names[pair]
+        if other == "tissue" and "shaft_" in geom:
+            return "shaft_tissue_collision"
+    return "collision"
 
 
 def joint_velocities(q: NDArray[np.float64], time_s: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -354,15 +389,16 @@ def _diagnose_ik_failure(
     worst = int(columns[np.argmin(margins[columns])])
     if margins[worst] < 0.0:
         low, high = scene.joint_range_rad[worst]
-        return "joint_limit", (
+        return limit_reason(scene, worst), (
             f"{missed}; {scene.joint_names[worst]} would need {q[worst]:.4f} rad, "
             f"range [{low:.4f}, {high:.4f}]"
         )
     figures = kinematic_figures(scene, q[None], FeasibilityThresholds())
     a = scene.arms.index(arm) if arm in scene.arms else 0
     if figures.min_distance_m[a, 0] < 0.0:
-        geom, other = scene.collision_geom_names[int(figures.closest_pair[a, 0])]
-        return "collision", (
+        pair = int(figures.closest_pair[a, 0])
+        geom, other = scene.collision_geom_names[pair]
+        return collision_reason(scene, pair), (
             f"{missed}; reachable only with {geom} {-figures.min_distance_m[a, 0] * 1e3:.1f} mm "
             f"into {other}"
         )
@@ -440,7 +476,7 @@ def _arm_arrays(
 
 
 def _arm_failures(
-    arm: _ArmArrays, arm_distance_m: NDArray[np.float64] | None,
+    scene: RobotScene, arm: _ArmArrays, arm_distance_m: NDArray[np.float64] | None,
     replay: ReplayResult, thresholds: FeasibilityThresholds,
 ) -> list[list[str]]:
     """The failed checks of one arm at each waypoint (in REASONS order)."""
@@ -451,9 +487,9 @@ def _arm_failures(
         if not arm.reachable[index]:
             failed.append("unreachable")  # refined by the diagnosis below if first
         if margin_min[index] < thresholds.min_joint_margin_rad:
-            failed.append("joint_limit")
+            failed.append(limit_reason(scene, int(arm.columns[np.argmin(arm.margins[index])])))
         if arm.min_distance_m[index] < thresholds.min_clearance_m:
-            failed.append("collision")
+            failed.append(collision_reason(scene, int(arm.closest[index])))
         if arm_distance_m is not None and arm_distance_m[index] < thresholds.min_clearance_m:
             failed.append("arm_collision")
         if arm.sigma_min[index] < thresholds.min_singular_value_m:
@@ -506,7 +542,7 @@ def check_trajectory(
     arms = _arm_arrays(scene, trajectory, replay, figures)
     two = len(arms) > 1
     arm_distance = figures.arm_distance_m if two else None
-    failures = [_arm_failures(arm, arm_distance, replay, thresholds) for arm in arms]
+    failures = [_arm_failures(scene, arm, arm_distance, replay, thresholds) for arm in arms]
     pair_names = scene.collision_geom_names
 
     first: int | None = None
@@ -577,6 +613,8 @@ def check_trajectory(
                       "waypoint": worst,
                       "closest_pair": list(scene.arm_pair_names[int(figures.arm_pair[worst])])}
         summary["min_arm_distance_m"] = arm_to_arm["min_distance_m"]
+    if scene.config.kind == "psm":
+        _add_port_distances(scene, trajectory, summary, grasper)
     return FeasibilityReport(
         verdict="feasible" if first is None else "infeasible",
         first_failing_waypoint=first,
@@ -594,6 +632,24 @@ def check_trajectory(
     )
 
 
+def _add_port_distances(scene: RobotScene, trajectory: JointTrajectory,
+                        summary: dict[str, Any], grasper: ArmReport | None) -> None:
+    """PSM: the smallest and largest port-to-site distance (mm) over the waypoints."""
+    from stitchsim.robot.psm_scene import port_sites
+
+    data = mujoco.MjData(scene.model)
+    mujoco.mj_kinematics(scene.model, data)
+    ports = port_sites(scene)
+    needle = np.linalg.norm(trajectory.needle_centre_world_m - data.site_xpos[ports["needle"]],
+                            axis=1) * 1e3
+    summary["port_to_needle_mm"] = {"min": float(needle.min()), "max": float(needle.max())}
+    if grasper is not None and trajectory.grasp is not None:
+        grasp = np.linalg.norm(
+            trajectory.grasp.centre_world_m - data.site_xpos[ports["grasper"]], axis=1) * 1e3
+        grasper.summary["port_to_grasp_mm"] = {"min": float(grasp.min()),
+                                               "max": float(grasp.max())}
+
+
 def _describe(
     reason: str,
     index: int,
@@ -605,14 +661,15 @@ def _describe(
     thresholds: FeasibilityThresholds,
 ) -> str:
     names = scene.joint_names
-    if reason == "joint_limit":
+    if reason in ("joint_limit", "insertion_limit", "wrist_limit"):
         joint = int(arm.columns[np.argmin(arm.margins[index])])
         low, high = scene.joint_range_rad[joint]
+        unit = "m" if reason == "insertion_limit" else "rad"
         return (
-            f"{names[joint]} = {trajectory.q[index, joint]:.4f} rad is "
-            f"{arm.margins[index].min():.4f} rad from its range [{low:.4f}, {high:.4f}]"
+            f"{names[joint]} = {trajectory.q[index, joint]:.4f} {unit} is "
+            f"{arm.margins[index].min():.4f} {unit} from its range [{low:.4f}, {high:.4f}]"
         )
-    if reason == "collision":
+    if reason in ("collision", "shaft_tissue_collision"):
         geom, other = scene.collision_geom_names[int(arm.closest[index])]
         return f"{geom} is {arm.min_distance_m[index] * 1e3:.1f} mm from {other}"
     if reason == "arm_collision":
@@ -740,11 +797,22 @@ def _summary_lines(summary: dict[str, Any], thresholds: FeasibilityThresholds,
                    who: str) -> list[str]:
     margins = summary["min_joint_margin_rad"]
     velocity = summary["max_velocity_ratio"]
-    return [
+    port = []
+    for key, site in (("port_to_needle_mm", "needle centre"), ("port_to_grasp_mm", "grasp")):
+        if key in summary:
+            port.append(f"  {who}port to {site}: {summary[key]['min']:.1f} - "
+                        f"{summary[key]['max']:.1f} mm")
+
+    def margin(name: str, value: float) -> str:
+        if name.endswith(psm.INSERTION_JOINT):
+            return f"{name} {value * 1e3:.1f} mm"
+        return f"{name} {value:.3f}"
+
+    return port + [
         f"  {who}worst IK error: {summary['max_position_error_m'] * 1e3:.4f} mm, "
         f"{summary['max_orientation_error_rad'] * 1e3:.4f} mrad",
         f"  {who}min joint-limit margin (rad): "
-        + ", ".join(f"{name} {value:.3f}" for name, value in margins.items()),
+        + ", ".join(margin(name, value) for name, value in margins.items()),
         f"  {who}max joint speed / limit: "
         + ", ".join(f"{name} {value:.2f}" for name, value in velocity.items()),
         f"  {who}min clearance arm-environment: {summary['min_distance_m'] * 1e3:.1f} mm",

@@ -818,12 +818,21 @@ def build_scene(
         needle: the needle the driver holds (default NeedleGeometry(): the SH 1/2 circle).
         grasp_width_mm: jaw width (mm) of the forceps on a second arm placed at
             ``config.grasper``; None (default): one arm, no forceps.
+
+    ``config.kind == "psm"``: the dVRK PSM(s) through their ports instead of the Panda(s)
+    (stitchsim.robot.psm_scene), with the same RobotScene contract.
     """
     block = block or TissueBlock()
     config = config or RobotConfig()
     needle = needle or NeedleGeometry()
     if direction not in (CLOCKWISE, COUNTER_CLOCKWISE):
         raise ValueError(f"direction must be -1 or +1, got {direction}")
+    if config.kind == "psm":
+        from stitchsim.robot.psm_scene import build_psm_scene
+
+        bite = bite_point_mm or (0.25 * block.width_mm, block.height_mm)
+        return build_psm_scene(block, config, direction, bite, edit_spec, needle,
+                               grasp_width_mm)
     spec = load_scene_spec(config.arm_file)
     bench = spec.body("bench")
     frame = TissueFrame.from_pose(

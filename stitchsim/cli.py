@@ -702,7 +702,24 @@ def _setup_feasibility(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scene-out", metavar="OUT.xml",
                    help="the MJCF scene the check was made in (arm base, tissue block, needle "
                         "as built for this scenario), one self-contained file")
+    add_robot_argument(p)
     p.add_argument("--quiet", action="store_true")
+
+
+def add_robot_argument(p: argparse.ArgumentParser) -> None:
+    """``--robot panda|psm``: the arm kind, overriding the scenario's [robot] kind."""
+    p.add_argument("--robot", choices=("panda", "psm"), default=None,
+                   help="the arm(s): the Franka Panda or the dVRK PSM through a port "
+                        "(default: the scenario's [robot] kind, else panda)")
+
+
+def apply_robot_argument(scenario, kind: str | None):
+    """The scenario with its [robot] kind set to ``kind`` (None: unchanged)."""
+    if kind is None:
+        return scenario
+    from stitchsim.robot.config import with_arm_kind
+
+    return scenario.replace(robot=with_arm_kind(scenario.robot, kind))
 
 
 @command("feasibility", "can the robot arm execute the stitch? (mink IK + replay)",
@@ -725,7 +742,7 @@ def cmd_feasibility(args: argparse.Namespace) -> int:
     from stitchsim.runner import run_plan
     from stitchsim.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario)
+    scenario = apply_robot_argument(load_scenario(args.scenario), args.robot)
     true = _true_tissue(args, scenario)
     for out in (args.json, args.trajectory, args.scene_out):
         if out:

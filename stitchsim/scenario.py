@@ -329,9 +329,10 @@ def validate(s: Scenario, source: str) -> None:
     for section in ("tissue", "needle", "bite", "solver"):
         check_dataclass(getattr(s, section), source, section)
     if s.robot is not None:
-        from stitchsim.robot.config import check_robot_config
+        from stitchsim.robot.config import check_ports, check_robot_config
 
         check_robot_config(s.robot, source)
+        check_ports(s.robot, (t.width_mm, t.height_mm, t.thickness_mm), source)
     if s.grasp is not None:
         check_grasp(s, source)
     if t.supported_edge == t.clamped_edge:

@@ -21,6 +21,7 @@ with a grasp (``path.grasp``) goes to the counter-traction panel, one without to
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 from pathlib import Path
 
@@ -70,6 +71,9 @@ def setup_render(p: argparse.ArgumentParser) -> None:
                    help="no multisampling (about 2x faster with a software renderer)")
     p.add_argument("--no-inset", action="store_true",
                    help="overview camera: no close-up inset")
+    from stitchsim.cli import add_robot_argument
+
+    add_robot_argument(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
 
 
@@ -120,14 +124,19 @@ def cmd_render(args: argparse.Namespace) -> int:
     if args.step is not None and args.step < 0:
         raise InputError(f"--step: must be >= 0, got {args.step}")
 
+    from stitchsim.cli import apply_robot_argument
     from stitchsim.progress import ProgressBar
     from stitchsim.render.renderer import check_gl_context
     from stitchsim.results import load_result
     from stitchsim.runner import run_plan
     from stitchsim.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario)
+    scenario = apply_robot_argument(load_scenario(args.scenario), args.robot)
     loaded = [(path, load_result(path)) for path in args.from_result]
+    if args.robot is not None:  # the stored plans, shown on the arm asked for
+        loaded = [(path, dataclasses.replace(
+            result, scenario=apply_robot_argument(result.scenario, args.robot)))
+            for path, result in loaded]
     # a stored plan with a grasp (plan-stitch) brings its grasp: the scenario need not say it
     with_grasp = scenario.grasp is not None or any(r.path.grasp is not None for _, r in loaded)
     if args.plan is None and loaded:  # the panels are the stored results, in their order

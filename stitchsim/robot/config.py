@@ -273,3 +273,36 @@ def robot_config_from_dict(
                                      "shaft_direction": direction})
     _check_kinds(config, source)
     return config
+
+
+def with_arm_kind(config: RobotConfig | None, kind: str) -> RobotConfig:
+    """``config`` (None: RobotConfig()) with both arms of ``kind`` ("panda" or "psm"), as the
+    command line's ``--robot`` asks: the grasper follows the needle arm, and a Panda arm file
+    is dropped for the PSM."""
+    import dataclasses
+
+    if kind not in ARM_KINDS:
+        raise InputError(None, "--robot", f"must be one of {', '.join(ARM_KINDS)}, got {kind!r}")
+    config = config or RobotConfig()
+    return dataclasses.replace(
+        config, kind=kind, arm_file=None if kind == "psm" else config.arm_file,
+        grasper=dataclasses.replace(config.grasper, kind=None))
+
+
+def check_ports(config: RobotConfig, block_mm: tuple[float, float, float],
+                source: str | None) -> None:
+    """A PSM's ports (the needle arm's and the forceps arm's) must lie above the table top
+    (y_t > 0) and outside the tissue block [0, W] x [0, H] x [-t/2, t/2] (mm, tissue
+    coordinates); InputError naming the field otherwise. Nothing to check for the Panda."""
+    if config.kind != "psm":
+        return
+    width, height, thickness = block_mm
+    for port, dotted in ((config.port_mm, "robot.port_mm"),
+                         (config.grasper.port_mm, "robot.grasper.port_mm")):
+        x_t, y_t, n_t = port
+        if y_t <= 0.0:
+            raise InputError(source, dotted, f"the port {list(port)} mm must be above the "
+                             "table top (y_t > 0)")
+        if 0.0 <= x_t <= width and y_t <= height and abs(n_t) <= 0.5 * thickness:
+            raise InputError(source, dotted, f"the port {list(port)} mm is inside the tissue "
+                             f"block ({width:g} x {height:g} x {thickness:g} mm)")

@@ -389,8 +389,10 @@ def _diagnose_ik_failure(
     worst = int(columns[np.argmin(margins[columns])])
     if margins[worst] < 0.0:
         low, high = scene.joint_range_rad[worst]
-        return limit_reason(scene, worst), (
-            f"{missed}; {scene.joint_names[worst]} would need {q[worst]:.4f} rad, "
+        reason = limit_reason(scene, worst)
+        unit = "m" if reason == "insertion_limit" else "rad"
+        return reason, (
+            f"{missed}; {scene.joint_names[worst]} would need {q[worst]:.4f} {unit}, "
             f"range [{low:.4f}, {high:.4f}]"
         )
     figures = kinematic_figures(scene, q[None], FeasibilityThresholds())

@@ -277,6 +277,7 @@ def add_psm(spec: mujoco.MjSpec, prefix: str = "", tool: str = TOOL_NEEDLE_DRIVE
         if index < len(LINK_MASS_KG):
             body.mass = LINK_MASS_KG[index]
             body.inertia = [1e-4, 1e-4, 1e-4]
+            body.ipos = [0.0, 0.0, 0.0]  # a defined inertial frame: written by to_xml
             body.explicitinertial = True
         bodies.append(body)
         parent = body
@@ -347,6 +348,7 @@ def _add_link_geoms(bodies: list[mujoco.MjsBody], prefix: str) -> None:
     yaw = bodies[5]
     yaw.mass = WRIST_MASS_KG
     yaw.inertia = [1e-8, 1e-8, 1e-8]
+    yaw.ipos = [0.0, 0.0, 0.0]
     yaw.explicitinertial = True
 
 

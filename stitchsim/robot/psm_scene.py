@@ -16,7 +16,9 @@ names (``needle_centre``, ``grasp_centre``), as in the Panda scene.
 
 Collision pairs: every PSM geom that collides (the shaft capsules and the instrument
 housing; not the wrist, the jaws or the needle) against the environment, and (two arms)
-every needle-arm geom against every forceps-arm geom. The keyframe ``home`` has the shaft
+every needle-arm geom against every forceps-arm geom. The forceps arm's geoms are in
+stitchsim.robot.scene.GRASPER_GEOM_GROUP (the renderer hides them in a panel without the
+grasp). The keyframe ``home`` has the shaft
 along d, the wrist straight, the jaws closed, and outer_insertion such that the tool tip is
 at the distance from the port to the shaft's aim point minus HOME_STANDOFF_MM.
 """
@@ -76,14 +78,19 @@ def shaft_direction_of(port_mm: tuple[float, float, float],
 def _place_psm(spec: mujoco.MjSpec, frame: TissueFrame, prefix: str, tool: str,
                port_mm: tuple[float, float, float], direction: NDArray[np.float64],
                opening_m: float = 0.005, width_m: float | None = None,
-               ) -> NDArray[np.float64]:
-    """Add a PSM with its RCM at the port and its port marker; returns the port (world, m)."""
+               geom_group: int | None = None) -> NDArray[np.float64]:
+    """Add a PSM with its RCM at the port and its port marker (its geoms in ``geom_group``
+    if given); returns the port (world, m)."""
     tissue_R_rcm = psm.rcm_rotation_in_tissue(direction)
     position, _ = frame.body_pose_to_world(port_mm, tissue_R_rcm)
     world_R_rcm = frame.world_R_tissue @ tissue_R_rcm
-    psm.add_psm(spec, prefix=prefix, tool=tool, position_m=position, world_R_rcm=world_R_rcm,
-                forceps_opening_m=opening_m, forceps_width_m=width_m)
+    base = psm.add_psm(spec, prefix=prefix, tool=tool, position_m=position,
+                       world_R_rcm=world_R_rcm, forceps_opening_m=opening_m,
+                       forceps_width_m=width_m)
     psm.add_port_marker(spec, f"{prefix}port", position, world_R_rcm)
+    if geom_group is not None:
+        for geom in [*base.find_all(mujoco.mjtObj.mjOBJ_GEOM), spec.geom(f"{prefix}port")]:
+            geom.group = geom_group
     return position
 
 
@@ -110,6 +117,7 @@ def build_psm_scene(block, config: RobotConfig, direction: int,
     RobotScene contract; see the module docstring)."""
     from stitchsim.robot.scene import (
         ENVIRONMENT_GEOMS,
+        GRASPER_GEOM_GROUP,
         Forceps,
         RobotScene,
         _actuated_joints,
@@ -139,7 +147,8 @@ def build_psm_scene(block, config: RobotConfig, direction: int,
         d2 = shaft_direction_of(grasper.port_mm, grasper.shaft_direction, grasp_aim)
         grasper_port = _place_psm(spec, frame, GRASPER_PREFIX, psm.TOOL_FORCEPS,
                                   grasper.port_mm, d2, opening_m=block.thickness_mm * MM_TO_M,
-                                  width_m=grasp_width_mm * MM_TO_M)
+                                  width_m=grasp_width_mm * MM_TO_M,
+                                  geom_group=GRASPER_GEOM_GROUP)
         home = np.concatenate([home, psm.home_q(_home_insertion(grasper.port_mm, grasp_aim))])
     spec.add_key(name="home", qpos=home.tolist(), ctrl=home.tolist())
     _aim_cameras(spec, frame, block, bite_point_mm, port, grasper_port)

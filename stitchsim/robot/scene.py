@@ -966,6 +966,7 @@ _PRECISE_VALUES: dict[str, tuple[mujoco.mjtObj, tuple[tuple[str, str], ...]]] = 
         (("pos", "site_pos"), ("quat", "site_quat"), ("size", "site_size")),
     ),
     "camera": (mujoco.mjtObj.mjOBJ_CAMERA, (("pos", "cam_pos"), ("quat", "cam_quat"))),
+    "joint": (mujoco.mjtObj.mjOBJ_JOINT, (("range", "jnt_range"),)),
     "light": (mujoco.mjtObj.mjOBJ_LIGHT, (("pos", "light_pos"), ("dir", "light_dir"))),
 }
 _PRECISE_INERTIAL = (

@@ -1,10 +1,13 @@
-"""The robot side of stitchsim: a Panda-kinematics arm with a needle driver in MuJoCo.
+"""The robot side of stitchsim: a Panda-kinematics arm with a needle driver in MuJoCo, or
+the dVRK PSM with the large needle driver through a port.
 
 Modules, one concept each:
 
 * ``frames``      tissue-plane mm <-> world m (the only place that converts them)
 * ``config``      RobotConfig, the scenario's ``[robot]`` table, and its validation
 * ``scene``       the compiled MuJoCo scene for a block size, placement, grasp and needle
+* ``psm``         the dVRK PSM (modified DH of the dVRK's configuration files) as MjSpec
+* ``psm_scene``   the scene with the PSM(s) at their ports (``[robot] kind = "psm"``)
 * ``stitch``      the stitch's needle poses per insertion step and their sub-waypoints
 * ``ik``          mink inverse kinematics along the stitch
 * ``trajectory``  JointTrajectory and its JSON / CSV writers

@@ -49,6 +49,9 @@ shaft (DH: insertion offset -0.4318 m plus tool length 0.4162 m)."""
 
 FORCEPS_AIM_BEYOND_RADIUS_MM = 5.0
 
+PSM_OVERVIEW_DISTANCE_M = 0.8
+"""Distance of the overview camera from its target in a PSM scene."""
+
 
 def _template_without_arm() -> mujoco.MjSpec:
     from stitchsim.robot.scene import ARM_INCLUDE, SCENE_TEMPLATE_FILE
@@ -98,6 +101,18 @@ def _home_insertion(port_mm: tuple[float, float, float], aim_mm: tuple[float, fl
                     ) -> float:
     distance = float(np.linalg.norm(np.subtract(aim_mm, port_mm))) - HOME_STANDOFF_MM
     return distance * MM_TO_M + TOOL_TIP_BEHIND_RCM_M
+
+
+def _move_overview_closer(spec: mujoco.MjSpec) -> None:
+    """The PSMs are small beside the table: the overview camera (aimed as for the Panda, at
+    OVERVIEW_DISTANCE_M) moves along its line of sight to PSM_OVERVIEW_DISTANCE_M."""
+    from stitchsim.robot.scene import OVERVIEW_DISTANCE_M
+
+    camera = spec.camera("overview")
+    rotation = np.empty(9)
+    mujoco.mju_quat2Mat(rotation, np.asarray(camera.quat, dtype=float))
+    forward = -rotation.reshape(3, 3)[:, 2]
+    camera.pos = np.asarray(camera.pos) + (OVERVIEW_DISTANCE_M - PSM_OVERVIEW_DISTANCE_M) * forward
 
 
 def _psm_geoms(model: mujoco.MjModel, prefix: str) -> list[int]:
@@ -152,6 +167,7 @@ def build_psm_scene(block, config: RobotConfig, direction: int,
         home = np.concatenate([home, psm.home_q(_home_insertion(grasper.port_mm, grasp_aim))])
     spec.add_key(name="home", qpos=home.tolist(), ctrl=home.tolist())
     _aim_cameras(spec, frame, block, bite_point_mm, port, grasper_port)
+    _move_overview_closer(spec)
     if edit_spec is not None:
         edit_spec(spec)
     model = spec.compile()

@@ -158,3 +158,23 @@ def test_rcm_rotation_points_the_shaft_along_the_nominal_direction():
     shaft = dh_tool_tip(np.array([0.0, 0.0, 0.2, 0.0, 0.0, 0.0]))[:3, 3]
     np.testing.assert_allclose(tissue_R_rcm @ shaft / np.linalg.norm(shaft),
                                direction / np.linalg.norm(direction), atol=1e-4)
+
+
+# share/pid/sawControllersPID-PSM.json (commit 67fe13fc53f9bcfccbaec8897df772a788db186a):
+# "p_gain", "d_gain" per joint, SI units
+DVRK_P_GAIN = (200.0, 200.0, 8000.0, 6.0, 6.0, 6.0, 6.0)
+DVRK_D_GAIN = (12.0, 8.0, 300.0, 0.09, 0.09, 0.09, 0.09)
+DVRK_EFFORT = (4.97, 4.97, 14.81, 0.33, 0.25, 0.20, 0.16)  # "tool-torque-limit"
+
+
+def test_servos_are_the_dvrk_pid_within_its_effort_limits(psm_model):
+    """Each joint's position actuator is tau = p (u - q) - d qdot with the dVRK's PID gains,
+    its force clamped to the dVRK's torque limit."""
+    for index, name in enumerate(NAMES):
+        actuator = psm_model.actuator(f"{name}_servo")
+        assert psm_model.actuator_trnid[actuator.id, 0] == psm_model.joint(name).id
+        assert actuator.gainprm[0] == pytest.approx(DVRK_P_GAIN[index], rel=1e-12)
+        assert actuator.biasprm[1] == pytest.approx(-DVRK_P_GAIN[index], rel=1e-12)
+        assert actuator.biasprm[2] == pytest.approx(-DVRK_D_GAIN[index], rel=1e-12)
+        np.testing.assert_allclose(actuator.forcerange,
+                                   [-DVRK_EFFORT[index], DVRK_EFFORT[index]], rtol=1e-12)

@@ -27,7 +27,10 @@ Source of every number marked [dVRK] (repository, path, commit):
 and [dVRK-v] the joint speed limits of the dVRK's joint trajectory generator:
     jhu-dvrk/sawIntuitiveResearchKit, core/components/code/mtsIntuitiveResearchKitPSM.cpp,
     commit 0210eb1a2a77de185db367803dbbad2cc37bde7b (Init: m_trajectory_j.v_max).
-[EST] marks own estimates (geometry, masses, servo gains): stated where used.
+and [dVRK-pid] the position servo's gains:
+    jhu-dvrk/sawIntuitiveResearchKit, share/pid/sawControllersPID-PSM.json,
+    commit 67fe13fc53f9bcfccbaec8897df772a788db186a.
+[EST] marks own estimates (geometry, masses, motor inertia): stated where used.
 """
 
 from __future__ import annotations
@@ -104,12 +107,13 @@ VELOCITY_LIMIT = (math.radians(90.0), math.radians(90.0), 0.2,
 """[dVRK-v] joint speed limits: 90 deg/s (yaw, pitch), 0.2 m/s (insertion), 3 x 360 deg/s
 (roll, wrist pitch, wrist yaw, jaw)."""
 
-SERVO_KP = (60.0, 60.0, 3000.0, 3.0, 3.0, 3.0, 1.0)
-SERVO_KV = (3.0, 3.0, 120.0, 0.04, 0.04, 0.04, 0.02)
+SERVO_KP = (200.0, 200.0, 8000.0, 6.0, 6.0, 6.0, 6.0)
+SERVO_KV = (12.0, 8.0, 300.0, 0.09, 0.09, 0.09, 0.09)
+"""[dVRK-pid] the dVRK's joint-space PID gains for the PSM, "p_gain" (N m/rad; N/m for
+outer_insertion) and "d_gain" (N m s/rad; N s/m), "i_gain" 0, per joint by name."""
+
 ARMATURE = (0.02, 0.02, 0.5, 1e-4, 1e-4, 1e-4, 1e-4)
-"""[EST] position-servo gains (N m/rad or N/m; N m s/rad or N s/m) and reflected motor
-inertia (kg m^2, kg for the insertion) per joint, chosen to track the stitch within the
-effort limits; the dVRK's own PID gains act on actuators, not joints."""
+"""[EST] reflected motor inertia per joint (kg m^2; kg for the insertion)."""
 
 SHAFT_RADIUS_M = 0.004
 """[EST] the 8 mm instrument shaft."""

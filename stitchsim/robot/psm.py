@@ -22,8 +22,10 @@ Source of every number marked [dVRK] (repository, path, commit):
     commit 0dc0773fe1469cadd1f1c2dc4e8c9cd5ee85765d
     ("DH" links, "tooltip-offset", "tool-joint-limit", "tool-torque-limit"; the first three
     rows and the insertion range are the arm's, the last three the tool 400006's; the same
-    rows are in share/kinematic/psm.json and share/tool/LARGE_NEEDLE_DRIVER_400006.json at
-    commit 172fde2d56c363a8efee975a582ccb1f3868bb66).
+    DH rows, effort limits and pitch, insertion, roll, wrist and jaw ranges are in
+    share/kinematic/psm.json and share/tool/LARGE_NEEDLE_DRIVER_400006.json at commit
+    172fde2d56c363a8efee975a582ccb1f3868bb66, whose outer_yaw range is +-270 deg; the
+    model keeps the +-91 deg of "tool-joint-limit").
 and [dVRK-v] the joint speed limits of the dVRK's joint trajectory generator:
     jhu-dvrk/sawIntuitiveResearchKit, core/components/code/mtsIntuitiveResearchKitPSM.cpp,
     commit 0210eb1a2a77de185db367803dbbad2cc37bde7b (Init: m_trajectory_j.v_max).

@@ -14,7 +14,11 @@ import pytest
 from stitchsim.cli import main
 from stitchsim.errors import InputError
 from stitchsim.robot.config import RobotConfig, robot_config_from_dict, with_arm_kind
-from stitchsim.robot.feasibility import check_feasibility, feasibility_report_lines
+from stitchsim.robot.feasibility import (
+    check_feasibility,
+    feasibility_report_lines,
+    feasibility_scene,
+)
 from stitchsim.robot.scene import TissueBlock, build_scene, write_scene_xml
 from stitchsim.robot.stitch import synthetic_stitch
 from stitchsim.scenario import load_scenario
@@ -72,27 +76,55 @@ def test_default_psm_stitch_is_feasible_with_port_distance_and_margins() -> None
     json.dumps(report.to_dict())
 
 
-def test_written_psm_joints_reproduce_the_checked_needle_poses(tmp_path: Path) -> None:
-    """Replaying the written q (dVRK names and units) in the written scene puts the
-    needle where the check did."""
-    stitch, _, trajectory = one_arm_run()
-    scene = build_scene(BLOCK_3X10, PSM, direction=stitch.direction,
-                        bite_point_mm=tuple(stitch.centre_mm[0]))
-    scene_file = write_scene_xml(scene, tmp_path / "scene.xml")
-    written = json.loads(trajectory.write_json(tmp_path / "q.json").read_text())
-    assert tuple(written["joint_names"]) == DVRK_NAMES
+def _replay_written(trajectory, scene, folder: Path) -> tuple[float, float, float]:
+    """Write the trajectory (q.json) and the scene (scene.xml), load both back, set each
+    written q and return the largest needle-centre position error (m), needle-frame angle
+    (rad) and grasp-centre position error (m; 0 without a grasp) against the written poses."""
+    scene_file = write_scene_xml(scene, folder / "scene.xml")
+    written = json.loads(trajectory.write_json(folder / "q.json").read_text())
     model = mujoco.MjModel.from_xml_path(str(scene_file))
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
     columns = [model.jnt_qposadr[model.joint(name).id] for name in written["joint_names"]]
-    site = model.site("needle_centre").id
-    worst = 0.0
+    needle = model.site("needle_centre").id
+    worst = np.zeros(3)
+    quat = np.empty(4)
     for row in written["waypoints"]:
         data.qpos[columns] = row["q"]
         mujoco.mj_kinematics(model, data)
-        worst = max(worst, float(np.linalg.norm(data.site_xpos[site]
-                                                - row["needle_centre_world_m"])))
-    assert worst < 1e-9
+        mujoco.mju_mat2Quat(quat, data.site_xmat[needle])
+        angle = 2.0 * np.arccos(min(1.0, abs(float(quat @ row["needle_quat_world"]))))
+        grasp = 0.0
+        if "grasp_centre_world_m" in row:
+            grasp = np.linalg.norm(data.site_xpos[model.site("grasp_centre").id]
+                                   - row["grasp_centre_world_m"])
+        worst = np.maximum(worst, [np.linalg.norm(data.site_xpos[needle]
+                                                  - row["needle_centre_world_m"]),
+                                   angle, grasp])
+    return tuple(float(w) for w in worst)
+
+
+def test_written_psm_joints_reproduce_the_checked_needle_poses(tmp_path: Path) -> None:
+    """Replaying the written q (dVRK names and units) in the written scene puts the
+    needle where the check did, position and orientation."""
+    stitch, _, trajectory = one_arm_run()
+    scene = feasibility_scene(stitch, BLOCK_3X10, PSM)
+    assert tuple(json.loads(trajectory.write_json(tmp_path / "q.json").read_text())[
+        "joint_names"]) == DVRK_NAMES
+    position, angle, _ = _replay_written(trajectory, scene, tmp_path)
+    assert position < 1e-9
+    assert angle < 1e-6  # arccos near 1 resolves about 1e-8 rad
+
+
+def test_written_two_psm_joints_reproduce_the_needle_and_the_grasp(tmp_path: Path) -> None:
+    stitch, _, trajectory = two_arm_run()
+    assert trajectory.grasp is not None
+    position, angle, grasp = _replay_written(
+        trajectory, feasibility_scene(stitch, BLOCK_3X10, PSM), tmp_path)
+    assert position < 1e-9 and angle < 1e-6
+    assert grasp < 1e-9
+    written = json.loads((tmp_path / "q.json").read_text())
+    assert "grasp_centre_world_m" in written["waypoints"][0]
 
 
 def test_two_psms_counter_traction_is_one_qp_and_feasible() -> None:

@@ -18,9 +18,9 @@ Collision pairs: every PSM geom that collides (the shaft capsules and the instru
 housing; not the wrist, the jaws or the needle) against the environment, and (two arms)
 every needle-arm geom against every forceps-arm geom. The forceps arm's geoms are in
 stitchsim.robot.scene.GRASPER_GEOM_GROUP (the renderer hides them in a panel without the
-grasp). The keyframe ``home`` has the shaft
-along d, the wrist straight, the jaws closed, and outer_insertion such that the tool tip is
-at the distance from the port to the shaft's aim point minus HOME_STANDOFF_MM.
+grasp). The keyframe ``home`` has the shaft along d, the wrist straight, the jaws closed,
+and outer_insertion such that the wrist pitch axis is at the distance from the port to the
+shaft's aim point minus HOME_STANDOFF_MM.
 """
 
 from __future__ import annotations
@@ -44,8 +44,9 @@ HOME_STANDOFF_MM = 20.0
 """At home the tool tip stops this far short of the shaft's aim point."""
 
 TOOL_TIP_BEHIND_RCM_M = -(psm.PSM_DH[2].offset + psm.PSM_DH[3].d_m)
-"""The tool tip (wrist pitch axis) is outer_insertion - 0.0156 m from the RCM along the
-shaft (DH: insertion offset -0.4318 m plus tool length 0.4162 m)."""
+"""The wrist pitch axis (DH frame 4; the tool_tip site is 9.1 mm beyond it at frame 6) is
+outer_insertion - 0.0156 m from the RCM along the shaft (DH: insertion offset -0.4318 m
+plus tool length 0.4162 m)."""
 
 FORCEPS_AIM_BEYOND_RADIUS_MM = 5.0
 

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Generator
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -377,6 +377,22 @@ class InsertionLoop:
             return self._run(max_steps)
 
     def _run(self, max_steps: int | None) -> InsertionResult:
+        steps = self.steps(max_steps)
+        while True:
+            try:
+                next(steps)
+            except StopIteration as done:
+                return done.value
+
+    def steps(self, max_steps: int | None = None
+              ) -> Generator[InsertionState, None, InsertionResult]:
+        """The insertion one accepted step at a time: yields the state after each accepted
+        cut and creep step, in order, and returns the ``InsertionResult`` after the exit
+        step (``StopIteration.value``). The driver is asked for the centre inside each
+        step, so a driver whose command is set between two ``next`` calls steers the
+        needle step by step. ``run`` is this generator run to its end (under
+        ``single_threaded_openblas``: a caller stepping it should hold that too, for the
+        same results bit for bit)."""
         tissue, sc = self.tissue, self.tissue.scenario
         W, H = sc.tissue.width_mm, sc.tissue.height_mm
         expected_steps = int(math.ceil(math.pi / tissue.step_angle))
@@ -427,6 +443,7 @@ class InsertionLoop:
             if self.progress:
                 self.progress(min(n, expected_steps), expected_steps,
                               f"theta {state.theta_rad:+.2f} rad")
+            yield state
         if not state.records:
             raise InsertionEnded("left_tissue",
                                  f"{sc.source}: the needle left the tissue at the first step")
@@ -457,6 +474,7 @@ class InsertionLoop:
                 break
             state = self._accept(step, "creep")
             last = candidate
+            yield state
         n = state.n_steps
         if tip[1] > last[1]:
             fraction = min(1.0, (H - last[1]) / (tip[1] - last[1]))

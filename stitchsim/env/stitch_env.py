@@ -168,7 +168,6 @@ class StitchEnv(gym.Env):
         self.action_space = spaces.Box(-high, high, dtype=np.float32)
         size = GRASP_OBSERVATION_SIZE if self.has_grasp else OBSERVATION_SIZE
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(size,), dtype=np.float32)
-        self._tissue_cache: tuple[Scenario, NeedleTissue] | None = None
         self._renderer = None
         self.scenario: Scenario = self.nominal
         self.insertion: StepwiseInsertion | None = None
@@ -210,12 +209,6 @@ class StitchEnv(gym.Env):
                                                scenario.bite.centre_x_mm + shift})
         return scenario
 
-    def _tissue(self, scenario: Scenario) -> NeedleTissue:
-        """The needle-tissue model of ``scenario``, kept while the scenario stays the same."""
-        if self._tissue_cache is None or self._tissue_cache[0] != scenario:
-            self._tissue_cache = (scenario, NeedleTissue(scenario))
-        return self._tissue_cache[1]
-
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
@@ -227,7 +220,10 @@ class StitchEnv(gym.Env):
         spread = self._check_spread(options.get("tissue_spread", self.tissue_spread))
         bite = self._check_bite_spread(options.get("bite_spread_mm", self.bite_spread_mm))
         self.scenario = self.episode_scenario(spread, bite)
-        tissue = self._tissue(self.scenario)
+        # a new NeedleTissue per episode: its linear solver keeps the last factorisation
+        # (the Krylov preconditioner), which would carry one episode into the next; the
+        # RKPM model itself is shared (``tissue_model``'s cache)
+        tissue = NeedleTissue(self.scenario)
         grasp = None if self.scenario.grasp is None else Grasp.of_spec(tissue,
                                                                         self.scenario.grasp)
         self.driver = CommandedPose(tissue.centre0)

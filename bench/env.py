@@ -7,8 +7,9 @@ reset, which builds the tissue model once per process, is timed apart). The vect
 policy, steps of all workers per wall second, over ``--episodes`` chunks of one episode's
 length each (the autoreset steps, which reset and do not turn the needle, are not
 counted). Prints the medians, then where one episode's time goes: the insertion's own
-timer (assembly, factorisation, triangular solves, matrix-free products, tip search) and
-the rest (Newton's and the loop's Python, the env's observation).
+timer (assembly, factorisation, triangular solves, matrix-free products, tip search),
+the rest of the insertion step (Newton's and the loop's Python) and the env's own work
+(clipping the action, the observation).
 
     python bench/env.py [SCENARIO.toml] [--episodes N] [--workers W] [--no-vector]
 """
@@ -30,6 +31,23 @@ from stitchsim.env import ENV_ID, aim_policy
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def _time_advance(insertion) -> list[float]:
+    """Accumulate the wall time of ``insertion.advance`` (the insertion loop's step) into
+    the returned one-element list."""
+    spent = [0.0]
+    advance = insertion.advance
+
+    def timed():
+        started = time.perf_counter()
+        try:
+            return advance()
+        finally:
+            spent[0] += time.perf_counter() - started
+
+    insertion.advance = timed
+    return spent
+
+
 def one_env(scenario: str, episodes: int) -> tuple[list[float], float, dict[str, float]]:
     """(steps/s per episode, first reset's wall time, the last episode's time split)."""
     env = gymnasium.make(ENV_ID, scenario=scenario)
@@ -41,6 +59,7 @@ def one_env(scenario: str, episodes: int) -> tuple[list[float], float, dict[str,
     for episode in range(episodes):
         if episode:
             observation, _ = env.reset(seed=episode)
+        advancing = _time_advance(env.unwrapped.insertion)
         steps, started = 0, time.perf_counter()
         while True:
             observation, _, terminated, truncated, info = env.step(aim_policy(observation))
@@ -51,8 +70,9 @@ def one_env(scenario: str, episodes: int) -> tuple[list[float], float, dict[str,
         rates.append(steps / wall)
         totals = dict(env.unwrapped.insertion.tissue.timer.totals)
         totals.pop("setup")
-        split = {"wall": wall, "steps": steps, **totals,
-                 "rest": wall - sum(totals.values()),
+        env_own = wall - advancing[0]  # the env's own work: actions, observations
+        split = {"wall": wall, "steps": steps, **totals, "env": env_own,
+                 "rest": wall - sum(totals.values()) - env_own,
                  "exit_error_mm": info.get("exit_error_mm", float("nan"))}
     env.close()
     return rates, first_reset, split
@@ -93,7 +113,7 @@ def main() -> None:
     print(f"one env: median {statistics.median(rates):.2f} steps/s "
           f"(per episode: {', '.join(f'{r:.2f}' for r in rates)}); "
           f"first reset {first_reset:.2f} s")
-    phases = ("assembly", "factorization", "solve", "matvec", "lm", "rest")
+    phases = ("assembly", "factorization", "solve", "matvec", "lm", "rest", "env")
     print(f"  last episode: {split['steps']} steps in {split['wall']:.2f} s, exit error "
           f"{split['exit_error_mm']:.4f} mm; "
           + ", ".join(f"{k} {split[k]:.2f} s ({100 * split[k] / split['wall']:.0f}%)"

@@ -18,6 +18,7 @@ from stitchsim.env import (
     aim_policy,
     observation_field,
 )
+from stitchsim.errors import InputError
 from stitchsim.insertion import simulate
 from stitchsim.planning import OpenLoopPlanner
 from stitchsim.scenario import load_scenario
@@ -98,7 +99,7 @@ def test_reset_draws_tissue_within_the_spread():
         assert abs(drawn.bite.centre_x_mm - nominal.bite.centre_x_mm) <= 1.5
     env.reset(seed=0, options={"tissue_spread": 0.0, "bite_spread_mm": 0.0})
     assert env.scenario == nominal
-    with pytest.raises(Exception, match="unknown option"):
+    with pytest.raises(InputError, match="unknown option"):
         env.reset(options={"spread": 0.1})
     env.close()
 

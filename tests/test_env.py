@@ -21,6 +21,8 @@ from stitchsim.env import (
 from stitchsim.errors import InputError
 from stitchsim.insertion import simulate
 from stitchsim.planning import OpenLoopPlanner
+from stitchsim.robustness import PARAMETERS, sample_perturbations
+from stitchsim.runner import perturbed
 from stitchsim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -101,6 +103,21 @@ def test_reset_draws_tissue_within_the_spread():
     assert env.scenario == nominal
     with pytest.raises(InputError, match="unknown option"):
         env.reset(options={"spread": 0.1})
+    env.close()
+
+
+def test_reset_takes_the_robustness_studys_samples():
+    rows = sample_perturbations(2, 0.3, seed=5)
+    env = StitchEnv()
+    for row in rows:
+        _, info = env.reset(seed=0, options={"tissue_changes": row})
+        changes = dict(zip(PARAMETERS, row.tolist(), strict=True))
+        assert env.scenario == perturbed(env.nominal, changes)
+        assert info["tissue_changes"] == changes
+    with pytest.raises(InputError, match="tissue_changes"):
+        env.reset(options={"tissue_changes": {"lam": 1.5}})
+    with pytest.raises(InputError, match="unknown parameter"):
+        env.reset(options={"tissue_changes": {"stiffness": 0.1}})
     env.close()
 
 

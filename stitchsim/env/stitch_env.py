@@ -23,8 +23,8 @@ from stitchsim.insertion.problem import NeedleTissue
 from stitchsim.insertion.result import InsertionResult
 from stitchsim.insertion.state import InsertionState
 from stitchsim.insertion.stepwise import CommandedPose, StepwiseInsertion
-from stitchsim.robustness import sample_perturbations
-from stitchsim.runner import PERTURBABLE, perturbed
+from stitchsim.robustness import PARAMETERS, sample_perturbations
+from stitchsim.runner import perturbed
 from stitchsim.scenario import GRASP_PULL_LIMIT_MM, Scenario, load_scenario
 
 #: The 10x10 object of the paper (the env's default scenario).
@@ -56,6 +56,28 @@ GRASP_OBSERVATION_FIELDS: dict[str, slice] = {
 }
 OBSERVATION_SIZE = 14
 GRASP_OBSERVATION_SIZE = 18
+
+
+#: The options ``StitchEnv.reset`` accepts.
+RESET_OPTIONS = ("tissue_spread", "bite_spread_mm", "tissue_changes")
+
+
+def _check_changes(changes: Any) -> dict[str, float]:
+    """``reset``'s ``tissue_changes``: a {parameter: c} mapping or five values (the order
+    of ``robustness.PARAMETERS``), each c in (-1, 1)."""
+    if not isinstance(changes, dict):
+        values = np.asarray(changes, dtype=float).reshape(-1)
+        if values.shape != (len(PARAMETERS),):
+            raise InputError("StitchEnv.reset", "tissue_changes", f"needs "
+                             f"{len(PARAMETERS)} values ({', '.join(PARAMETERS)}), got "
+                             f"{values.size}")
+        changes = dict(zip(PARAMETERS, values.tolist(), strict=True))
+    unknown = set(changes) - set(PARAMETERS)
+    if unknown:
+        raise InputError("StitchEnv.reset", "tissue_changes", f"unknown parameter(s) "
+                         f"{sorted(unknown)} (choose from {', '.join(PARAMETERS)})")
+    return {name: float(check_number(value, "StitchEnv.reset", f"tissue_changes.{name}",
+                                     gt=-1, lt=1)) for name, value in changes.items()}
 
 
 def _load(scenario: str | Path | Scenario) -> Scenario:
@@ -134,7 +156,13 @@ class StitchEnv(gym.Env):
         render_height: frame height (px).
 
     ``reset(options=...)`` accepts ``{"tissue_spread": s, "bite_spread_mm": b}`` for that
-    episode. The same seed gives the same episode, bit for bit.
+    episode, and ``{"tissue_changes": c}``: the relative changes themselves, a mapping
+    from ``robustness.PARAMETERS`` names (``lam``, ``mu``, ``friction``, ``cutting``,
+    ``thickness``) to c in (-1, 1), or five values in that order; e.g. the rows of
+    ``sample_perturbations(n, s, seed)`` over n episodes, the robustness study's
+    stratified samples (one draw per reset covers the box uniformly, without the
+    hypercube's strata). ``info["tissue_changes"]`` reports the episode's changes. The
+    same seed gives the same episode, bit for bit.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
@@ -174,6 +202,8 @@ class StitchEnv(gym.Env):
         self.driver: CommandedPose | None = None
         self.steps_taken = 0
         self._ended = True
+        #: this episode's relative tissue changes {parameter: c}
+        self.tissue_changes: dict[str, float] = {}
 
     # --------------------------------------------------------------- checks
     def _check_spread(self, spread: Any) -> float:
@@ -193,16 +223,21 @@ class StitchEnv(gym.Env):
         return spread
 
     # ---------------------------------------------------------------- reset
-    def episode_scenario(self, tissue_spread: float, bite_spread_mm: float) -> Scenario:
-        """This episode's scenario: the nominal one with the tissue parameters scaled by
-        a Latin-hypercube draw in [-tissue_spread, tissue_spread] and the bite centre
-        moved by a uniform draw in [-bite_spread_mm, bite_spread_mm] (from ``np_random``)."""
+    def episode_scenario(self, tissue_spread: float, bite_spread_mm: float,
+                         tissue_changes: dict[str, float] | None = None) -> Scenario:
+        """This episode's scenario: the nominal one with each tissue parameter p scaled,
+        p (1 + c), by ``tissue_changes`` or else by a Latin-hypercube draw of c in
+        [-tissue_spread, tissue_spread] (``robustness.sample_perturbations``), and the
+        bite centre moved by a uniform draw in [-bite_spread_mm, bite_spread_mm] (mm);
+        the draws come from ``np_random``."""
         scenario = self.nominal
-        if tissue_spread > 0:
+        if tissue_changes is None and tissue_spread > 0:
             seed = int(self.np_random.integers(2**31 - 1))
-            changes = sample_perturbations(1, tissue_spread, seed=seed)[0]
-            scenario = perturbed(scenario, dict(zip(PERTURBABLE, changes.tolist(),
-                                                    strict=True)))
+            row = sample_perturbations(1, tissue_spread, seed=seed)[0]
+            tissue_changes = dict(zip(PARAMETERS, row.tolist(), strict=True))
+        self.tissue_changes = dict(tissue_changes or {})
+        if tissue_changes:
+            scenario = perturbed(scenario, tissue_changes)
         if bite_spread_mm > 0:
             shift = float(self.np_random.uniform(-bite_spread_mm, bite_spread_mm))
             scenario = scenario.with_values(**{"bite.centre_x_mm":
@@ -213,13 +248,15 @@ class StitchEnv(gym.Env):
               ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         options = dict(options or {})
-        unknown = set(options) - {"tissue_spread", "bite_spread_mm"}
+        unknown = set(options) - set(RESET_OPTIONS)
         if unknown:
             raise InputError("StitchEnv.reset", "options", f"unknown option(s) "
-                             f"{sorted(unknown)} (choose from tissue_spread, bite_spread_mm)")
+                             f"{sorted(unknown)} (choose from {', '.join(RESET_OPTIONS)})")
         spread = self._check_spread(options.get("tissue_spread", self.tissue_spread))
         bite = self._check_bite_spread(options.get("bite_spread_mm", self.bite_spread_mm))
-        self.scenario = self.episode_scenario(spread, bite)
+        changes = options.get("tissue_changes")
+        self.scenario = self.episode_scenario(
+            spread, bite, None if changes is None else _check_changes(changes))
         # a new NeedleTissue per episode: its linear solver keeps the last factorisation
         # (the Krylov preconditioner), which would carry one episode into the next; the
         # RKPM model itself is shared (``tissue_model``'s cache)
@@ -233,7 +270,8 @@ class StitchEnv(gym.Env):
         observation, aim_miss = self._observe(self.insertion.state)
         return observation, {"step": 0, "aim_miss_mm": aim_miss, "steps_kind": "start",
                              "scenario": self.scenario.name,
-                             "bite_centre_x_mm": self.scenario.bite.centre_x_mm}
+                             "bite_centre_x_mm": self.scenario.bite.centre_x_mm,
+                             "tissue_changes": dict(self.tissue_changes)}
 
     # ----------------------------------------------------------------- step
     def step(self, action: np.ndarray

@@ -264,3 +264,21 @@ def test_aim_policy_episode_against_the_open_loop_plan():
     env.close()
     assert terminated and reward == -info["exit_error_mm"]
     assert planned < info["exit_error_mm"] < 0.2 * unplanned
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="issue 26 asks the aim policy to end at the open-loop "
+                   "plan's exit error (1e-6 mm); a policy of the observation aims at the "
+                   "marker of the last equilibrium, the planner at the marker of the "
+                   "equilibrium it is solving, and the lag leaves 0.18 mm on 10x10")
+def test_aim_policy_reproduces_the_open_loop_plan():
+    scenario = load_scenario(BLOCK_10X10)
+    planned = simulate(scenario, OpenLoopPlanner()).exit_error_mm
+    env = StitchEnv(scenario)
+    observation, _ = env.reset(seed=0)
+    terminated = truncated = False
+    while not (terminated or truncated):
+        observation, _, terminated, truncated, info = env.step(aim_policy(observation))
+    env.close()
+    assert terminated
+    assert info["exit_error_mm"] == pytest.approx(planned, abs=1e-6)

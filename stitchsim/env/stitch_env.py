@@ -146,9 +146,10 @@ class StitchEnv(gym.Env):
         max_steps: steps before the episode is truncated (default: 2 x the nominal half
             turn pi / step_rad + 5, the insertion loop's own limit).
         tissue_spread: relative spread s in [0, 1) of the tissue parameters (lambda, mu,
-            friction, cutting force, thickness, each scaled by 1 + c, c in [-s, s], Latin
-            hypercube as in the robustness study) drawn at every reset; 0: the nominal
-            tissue.
+            friction, cutting force, thickness, each scaled by 1 + c, c in [-s, s]) drawn
+            at every reset by the robustness study's sampler (``sample_perturbations``;
+            one draw a reset is uniform in the box: for the hypercube's strata over n
+            episodes pass its rows as ``tissue_changes``); 0: the nominal tissue.
         bite_spread_mm: half-width (mm) of the uniform draw of the bite centre's x about
             the scenario's at every reset; 0: the scenario's bite.
         aim_miss_weight: w >= 0, the per-step reward per mm of aim miss (1/mm).

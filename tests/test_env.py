@@ -114,6 +114,20 @@ def test_reset_takes_the_robustness_studys_samples():
         changes = dict(zip(PARAMETERS, row.tolist(), strict=True))
         assert env.scenario == perturbed(env.nominal, changes)
         assert info["tissue_changes"] == changes
+    # the changes reach the mechanics (first step): a 30 % higher cutting force pushes
+    # harder on the needle, a 30 % stiffer tissue moves the exit marker less
+    force, shift = {}, {}
+    for name, changes in (("nominal", {}), ("cutting", {"cutting": 0.3}),
+                          ("stiffer", {"lam": 0.3, "mu": 0.3})):
+        env.reset(seed=0, options={"tissue_changes": changes})
+        observation, *_ = env.step(np.zeros(2, dtype=np.float32))
+        force[name] = np.linalg.norm(observation_field(observation, "needle_force_N"))
+        shift[name] = np.linalg.norm(observation_field(observation,
+                                                       "exit_marker_displacement_mm"))
+    assert force["cutting"] > 1.2 * force["nominal"]
+    assert shift["stiffer"] < 0.8 * shift["nominal"]
+    with pytest.raises(InputError, match="needs 5 values"):
+        env.reset(options={"tissue_changes": [0.1, 0.2]})
     with pytest.raises(InputError, match="tissue_changes"):
         env.reset(options={"tissue_changes": {"lam": 1.5}})
     with pytest.raises(InputError, match="unknown parameter"):

@@ -68,6 +68,12 @@ def test_check_env_passes():
     env = StitchEnv(max_steps=3)
     check_env(env, skip_render_check=True)
     env.close()
+    # with the jaws in action and observation, and with the render check
+    for env in (gymnasium.make(ENV_ID, scenario=GRASP_3X10, max_steps=3).unwrapped,
+                gymnasium.make(ENV_ID, render_mode="rgb_array", max_steps=3,
+                               render_width=160, render_height=120).unwrapped):
+        check_env(env)
+        env.close()
 
 
 def test_seeded_random_episode_is_reproducible():
@@ -237,6 +243,10 @@ def test_render_returns_the_renderers_frame():
         assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8
         assert frame.std() > 10  # a picture, not a blank
     assert not np.array_equal(start, after)
+    # the renderer's size rules are checked when the env is made, not at the first frame
+    with pytest.raises(InputError, match="render_height"):
+        StitchEnv(render_mode="rgb_array", render_height=48)
+    StitchEnv(render_height=48).close()  # no renderer, no rule
 
 
 @pytest.mark.slow

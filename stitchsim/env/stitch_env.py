@@ -153,8 +153,8 @@ class StitchEnv(gym.Env):
         bite_spread_mm: half-width (mm) of the uniform draw of the bite centre's x about
             the scenario's at every reset; 0: the scenario's bite.
         aim_miss_weight: w >= 0, the per-step reward per mm of aim miss (1/mm).
-        render_width: frame width (px).
-        render_height: frame height (px).
+        render_width: frame width (px), even, in [64, 4096] (the renderer's sizes).
+        render_height: frame height (px), even, in [64, 4096].
 
     ``reset(options=...)`` accepts ``{"tissue_spread": s, "bite_spread_mm": b}`` for that
     episode, and ``{"tissue_changes": c}``: the relative changes themselves, a mapping
@@ -190,6 +190,13 @@ class StitchEnv(gym.Env):
                                              integer=True, ge=16)),
                             int(check_number(render_height, "StitchEnv", "render_height",
                                              integer=True, ge=16)))
+        if render_mode is not None:  # the renderer's own size rules, checked up front
+            from stitchsim.render.settings import check_size
+
+            try:
+                check_size(*self.render_size)
+            except InputError as exc:
+                raise InputError("StitchEnv", f"render_{exc.field}", exc.problem) from None
         self.has_grasp = self.nominal.grasp is not None
         n_action = 4 if self.has_grasp else 2
         high = np.array([MAX_CENTRE_MOVE_MM] * 2 + [MAX_GRASP_MOVE_MM] * (n_action - 2),

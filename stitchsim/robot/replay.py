@@ -1,25 +1,57 @@
 """Dynamic replay of a joint trajectory: position servos, gravity, the tissue's load on the needle.
 
 The model is stepped with ``mj_step`` (timestep 1 ms, gravity on). Each actuator is a
-position servo, tau = kp (u - q) - kv qdot, clamped to the torque limit. The command is the
-trajectory interpolated in time (a C1 monotone cubic, PCHIP, through the waypoints, which
-does not overshoot them) plus a velocity feed-forward,
+position servo, tau = kp (u - q) - kv qdot, clamped to the torque limit. The command is a
+reference q_ref(t) plus a velocity feed-forward,
 
     u(t) = q_ref(t) + (kv / kp) qdot_ref(t),
 
 so that tau = kp (q_ref - q) + kv (qdot_ref - qdot): a PD law on position and velocity
-error. The arm starts and ends at rest, so the path is re-timed with a trapezoidal speed
-profile: the path time tau(t) speeds up from 0 to the nominal rate over ``ramp_time_s`` (one
-insertion step by default) and slows down likewise at the end,
+error. Gravity is compensated by the joint motors (``actuatorgravcomp`` in panda.xml), as
+the Panda's controller does, so it counts against the torque limits.
 
-    tau = t^2 / (2 T_r)                     for t <= T_r,
-    tau = T_r / 2 + (t - T_r)               in between,
-    tau = T - (T + T_r - t)^2 / (2 T_r)     for t >= T, total time T + T_r,
+The reference is what a trajectory generator would command from the waypoints q_m at their
+planned times tau_m (the IK trajectory's ``time_s``): the linear interpolant through them,
+at rest before tau_0 and after tau_{M-1}, whose velocity is piecewise constant,
 
-(T the stitch duration); in between the arm moves at the stitch's nominal speed, which is
-what the velocity check of stitchsim.robot.feasibility uses. Gravity is compensated by the
-joint motors (``actuatorgravcomp`` in panda.xml), as the Panda's controller does, so it
-counts against the torque limits.
+    v_m = (q_{m+1} - q_m) / (tau_{m+1} - tau_m),    v_{-1} = v_{M-1} = 0,
+
+blended at every waypoint by convolution with the triangle kernel of half-width h,
+
+    K_h(s) = (h - |s|) / h^2  for |s| < h,  0 otherwise   (int K_h = 1),
+    q_ref(t) = q_0 + sum_m dv_m R_h(t - h - tau_m),    dv_m = v_m - v_{m-1},
+    R_h(x) = (x + h)^3 / (6 h^2)             for -h <= x <= 0,
+    R_h(x) = x + (h - x)^3 / (6 h^2)         for 0 <= x <= h,
+    R_h(x) = 0 for x <= -h,  x for x >= h,
+
+so qdot_ref = sum_m dv_m C_h, qddot_ref = sum_m dv_m K_h and the jerk sum_m dv_m K_h', with
+C_h = R_h' the kernel's integral (the speed changes along an S-curve over 2 h) and
+K_h' = -sign(s) / h^2. Hence:
+
+- q_ref is C2 with piecewise-constant jerk; it starts at rest at q_0 at t = 0 and stops at
+  rest at q_{M-1} at t = T + 2 h (T = tau_{M-1}, the stitch duration). Waypoint m is due at
+  t_m = tau_m + h (waypoint 0: the start, t = 0).
+- qdot_ref(t) is a weighted mean (weights >= 0, sum 1) of the v_m, so no joint goes faster
+  than the fastest v_m of the waypoints: the stitch's nominal speed, whose backward
+  differences are what the velocity check of stitchsim.robot.feasibility reads.
+- A velocity change dv_m alone asks |dv_m| / h of acceleration and |dv_m| / h^2 of jerk,
+  and the reference passes it at |dv_m| h / 6 from the waypoint (a blended corner, like the
+  parabolic blends of a linear path through via points, but C2). The tracking error at the
+  waypoints includes this.
+
+Changes closer than 2 h add up. h (``blend_time``) is the smallest value, at least half an
+insertion step, at which the reference's peak acceleration and jerk (exact: the
+acceleration is piecewise linear between the breakpoints tau_m and tau_m +- h) are within
+every joint's limits: for the Panda those of libfranka's rate limiter,
+``kMaxJointAcceleration`` = 15, 7.5, 10, 12.5, 15, 20, 20 rad/s^2 and ``kMaxJointJerk`` =
+7500, 3750, 5000, 6250, 7500, 10000, 10000 rad/s^3 (include/franka/rate_limiting.h,
+github.com/frankaemika/libfranka). On the paper's stitches h is 0.05-0.06 s, the
+acceleration peaks are 0.8-1.0 of those limits and the jerk's 0.05 (the acceleration
+binds).
+
+Every mj_step's actuator forces (servo plus gravity compensation, before clamping) are read
+against the limits: waypoint m's figure is the largest over the steps since waypoint m - 1,
+the last waypoint's through the final stop.
 
 The force F (N) and moment M (N mm, about n_t) that the tissue exerts on the needle at its
 centre are mapped to the world by stitchsim.robot.frames and applied with
@@ -46,7 +78,6 @@ from typing import Any
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
-from scipy.interpolate import PchipInterpolator
 
 from stitchsim.robot.frames import rotation_angle_between, rotations_to_quats
 from stitchsim.robot.scene import RobotScene
@@ -55,15 +86,29 @@ from stitchsim.robot.trajectory import JointTrajectory
 
 M_TO_MM = 1e3
 
+PANDA_ACCELERATION_LIMIT_RAD_S2 = (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0)
+"""The Panda's joint acceleration limits (rad/s^2), libfranka ``kMaxJointAcceleration``
+(include/franka/rate_limiting.h, github.com/frankaemika/libfranka)."""
+
+PANDA_JERK_LIMIT_RAD_S3 = (7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0)
+"""The Panda's joint jerk limits (rad/s^3), libfranka ``kMaxJointJerk`` (same file)."""
+
 
 @dataclass(frozen=True)
 class ReplaySettings:
-    """Integration settings."""
+    """Integration settings and the reference's blend (module docstring)."""
 
     timestep_s: float = 0.001
     velocity_feedforward: bool = True
-    ramp_time_s: float | None = None
-    """Speed ramp at start and end (s); None: one insertion step, at most the stitch time."""
+    blend_time_s: float | None = None
+    """Half-width h of the triangle blend (s); None: blend_time() of the trajectory."""
+    acceleration_limit: tuple[float, ...] | None = PANDA_ACCELERATION_LIMIT_RAD_S2
+    """Per joint of one arm, rad/s^2 (repeated for each arm): the peak reference
+    acceleration blend_time() keeps within; None: not limited."""
+    jerk_limit: tuple[float, ...] | None = PANDA_JERK_LIMIT_RAD_S3
+    """Likewise for the jerk, rad/s^3."""
+    min_blend_time_s: float | None = None
+    """Smallest h (s); None: half an insertion step."""
 
 
 @dataclass(frozen=True)
@@ -73,19 +118,23 @@ class ReplayResult:
     Attributes:
         tracking_error_mm: (M,) |p_needle_centre(t_m) - p_planned_m| at each waypoint time, mm.
         orientation_error_rad: (M,) rotation angle between simulated and planned needle frame.
-        torque_nm: (M, n) largest |tau_j| demanded in the steps up to waypoint m (since m-1),
-            before clamping: servo torque plus gravity compensation, N m.
+        torque_nm: (M, n) largest |tau_j| demanded in the steps up to waypoint m (since m-1;
+            the last waypoint's through the final stop), before clamping: servo torque plus
+            gravity compensation, N m.
         torque_ratio: (M,) max_j |tau_j| / tau_max_j over the same steps.
         torque_at_waypoint_nm: (M, n) signed torque demand in the step that reaches
             waypoint m, N m.
         max_torque_nm: (n,) largest |tau_j| over the whole replay, N m.
         torque_limit_nm: (n,) the limits tau_max_j, N m.
         joint_names: names of the n joints.
-        waypoint_time_s: (M,) re-timed time at which waypoint m is planned to be reached, s.
-        duration_s: simulated time, s.
+        waypoint_time_s: (M,) t_m = tau_m + h, when waypoint m is due (waypoint 0: 0), s.
+        duration_s: simulated time, T + 2 h, s.
         n_steps: number of mj_step calls.
         grasp_tracking_error_mm: (M,) |p_grasp_centre(t_m) - p_planned_m|, mm; None
             without a grasp.
+        blend_time_s: h, the reference's blend half-width, s.
+        max_reference_acceleration: (n,) max |qddot_ref_j|, rad/s^2 (m/s^2 if prismatic).
+        max_reference_jerk: (n,) max |dddq_ref_j|, rad/s^3 (m/s^3 if prismatic).
     """
 
     tracking_error_mm: NDArray[np.float64]
@@ -100,6 +149,9 @@ class ReplayResult:
     duration_s: float
     n_steps: int
     grasp_tracking_error_mm: NDArray[np.float64] | None = None
+    blend_time_s: float | None = None
+    max_reference_acceleration: NDArray[np.float64] | None = None
+    max_reference_jerk: NDArray[np.float64] | None = None
 
     def torque_ratio_of(self, columns: NDArray[np.int64]) -> NDArray[np.float64]:
         """(M,) max over the joints ``columns`` (one arm) of |tau_j| / tau_max_j."""
@@ -122,6 +174,12 @@ class ReplayResult:
                 zip(self.joint_names, self.torque_limit_nm.tolist(), strict=True)
             ),
             "max_torque_ratio": float(np.max(self.torque_ratio)),
+            **({} if self.max_reference_acceleration is None else {
+                "blend_time_s": self.blend_time_s,
+                "max_reference_acceleration": dict(zip(
+                    self.joint_names, self.max_reference_acceleration.tolist(), strict=True)),
+                "max_reference_jerk": dict(zip(
+                    self.joint_names, self.max_reference_jerk.tolist(), strict=True))}),
             **({} if self.grasp_tracking_error_mm is None else {
                 "max_grasp_tracking_error_mm": float(np.max(self.grasp_tracking_error_mm))}),
         }
@@ -156,51 +214,80 @@ def _grasp_reaction(
     return -scene.frame.forces_to_world(planar)
 
 
-def trapezoid_time_scaling(
-    times_s: NDArray[np.float64], stitch_time_s: float, ramp_time_s: float
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Path time tau(t) and rate dtau/dt of the trapezoidal profile (see module docstring)."""
-    t = np.asarray(times_s, dtype=float)
-    total = stitch_time_s + ramp_time_s
-    if ramp_time_s <= 0.0:
-        return np.clip(t, 0.0, stitch_time_s), np.where(t < stitch_time_s, 1.0, 0.0)
-    rising = t <= ramp_time_s
-    falling = t >= stitch_time_s
-    tau = np.where(
-        rising,
-        t**2 / (2 * ramp_time_s),
-        np.where(
-            falling,
-            stitch_time_s - np.clip(total - t, 0.0, None) ** 2 / (2 * ramp_time_s),
-            0.5 * ramp_time_s + (t - ramp_time_s),
-        ),
-    )
-    rate = np.where(
-        rising,
-        t / ramp_time_s,
-        np.where(falling, np.clip(total - t, 0.0, None) / ramp_time_s, 1.0),
-    )
-    return tau, rate
+def blend_weights(
+    x_s: NDArray[np.float64], blend_time_s: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """The triangle kernel K_h of half-width h and its integrals at x (module docstring).
+
+    Returns (R, C, K, K'): R(x) = (K_h * max(., 0))(x), C = R' = int K_h, K = K_h, K' its
+    slope; R = max(x, 0) and C = [x > 0] for |x| >= h.
+    """
+    h = float(blend_time_s)
+    x = np.asarray(x_s, dtype=float)
+    a = np.clip(x, -h, h)
+    left = a <= 0.0
+    ramp = np.where(left, (a + h) ** 3, 6 * h * h * a + (h - a) ** 3) / (6 * h * h)
+    ramp = np.where(x >= h, x, ramp)
+    cdf = np.where(left, (a + h) ** 2 / (2 * h * h), 1.0 - (h - a) ** 2 / (2 * h * h))
+    density = (h - np.abs(a)) / (h * h)
+    slope = np.where(np.abs(x) < h, -np.sign(x) / (h * h), 0.0)
+    return ramp, cdf, density, slope
 
 
-def retimed_waypoint_times(
-    path_times_s: NDArray[np.float64], ramp_time_s: float
+@dataclass(frozen=True)
+class BlendedReference:
+    """The replay's reference at the command times (S samples, n joints).
+
+    Attributes:
+        q: (S, n) position, rad (m for a prismatic joint).
+        qdot: (S, n) velocity.
+        qddot: (S, n) acceleration.
+        jerk: (S, n) jerk (piecewise constant; at a knot the value just after it).
+        path_time_s: (S,) tau = t - h, the planned (path) time the sample stands for.
+        blend_time_s: h, s.
+    """
+
+    q: NDArray[np.float64]
+    qdot: NDArray[np.float64]
+    qddot: NDArray[np.float64]
+    jerk: NDArray[np.float64]
+    path_time_s: NDArray[np.float64]
+    blend_time_s: float
+
+
+def segment_velocities(
+    path_times_s: NDArray[np.float64], q: NDArray[np.float64]
 ) -> NDArray[np.float64]:
-    """Inverse of trapezoid_time_scaling: real time t at which the path reaches each tau."""
-    tau = np.asarray(path_times_s, dtype=float)
-    stitch_time = float(tau[-1])
-    if ramp_time_s <= 0.0:
-        return tau.copy()
-    half = 0.5 * ramp_time_s
-    total = stitch_time + ramp_time_s
-    return np.where(
-        tau <= half,
-        np.sqrt(2 * ramp_time_s * np.clip(tau, 0.0, None)),
-        np.where(
-            tau >= stitch_time - half,
-            total - np.sqrt(2 * ramp_time_s * np.clip(stitch_time - tau, 0.0, None)),
-            tau + half,
-        ),
+    """(M + 1, n) the waypoint-to-waypoint velocities v_{-1} = 0, v_0 .. v_{M-2}, v_{M-1} = 0
+    of the linear interpolant: v_m = (q_{m+1} - q_m) / (tau_{m+1} - tau_m), the velocity
+    check's backward differences, and at rest before the first and after the last waypoint."""
+    inner = np.diff(q, axis=0) / np.diff(path_times_s)[:, None]
+    rest = np.zeros((1, q.shape[1]))
+    return np.vstack([rest, inner, rest])
+
+
+def blended_reference(
+    path_times_s: NDArray[np.float64],
+    q: NDArray[np.float64],
+    blend_time_s: float,
+    times_s: NDArray[np.float64],
+) -> BlendedReference:
+    """q_ref(t) of the module docstring: the waypoints' linear interpolant, at rest before
+    and after, convolved with the triangle kernel of half-width h, at real times t."""
+    if not blend_time_s > 0.0:
+        raise ValueError(f"blend_time_s must be > 0, got {blend_time_s}")
+    path_times = np.asarray(path_times_s, dtype=float)
+    jumps = np.diff(segment_velocities(path_times, q), axis=0)  # (M, n): dv_m at tau_m
+    path_time = np.asarray(times_s, dtype=float) - blend_time_s
+    ramp, cdf, density, slope = blend_weights(
+        path_time[:, None] - path_times[None, :], blend_time_s)
+    return BlendedReference(
+        q=q[0] + ramp @ jumps,
+        qdot=cdf @ jumps,
+        qddot=density @ jumps,
+        jerk=slope @ jumps,
+        path_time_s=path_time,
+        blend_time_s=float(blend_time_s),
     )
 
 
@@ -222,6 +309,68 @@ def replay_trajectory(
     return _simulate(scene, model, trajectory, stitch, settings)
 
 
+def reference_peaks(
+    path_times_s: NDArray[np.float64], q: NDArray[np.float64], blend_time_s: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(n,) max |qddot_ref| and (n,) max |jerk| of the blended reference, exactly: the
+    acceleration is piecewise linear and the jerk piecewise constant between the
+    breakpoints tau_m - h, tau_m, tau_m + h."""
+    h = float(blend_time_s)
+    tau = np.asarray(path_times_s, dtype=float)
+    breaks = np.unique(np.concatenate([tau - h, tau, tau + h]))
+    middles = 0.5 * (breaks[1:] + breaks[:-1])
+    at_breaks = blended_reference(tau, q, h, breaks + h)
+    between = blended_reference(tau, q, h, middles + h)
+    return np.abs(at_breaks.qddot).max(axis=0), np.abs(between.jerk).max(axis=0)
+
+
+def _per_joint(limit: tuple[float, ...], n_joints: int, name: str) -> NDArray[np.float64]:
+    """A per-arm limit repeated for each arm of an n-joint trajectory."""
+    if n_joints % len(limit):
+        raise ValueError(f"{name} has {len(limit)} values, not one per joint of each arm "
+                         f"({n_joints} joints)")
+    return np.tile(np.asarray(limit, dtype=float), n_joints // len(limit))
+
+
+def blend_time(
+    trajectory: JointTrajectory,
+    acceleration_limit: tuple[float, ...] | None = PANDA_ACCELERATION_LIMIT_RAD_S2,
+    min_blend_time_s: float | None = None,
+    jerk_limit: tuple[float, ...] | None = PANDA_JERK_LIMIT_RAD_S3,
+) -> float:
+    """The smallest h >= h_min (half an insertion step by default) at which the blended
+    reference's peak acceleration and jerk (reference_peaks) are within the limits.
+
+    Starts from h = max(h_min, max_{m,j} |dv_mj| / a_max_j, max_{m,j} sqrt(|dv_mj| /
+    j_max_j)) (one velocity change alone asks |dv| / h and |dv| / h^2) and widens it while
+    nearby changes add up to more. Limits: per joint of one arm, repeated for each arm;
+    None: not checked."""
+    floor = 0.5 * trajectory.step_time_s if min_blend_time_s is None else min_blend_time_s
+    n_joints = trajectory.q.shape[1]
+    jumps = np.abs(np.diff(segment_velocities(trajectory.time_s, trajectory.q), axis=0))
+    acceleration = (None if acceleration_limit is None
+                    else _per_joint(acceleration_limit, n_joints, "acceleration_limit"))
+    jerk = None if jerk_limit is None else _per_joint(jerk_limit, n_joints, "jerk_limit")
+    h = float(floor)
+    if acceleration is not None:
+        h = max(h, float(np.max(jumps / acceleration)))
+    if jerk is not None:
+        h = max(h, float(np.sqrt(np.max(jumps / jerk))))
+    if acceleration is None and jerk is None:
+        return h
+    for _ in range(50):
+        peak_acceleration, peak_jerk = reference_peaks(trajectory.time_s, trajectory.q, h)
+        over = 1.0
+        if acceleration is not None:
+            over = max(over, float(np.max(peak_acceleration / acceleration)))
+        if jerk is not None:
+            over = max(over, float(np.sqrt(np.max(peak_jerk / jerk))))
+        if over <= 1.0 + 1e-9:
+            break
+        h *= over * (1.0 + 1e-6)
+    return h
+
+
 def _simulate(
     scene: RobotScene,
     model: mujoco.MjModel,
@@ -233,22 +382,20 @@ def _simulate(
     dt = settings.timestep_s
     path_times = trajectory.time_s
     stitch_time = float(path_times[-1])
-    ramp = trajectory.step_time_s if settings.ramp_time_s is None else settings.ramp_time_s
-    ramp = float(np.clip(ramp, 0.0, stitch_time))
-    waypoint_times = retimed_waypoint_times(path_times, ramp)
-    total_time = stitch_time + ramp
+    h = settings.blend_time_s
+    if h is None:
+        h = blend_time(trajectory, settings.acceleration_limit, settings.min_blend_time_s,
+                       settings.jerk_limit)
+    # Waypoint m is planned at t_m = tau_m + h (waypoint 0: the start, at rest there).
+    waypoint_times = path_times + h
+    waypoint_times[0] = 0.0
+    total_time = stitch_time + 2 * h
     n_steps = max(1, int(np.ceil(total_time / dt - 1e-9)))
     # Sample k is the state after step k, at time (k + 1) dt; waypoint m is read at the
-    # first sample at or after its re-timed time (waypoint 0: the initial state).
+    # first sample at or after its time (waypoint 0: the initial state).
     sample_times = (np.arange(n_steps) + 1) * dt
-    command_times = np.arange(n_steps) * dt
-    path_time, path_rate = trapezoid_time_scaling(command_times, stitch_time, ramp)
-
-    # Reference q and qdot at each step start: a C1 monotone cubic (PCHIP) through the
-    # waypoints in path time, so that the velocity reference has no jumps between steps.
-    path = PchipInterpolator(path_times, trajectory.q, axis=0)
-    q_ref = path(path_time)
-    qdot_ref = path.derivative()(path_time) * path_rate[:, None]
+    reference = blended_reference(path_times, trajectory.q, h, np.arange(n_steps) * dt)
+    q_ref, qdot_ref = reference.q, reference.qdot
 
     kp = model.actuator_gainprm[:, 0].copy()
     kv = -model.actuator_biasprm[:, 2].copy()
@@ -256,7 +403,7 @@ def _simulate(
     low, high = model.actuator_ctrlrange.T
     command = np.clip(command, low, high)
 
-    step_of_command = path_time / trajectory.step_time_s
+    step_of_command = reference.path_time_s / trajectory.step_time_s
     force_world, moment_world = _waypoint_loads(scene, stitch, step_of_command)
     forceps = scene.grasper
     grasp_world = _grasp_reaction(scene, stitch, step_of_command)
@@ -324,8 +471,10 @@ def _simulate(
     limits = scene.torque_limit_nm
     per_waypoint = np.zeros((len(trajectory), n_joints))
     previous = 0
+    last = len(trajectory) - 1
     for m in range(1, len(trajectory)):
-        stop = int(sample_index[m]) + 1
+        # the last waypoint's window runs on to the end, through the stop at rest
+        stop = n_steps if m == last else int(sample_index[m]) + 1
         if stop > previous:
             per_waypoint[m] = torque_abs[previous:stop].max(axis=0)
             previous = stop
@@ -345,4 +494,7 @@ def _simulate(
         duration_s=n_steps * dt,
         n_steps=n_steps,
         grasp_tracking_error_mm=grasp_tracking,
+        blend_time_s=h,
+        max_reference_acceleration=np.abs(reference.qddot).max(axis=0),
+        max_reference_jerk=np.abs(reference.jerk).max(axis=0),
     )

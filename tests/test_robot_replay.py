@@ -182,3 +182,32 @@ def test_a_velocity_step_does_not_spike_the_torque(
     limit = np.asarray(PANDA_ACCELERATION_LIMIT_RAD_S2)
     assert np.all(stepped.max_reference_acceleration <= limit * (1 + 1e-9))
     assert stepped.tracking_error_mm.max() < 0.5
+
+
+def test_the_load_follows_the_planned_step_on_an_uneven_timing(
+    planned: tuple[RobotScene, Stitch, JointTrajectory],
+) -> None:
+    """The tissue load of insertion step s is applied when the reference is at step s, also
+    when the steps do not take equal time."""
+    scene, stitch, trajectory = planned
+    uneven = _speed_step(trajectory, 2.0)
+    count = stitch.theta_rad.size
+    ramp = np.linspace(0.0, 1.0, count)  # load grows with the step
+    loaded = Stitch(stitch.theta_rad, stitch.centre_mm,
+                    np.column_stack([3.0 * ramp, np.zeros(count)]), np.zeros(count))
+    free = replay_trajectory(scene, uneven, stitch)
+    pushed = replay_trajectory(scene, uneven, loaded)
+    model = scene.model
+    data = mujoco.MjData(model)
+    jac_p = np.empty((3, model.nv))
+    jac_r = np.empty((3, model.nv))
+    for index in (len(trajectory) // 4, 3 * len(trajectory) // 4):
+        data.qpos[scene.qpos_indices] = uneven.q[index]
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        mujoco.mj_jacSite(model, data, jac_p, jac_r, scene.needle_centre_site)
+        force = np.interp(uneven.step[index], np.arange(count), 3.0 * ramp)
+        force_world = scene.frame.forces_to_world(np.array([[force, 0.0]]))[0]
+        expected = -(jac_p.T @ force_world)[scene.dof_indices]
+        measured = pushed.torque_at_waypoint_nm[index] - free.torque_at_waypoint_nm[index]
+        np.testing.assert_allclose(measured, expected, rtol=0.05, atol=0.02)

@@ -47,7 +47,7 @@ every joint's limits: for the Panda those of libfranka's rate limiter,
 7500, 3750, 5000, 6250, 7500, 10000, 10000 rad/s^3 (include/franka/rate_limiting.h,
 github.com/frankaemika/libfranka). On the paper's stitches h is 0.05-0.06 s, the
 acceleration peaks are 0.8-1.0 of those limits and the jerk's 0.05 (the acceleration
-binds).
+binds). The path time tau = t - h gives the insertion step whose tissue load is applied.
 
 Every mj_step's actuator forces (servo plus gravity compensation, before clamping) are read
 against the limits: waypoint m's figure is the largest over the steps since waypoint m - 1,
@@ -403,7 +403,8 @@ def _simulate(
     low, high = model.actuator_ctrlrange.T
     command = np.clip(command, low, high)
 
-    step_of_command = reference.path_time_s / trajectory.step_time_s
+    # The loads follow the planned progress: the insertion step at path time tau.
+    step_of_command = np.interp(reference.path_time_s, path_times, trajectory.step)
     force_world, moment_world = _waypoint_loads(scene, stitch, step_of_command)
     forceps = scene.grasper
     grasp_world = _grasp_reaction(scene, stitch, step_of_command)

@@ -12,10 +12,12 @@ from stitchsim.robot.feasibility import joint_velocities
 from stitchsim.robot.ik import solve_stitch_ik
 from stitchsim.robot.replay import (
     PANDA_ACCELERATION_LIMIT_RAD_S2,
+    PANDA_JERK_LIMIT_RAD_S3,
     blend_time,
     blended_reference,
     reference_peaks,
     replay_trajectory,
+    robot_rate_limits,
     segment_velocities,
 )
 from stitchsim.robot.scene import RobotScene, TissueBlock, build_scene
@@ -126,6 +128,15 @@ def test_blend_time_keeps_the_reference_within_the_acceleration_and_jerk_limits(
     assert np.all(peak <= limit * (1 + 1e-6))
     with pytest.raises(ValueError):
         blend_time(trajectory, (1.0, 2.0))
+
+
+def test_the_panda_gets_libfrankas_rate_limits_another_arm_none(
+    planned: tuple[RobotScene, Stitch, JointTrajectory],
+) -> None:
+    scene = planned[0]
+    assert robot_rate_limits(scene) == (PANDA_ACCELERATION_LIMIT_RAD_S2, PANDA_JERK_LIMIT_RAD_S3)
+    other = dataclasses.replace(scene, joint_names=tuple(f"psm_{k}" for k in range(7)))
+    assert robot_rate_limits(other) == (None, None)
 
 
 def test_nearby_velocity_changes_add_up_and_the_blend_widens() -> None:

@@ -42,12 +42,11 @@ K_h' = -sign(s) / h^2. Hence:
 Changes closer than 2 h add up. h (``blend_time``) is the smallest value, at least half an
 insertion step, at which the reference's peak acceleration and jerk (exact: the
 acceleration is piecewise linear between the breakpoints tau_m and tau_m +- h) are within
-every joint's limits: for the Panda those of libfranka's rate limiter,
+every joint's limits (robot_rate_limits): for the Panda those of libfranka's rate limiter,
 ``kMaxJointAcceleration`` = 15, 7.5, 10, 12.5, 15, 20, 20 rad/s^2 and ``kMaxJointJerk`` =
 7500, 3750, 5000, 6250, 7500, 10000, 10000 rad/s^3 (include/franka/rate_limiting.h,
-github.com/frankaemika/libfranka). On the paper's stitches h is 0.05-0.06 s, the
-acceleration peaks are 0.8-1.0 of those limits and the jerk's 0.05 (the acceleration
-binds). The path time tau = t - h gives the insertion step whose tissue load is applied.
+github.com/frankaemika/libfranka); a robot without such figures gets the minimum blend.
+The path time tau = t - h gives the insertion step whose tissue load is applied.
 
 Every mj_step's actuator forces (servo plus gravity compensation, before clamping) are read
 against the limits: waypoint m's figure is the largest over the steps since waypoint m - 1,
@@ -80,7 +79,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from stitchsim.robot.frames import rotation_angle_between, rotations_to_quats
-from stitchsim.robot.scene import RobotScene
+from stitchsim.robot.scene import GRASPER_PREFIX, RobotScene
 from stitchsim.robot.stitch import Stitch
 from stitchsim.robot.trajectory import JointTrajectory
 
@@ -102,10 +101,10 @@ class ReplaySettings:
     velocity_feedforward: bool = True
     blend_time_s: float | None = None
     """Half-width h of the triangle blend (s); None: blend_time() of the trajectory."""
-    acceleration_limit: tuple[float, ...] | None = PANDA_ACCELERATION_LIMIT_RAD_S2
+    acceleration_limit: tuple[float, ...] | None = None
     """Per joint of one arm, rad/s^2 (repeated for each arm): the peak reference
-    acceleration blend_time() keeps within; None: not limited."""
-    jerk_limit: tuple[float, ...] | None = PANDA_JERK_LIMIT_RAD_S3
+    acceleration blend_time() keeps within; None: the robot's (robot_rate_limits)."""
+    jerk_limit: tuple[float, ...] | None = None
     """Likewise for the jerk, rad/s^3."""
     min_blend_time_s: float | None = None
     """Smallest h (s); None: half an insertion step."""
@@ -324,6 +323,23 @@ def reference_peaks(
     return np.abs(at_breaks.qddot).max(axis=0), np.abs(between.jerk).max(axis=0)
 
 
+PANDA_JOINT_NAMES = tuple(f"joint{k}" for k in range(1, 8))
+
+
+def robot_rate_limits(
+    scene: RobotScene,
+) -> tuple[tuple[float, ...] | None, tuple[float, ...] | None]:
+    """The acceleration and jerk limits per joint of one arm: the Panda's (libfranka's) when
+    every arm of the scene is a Panda (joints joint1..joint7, the second arm's with the
+    grasper_ prefix); otherwise (None, None): no published figures, the minimum blend."""
+    for arm, columns in scene.arm_columns.items():
+        prefix = GRASPER_PREFIX if arm == "grasper" else ""
+        names = tuple(scene.joint_names[c] for c in columns)
+        if names != tuple(prefix + name for name in PANDA_JOINT_NAMES):
+            return None, None
+    return PANDA_ACCELERATION_LIMIT_RAD_S2, PANDA_JERK_LIMIT_RAD_S3
+
+
 def _per_joint(limit: tuple[float, ...], n_joints: int, name: str) -> NDArray[np.float64]:
     """A per-arm limit repeated for each arm of an n-joint trajectory."""
     if n_joints % len(limit):
@@ -384,8 +400,9 @@ def _simulate(
     stitch_time = float(path_times[-1])
     h = settings.blend_time_s
     if h is None:
-        h = blend_time(trajectory, settings.acceleration_limit, settings.min_blend_time_s,
-                       settings.jerk_limit)
+        robot_acceleration, robot_jerk = robot_rate_limits(scene)
+        h = blend_time(trajectory, settings.acceleration_limit or robot_acceleration,
+                       settings.min_blend_time_s, settings.jerk_limit or robot_jerk)
     # Waypoint m is planned at t_m = tau_m + h (waypoint 0: the start, at rest there).
     waypoint_times = path_times + h
     waypoint_times[0] = 0.0

@@ -241,7 +241,7 @@ class BlendedReference:
         q: (S, n) position, rad (m for a prismatic joint).
         qdot: (S, n) velocity.
         qddot: (S, n) acceleration.
-        jerk: (S, n) jerk (piecewise constant; at a knot the value just after it).
+        jerk: (S, n) jerk (piecewise constant between the breakpoints tau_m, tau_m +- h).
         path_time_s: (S,) tau = t - h, the planned (path) time the sample stands for.
         blend_time_s: h, s.
     """
@@ -298,8 +298,8 @@ def replay_trajectory(
 ) -> ReplayResult:
     """Simulate the arm following ``trajectory`` under gravity and the stitch's tissue load.
 
-    The arm starts at rest at the first waypoint; the simulation runs until the last
-    waypoint's time (at least one step).
+    The arm starts at rest at the first waypoint; the simulation runs for T + 2 h (at least
+    one step), until the reference has stopped at rest on the last waypoint.
     """
     settings = settings or ReplaySettings()
     model = copy.copy(scene.model)  # own options: contacts off, replay timestep

@@ -159,12 +159,16 @@ class ConvergenceStudy:
     reason: str
     plan_on_finer_mm: float | None = None
     refine: str = "all"
+    #: what holds whether or not the figure converged: material that folds inside cells
+    warning: str = ""
 
     def verdict(self) -> str:
         """One line: "converged: 1.90 +- 0.01 mm" or "not converged: the exit ranges ..."."""
         if self.converged:
             order = "" if self.order is None else f", observed order {self.order:.2f}"
-            return f"converged: {self.estimate_mm:.3f} \u00b1 {self.error_mm:.3f} mm{order}"
+            note = f" (but {self.warning})" if self.warning else ""
+            return (f"converged: {self.estimate_mm:.3f} \u00b1 {self.error_mm:.3f} mm{order}"
+                    f"{note}")
         if self.range_mm is None:
             return f"not converged: {self.reason}"
         lo, hi = self.range_mm
@@ -178,7 +182,8 @@ class ConvergenceStudy:
                 "error_mm": self.error_mm, "order": self.order,
                 "range_mm": None if self.range_mm is None else list(self.range_mm),
                 "default_error_mm": self.default_error_mm, "reason": self.reason,
-                "plan_on_finer_mm": self.plan_on_finer_mm, "verdict": self.verdict()}
+                "plan_on_finer_mm": self.plan_on_finer_mm, "warning": self.warning,
+                "verdict": self.verdict()}
 
 
 def check_levels(scenario: Scenario, levels: int, refine: str = "all") -> None:
@@ -266,9 +271,17 @@ def judge(scenario: Scenario, plan: str, runs: list[ConvergenceLevel],
     default_error = (abs(runs[0].exit_error_mm - runs[1].exit_error_mm)
                      if len(runs) > 1 and not runs[0].failure and not runs[1].failure
                      else None)
+    folded = [lv for lv in runs if lv.min_subcell_jacobian is not None
+              and lv.min_subcell_jacobian <= 0.0]
+    fold = ""
+    if folded:
+        worst = min(folded, key=lambda lv: lv.min_subcell_jacobian)
+        fold = (f"the material folds inside integration cells (sub-cell det F "
+                f"{worst.min_subcell_jacobian:.3g} at level {worst.level}), which the cells' "
+                "own det F does not show")
     common = dict(scenario=scenario.name, plan=plan, levels=tuple(runs), range_mm=span,
                   default_error_mm=default_error, plan_on_finer_mm=plan_on_finer_mm,
-                  refine=refine)
+                  refine=refine, warning=fold)
     if failed:
         first = failed[0]
         return ConvergenceStudy(converged=False, estimate_mm=None, error_mm=None, order=None,
@@ -285,13 +298,8 @@ def judge(scenario: Scenario, plan: str, runs: list[ConvergenceLevel],
             reasons.append(f"the track runs only {depth:.2f} mm under the surface (needle "
                            f"radius {radius:g} mm): a grazing exit, which a small change of "
                            "depth moves by millimetres")
-        folded = [lv for lv in runs if lv.min_subcell_jacobian is not None
-                  and lv.min_subcell_jacobian <= 0.0]
-        if folded:
-            worst = min(folded, key=lambda lv: lv.min_subcell_jacobian)
-            reasons.append(f"the material folds inside integration cells (sub-cell det F "
-                           f"{worst.min_subcell_jacobian:.3g} at level {worst.level}), which "
-                           "the cells' own det F does not show")
+        if fold:
+            reasons.append(fold)
         if len(values) >= 3 and fit.order is None:
             changes = ", ".join(f"{abs(b - a):.3f}" for a, b in zip(values, values[1:],
                                                                       strict=False))

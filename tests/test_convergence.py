@@ -90,6 +90,24 @@ def test_a_grazing_track_is_named_as_the_reason(block):
     assert "track runs" not in deep.reason
 
 
+def test_a_fold_inside_the_cells_is_said_whether_or_not_the_figure_converged(block):
+    import dataclasses
+
+    def folded(lv, jac):
+        return dataclasses.replace(lv, min_subcell_jacobian=jac)
+
+    study = judge(block, "none", [folded(level(0, 4.9099), -0.094), folded(level(1, 4.9076),
+                                                                            -0.093)])
+    assert study.converged and study.reason == ""
+    assert "sub-cell det F -0.094 at level 0" in study.warning
+    assert study.verdict().startswith("converged: 4.908 \u00b1 0.002 mm (but the material folds")
+    assert study.to_dict()["warning"] == study.warning
+    moved = judge(block, "none", [folded(level(0, 10.41), -0.095), level(1, 4.91)])
+    assert not moved.converged and "folds inside integration cells" in moved.reason
+    sound = judge(block, "none", [folded(level(0, 1.8886), 0.145), level(1, 1.8874)])
+    assert sound.warning == "" and sound.verdict() == "converged: 1.887 \u00b1 0.001 mm"
+
+
 def test_differences_that_do_not_shrink_are_named(block):
     study = judge(block, "none", [level(0, 3.279), level(1, 2.725), level(2, 2.989)])
     assert not study.converged and study.order is None
@@ -170,8 +188,8 @@ def test_converge_on_a_cheap_block_end_to_end(tmp_path, capsys):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["10x10", "5x10"])
-def test_the_thick_objects_converge_under_background_refinement(name):
+@pytest.mark.parametrize("name", ["10x10", "5x10", "4x10", "3x10"])
+def test_the_paper_objects_converge_under_background_refinement(name):
     from stitchsim.convergence import convergence_study
 
     study = convergence_study(load_scenario(f"scenarios/block_{name}.toml"), 2,
@@ -181,14 +199,37 @@ def test_the_thick_objects_converge_under_background_refinement(name):
 
 
 @pytest.mark.slow
-def test_the_3x10_exit_is_declared_not_converged_with_its_reason():
+def test_the_3x10_exit_on_a_2p5_mm_background_is_declared_not_converged_with_its_reason():
+    """Why the 3x10 object's default background is 1.25 mm: at 2.5 mm its track runs 1.1 mm
+    under the surface (1.9 mm when finer) and the exit moves by 5.5 mm under halving."""
     from stitchsim.convergence import convergence_study
 
-    study = convergence_study(load_scenario("scenarios/block_3x10.toml"), 2,
-                              refine="background")
+    coarse = load_scenario("scenarios/block_3x10.toml").with_values(
+        **{"tissue.spacing_mm": 2.5})
+    study = convergence_study(coarse, 2, refine="background")
     assert not study.converged
     assert study.range_mm[1] - study.range_mm[0] > resolution_tolerance_mm(study.range_mm[1])
-    assert "moved it by" in study.reason
+    assert "moved it by" in study.reason and "grazing exit" in study.reason
+    assert "folds inside integration cells" in study.reason
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="not solved: with the needle zone at 0.3125 mm the "
+                   "first insertion step finds no equilibrium (SVK inverted next to the entry)")
+def test_the_needle_zone_halved_is_solvable():
+    from stitchsim.insertion import simulate
+
+    fine_zone = load_scenario("scenarios/block_10x10.toml").with_values(
+        **{"tissue.needle_spacing_mm": 0.3125})
+    steps = []
+
+    def progress(done, total, message):
+        steps.append(done)
+        if done >= 3:
+            raise _Enough
+
+    with pytest.raises(_Enough):
+        simulate(fine_zone, progress=progress)
 
 
 def test_table1_rows_carry_the_resolution_error_and_the_range_where_not_converged():

@@ -24,7 +24,7 @@ def result_3x10():
 
 def test_every_track_point_on_the_arc_after_every_step(result_3x10):
     r = result_3x10
-    assert len(r.steps) >= 10  # the grazing 3x10 bite breaks through at step 11
+    assert len(r.steps) > 15
     assert max(s.constraint_violation_mm for s in r.steps) < 1e-6
     # and at the end, recomputed independently from the field
     R = r.scenario.needle.radius_mm
@@ -77,21 +77,20 @@ def test_underbite_sign_flips_with_the_turning_direction():
 
 
 def test_unplanned_error_grows_as_the_object_thins_and_matches_the_paper_order():
-    """Within a factor 2 of the paper on the objects whose exit converges; the 3x10 strip's
-    (2.4 times the paper's) is declared ill-conditioned: a grazing track and material that
-    folds inside its integration cells, both in the result."""
+    """Within a factor 2 of the paper; the thin objects' results say that the material
+    folds inside an integration cell at the entry (the tip's load), the thick block's not."""
     results = {name: simulate(paper(name)) for name in PAPER_UNPLANNED_MM}
     errors = {name: r.exit_error_mm for name, r in results.items()}
     ordered = [errors[n] for n in ("block_10x10", "block_5x10", "block_4x10", "block_3x10")]
     assert ordered == sorted(ordered), errors
     for name, value in errors.items():
         ratio = value / PAPER_UNPLANNED_MM[name]
-        if name == "block_3x10" and ratio > 2.0:
-            strip = results[name]
-            assert strip.track_depth_mm < 0.25 * strip.scenario.needle.radius_mm
-            assert strip.tissue_load.folds
-        else:
-            assert 0.5 <= ratio <= 2.0, (name, value)
+        assert 0.5 <= ratio <= 2.0, (name, value)
+    assert not results["block_10x10"].tissue_load.folds
+    for name in ("block_5x10", "block_4x10", "block_3x10"):
+        load, bite = results[name].tissue_load, results[name].scenario.bite
+        entry_x = bite.centre_x_mm + results[name].scenario.needle.radius_mm
+        assert load.folds and abs(load.min_subcell_jacobian_at_mm[0] - entry_x) < 1.5, name
 
 
 @pytest.mark.slow

@@ -75,35 +75,52 @@ def error_line(exc: InputError) -> str:
     return f"{flag}: {exc.problem}" if flag else str(exc)
 
 
-def number_options() -> dict[str, dict[str, Any]]:
-    """Option dest -> the checks of ``stitchsim.config.check_number`` (every int and float
-    option of every subcommand has one; a test holds the parser to that)."""
-    from stitchsim.config import rule_of
+def _render_rule(name: str, integer: bool) -> Callable[[], dict[str, Any]]:
+    """The rule of the ``RenderSettings`` field ``name``, read when asked for."""
+    def rule() -> dict[str, Any]:
+        from stitchsim.config import rule_of
+        from stitchsim.render.settings import RenderSettings
+
+        r = rule_of(RenderSettings.__dataclass_fields__[name])
+        return {"gt": r.gt, "ge": r.ge, "lt": r.lt, "le": r.le, "integer": integer}
+    return rule
+
+
+def _samples_rule() -> dict[str, Any]:
+    from stitchsim.robustness import MAX_SAMPLES  # scipy.stats: only for --samples
+
+    return {"integer": True, "ge": 1, "le": MAX_SAMPLES}
+
+
+def _levels_rule() -> dict[str, Any]:
     from stitchsim.convergence import MAX_LEVELS
-    from stitchsim.render.settings import RenderSettings
-    from stitchsim.robustness import MAX_SAMPLES
 
-    def like(cls: type, name: str, integer: bool) -> dict[str, Any]:
-        rule = rule_of(cls.__dataclass_fields__[name])
-        return {"gt": rule.gt, "ge": rule.ge, "lt": rule.lt, "le": rule.le, "integer": integer}
+    return {"integer": True, "ge": 2, "le": MAX_LEVELS}
 
-    return {
+
+def number_options(dests: set[str] | None = None) -> dict[str, dict[str, Any]]:
+    """Option dest -> the checks of ``stitchsim.config.check_number`` (every int and float
+    option of every subcommand has one; a test holds the parser to that). ``dests``: only
+    these (default all); a rule that reads another module's limit imports it only then."""
+    rules = {
         "noise_mm": {"ge": 0.0},
         "tol_mm": {"gt": 0.0},
         "max_runs": {"integer": True, "ge": 1, "le": MAX_ITERATIVE_RUNS},
         "max_insertions": {"integer": True, "ge": 0, "le": MAX_OPTIMISER_INSERTIONS},
         "target_mm": {"gt": 0.0},
         "grasp_mm": {"ge": 0.0},
-        "samples": {"integer": True, "ge": 1, "le": MAX_SAMPLES},
+        "samples": _samples_rule,
         "spread": {"ge": 0.0, "lt": 1.0},
         "seed": {"integer": True, "ge": 0, "lt": 2**64},
         "workers": {"integer": True, "ge": 1, "le": MAX_WORKERS},
-        "fps": like(RenderSettings, "fps", True),
-        "frames_per_step": like(RenderSettings, "frames_per_step", True),
-        "magnify": like(RenderSettings, "magnify", False),
+        "fps": _render_rule("fps", True),
+        "frames_per_step": _render_rule("frames_per_step", True),
+        "magnify": _render_rule("magnify", False),
         "step": {"integer": True, "ge": 0},
-        "levels": {"integer": True, "ge": 2, "le": MAX_LEVELS},
+        "levels": _levels_rule,
     }
+    return {dest: rule() if callable(rule) else rule for dest, rule in rules.items()
+            if dests is None or dest in dests}
 
 
 def _flag(action: argparse.Action) -> str:
@@ -116,7 +133,7 @@ def check_options(parser: argparse.ArgumentParser, args: argparse.Namespace) -> 
     empty string given to any option or argument; run before the command does anything."""
     from stitchsim.config import check_number
 
-    rules = number_options()
+    rules = number_options({a.dest for a in parser._actions if a.type in (int, float)})
     for action in parser._actions:
         value = getattr(args, action.dest, None)
         if value is None or isinstance(action, argparse._HelpAction):
@@ -203,7 +220,7 @@ def _true_tissue(args: argparse.Namespace, scenario):
 
 
 def _plan_arguments(p: argparse.ArgumentParser) -> None:
-    from stitchsim.runner import PLANS
+    from stitchsim.plan_names import PLANS
 
     p.add_argument("--plan", default="none", choices=PLANS, help="path planner (default none)")
     p.add_argument("--true-tissue", metavar="OTHER.toml",
@@ -233,8 +250,9 @@ def _setup_run(p: argparse.ArgumentParser) -> None:
 @command("run", "simulate one needle insertion (paper Algorithm 1), optionally planned",
          _setup_run)
 def cmd_run(args: argparse.Namespace) -> int:
+    from stitchsim.plan_names import ITERATIVE_TOL_MM, PLAN_TOL_MM
     from stitchsim.results import check_writable, save_result, write_json
-    from stitchsim.runner import ITERATIVE_TOL_MM, PLAN_TOL_MM, plan_failure_message, run_plan
+    from stitchsim.runner import plan_failure_message, run_plan
     from stitchsim.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
@@ -376,7 +394,7 @@ def cmd_table1(args: argparse.Namespace) -> int:
 # ------------------------------------------------------------------- converge
 def _setup_converge(p: argparse.ArgumentParser) -> None:
     from stitchsim.convergence import REFINEMENTS
-    from stitchsim.runner import PLANS
+    from stitchsim.plan_names import PLANS
 
     p.add_argument("scenario", help="scenario TOML file")
     p.add_argument("--levels", type=int, default=3,
@@ -881,7 +899,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 1 if any(r.failure for r in rows) else 0
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(commands: list[str] | None = None) -> argparse.ArgumentParser:
+    """The parser of every command, or (``commands``) with the options of those only: the
+    others are listed with their help line, their options (and the modules their defaults
+    come from) are not built."""
     parser = _Parser(
         prog="stitchsim",
         description="Robot-assisted suturing simulator (RKPM tissue, curved needle, MuJoCo robot).",
@@ -890,7 +911,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name, (help_text, setup, func) in COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
-        setup(p)
+        if commands is None or name in commands:
+            setup(p)
         p.set_defaults(func=func)
         parser.commands[name] = p
     return parser
@@ -899,13 +921,16 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Run a subcommand; numpy floating-point warnings never reach the terminal (a run that
     diverges says so in its one error line)."""
-    import numpy as np
-
-    parser = build_parser()
+    words = sys.argv[1:] if argv is None else argv
+    # the command is the first word that is not an option (the top level has only --help
+    # and --version): only its options are built
+    parser = build_parser([next((w for w in words if not w.startswith("-")), "")])
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()
         return 0
+    import numpy as np
+
     try:
         with warnings.catch_warnings(), np.errstate(all="ignore"):
             warnings.simplefilter("ignore", RuntimeWarning)

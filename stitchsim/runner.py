@@ -25,16 +25,9 @@ from collections.abc import Callable
 from stitchsim.config import check_choice, check_number
 from stitchsim.errors import InputError
 from stitchsim.insertion import InsertionResult, PlanReport, execute, simulate
+from stitchsim.plan_names import ITERATIVE_TOL_MM, PLAN_TOL_MM, PLANS
 from stitchsim.planning import ClosedLoopPlanner, OpenLoopPlanner, iterative_plan
 from stitchsim.scenario import Scenario
-
-PLANS = ("none", "open-loop", "iterative", "closed-loop")
-
-#: default tolerance (mm) on the exit error of the model a plan was computed (open-loop) or
-#: servoed (closed-loop) on: the paper's planned errors are 0.01-0.05 mm. Iterative plans
-#: use their own, tighter tolerance (``iterative_tol_mm``).
-PLAN_TOL_MM = 0.05
-ITERATIVE_TOL_MM = 1e-3
 
 #: --perturb names -> scenario fields (relative changes of the true tissue)
 PERTURBABLE = {

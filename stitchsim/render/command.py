@@ -34,9 +34,9 @@ SIDE_BY_SIDE_SIZE = "1280x480"
 
 def setup_render(p: argparse.ArgumentParser) -> None:
     """Arguments of ``stitchsim render``."""
+    from stitchsim.plan_names import PLANS
     from stitchsim.render import GL_BACKENDS
     from stitchsim.render.settings import CAMERAS, RenderSettings
-    from stitchsim.runner import PLANS
 
     d = RenderSettings()
     p.add_argument("scenario", help="scenario TOML file")

@@ -68,7 +68,7 @@ from stitchsim.config import (
     check_text,
 )
 from stitchsim.errors import InputError
-from stitchsim.runner import PLANS
+from stitchsim.plan_names import PLANS
 from stitchsim.scenario import (
     PRESET_FIELDS,
     Scenario,

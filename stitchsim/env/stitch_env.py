@@ -23,12 +23,13 @@ from stitchsim.insertion.problem import NeedleTissue
 from stitchsim.insertion.result import InsertionResult
 from stitchsim.insertion.state import InsertionState
 from stitchsim.insertion.stepwise import CommandedPose, StepwiseInsertion
+from stitchsim.package_data import SCENARIOS_DIR
 from stitchsim.robustness import PARAMETERS, sample_perturbations
 from stitchsim.runner import perturbed
 from stitchsim.scenario import GRASP_PULL_LIMIT_MM, Scenario, load_scenario
 
 #: The 10x10 object of the paper (the env's default scenario).
-DEFAULT_SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "block_10x10.toml"
+DEFAULT_SCENARIO = SCENARIOS_DIR / "block_10x10.toml"
 #: Largest needle-centre move per step, each component (mm): the open-loop planner's rate
 #: limit (``OpenLoopPlanner.max_move_mm``).
 MAX_CENTRE_MOVE_MM = 1.0

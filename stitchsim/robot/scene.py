@@ -68,17 +68,16 @@ from numpy.typing import NDArray
 
 from stitchsim.errors import InputError
 from stitchsim.needles import DEFAULT_NEEDLE, NEEDLE_PRESETS
+from stitchsim.package_data import MODELS_DIR, SCENARIOS_DIR
 from stitchsim.robot.config import GrasperConfig, RobotConfig
 from stitchsim.robot.frames import MM_TO_M, TissueFrame
 
-ROOT_DIR = Path(__file__).resolve().parents[2]
-MODELS_DIR = ROOT_DIR / "models"
 SCENE_TEMPLATE_FILE = MODELS_DIR / "scene_template.xml"
 """The hand-written scene (table, block, clamp, lights, cameras) that includes the arm."""
 SCENE_FILE = MODELS_DIR / "scene.xml"
 """The scene as built for DEFAULT_SCENARIO_FILE (generated; see the module docstring)."""
 ARM_FILE = MODELS_DIR / "panda.xml"
-DEFAULT_SCENARIO_FILE = ROOT_DIR / "scenarios" / "block_10x10.toml"
+DEFAULT_SCENARIO_FILE = SCENARIOS_DIR / "block_10x10.toml"
 ARM_INCLUDE = '<include file="panda.xml"/>'
 
 CLOCKWISE = -1
@@ -1064,7 +1063,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--scenario",
         default=str(DEFAULT_SCENARIO_FILE),
-        help=f"scenario TOML (default {DEFAULT_SCENARIO_FILE.relative_to(ROOT_DIR)})",
+        help="scenario TOML (default the shipped scenarios/block_10x10.toml)",
     )
     args = parser.parse_args(argv)
     try:

@@ -27,7 +27,7 @@ Formulations (``OpenLoopPlanner(mode=...)``):
   where |J| approaches 1, it oscillates and can diverge (seen in our prototype).
 * ``"relaxed"``: the literal update under-relaxed, O_n = O_{n-1} + alpha (O_0 + u - O_{n-1}):
   damps the oscillation but lags further behind the deformation.
-* ``"implicit"`` (default): the rule holds *at* the new equilibrium, O_n = O_0 +
+* ``"implicit"``: the rule holds *at* the new equilibrium, O_n = O_0 +
   u(X_exit; O_n): a 2D fixed point per step, solved by Newton-Broyden on re-solves of the
   step's equilibrium (3-4 warm-started solves per step). The centre then compensates the
   deformation the move itself causes, with no lag, so nothing is left over to oscillate.
@@ -289,12 +289,6 @@ def make_plan(nominal: Scenario, planner: Planner | None = None,
     ``execute(path, tissue)`` runs it on any tissue; ``simulate(nominal, planner)`` gives the
     planning run itself (its ``path`` is this plan, its ``report`` how well it did)."""
     return simulate(nominal, planner or OpenLoopPlanner(), progress=progress).path
-
-
-def open_loop_plan(nominal: Scenario, progress=None, mode: str = "implicit",
-                   alpha: float = 0.3) -> InsertionResult:
-    """The paper's planned insertion on the nominal model."""
-    return simulate(nominal, OpenLoopPlanner(mode=mode, alpha=alpha), progress=progress)
 
 
 def iterative_plan(scenario: Scenario, tol_mm: float = 1e-3, max_runs: int = 4,

@@ -312,12 +312,30 @@ def _robot_from_dict(table: Any, source: str):
     return robot_config_from_dict(table, source)
 
 
+#: Refined particles reach this far (mm) beyond the needle circle's lower half.
+NEEDLE_ZONE_MARGIN_MM = 2.5
+
+
+def needle_zones(scenario: Scenario) -> list[tuple[float, float, float, float]]:
+    """Nested refinement rectangles around the bite, coarse to fine (for ``graded_particles``).
+
+    The finest covers the lower half-disc of the needle circle plus a margin, where the
+    track can go; each coarser level extends two of its own spacings further."""
+    t, r = scenario.tissue, scenario.needle.radius_mm
+    levels = int(round(math.log2(t.spacing_mm / t.needle_spacing_mm)))
+    cx, H = scenario.bite.centre_x_mm, t.height_mm
+    zones = []
+    for level in range(1, levels + 1):
+        grow = NEEDLE_ZONE_MARGIN_MM + sum(2 * t.spacing_mm / 2 ** (j - 1)
+                                           for j in range(level + 1, levels + 1))
+        zones.append((cx - r - grow, cx + r + grow, H - r - grow, H))
+    return zones
+
+
 def estimated_particle_count(s: Scenario) -> float:
     """Particles of the scenario's tissue (``stitchsim.insertion.build_tissue``), counted
     from the block, the spacings and the refinement zones without building anything
     (exact for valid scenarios; ``inf`` where the count overflows a float)."""
-    from stitchsim.insertion import needle_zones
-
     t = s.tissue
     return graded_particle_count(t.width_mm, t.height_mm, t.spacing_mm, needle_zones(s))
 

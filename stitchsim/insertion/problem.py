@@ -38,26 +38,7 @@ from stitchsim.rkpm.model import (
     jacobian_message,
 )
 from stitchsim.rkpm.solver import Linearization, NewtonSettings, Problem, continuation, newton
-from stitchsim.scenario import Scenario
-
-#: Refined particles reach this far (mm) beyond the needle circle's lower half.
-NEEDLE_ZONE_MARGIN_MM = 2.5
-
-
-def needle_zones(scenario: Scenario) -> list[tuple[float, float, float, float]]:
-    """Nested refinement rectangles around the bite, coarse to fine (for ``graded_particles``).
-
-    The finest covers the lower half-disc of the needle circle plus a margin, where the
-    track can go; each coarser level extends two of its own spacings further."""
-    t, r = scenario.tissue, scenario.needle.radius_mm
-    levels = int(round(math.log2(t.spacing_mm / t.needle_spacing_mm)))
-    cx, H = scenario.bite.centre_x_mm, t.height_mm
-    zones = []
-    for level in range(1, levels + 1):
-        grow = NEEDLE_ZONE_MARGIN_MM + sum(2 * t.spacing_mm / 2 ** (j - 1)
-                                           for j in range(level + 1, levels + 1))
-        zones.append((cx - r - grow, cx + r + grow, H - r - grow, H))
-    return zones
+from stitchsim.scenario import Scenario, needle_zones
 
 
 def build_tissue(scenario: Scenario) -> RKPMModel:

@@ -1,9 +1,11 @@
-"""Start-up: the command line answers --help and refuses bad options without importing the
-heavy modules (MuJoCo, mink, SciPy's statistics and sparse solvers, Dask, matplotlib, the
-MKL solver); each is imported where it is used."""
+"""What imports what. Start-up: the command line answers --help and refuses bad options
+without importing the heavy modules (MuJoCo, mink, SciPy's statistics and sparse solvers,
+Dask, matplotlib, the MKL solver); each is imported where it is used. Layering: the
+scenario does not import the insertion."""
 
 from __future__ import annotations
 
+import ast
 import json
 import subprocess
 import sys
@@ -63,3 +65,21 @@ def test_a_bad_option_is_refused_without_heavy_modules(argv):
     rc, imported = modules_after(argv)
     assert rc == 2
     assert imported.isdisjoint(HEAVY), imported & set(HEAVY)
+
+
+def _stitchsim_imports(path: Path) -> set[str]:
+    """The stitchsim modules ``path`` imports, anywhere in it (functions included)."""
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            names |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            names.add(node.module)
+    return {n for n in names if n.startswith("stitchsim")}
+
+
+def test_the_scenario_does_not_import_the_insertion():
+    """Data flow one way: the insertion reads scenarios, the scenario knows no insertion."""
+    imported = _stitchsim_imports(ROOT / "stitchsim" / "scenario.py")
+    assert not any(n == "stitchsim.insertion" or n.startswith("stitchsim.insertion.")
+                   for n in imported), imported

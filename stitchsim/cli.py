@@ -551,7 +551,7 @@ def cmd_robustness(args: argparse.Namespace) -> int:
 
 # ---------------------------------------------------------------- plan-stitch
 def _setup_plan_stitch(p: argparse.ArgumentParser) -> None:
-    from stitchsim.plan_stitch import DEFAULT_TOL_MM
+    from stitchsim.plan_names import STITCH_TOL_MM as DEFAULT_TOL_MM
 
     p.add_argument("scenario", help="scenario TOML file (with [grasp]: that grasp only)")
     p.add_argument("--no-grasp", action="store_true",

@@ -28,6 +28,7 @@ from typing import Any
 
 from stitchsim.errors import ConvergenceError, InsertionEnded
 from stitchsim.insertion import InsertionResult, simulate
+from stitchsim.plan_names import STITCH_TOL_MM as DEFAULT_TOL_MM  # exit-error tolerance, mm
 from stitchsim.planning import OpenLoopPlanner
 from stitchsim.scenario import DEFAULT_JAW_WIDTH_MM, GRASP_BITE_CLEARANCE_MM, GraspSpec, Scenario
 from stitchsim.stitch_optimiser import OptimisationResult, optimise_stitch
@@ -36,8 +37,6 @@ from stitchsim.stitch_optimiser import OptimisationResult, optimise_stitch
 GRASP_CLEARANCES_MM = (1.0, 3.0, 6.0)
 #: Two grasp forces closer than this (N) count as equal (the tissue load decides).
 FORCE_TIE_N = 0.05
-#: Default exit-error tolerance of a plan (mm): the issue's target.
-DEFAULT_TOL_MM = 0.05
 
 Log = Callable[[str], None]
 

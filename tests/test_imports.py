@@ -42,7 +42,8 @@ def modules_after(argv: list[str]) -> tuple[int, set[str]]:
     return rc, set(names)
 
 
-@pytest.mark.parametrize("argv", [["--help"], [], ["run", "--help"], ["feasibility", "--help"]])
+@pytest.mark.parametrize("argv", [["--help"], [], ["run", "--help"], ["feasibility", "--help"],
+                                  ["plan-stitch", "--help"]])
 def test_help_imports_no_model_and_no_heavy_module(argv):
     rc, imported = modules_after(argv)
     assert rc == 0
@@ -59,6 +60,7 @@ def test_render_help_imports_no_heavy_module():
     ["run", "scenarios/block_10x10.toml", "--noise-mm", "-1"],
     ["run", "scenarios/block_10x10.toml", "--plan", "fast"],
     ["feasibility", "scenarios/block_10x10.toml", "--noise-mm", "nan"],
+    ["plan-stitch", "scenarios/block_10x10.toml", "--tol-mm", "-1"],
     ["frobnicate"],
 ])
 def test_a_bad_option_is_refused_without_heavy_modules(argv):

@@ -17,7 +17,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.stats import qmc
 
 from stitchsim.config import check_number
 from stitchsim.errors import INSERTION_OUTCOMES, ConvergenceError, InputError, outcome_of
@@ -40,6 +39,8 @@ def sample_perturbations(samples: int, spread: float, seed: int = 0) -> np.ndarr
                  le=MAX_SAMPLES)
     check_number(spread, "sample_perturbations", "spread", ge=0, lt=1)
     check_number(seed, "sample_perturbations", "seed", integer=True, ge=0)
+    from scipy.stats import qmc  # SciPy's statistics: 0.2-0.6 s to import, only needed here
+
     unit = qmc.LatinHypercube(d=len(PARAMETERS), seed=seed).random(samples)
     return spread * (2.0 * unit - 1.0)
 

@@ -69,6 +69,16 @@ def test_a_bad_option_is_refused_without_heavy_modules(argv):
     assert imported.isdisjoint(HEAVY), imported & set(HEAVY)
 
 
+@pytest.mark.parametrize("module", ["stitchsim.robustness", "stitchsim.sweep.spec"])
+def test_scipy_stats_is_imported_only_to_sample(module):
+    """Latin hypercubes only: importing these modules (the Gymnasium environment imports
+    robustness) does not import scipy.stats."""
+    code = f"import sys, {module}; print('scipy.stats' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                         text=True, timeout=120, check=True)
+    assert out.stdout.strip() == "False"
+
+
 def _stitchsim_imports(path: Path) -> set[str]:
     """The stitchsim modules ``path`` imports, anywhere in it (functions included)."""
     names = set()

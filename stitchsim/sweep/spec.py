@@ -57,7 +57,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.stats import qmc
 
 from stitchsim.config import (
     check_choice,
@@ -408,8 +407,11 @@ def sweep_spec_from_dict(data: dict[str, Any], source: str, base_dir: Path) -> S
     if samples is not None:
         check_number(samples, source, "samples", integer=True, ge=1)
         check_count(samples, MAX_VARIANTS, source, "samples", "samples")
-    design = (qmc.LatinHypercube(d=len(uniform), seed=seed).random(samples) if uniform
-              else None)
+    design = None
+    if uniform:
+        from scipy.stats import qmc  # 0.2-0.6 s to import: only for sampled axes
+
+        design = qmc.LatinHypercube(d=len(uniform), seed=seed).random(samples)
 
     axes: list[Axis] = []
     for name, kind, raw in parsed:

@@ -22,6 +22,7 @@ from typing import Any
 
 from stitchsim import __version__
 from stitchsim.errors import ConvergenceError, InputError
+from stitchsim.robot.arm_option import add_robot_argument, apply_robot_argument
 
 #: Most simulations of ``--plan iterative`` (``--max-runs``).
 MAX_ITERATIVE_RUNS = 100
@@ -742,22 +743,6 @@ def _setup_feasibility(p: argparse.ArgumentParser) -> None:
                         "as built for this scenario), one self-contained file")
     add_robot_argument(p)
     p.add_argument("--quiet", action="store_true")
-
-
-def add_robot_argument(p: argparse.ArgumentParser) -> None:
-    """``--robot panda|psm``: the arm kind, overriding the scenario's [robot] kind."""
-    p.add_argument("--robot", choices=("panda", "psm"), default=None,
-                   help="the arm(s): the Franka Panda or the dVRK PSM through a port "
-                        "(default: the scenario's [robot] kind, else panda)")
-
-
-def apply_robot_argument(scenario, kind: str | None):
-    """The scenario with its [robot] kind set to ``kind`` (None: unchanged)."""
-    if kind is None:
-        return scenario
-    from stitchsim.robot.config import with_arm_kind
-
-    return scenario.replace(robot=with_arm_kind(scenario.robot, kind))
 
 
 @command("feasibility", "can the robot arm execute the stitch? (mink IK + replay)",

@@ -71,7 +71,7 @@ def setup_render(p: argparse.ArgumentParser) -> None:
                    help="no multisampling (about 2x faster with a software renderer)")
     p.add_argument("--no-inset", action="store_true",
                    help="overview camera: no close-up inset")
-    from stitchsim.cli import add_robot_argument
+    from stitchsim.robot.arm_option import add_robot_argument
 
     add_robot_argument(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
@@ -124,10 +124,10 @@ def cmd_render(args: argparse.Namespace) -> int:
     if args.step is not None and args.step < 0:
         raise InputError(f"--step: must be >= 0, got {args.step}")
 
-    from stitchsim.cli import apply_robot_argument
     from stitchsim.progress import ProgressBar
     from stitchsim.render.renderer import check_gl_context
     from stitchsim.results import load_result
+    from stitchsim.robot.arm_option import apply_robot_argument
     from stitchsim.runner import run_plan
     from stitchsim.scenario import load_scenario
 

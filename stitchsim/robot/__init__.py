@@ -13,4 +13,5 @@ Modules, one concept each:
 * ``trajectory``  JointTrajectory and its JSON / CSV writers
 * ``replay``      dynamic replay (mj_step) with the tissue's load on the needle
 * ``feasibility`` per-waypoint checks and the feasible / infeasible verdict
+* ``arm_option``  the command line's ``--robot panda|psm``
 """

@@ -1,0 +1,24 @@
+"""``--robot panda|psm``: the command-line choice of arm, shared by ``feasibility`` and
+``render``; it overrides the scenario's ``[robot] kind``."""
+
+from __future__ import annotations
+
+import argparse
+
+ARM_KINDS = ("panda", "psm")
+
+
+def add_robot_argument(p: argparse.ArgumentParser) -> None:
+    """Add ``--robot panda|psm`` to ``p`` (default None: the scenario's kind)."""
+    p.add_argument("--robot", choices=ARM_KINDS, default=None,
+                   help="the arm(s): the Franka Panda or the dVRK PSM through a port "
+                        "(default: the scenario's [robot] kind, else panda)")
+
+
+def apply_robot_argument(scenario, kind: str | None):
+    """The scenario with its [robot] kind set to ``kind`` (None: unchanged)."""
+    if kind is None:
+        return scenario
+    from stitchsim.robot.config import with_arm_kind
+
+    return scenario.replace(robot=with_arm_kind(scenario.robot, kind))

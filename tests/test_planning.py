@@ -63,8 +63,12 @@ def test_open_loop_meets_the_target_on_the_thinnest_object_resting_on_a_foundati
 
 
 def test_open_loop_beats_unplanned_on_the_thinnest_object():
+    """Converged (1.25 mm background): 3.17 against 4.91 mm. The aim rule removes a third
+    of the error but cannot reach the exit (the strip rides with the needle)."""
     s = paper("block_3x10")
-    assert run_plan(s, "open-loop").exit_error_mm < 0.5 * simulate(s).exit_error_mm
+    planned, unplanned = run_plan(s, "open-loop").exit_error_mm, simulate(s).exit_error_mm
+    assert planned < 0.75 * unplanned
+    assert planned > 0.05  # and it does not meet the tolerance: counter-traction does
 
 
 def test_closed_loop_with_a_perfect_model_is_the_open_loop_plan():

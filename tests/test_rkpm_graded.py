@@ -49,7 +49,7 @@ def _points_at_transitions(model: RKPMModel, rng, n: int) -> np.ndarray:
 def test_linear_reproduction_on_graded_models(name, halved, rng):
     model = _graded_model(name, halved)
     shape = model.discretization.shape
-    assert len(np.unique(shape.dilation)) >= 3  # the model is graded
+    assert len(np.unique(shape.dilation)) >= 2  # the model is graded (3x10: 1.25 -> 0.625)
     X = shape.particles
     pts = np.vstack([_points_at_transitions(model, rng, 2000),
                      rng.uniform([0, 0], [model.width, model.height], size=(2000, 2))])

@@ -35,8 +35,11 @@ def find_new_tip(tissue: NeedleTissue, state: InsertionState, turn_new: float,
     """The point at reference distance R |turn_new - turn| (or ``segment``) from the last
     tip (or ``base``) whose deformed position lies on the needle circle of ``state``.
 
-    Returns the start point unchanged when it lies outside every particle's support
-    (outside the tissue); raises ConvergenceError if LM ends with a residual > 1e-8 mm."""
+    Where Levenberg-Marquardt steps outside every particle's support, eq. 10 is solved again
+    with the trials kept in the block: its root, or the point just past the block's edge
+    where the root lies beyond it (the loop ends the step there). Raises ConvergenceError
+    if LM ends with a residual > 1e-8 mm or fails otherwise (e.g. non-finite residuals):
+    the starting guess is never returned as a root."""
     disc = tissue.disc
     prev_tip = base if base is not None else state.track.points[-1]
     if guess is None:
@@ -48,6 +51,8 @@ def find_new_tip(tissue: NeedleTissue, state: InsertionState, turn_new: float,
         segment = radius * abs(turn_new - state.turn_rad)
 
     last: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+    #: the points where the RK evaluation refused (outside the particles' supports)
+    refused: list[np.ndarray] = []
 
     def evaluate(X):
         """u and F at X; LM asks for the Jacobian where it evaluated the residual, so the
@@ -55,7 +60,11 @@ def find_new_tip(tissue: NeedleTissue, state: InsertionState, turn_new: float,
         key = X.tobytes()
         if key not in last:
             last.clear()
-            u, F = disc.evaluate(X[None, :], d_full, gradients=True)
+            try:
+                u, F = disc.evaluate(X[None, :], d_full, gradients=True)
+            except ValueError:
+                refused.append(np.array(X, dtype=float))  # no shape functions there
+                raise
             last[key] = (u, F)
         return last[key]
 
@@ -78,10 +87,20 @@ def find_new_tip(tissue: NeedleTissue, state: InsertionState, turn_new: float,
         found = _newton_root(residual, jacobian, guess, segment)
         if found is not None:
             return found
+        refused.clear()
         try:
             sol = solve(guess)
-        except ValueError:  # the candidate left every particle's support: it is outside
-            return guess
+        except ValueError as exc:
+            # LM's step left the tissue (no shape functions there): the tip leaves it on
+            # the way to that point, and the loop ends the step on it. Any other failure
+            # (e.g. non-finite residuals) is no root of eq. 10.
+            if refused:
+                bounded = _bounded_root(tissue, residual, jacobian, guess)
+                if bounded is not None:
+                    return bounded
+            raise ConvergenceError(
+                f"{tissue.scenario.source}: step {len(state.track)}: new tip point "
+                f"(eq. 10) not found by Levenberg-Marquardt ({exc})") from None
         if np.max(np.abs(sol.fun)) > 1e-8:
             # LM stalled in a local minimum of C (a strongly distorted pull-back of the
             # circle): start again from points at distance IS around the last tip, nearest
@@ -112,6 +131,32 @@ def find_new_tip(tissue: NeedleTissue, state: InsertionState, turn_new: float,
         return search()
     finally:
         tissue.timer.totals["lm"] += time.perf_counter() - t
+
+
+def _bounded_root(tissue: NeedleTissue, residual, jacobian, guess: np.ndarray
+                  ) -> np.ndarray | None:
+    """Eq. 10 solved with the trials kept in the block [0, W] x [0, H] (trust-region
+    reflective, where LM's steps left the tissue): its root, or, where the least-squares
+    minimum lies on the block's edge with a residual left (the root is beyond it: the tip
+    leaves the tissue on this step), that edge point, or None."""
+    sc = tissue.scenario.tissue
+    lower, upper = np.zeros(2), np.array([sc.width_mm, sc.height_mm])
+    start = np.clip(guess, lower, upper)
+    try:
+        sol = least_squares(residual, start, jac=jacobian, method="trf", bounds=(lower, upper),
+                            xtol=1e-14, ftol=1e-14, gtol=1e-14)
+    except ValueError:
+        return None
+    if np.max(np.abs(sol.fun)) <= 1e-8:
+        return sol.x
+    on_edge = np.isclose(sol.x, lower, atol=1e-9) | np.isclose(sol.x, upper, atol=1e-9)
+    if not on_edge.any():
+        return None
+    out = sol.x.copy()
+    # just beyond the edge, so the loop sees the tip leave (through the top: breakthrough)
+    out[on_edge & np.isclose(sol.x, upper, atol=1e-9)] += 1e-9
+    out[on_edge & np.isclose(sol.x, lower, atol=1e-9)] -= 1e-9
+    return out
 
 
 #: Newton's iterations for eq. 10 before Levenberg-Marquardt takes over.

@@ -171,4 +171,14 @@ def _result_from_meta(path, meta, r, scenario, field, track_ref, track_def):
         tissue_load=None if r.get("tissue_load") is None else TissueLoad.from_dict(
             r["tissue_load"]),
         report=None if meta.get("report") is None else PlanReport.from_dict(r["plan"],
-                                                                            meta["report"]))
+                                                                            meta["report"]),
+        end_reason=_end_reason(r.get("end_reason", "exit")),
+        end_message=str(r.get("end_message", "")))
+
+
+def _end_reason(value: Any) -> str:
+    from stitchsim.insertion.result import RESULT_END_REASONS
+
+    if value not in RESULT_END_REASONS:
+        raise ValueError(f"end_reason must be one of {RESULT_END_REASONS}, got {value!r}")
+    return str(value)

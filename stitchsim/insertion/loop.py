@@ -12,10 +12,12 @@ Each cut step n = 1, 2, ...:
 
 The cut steps end when the next tip point would lie within ``needle.breakthrough_mm`` of
 the top edge. A step that fails with its tip that close to the surface (within
-``TEAR_DEPTH_FACTOR`` breakthrough depths) is the layer tearing. Then the tip creeps on in
-sub-steps (each replacing the last step) until it meets the surface, and the exit point
-is solved exactly as the crossing of the needle circle with the deformed top surface and
-held on the arc in a last equilibrium without the cutting force.
+``TEAR_DEPTH_FACTOR`` breakthrough depths) ends the cut steps: the result's ``end_reason``
+says "tear" where less than ``needle.breakthrough_mm`` of (deformed) material is left over
+the tip, else "numerical_failure" (the message kept); farther down the failure is raised.
+Then the tip creeps on in sub-steps (each replacing the last step) until it meets the
+surface, and the exit point is solved exactly as the crossing of the needle circle with the
+deformed top surface and held on the arc in a last equilibrium without the cutting force.
 
 The loop holds no tissue state of its own: every step makes a new immutable
 ``InsertionState`` from the previous one; undoing a step is going back to it.
@@ -44,8 +46,9 @@ from stitchsim.needle_path import GraspPath, NeedlePath
 from stitchsim.rkpm.linalg import single_threaded_openblas
 from stitchsim.scenario import Scenario
 
-#: A step that fails with its tip within this many breakthrough depths of the surface is
-#: taken as the tear (the exit) rather than a failure.
+#: A step that fails with its tip within this many breakthrough depths of the surface ends
+#: the cut steps (a tear or a numerical failure, see ``InsertionLoop._ended``); deeper, the
+#: failure is raised.
 TEAR_DEPTH_FACTOR = 4.0
 #: Executing a path: a commanded needle angle counts as reached within this (rad).
 POSE_ANGLE_TOL_RAD = 1e-9
@@ -222,6 +225,9 @@ class InsertionLoop:
         self.commands: list[tuple[int, str, np.ndarray, float, np.ndarray]] = []
         self.pose_miss_max_rad = 0.0
         self.trial_tip: np.ndarray | None = None  # the tip of the step being tried
+        #: what ended the insertion (``END_REASONS``) and why, in words
+        self.end_reason = "exit"
+        self.end_message = ""
 
     # ------------------------------------------------------------ one step
     def advance(self, state: InsertionState, n: int, tip: np.ndarray, turn_new: float,
@@ -414,14 +420,18 @@ class InsertionLoop:
                     step, tip = self.cut_to_angle(state, n, target, surface)
                     if step is None:
                         break
-            except ConvergenceError:
+            except InsertionEnded:
+                raise  # a physical end (the tip left the tissue) is never a tear
+            except ConvergenceError as exc:
                 if target is not None:
                     tip = self.trial_tip
-                # the thin layer over a tip this close to the surface folds: it tears (not at
+                # near the surface the insertion ends here: a tear where the layer over the
+                # tip is thinner than the breakthrough depth, else a numerical failure (not at
                 # the entry, where the layer over the first tip points is the wound itself)
-                if n == 1 or H - tip[1] > TEAR_DEPTH_FACTOR * max(sc.needle.breakthrough_mm,
-                                                                  0.05):
+                if n == 1 or tip is None or H - tip[1] > TEAR_DEPTH_FACTOR * max(
+                        sc.needle.breakthrough_mm, 0.05):
                     raise
+                self._ended(state, tip, exc)
                 break
             state = self._accept(step, "cut")
             if self.progress:
@@ -452,8 +462,11 @@ class InsertionLoop:
             try:
                 step = self.advance(back, state.n_steps, candidate, turn_new, kind="creep",
                                     creep_index=creep_index)
-            except ConvergenceError:
-                tip = candidate  # the layer tears here: keep the last tip
+            except InsertionEnded:
+                raise
+            except ConvergenceError as exc:
+                tip = candidate  # the insertion ends here: keep the last tip
+                self._ended(state, candidate, exc)
                 break
             state = self._accept(step, "creep")
             last = candidate
@@ -487,9 +500,15 @@ class InsertionLoop:
             final = self._accept(self.advance(base_state, n + 1, exit_point, exit_theta,
                                               kind="exit"), "exit")
             constrained = True
-        except ConvergenceError:
-            # the final equilibrium with the exit point on the arc fails (a torn, folded
-            # layer): report the exit from the last equilibrium
+        except InsertionEnded:
+            raise
+        except ConvergenceError as exc:
+            # the final equilibrium with the exit point on the arc fails: report the exit
+            # from the last equilibrium, and say so (a numerical failure unless the layer
+            # had already torn)
+            if self.end_reason == "exit":
+                self.end_reason = "numerical_failure"
+                self.end_message = f"the final equilibrium at the exit failed: {exc}"
             final = state
             self.commands.append((n + 1, "exit", state.centre.copy(), exit_theta,
                                   state.grasp_offset_mm.copy()))
@@ -498,7 +517,24 @@ class InsertionLoop:
             self.progress(expected_steps, expected_steps, "exit")
         return summarise(tissue, final, exit_point, constrained, self.path(), self.driver.name,
                          self.started, self.driver.report(), self.pose_miss_max_rad,
-                         self.grasp)
+                         self.grasp, end_reason=self.end_reason,
+                         end_message=self.end_message)
+
+    def _ended(self, state: InsertionState, tip: np.ndarray, exc: ConvergenceError) -> None:
+        """A step near the surface failed with ``exc``: record whether that is the layer
+        tearing (a physical event: less than ``needle.breakthrough_mm`` of material, in the
+        deformed configuration of the last equilibrium, left between the tip and the top
+        surface above it) or a numerical failure (the message kept)."""
+        layer = layer_above_mm(self.tissue, state, tip)
+        limit = self.tissue.scenario.needle.breakthrough_mm
+        if layer <= limit:
+            self.end_reason = "tear"
+            self.end_message = (f"the layer over the tip tore ({layer:.3f} mm of material "
+                                f"left, breakthrough {limit:g} mm)")
+        else:
+            self.end_reason = "numerical_failure"
+            self.end_message = (f"{exc} ({layer:.3f} mm of material left over the tip, more "
+                                f"than the breakthrough depth {limit:g} mm: not a tear)")
 
     def path(self) -> NeedlePath:
         """The poses the needle went through, in order: every accepted cut and creep step
@@ -513,6 +549,17 @@ class InsertionLoop:
                           np.array([t for _, _, _, t, _ in self.commands]),
                           tuple(k for _, k, _, _, _ in self.commands), self.tissue.step_angle,
                           grasp)
+
+
+def layer_above_mm(tissue: NeedleTissue, state: InsertionState, tip: np.ndarray) -> float:
+    """The material left over the reference point ``tip``: the deformed distance (mm, in
+    ``state``) between it and the top-surface point of its material column (X = tip_x,
+    Y = H)."""
+    H = tissue.scenario.tissue.height_mm
+    top = np.array([tip[0], H], dtype=float)
+    points = np.vstack([np.asarray(tip, dtype=float), top])
+    u = tissue.displacement_function(state.d_free)(points)
+    return float(np.linalg.norm((points[1] + u[1]) - (points[0] + u[0])))
 
 
 def _check_inside(tip: np.ndarray, width: float, step: int, source: str) -> None:

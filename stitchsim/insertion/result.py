@@ -191,6 +191,15 @@ class PlanReport:
         return cls(plan=plan, **values)
 
 
+#: What ends an insertion that gives a result: the tip reached the surface ("exit"), the
+#: layer over it tore ("tear"), or a solve near the surface failed and the exit is reported
+#: from the last equilibrium ("numerical_failure"). Runs that give no result end as
+#: "left_tissue", "exit_not_reached" (``InsertionEnded``) or "numerical_failure" (a
+#: ``ConvergenceError``): ``END_REASONS`` are all of them, the keys of every study count.
+RESULT_END_REASONS = ("exit", "tear", "numerical_failure")
+END_REASONS = ("exit", "tear", "left_tissue", "exit_not_reached", "numerical_failure")
+
+
 @dataclass
 class InsertionResult:
     scenario: Scenario
@@ -223,6 +232,10 @@ class InsertionResult:
     grasp_force_on_tissue_N: np.ndarray = dataclasses.field(
         default_factory=lambda: np.zeros(2))
     tissue_load: TissueLoad | None = None
+    #: what ended the insertion (one of ``END_REASONS`` that a result can carry: "exit",
+    #: "tear" or "numerical_failure") and, unless "exit", why in words
+    end_reason: str = "exit"
+    end_message: str = ""
 
     def displacement(self, points: np.ndarray, step: int = -1) -> np.ndarray:
         """u (n, 2) mm at reference points after ``step`` (default: the end)."""
@@ -271,6 +284,8 @@ class InsertionResult:
             "pose_miss_max_rad": self.pose_miss_max_rad,
             "grasp_force_on_tissue_N": self.grasp_force_on_tissue_N.tolist(),
             "tissue_load": None if self.tissue_load is None else self.tissue_load.to_dict(),
+            "end_reason": self.end_reason,
+            "end_message": self.end_message,
         }
         if self.report is not None:
             out.update(self.report.to_dict())

@@ -88,7 +88,8 @@ def tissue_load(tissue: NeedleTissue, state: InsertionState) -> TissueLoad:
 def summarise(tissue: NeedleTissue, state: InsertionState, exit_point: np.ndarray,
               constrained: bool, path: NeedlePath, plan: str, started: float,
               report: PlanReport | None = None, pose_miss_max_rad: float = 0.0,
-              grasp: Grasp | None = None) -> InsertionResult:
+              grasp: Grasp | None = None, end_reason: str = "exit",
+              end_message: str = "") -> InsertionResult:
     """The result of an insertion that ended in ``state`` with the tip leaving the surface at
     the reference point ``exit_point``; ``constrained``: the final equilibrium holds it on
     the arc. ``started``: perf_counter() when the tissue model's set-up began. ``grasp``:
@@ -142,4 +143,5 @@ def summarise(tissue: NeedleTissue, state: InsertionState, exit_point: np.ndarra
         needle_force_on_tissue_N=on_tissue,
         exit_crossing_check_mm=abs(s_check - s_star) if check else -1.0,
         exit_on_arc=constrained, pose_miss_max_rad=pose_miss_max_rad, report=report,
-        grasp_force_on_tissue_N=grasp_force, tissue_load=tissue_load(tissue, state))
+        grasp_force_on_tissue_N=grasp_force, tissue_load=tissue_load(tissue, state),
+        end_reason=end_reason, end_message=end_message)

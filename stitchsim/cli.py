@@ -75,6 +75,21 @@ def error_line(exc: InputError) -> str:
     return f"{flag}: {exc.problem}" if flag else str(exc)
 
 
+#: How a study's line names each way an insertion ends (``END_REASONS``), in that order.
+END_LABELS = {"exit": "exits", "tear": "tears", "left_tissue": "left tissue",
+              "exit_not_reached": "no exit", "numerical_failure": "numerical failures"}
+
+
+def format_ends_header() -> str:
+    """The column heads of ``format_ends``."""
+    return " ".join(END_LABELS.values())
+
+
+def format_ends(ends: dict[str, int]) -> str:
+    """A study's count of insertion ends (``count_ends``), each under its head."""
+    return " ".join(f"{ends[key]:>{len(label)}}" for key, label in END_LABELS.items())
+
+
 def number_options() -> dict[str, dict[str, Any]]:
     """Option dest -> the checks of ``stitchsim.config.check_number`` (every int and float
     option of every subcommand has one; a test holds the parser to that)."""
@@ -499,15 +514,11 @@ def cmd_robustness(args: argparse.Namespace) -> int:
         print(f"  open-loop and closed-loop with counter-traction: forceps at "
               f"{study.grasp.position_mm:.2f} mm (none: the needle alone)")
     print(f"{'strategy':>12} | {'median mm':>9} {'90th mm':>9} {'worst mm':>9} | "
-          f"failed (numerical) | ended (physical)")
+          f"{format_ends_header()}")
     for name, s in study.summary().items():
-        ended = ", ".join(f"{k[len('ended_'):]} {v}" for k, v in s.items()
-                          if k.startswith("ended_") and v) or "-"
-        if s["runs"]:
-            print(f"{name:>12} | {s['median_mm']:9.4f} {s['p90_mm']:9.4f} {s['worst_mm']:9.4f} "
-                  f"| {s['failed']:>18} | {ended}")
-        else:
-            print(f"{name:>12} | {'-':>9} {'-':>9} {'-':>9} | {s['failed']:>18} | {ended}")
+        stats = (f"{s['median_mm']:9.4f} {s['p90_mm']:9.4f} {s['worst_mm']:9.4f}"
+                 if s["runs"] else f"{'-':>9} {'-':>9} {'-':>9}")
+        print(f"{name:>12} | {stats} | {format_ends(s['ends'])}")
     if args.json:
         write_json(args.json, study.to_dict())
     if args.plot:

@@ -79,6 +79,7 @@ INSERTION_OUTCOMES = ("left_tissue", "exit_not_reached")
 
 
 def outcome_of(exc: BaseException) -> str:
-    """A run's outcome for a study: the physical outcome of an ``InsertionEnded``, else
-    ``"numerical"`` (a solve that did not converge: a defect to fix, not a result)."""
-    return exc.outcome if isinstance(exc, InsertionEnded) else "numerical"
+    """A failed run's end for a study: the physical outcome of an ``InsertionEnded``, else
+    ``"numerical_failure"`` (a solve that did not converge: a defect to fix, not a result).
+    Runs that give a result end as their ``InsertionResult.end_reason``."""
+    return exc.outcome if isinstance(exc, InsertionEnded) else "numerical_failure"

@@ -20,8 +20,9 @@ import numpy as np
 from scipy.stats import qmc
 
 from stitchsim.config import check_number
-from stitchsim.errors import INSERTION_OUTCOMES, ConvergenceError, InputError, outcome_of
-from stitchsim.insertion import execute, simulate
+from stitchsim.errors import ConvergenceError, InputError, outcome_of
+from stitchsim.insertion import InsertionResult, execute, simulate
+from stitchsim.insertion.result import count_ends
 from stitchsim.needle_path import NeedlePath
 from stitchsim.planning import ClosedLoopPlanner, OpenLoopPlanner
 from stitchsim.pool import map_ordered
@@ -46,9 +47,10 @@ def sample_perturbations(samples: int, spread: float, seed: int = 0) -> np.ndarr
 
 @dataclass
 class SampleResult:
-    """One true tissue: per strategy the exit error (None if the run ended without an
-    exit), its outcome (``"exit"``, a physical end such as ``"left_tissue"``, or
-    ``"numerical"``: a solve that failed) and, for the runs without an exit, why.
+    """One true tissue: per strategy the exit error (None if the run gave no result), what
+    ended it (one of ``END_REASONS``: ``"exit"``, ``"tear"``, ``"left_tissue"``,
+    ``"exit_not_reached"`` or ``"numerical_failure"``, a solve that failed) and, for the runs
+    that did not end in an exit, why.
 
     ``fallbacks``: the strategies whose Saint Venant-Kirchhoff run had no equilibrium and
     were run again with the neo-Hookean law (same Lame parameters), with SVK's failure."""
@@ -66,32 +68,36 @@ def _run_sample(args) -> SampleResult:
     true = perturbed(nominal, changes)
     result = SampleResult(index, changes, {})
 
-    def runs(tissue: Scenario) -> dict[str, Callable[[], float]]:
+    def runs(tissue: Scenario) -> dict[str, Callable[[], InsertionResult]]:
         grasped = dataclasses.replace(tissue, grasp=grasp)
         return {
-            "none": lambda: simulate(tissue).exit_error_mm,
-            "open-loop": lambda: execute(path, tissue, name="open-loop").exit_error_mm,
+            "none": lambda: simulate(tissue),
+            "open-loop": lambda: execute(path, tissue, name="open-loop"),
             "closed-loop": lambda: simulate(grasped, ClosedLoopPlanner(
-                noise_mm=noise_mm, seed=index)).exit_error_mm,
+                noise_mm=noise_mm, seed=index)),
         }
+
+    def record(name: str, run: InsertionResult) -> None:
+        result.errors_mm[name] = run.exit_error_mm
+        result.outcomes[name] = run.end_reason
+        if run.end_reason != "exit":
+            result.failures[name] = run.end_message
 
     svk, fallback = runs(true), None
     for name, run in svk.items():
         try:
-            result.errors_mm[name] = run()
-            result.outcomes[name] = "exit"
+            record(name, run())
             continue
         except ConvergenceError as exc:
             failure = exc
-        if outcome_of(failure) == "numerical" and true.tissue.material == "svk":
+        if outcome_of(failure) == "numerical_failure" and true.tissue.material == "svk":
             # SVK softens in compression and can have no equilibrium under the cutting load
             # (its energy allows det F -> 0 at a finite load): the same tissue, neo-Hookean
             result.fallbacks[name] = str(failure)
             if fallback is None:
                 fallback = runs(true.with_values(**{"tissue.material": "neo-hookean"}))
             try:
-                result.errors_mm[name] = fallback[name]()
-                result.outcomes[name] = "exit"
+                record(name, fallback[name]())
                 continue
             except ConvergenceError as exc:
                 failure = exc
@@ -112,22 +118,23 @@ class RobustnessStudy:
     #: counter-traction of the planned strategies (None: the needle alone)
     grasp: GraspSpec | None = None
 
-    def summary(self) -> dict[str, dict[str, float | int]]:
+    def summary(self) -> dict[str, dict[str, float | int | dict[str, int]]]:
         """Per strategy: median / 90th percentile / worst exit error (mm) of the runs that
-        exited, ``runs``, ``failed`` (numerical failures: defects, not results),
-        ``ended_<outcome>`` (runs that ended for a physical reason) and
-        ``neo_hookean_fallbacks`` (runs whose SVK tissue had no equilibrium, run again
-        neo-Hookean; their errors are among the runs')."""
+        reached the surface (ended in an exit or a tear), ``runs`` (how many), ``ends`` (how
+        many runs ended each way, ``count_ends``: exits, tears, left-tissue ends, exits not
+        reached and numerical failures apart; a numerical failure is a defect, not a
+        result, and its exit error, if any, is not among the statistics), ``failed`` (the
+        numerical failures) and ``neo_hookean_fallbacks`` (runs whose SVK tissue had no
+        equilibrium, run again neo-Hookean; their errors are among the runs')."""
         out = {}
         for s in STRATEGIES:
             values = np.array([r.errors_mm[s] for r in self.samples
-                               if r.errors_mm.get(s) is not None])
-            ends = [r.outcomes.get(s, "numerical") for r in self.samples
-                    if r.errors_mm.get(s) is None]
-            counts: dict[str, float | int] = {
-                "runs": len(values), "failed": ends.count("numerical"),
-                "neo_hookean_fallbacks": sum(1 for r in self.samples if s in r.fallbacks),
-                **{f"ended_{o}": ends.count(o) for o in INSERTION_OUTCOMES}}
+                               if r.outcomes.get(s) in ("exit", "tear")
+                               and r.errors_mm.get(s) is not None])
+            ends = count_ends(r.outcomes.get(s, "numerical_failure") for r in self.samples)
+            counts: dict[str, float | int | dict[str, int]] = {
+                "runs": len(values), "ends": ends, "failed": ends["numerical_failure"],
+                "neo_hookean_fallbacks": sum(1 for r in self.samples if s in r.fallbacks)}
             if len(values):
                 counts = {"median_mm": float(np.median(values)),
                           "p90_mm": float(np.percentile(values, 90)),

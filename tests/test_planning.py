@@ -223,9 +223,11 @@ def test_iterative_keeps_its_best_run_and_says_why_it_stopped(monkeypatch):
     assert np.isfinite(r.exit_error_mm)
 
 
-def test_robustness_names_each_outcome_and_counts_only_numerical_failures(monkeypatch):
-    """A run that ends for a physical reason (the needle left the tissue) is an outcome of
-    the study, named per sample; only solves that failed count as ``failed``."""
+def test_robustness_counts_exits_tears_left_tissue_and_numerical_failures_apart(
+        monkeypatch):
+    """Every way a run ends is named per sample and counted apart in the summary: a run that
+    left the tissue, a tear, a result whose final solve failed (a numerical failure: its
+    exit error is not among the statistics) and a solve that failed."""
     import pickle
 
     import stitchsim.robustness as rb
@@ -240,24 +242,37 @@ def test_robustness_names_each_outcome_and_counts_only_numerical_failures(monkey
         raise ConvergenceError("x.toml: insertion step 1: line search failed")
 
     class Done:
-        exit_error_mm = 0.25
+        def __init__(self, error_mm, end_reason, end_message=""):
+            self.exit_error_mm, self.end_reason = error_mm, end_reason
+            self.end_message = end_message
 
+    replays = iter([Done(0.25, "tear", "the layer over the tip tore"),
+                    Done(9.0, "numerical_failure", "the final equilibrium failed")])
     monkeypatch.setattr(rb, "simulate", fake_simulate)
-    monkeypatch.setattr(rb, "execute", lambda *a, **k: Done())
-    sample = rb._run_sample((0, small_block(), None, {p: 0.0 for p in rb.PARAMETERS}, 0.0,
-                               None))
-    assert sample.outcomes == {"none": "left_tissue", "open-loop": "exit",
-                               "closed-loop": "numerical"}
-    study = rb.RobustnessStudy("small", 0.3, 0, 0.0, 0.0, [sample])
+    monkeypatch.setattr(rb, "execute", lambda *a, **k: next(replays))
+    samples = [rb._run_sample((i, small_block(), None, {p: 0.0 for p in rb.PARAMETERS},
+                               0.0, None)) for i in range(2)]
+    assert samples[0].outcomes == {"none": "left_tissue", "open-loop": "tear",
+                                   "closed-loop": "numerical_failure"}
+    assert samples[1].outcomes["open-loop"] == "numerical_failure"
+    assert samples[1].failures["open-loop"] == "the final equilibrium failed"
+    study = rb.RobustnessStudy("small", 0.3, 0, 0.0, 0.0, samples)
     summary = study.summary()
-    assert summary["none"] == {"runs": 0, "failed": 0, "ended_left_tissue": 1,
-                               "ended_exit_not_reached": 0, "neo_hookean_fallbacks": 0}
+    none = {"exit": 0, "tear": 0, "left_tissue": 2, "exit_not_reached": 0,
+            "numerical_failure": 0}
+    assert summary["none"] == {"runs": 0, "ends": none, "failed": 0,
+                               "neo_hookean_fallbacks": 0}
+    assert summary["open-loop"]["ends"] == {"exit": 0, "tear": 1, "left_tissue": 0,
+                                            "exit_not_reached": 0, "numerical_failure": 1}
+    # the numerical failure's 9 mm is not a result: only the tear's exit is
+    assert summary["open-loop"]["runs"] == 1 and summary["open-loop"]["worst_mm"] == 0.25
     # a numerical failure of the SVK tissue is tried again neo-Hookean (here it fails too)
-    assert sample.fallbacks.keys() == {"closed-loop"}
-    assert summary["closed-loop"]["failed"] == 1
-    assert summary["closed-loop"]["neo_hookean_fallbacks"] == 1
-    assert summary["open-loop"]["median_mm"] == 0.25
+    assert samples[0].fallbacks.keys() == {"closed-loop"}
+    assert summary["closed-loop"]["failed"] == 2
+    assert summary["closed-loop"]["ends"]["numerical_failure"] == 2
+    assert summary["closed-loop"]["neo_hookean_fallbacks"] == 2
     assert study.to_dict()["samples"][0]["outcomes"]["none"] == "left_tissue"
+    assert study.to_dict()["summary"]["open-loop"]["ends"]["tear"] == 1
 
 
 @pytest.mark.slow

@@ -7,6 +7,7 @@ Units: mm, N (whole object: the 2D model's per-mm-of-thickness forces times
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
@@ -198,6 +199,16 @@ class PlanReport:
 #: ``ConvergenceError``): ``END_REASONS`` are all of them, the keys of every study count.
 RESULT_END_REASONS = ("exit", "tear", "numerical_failure")
 END_REASONS = ("exit", "tear", "left_tissue", "exit_not_reached", "numerical_failure")
+
+
+def count_ends(reasons: Iterable[str | None]) -> dict[str, int]:
+    """How many runs ended each way: every one of ``END_REASONS`` a key (0 where none did);
+    None (a run that never started: not an insertion end) is not counted."""
+    reasons = [r for r in reasons if r is not None]
+    unknown = sorted(set(reasons) - set(END_REASONS))
+    if unknown:
+        raise ValueError(f"end reasons must be among {END_REASONS}, got {unknown}")
+    return {end: reasons.count(end) for end in END_REASONS}
 
 
 @dataclass

@@ -450,7 +450,7 @@ def _setup_table2(p: argparse.ArgumentParser) -> None:
 def cmd_table2(args: argparse.Namespace) -> int:
     from stitchsim.results import check_writable, write_json
     from stitchsim.scenario import load_scenario
-    from stitchsim.table2 import PAPER_TABLE2_MM, mismatch_scan, parse_errors
+    from stitchsim.table2 import PAPER_TABLE2_MM, count_row_ends, mismatch_scan, parse_errors
 
     errors = parse_errors(args.errors)
     scenario = load_scenario(args.scenario)
@@ -459,7 +459,8 @@ def cmd_table2(args: argparse.Namespace) -> int:
     rows = mismatch_scan(scenario, errors)
     if args.json:
         write_json(args.json, {"scenario": scenario.name, "paper_table2_mm": PAPER_TABLE2_MM,
-                               "rows": [r.to_dict() for r in rows]})
+                               "rows": [r.to_dict() for r in rows],
+                               "ends": count_row_ends(rows)})
     return 0
 
 

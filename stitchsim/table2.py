@@ -13,17 +13,21 @@ executed on it, and the closed-loop servo on it, and the open-loop reduction
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
 
 from stitchsim.config import check_number
-from stitchsim.errors import ConvergenceError, InputError
-from stitchsim.insertion import execute, simulate
+from stitchsim.errors import ConvergenceError, InputError, outcome_of
+from stitchsim.insertion import InsertionResult, execute, simulate
+from stitchsim.insertion.result import count_ends
 from stitchsim.needle_path import NeedlePath
 from stitchsim.planning import ClosedLoopPlanner, OpenLoopPlanner
 from stitchsim.pool import map_ordered
 from stitchsim.runner import perturbed
 from stitchsim.scenario import Scenario
 
+#: the three runs of a row, in order
+STRATEGIES = ("unplanned", "open-loop", "closed-loop")
 #: the paper's Table 2 (experiments): object -> (unplanned, planned) exit error, mm
 PAPER_TABLE2_MM = {"10x10": (0.80, 0.35), "5x10": (1.47, 0.43), "4x10": (2.69, 1.18),
                    "3x10": (5.20, 2.47)}
@@ -36,6 +40,8 @@ class MismatchRow:
     open_loop_mm: float | None
     closed_loop_mm: float | None
     failure: str | None = None
+    #: strategy (``STRATEGIES``) -> what ended its run (one of ``END_REASONS``)
+    ends: dict[str, str] = field(default_factory=dict)
 
     @property
     def reduction_pct(self) -> float | None:
@@ -48,16 +54,38 @@ class MismatchRow:
 
 
 def _scan_job(job: tuple[Scenario, NeedlePath, float]) -> MismatchRow:
-    """One stiffness error s (a pool worker): unplanned, the plan executed, closed loop."""
+    """One stiffness error s (a pool worker): unplanned, the plan executed, closed loop;
+    each run on its own, so one that fails does not take the others with it. A run's exit
+    error counts only where it reached the surface (an exit or a tear)."""
     nominal, path, s = job
     true = perturbed(nominal, {"lam": s, "mu": s})
-    try:
-        none = simulate(true).exit_error_mm
-        replay = execute(path, true).exit_error_mm
-        closed = simulate(true, ClosedLoopPlanner()).exit_error_mm
-        return MismatchRow(s, none, replay, closed)
-    except ConvergenceError as exc:
-        return MismatchRow(s, None, None, None, failure=str(exc))
+    runs: dict[str, Callable[[], InsertionResult]] = {
+        "unplanned": lambda: simulate(true),
+        "open-loop": lambda: execute(path, true),
+        "closed-loop": lambda: simulate(true, ClosedLoopPlanner())}
+    errors: dict[str, float | None] = {}
+    ends: dict[str, str] = {}
+    failures: list[str] = []
+    for name, run in runs.items():
+        try:
+            result = run()
+        except ConvergenceError as exc:
+            errors[name], ends[name] = None, outcome_of(exc)
+            failures.append(f"{name}: {exc}")
+            continue
+        ends[name] = result.end_reason
+        reached = result.end_reason in ("exit", "tear")
+        errors[name] = result.exit_error_mm if reached else None
+        if result.end_reason != "exit":
+            failures.append(f"{name}: {result.end_reason}: {result.end_message}")
+    return MismatchRow(s, errors["unplanned"], errors["open-loop"], errors["closed-loop"],
+                       failure="; ".join(failures) or None, ends=ends)
+
+
+def count_row_ends(rows: list[MismatchRow]) -> dict[str, dict[str, int]]:
+    """Per strategy, how many of the rows' runs ended each way (``count_ends``: exits,
+    tears, left-tissue ends, exits not reached and numerical failures apart)."""
+    return {name: count_ends(r.ends.get(name) for r in rows) for name in STRATEGIES}
 
 
 def mismatch_scan(nominal: Scenario, errors: list[float], log=print,
@@ -70,15 +98,20 @@ def mismatch_scan(nominal: Scenario, errors: list[float], log=print,
     for row in map_ordered(_scan_job, [(nominal, plan.path, s) for s in errors], workers):
         rows.append(row)
         log(format_row(row))
+    for name, ends in count_row_ends(rows).items():
+        log(f"  {name}: " + ", ".join(f"{v} {k}" for k, v in ends.items()))
     return rows
 
 
 def format_row(row: MismatchRow) -> str:
-    if row.failure:
-        return f"  s = {row.stiffness_error:+.2f}: failed: {row.failure}"
-    return (f"  s = {row.stiffness_error:+.2f}: unplanned {row.unplanned_mm:.3f} mm, open-loop "
-            f"{row.open_loop_mm:.3f} mm ({row.reduction_pct:.0f} % reduction), closed-loop "
-            f"{row.closed_loop_mm:.4f} mm")
+    def mm(value: float | None, digits: int) -> str:
+        return "-" if value is None else f"{value:.{digits}f} mm"
+
+    reduction = "" if row.reduction_pct is None else f" ({row.reduction_pct:.0f} % reduction)"
+    line = (f"  s = {row.stiffness_error:+.2f}: unplanned {mm(row.unplanned_mm, 3)}, "
+            f"open-loop {mm(row.open_loop_mm, 3)}{reduction}, closed-loop "
+            f"{mm(row.closed_loop_mm, 4)}")
+    return f"{line}; {row.failure}" if row.failure else line
 
 
 def parse_errors(text: str) -> list[float]:

@@ -200,6 +200,34 @@ def test_table2_scan_rows_and_bad_errors():
     assert main(["scenarios/block_10x10.toml", "--errors", "-1"]) == 2
 
 
+def test_table2_runs_each_strategy_apart_and_counts_how_each_ended(monkeypatch):
+    """One run of a row that left the tissue or failed does not take the others with it;
+    every way a run ends is counted apart (a tear still reports its exit error)."""
+    import stitchsim.table2 as t2
+    from stitchsim.errors import ConvergenceError, InsertionEnded
+
+    class Done:
+        exit_error_mm, end_reason, end_message = 0.3, "tear", "the layer over the tip tore"
+
+    def fake_simulate(true, planner=None):
+        if planner is None:
+            raise InsertionEnded("left_tissue", "x.toml: step 2: the tip left the tissue")
+        raise ConvergenceError("x.toml: step 4: Newton did not converge")
+
+    monkeypatch.setattr(t2, "simulate", fake_simulate)
+    monkeypatch.setattr(t2, "execute", lambda *a, **k: Done())
+    row = t2._scan_job((small_block(), None, 0.4))
+    assert (row.unplanned_mm, row.open_loop_mm, row.closed_loop_mm) == (None, 0.3, None)
+    assert row.ends == {"unplanned": "left_tissue", "open-loop": "tear",
+                        "closed-loop": "numerical_failure"}
+    assert "left the tissue" in row.failure and "Newton" in row.failure
+    ends = t2.count_row_ends([row, row])
+    assert ends["open-loop"]["tear"] == 2 and ends["unplanned"]["left_tissue"] == 2
+    assert ends["closed-loop"] == {"exit": 0, "tear": 0, "left_tissue": 0,
+                                   "exit_not_reached": 0, "numerical_failure": 2}
+    assert "0.300 mm" in t2.format_row(row)
+
+
 def test_iterative_keeps_its_best_run_and_says_why_it_stopped(monkeypatch):
     import stitchsim.planning
     from stitchsim.errors import ConvergenceError

@@ -688,6 +688,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print(f"  ran {summary.ran} on {where} in {summary.elapsed_s:.1f} s "
               f"({summary.rate_per_min:.1f} variants/min)")
     print(f"{summary.failed} failed, {summary.ok} ok; results in {args.output}")
+    if summary.ran:
+        print("  insertions ended: " + ", ".join(
+            f"{summary.ends[k]} {label}" for k, label in END_LABELS.items()))
     for variant, error in summary.failures[:10]:
         values = ", ".join(f"{k}={v}" for k, v in variant.axis_values.items())
         print(f"  failed {variant.variant_id} [{variant.planner}] {values}: {error}")

@@ -72,6 +72,11 @@ def test_a_variant_that_cannot_converge_is_a_failed_row(tmp_path, capsys):
     assert rows["1"]["variant_id"] in printed
     assert rows["30"]["status"] == "ok" and rows["30"]["error"] == ""
     assert float(rows["30"]["exit_error_mm"]) > 0
+    # each end is said in its row and counted apart in the summary
+    assert rows["1"]["end_reason"] == "numerical_failure"
+    assert rows["30"]["end_reason"] == "exit"
+    assert ("insertions ended: 1 exits, 0 tears, 0 left tissue, 0 no exit, "
+            "1 numerical failures") in printed
 
 
 def test_robot_check_columns(tmp_path):

@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from stitchsim.errors import InputError, StitchsimError
+from stitchsim.insertion.result import END_REASONS, count_ends
 from stitchsim.pool import available_cores, map_unordered, sigterm_as_interrupt
 from stitchsim.sweep.spec import SweepSpec, Variant
 from stitchsim.sweep.table import ResultsFile
@@ -66,6 +67,9 @@ class SweepSummary:
         task_time_s: sum of the worker calls' ``task_time_s`` of the rows run now (s).
         workers: worker processes used (0 if nothing ran; None: a remote Dask cluster).
         failures: (variant, error message) of the variants that failed now.
+        ends: how the insertions run now ended (``count_ends``: exits, tears, left-tissue
+            ends, exits not reached and numerical failures apart; a row that failed before
+            its insertion, with no ``end_reason``, is in none of them).
         foreign_rows: rows in the file that are not variants of this spec (resume).
         dropped_partial: a partial last line was cut off the file before resuming.
     """
@@ -79,6 +83,7 @@ class SweepSummary:
     task_time_s: float = 0.0
     workers: int | None = 0
     failures: list[tuple[Variant, str]] = field(default_factory=list)
+    ends: dict[str, int] = field(default_factory=lambda: count_ends(()))
     foreign_rows: int = 0
     dropped_partial: bool = False
 
@@ -229,6 +234,8 @@ def _run(todo: list[Variant], rows: Rows, results: ResultsFile, summary: SweepSu
             row.update(variant_id=variant.variant_id, planner=variant.planner,
                        **variant.axis_values)
             results.append(row)
+            if row.get("end_reason") in END_REASONS:
+                summary.ends[row["end_reason"]] += 1
             if row["status"] == "ok":
                 summary.ok += 1
             else:

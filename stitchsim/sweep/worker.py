@@ -5,6 +5,8 @@ dict (picklable, small: the variant's scenario as a dict, not a Scenario), rebui
 runs the scenario, and returns a plain dict of result columns. It never raises for a
 failing variant: a ``ConvergenceError`` or any other exception becomes a row with
 ``status = "failed"`` and the error message, so one bad variant cannot stop a sweep.
+``end_reason`` says what ended the insertion (one of ``END_REASONS``: the result's, or the
+physical end / numerical failure that raised; empty for any other error).
 """
 
 from __future__ import annotations
@@ -12,12 +14,13 @@ from __future__ import annotations
 import time
 from typing import Any
 
+from stitchsim.errors import ConvergenceError, outcome_of
 from stitchsim.runner import run_plan
 from stitchsim.scenario import scenario_from_dict
 
 #: Result columns the worker fills (None where not applicable), in CSV order.
-RESULT_COLUMNS = ("status", "exit_error_mm", "exit_error_deformed_mm", "underbite_mm",
-                  "n_steps", "newton_iterations", "wall_time_s", "task_time_s")
+RESULT_COLUMNS = ("status", "end_reason", "exit_error_mm", "exit_error_deformed_mm",
+                  "underbite_mm", "n_steps", "newton_iterations", "wall_time_s", "task_time_s")
 #: Extra columns when the spec asks for the robot check.
 FEASIBILITY_COLUMNS = ("feasibility", "feasibility_reason", "first_failing_waypoint")
 
@@ -51,7 +54,7 @@ def run_variant(task: dict[str, Any]) -> dict[str, Any]:
     try:
         scenario = scenario_from_dict(task["scenario"], task["source"])
         result = run_plan(scenario, task["planner"])
-        row.update(exit_error_mm=float(result.exit_error_mm),
+        row.update(end_reason=result.end_reason, exit_error_mm=float(result.exit_error_mm),
                    exit_error_deformed_mm=float(result.exit_error_deformed_mm),
                    underbite_mm=float(result.underbite_mm), n_steps=len(result.steps),
                    newton_iterations=int(sum(s.newton_iterations for s in result.steps)),
@@ -62,6 +65,8 @@ def run_variant(task: dict[str, Any]) -> dict[str, Any]:
         row["status"] = "ok"
     except Exception as exc:  # a failing variant is a row, not a crashed sweep
         row["error"] = stage + _one_line(exc)
+        if isinstance(exc, ConvergenceError) and not stage:
+            row["end_reason"] = outcome_of(exc)
     row["task_time_s"] = time.perf_counter() - start
     return row
 

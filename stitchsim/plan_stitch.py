@@ -26,7 +26,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from stitchsim.errors import ConvergenceError, InsertionEnded
+from stitchsim.errors import ConvergenceError, InsertionEnded, outcome_of
 from stitchsim.insertion import InsertionResult, simulate
 from stitchsim.planning import OpenLoopPlanner
 from stitchsim.scenario import DEFAULT_JAW_WIDTH_MM, GRASP_BITE_CLEARANCE_MM, GraspSpec, Scenario
@@ -55,6 +55,16 @@ class Outcome:
     note: str = ""
     result: InsertionResult | None = None
     optimisation: OptimisationResult | None = None
+    #: what ended the insertion (one of ``END_REASONS``; a failed strategy: the physical end
+    #: or numerical failure that raised; "" where no insertion was run)
+    end_reason: str = ""
+
+    @property
+    def end(self) -> str | None:
+        """What ended the outcome's insertion (``END_REASONS``), None if none ran."""
+        if self.result is not None:
+            return self.result.end_reason
+        return self.end_reason or None
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -62,6 +72,7 @@ class Outcome:
             "insertions": self.insertions, "meets_tolerance": self.meets_tolerance,
             "grasp_position_mm": None if self.grasp is None else self.grasp.position_mm,
             "grasp_force_N": self.grasp_force_N, "note": self.note,
+            "end_reason": self.end,
             "tissue_load": None if self.result is None or self.result.tissue_load is None
             else self.result.tissue_load.to_dict()}
         if self.optimisation is not None:
@@ -156,7 +167,8 @@ def _aim(scenario: Scenario, strategy: str, tol_mm: float, grasp: GraspSpec | No
     try:
         r = simulate(scenario, OpenLoopPlanner())
     except (ConvergenceError, InsertionEnded) as exc:
-        return Outcome(strategy, None, 1, False, grasp, note=str(exc).splitlines()[0])
+        return Outcome(strategy, None, 1, False, grasp, note=str(exc).splitlines()[0],
+                       end_reason=outcome_of(exc))
     force = None if grasp is None else _grasp_force(r)
     over = grasp is not None and force > grasp.force_limit_N
     note = f"grasp force over the {grasp.force_limit_N} N limit" if over else ""

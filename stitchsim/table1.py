@@ -10,8 +10,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from stitchsim.errors import ConvergenceError
+from stitchsim.errors import ConvergenceError, outcome_of
 from stitchsim.insertion import InsertionResult
+from stitchsim.insertion.result import count_ends
 from stitchsim.plan_stitch import (
     GRASP_CLEARANCES_MM,
     Outcome,
@@ -52,6 +53,18 @@ class Table1Row:
     centre_only: CentreVerdict | None = None
     #: the chosen counter-traction plan (None: no candidate met the tolerance)
     countertraction: Outcome | None = None
+    #: what ended the unplanned and planned insertions that raised (``END_REASONS``;
+    #: those with a result say it in their ``end_reason``)
+    unplanned_end: str | None = None
+    planned_end: str | None = None
+
+    def ends(self) -> dict[str, str | None]:
+        """What ended each of the row's insertions (``END_REASONS``; None: not run)."""
+        c = self.countertraction
+        return {"unplanned": self.unplanned.end_reason if self.unplanned
+                else self.unplanned_end,
+                "planned": self.planned.end_reason if self.planned else self.planned_end,
+                "countertraction": None if c is None else c.end}
 
     @property
     def centre_only_best_mm(self) -> float | None:
@@ -83,6 +96,7 @@ class Table1Row:
             else self.countertraction.grasp.position_mm,
             "grasp_force_N": None if self.countertraction is None
             else self.countertraction.grasp_force_N,
+            "ends": self.ends(),
             "tissue_load": {name: None if r is None or r.tissue_load is None
                             else r.tissue_load.to_dict() for name, r in (
                                 ("unplanned", self.unplanned), ("planned", self.planned),
@@ -102,16 +116,16 @@ def paper_scenarios(folder: str | Path = "scenarios") -> dict[str, Scenario]:
 Job = tuple[str, Scenario, str, GraspSpec | None]
 
 
-def _run_job(job: Job) -> tuple[InsertionResult | Outcome | None, str]:
-    """One Table 1 insertion (a pool worker): (result, "") or (None, why it failed); a
-    counter-traction candidate gives its ``Outcome``."""
+def _run_job(job: Job) -> tuple[InsertionResult | Outcome | None, str, str | None]:
+    """One Table 1 insertion (a pool worker): (result, "", None) or (None, why it failed,
+    what ended it); a counter-traction candidate gives its ``Outcome``."""
     key, scenario, plan, grasp = job
     if grasp is not None:
-        return grasp_outcome(scenario, grasp), ""
+        return grasp_outcome(scenario, grasp), "", None
     try:
-        return run_plan(scenario, plan), ""
+        return run_plan(scenario, plan), "", None
     except ConvergenceError as exc:
-        return None, f"{plan}: {exc}"
+        return None, f"{plan}: {exc}", outcome_of(exc)
 
 
 def table1(scenarios: dict[str, Scenario], workers: int | None = None,
@@ -135,7 +149,7 @@ def table1(scenarios: dict[str, Scenario], workers: int | None = None,
         jobs += [(key, scenario, "grasp", spec) for key, scenario in scenarios.items()
                  for spec in grasp_candidates(scenario, gaps_mm=TABLE1_GRASP_GAPS_MM)]
     jobs += [(key, scenario, "none", None) for key, scenario in scenarios.items()]
-    results: dict[tuple[str, str], tuple[InsertionResult | None, str]] = {}
+    results: dict[tuple[str, str], tuple[InsertionResult | None, str, str | None]] = {}
     grasped: dict[str, list[Outcome]] = {key: [] for key in scenarios}
     for job, outcome in zip(jobs, map_ordered(_run_job, jobs, workers, progress), strict=True):
         if job[3] is not None:
@@ -145,14 +159,28 @@ def table1(scenarios: dict[str, Scenario], workers: int | None = None,
     rows = []
     for key in scenarios:
         paper_u, paper_p = PAPER_TABLE1_MM[key]
-        (u, fail_u), (p, fail_p) = results[key, "none"], results[key, "open-loop"]
+        (u, fail_u, end_u), (p, fail_p, end_p) = (results[key, "none"],
+                                                  results[key, "open-loop"])
         failure = "; ".join(f for f in (fail_u, fail_p) if f)
         rows.append(Table1Row(key, u.exit_error_mm if u else None,
                               p.exit_error_mm if p else None, paper_u, paper_p, failure, u, p,
                               (verdicts or {}).get(key),
                               (least_invasive(grasped[key]) or best_outcome(grasped[key]))
-                              if grasped[key] else None))
+                              if grasped[key] else None, end_u, end_p))
     return rows
+
+
+def count_table_ends(rows: list[Table1Row]) -> dict[str, dict[str, int]]:
+    """Per column (unplanned, planned, counter-traction), how the rows' insertions ended
+    (``count_ends``: exits, tears, left-tissue ends, exits not reached and numerical
+    failures apart)."""
+    columns = ("unplanned", "planned", "countertraction")
+    return {c: count_ends(r.ends()[c] for r in rows) for c in columns}
+
+
+def _ends_lines(rows: list[Table1Row]) -> list[str]:
+    return [f"{column} insertions ended: " + ", ".join(f"{v} {k}" for k, v in ends.items())
+            for column, ends in count_table_ends(rows).items()]
 
 
 def _fmt(value: float | None, digits: int = 3) -> str:
@@ -197,7 +225,7 @@ def format_table(rows: list[Table1Row]) -> str:
                      f"{_fmt(r.planned_mm, 4):>10} {r.paper_planned_mm:>6.2f} | {red:>9} | "
                      f"{_opt(r.centre_only_best_mm):>11} | {ct:>7} {at:>8} {force:>6} | "
                      f"{_loads(r, 'peak_displacement_mm', 1)}")
-    return "\n".join(lines + [f"  {line}" for line in _verdict_lines(rows)])
+    return "\n".join(lines + [f"  {line}" for line in _ends_lines(rows) + _verdict_lines(rows)])
 
 
 def format_markdown(rows: list[Table1Row]) -> str:
@@ -218,7 +246,8 @@ def format_markdown(rows: list[Table1Row]) -> str:
                      f"{_loads(r, 'max_principal_stretch', 2)} | "
                      f"{_loads(r, 'peak_needle_force_N', 2)} |")
     verdicts = _verdict_lines(rows)
-    notes = ["", "Tissue loads: unplanned / planned (aim rule) / counter-traction."]
+    notes = ["", "Tissue loads: unplanned / planned (aim rule) / counter-traction.", ""]
+    notes += [f"- {line}" for line in _ends_lines(rows)]
     if verdicts:
         notes += ["", "Centre-only verdicts (stored; `stitchsim centre-verdict` regenerates "
                   "them):"] + [f"- {line}" for line in verdicts]

@@ -114,18 +114,47 @@ def test_literal_paper_rule_is_available_and_helps_on_a_mild_case():
 
 def test_table1_text_json_and_markdown_agree(tmp_path):
     rows = [Table1Row("10x10", 1.8912, 0.0004, 1.89, 0.01),
-            Table1Row("3x10", None, None, 4.35, 0.01, failure="none: diverged")]
+            Table1Row("3x10", None, None, 4.35, 0.01, failure="none: diverged",
+                      unplanned_end="numerical_failure", planned_end="left_tissue")]
     text = format_table(rows)
     md = format_markdown(rows)
     assert "1.891" in text and "1.891" in md and "0.0004" in md and "failed" in md
+    # how each insertion ended is counted apart, per column
+    for out in (text, md):
+        assert ("unplanned insertions ended: 0 exit, 0 tear, 0 left_tissue, "
+                "0 exit_not_reached, 1 numerical_failure") in out
+        assert ("planned insertions ended: 0 exit, 0 tear, 1 left_tissue, "
+                "0 exit_not_reached, 0 numerical_failure") in out
+    assert rows[1].to_dict()["ends"] == {"unplanned": "numerical_failure",
+                                         "planned": "left_tissue", "countertraction": None}
     d = rows[0].to_dict()
     assert set(d) == {"object", "unplanned_mm", "planned_mm", "paper_unplanned_mm",
                       "paper_planned_mm", "reduction_pct", "centre_only_best_mm",
                       "centre_only_verdict", "countertraction_mm", "grasp_position_mm",
-                      "grasp_force_N", "tissue_load"}
+                      "grasp_force_N", "ends", "tissue_load"}
     assert d["countertraction_mm"] is None and d["tissue_load"]["planned"] is None
     assert d["reduction_pct"] == pytest.approx(100 * (1 - 0.0004 / 1.8912))
     json.dumps({"rows": [r.to_dict() for r in rows]}, allow_nan=False)
+
+
+def test_table1_jobs_and_plan_stitch_outcomes_say_how_a_failed_run_ended(monkeypatch):
+    import stitchsim.plan_stitch as ps
+    import stitchsim.table1 as t1
+    from stitchsim.errors import ConvergenceError, InsertionEnded
+
+    def left(*args, **kwargs):
+        raise InsertionEnded("left_tissue", "x.toml: step 2: the tip left the tissue")
+
+    monkeypatch.setattr(t1, "run_plan", left)
+    assert t1._run_job(("3x10", small_block(), "none", None))[2] == "left_tissue"
+
+    def diverged(*args, **kwargs):
+        raise ConvergenceError("x.toml: step 4: Newton did not converge")
+
+    monkeypatch.setattr(ps, "simulate", diverged)
+    outcome = ps._aim(small_block(), "centre only, aim rule", 0.05, None)
+    assert outcome.end == "numerical_failure"
+    assert outcome.to_dict()["end_reason"] == "numerical_failure"
 
 
 def test_robustness_is_deterministic_for_a_seed():

@@ -120,8 +120,13 @@ class StitchPlan:
     def reason(self) -> str:
         if self.met:
             return f"{self.chosen.strategy} meets {self.tol_mm} mm"
+        c = self.chosen
+        if c.exit_error_mm is None:
+            return f"no strategy tried meets {self.tol_mm} mm; all failed ({c.note})"
+        limit = over_force_limit(c.grasp, c.grasp_force_N)
         return (f"no strategy tried meets {self.tol_mm} mm; the best is "
-                f"{self.chosen.strategy} with {self.chosen.exit_error_mm:.4f} mm")
+                f"{c.strategy} with {c.exit_error_mm:.4f} mm"
+                + (f", but its {limit}" if limit else ""))
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON of ``plan-stitch``: the chosen strategy, its error, grasp and plan
@@ -170,10 +175,17 @@ def _aim(scenario: Scenario, strategy: str, tol_mm: float, grasp: GraspSpec | No
         return Outcome(strategy, None, 1, False, grasp, note=str(exc).splitlines()[0],
                        end_reason=outcome_of(exc))
     force = None if grasp is None else _grasp_force(r)
-    over = grasp is not None and force > grasp.force_limit_N
-    note = f"grasp force over the {grasp.force_limit_N} N limit" if over else ""
-    return Outcome(strategy, r.exit_error_mm, 1, r.exit_error_mm <= tol_mm and not over,
+    note = over_force_limit(grasp, force) or ""
+    return Outcome(strategy, r.exit_error_mm, 1, r.exit_error_mm <= tol_mm and not note,
                    grasp, force, note, r)
+
+
+def over_force_limit(grasp: GraspSpec | None, force_N: float | None) -> str | None:
+    """Why a plan with the grasp ``grasp`` and peak grasp force ``force_N`` is not
+    acceptable (over ``grasp.force_limit_N``), or None (within it, or no grasp)."""
+    if grasp is None or force_N is None or force_N <= grasp.force_limit_N:
+        return None
+    return f"grasp force {force_N:.3f} N over the force limit {grasp.force_limit_N:g} N"
 
 
 def _optimised(scenario: Scenario, base: Outcome, strategy: str, tol_mm: float,
@@ -187,8 +199,15 @@ def _optimised(scenario: Scenario, base: Outcome, strategy: str, tol_mm: float,
         grasp = dataclasses.replace(grasp, pull_mm=tuple(
             float(v) for v in (opt.parameters[-2:] + grasp.pull_mm)))
     force = None if grasp is None else _grasp_force(r)
-    return Outcome(strategy, r.exit_error_mm, opt.insertions, r.exit_error_mm <= tol_mm,
-                   grasp, force, opt.stopped, r, opt)
+    limit = over_force_limit(grasp, force)
+    note = "; ".join(n for n in (limit, opt.stopped) if n)
+    if not opt.improved:
+        # the start stays the plan: it is not labelled optimised
+        strategy = (f"{base.strategy} (the optimiser found no better valid plan in "
+                    f"{opt.insertions} insertions)")
+    return Outcome(strategy, r.exit_error_mm, opt.insertions,
+                   r.exit_error_mm <= tol_mm and limit is None and opt.invalid is None,
+                   grasp, force, note, r, opt)
 
 
 def plan_stitch(scenario: Scenario, *, tol_mm: float = DEFAULT_TOL_MM, grasp: bool = True,

@@ -123,13 +123,11 @@ class _AimRun:
         self.aim_misses: list[tuple[int, float]] = []
 
     def report(self) -> PlanReport:
-        report = PlanReport(plan=self.planner.name)
-        if self.aim_misses:
-            step, worst = max(self.aim_misses, key=lambda sm: sm[1])
-            report.aim_miss_last_mm = self.aim_misses[-1][1]
-            report.aim_miss_max_mm = worst
-            report.aim_miss_max_step = step
-        return report
+        if not self.aim_misses:
+            return PlanReport(plan=self.planner.name)
+        step, worst = max(self.aim_misses, key=lambda sm: sm[1])
+        return PlanReport(plan=self.planner.name, aim_miss_last_mm=self.aim_misses[-1][1],
+                          aim_miss_max_mm=worst, aim_miss_max_step=step)
 
     def target(self, ctx: PlannerContext, u_exit: np.ndarray) -> np.ndarray:
         """Algorithm 2's centre for a displacement u of the desired exit point."""
@@ -270,10 +268,9 @@ class _ServoRun(_AimRun):
         return u + self.rng.normal(0.0, self.planner.noise_mm, size=2)
 
     def report(self) -> PlanReport:
-        report = super().report()
-        report.closed_loop_measurements = int(sum(self.iterations))
-        report.measurement_noise_mm = self.planner.noise_mm
-        return report
+        return dataclasses.replace(super().report(),
+                                   closed_loop_measurements=int(sum(self.iterations)),
+                                   measurement_noise_mm=self.planner.noise_mm)
 
     def next_centre(self, ctx: PlannerContext) -> np.ndarray:
         target = (ctx.desired_exit_mm + self.offset)[None, :]
@@ -347,8 +344,7 @@ def iterative_plan(scenario: Scenario, tol_mm: float = 1e-3, max_runs: int = 4,
                            f"{slope:.3g} after run {run + 1})")
                 break
             p = p - signed[-1] / slope
-    best.plan = "iterative"
     report = best.report or PlanReport(plan="iterative")
-    best.report = dataclasses.replace(report, plan="iterative", iterative_errors_mm=errors,
-                                      iterative_offsets_mm=offsets, iterative_stopped=stopped)
-    return best
+    return dataclasses.replace(best, plan="iterative", report=dataclasses.replace(
+        report, plan="iterative", iterative_errors_mm=errors, iterative_offsets_mm=offsets,
+        iterative_stopped=stopped))

@@ -103,35 +103,37 @@ def run_plan(scenario: Scenario, plan: str = "none",
     if plan == "none":
         return simulate(true, progress=progress)
     if plan == "closed-loop":
-        result = simulate(true, ClosedLoopPlanner(noise_mm=noise_mm), progress=progress)
-        _mark_convergence(result, plan_tol_mm)
+        result = _mark_convergence(simulate(true, ClosedLoopPlanner(noise_mm=noise_mm),
+                                            progress=progress), plan_tol_mm)
     else:
         if plan == "open-loop":
-            nominal = simulate(scenario, OpenLoopPlanner(), progress=progress)
-            _mark_convergence(nominal, plan_tol_mm)
+            nominal = _mark_convergence(simulate(scenario, OpenLoopPlanner(),
+                                                 progress=progress), plan_tol_mm)
         else:
-            nominal = iterative_plan(scenario, tol_mm=iterative_tol_mm,
-                                     max_runs=iterative_max_runs, progress=progress, log=log)
-            _mark_convergence(nominal, iterative_tol_mm)
+            nominal = _mark_convergence(iterative_plan(
+                scenario, tol_mm=iterative_tol_mm, max_runs=iterative_max_runs,
+                progress=progress, log=log), iterative_tol_mm)
         if true_tissue is None:
             result = nominal
         else:
             # the robot executes the plan's needle poses on the true tissue
-            result = execute(nominal.path, true, progress=progress, name=plan)
-            result.report = dataclasses.replace(
-                nominal.report, nominal_exit_error_mm=nominal.exit_error_mm)
-    result.plan = plan
+            result = dataclasses.replace(
+                execute(nominal.path, true, progress=progress, name=plan),
+                report=dataclasses.replace(nominal.report,
+                                           nominal_exit_error_mm=nominal.exit_error_mm))
+    result = dataclasses.replace(result, plan=plan)
     if true_tissue is not None:
-        result.report = dataclasses.replace(result.report, true_tissue=true_tissue.to_dict(),
-                                            nominal_scenario=scenario.name)
+        result = dataclasses.replace(result, report=dataclasses.replace(
+            result.report, true_tissue=true_tissue.to_dict(), nominal_scenario=scenario.name))
     return result
 
 
-def _mark_convergence(result: InsertionResult, tol_mm: float) -> None:
-    """Mark ``result``, the run on the model the plan was made on, converged or not."""
+def _mark_convergence(result: InsertionResult, tol_mm: float) -> InsertionResult:
+    """``result``, the run on the model the plan was made on, marked converged or not."""
     report = result.report or PlanReport(plan=result.plan)
-    result.report = dataclasses.replace(report, converged=bool(result.exit_error_mm <= tol_mm),
-                                        tol_mm=tol_mm, error_mm=result.exit_error_mm)
+    return dataclasses.replace(result, report=dataclasses.replace(
+        report, converged=bool(result.exit_error_mm <= tol_mm), tol_mm=tol_mm,
+        error_mm=result.exit_error_mm))
 
 
 def plan_failure_message(result: InsertionResult) -> str | None:

@@ -22,11 +22,15 @@ creep policy) would save the finite differences but not the failure handling.
 Validity: every insertion must complete (reach the exit with its equilibria) and keep
 det F >= min(``DET_F_FLOOR``, the base insertion's smallest det F) in every integration
 cell at every step (no closer to a fold than the floor, or than the plan it improves on),
-and a grasp's force must stay within ``grasp.force_limit_N``. An invalid trial counts as a
-failed step: the trust region halves.
+and a grasp's force must stay within ``grasp.force_limit_N``. An invalid trial (one of
+those, an insertion that raised a ``ConvergenceError``, or a pull the scenario refuses, an
+``InputError``) counts as a failed step: the trust region halves. Any other exception is a
+defect and propagates.
 
-The optimiser starts from the base path (p = 0) and keeps the best valid insertion, so
-it is never worse than the aim rule it starts from.
+The optimiser starts from the base path (p = 0) and keeps the best valid insertion, so it
+is never worse than the aim rule it starts from; a start over the grasp force limit is not
+valid (the search goes on from it until a valid trial meets the tolerance). Results are
+never changed in place: the best is a new ``InsertionResult`` (``dataclasses.replace``).
 """
 
 from __future__ import annotations
@@ -38,7 +42,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from stitchsim.errors import ConvergenceError, InsertionEnded
+from stitchsim.errors import ConvergenceError, InputError
 from stitchsim.insertion import InsertionResult, PlannerContext, PlanReport, simulate
 from stitchsim.needle_path import NeedlePath
 from stitchsim.scenario import Scenario
@@ -94,7 +98,7 @@ class _ScheduleRun:
         return PlanReport(plan=self.planner.name)
 
 
-@dataclass
+@dataclass(frozen=True)
 class Trial:
     """One insertion of the search: its parameters, signed exit error (mm; None: invalid)
     and why it is invalid."""
@@ -105,12 +109,14 @@ class Trial:
     result: InsertionResult | None = None
 
 
-@dataclass
+@dataclass(frozen=True)
 class OptimisationResult:
     """The best valid insertion found, how it was found and why the search stopped.
 
     ``sensitivity`` is d(signed exit error)/d(parameter) (mm/mm) at the start, in the
-    order of ``parameter_names``: the evidence of what the centre (and pull) can do."""
+    order of ``parameter_names``: the evidence of what the centre (and pull) can do.
+    ``improved``: the best is a trial of the search, not the start. ``invalid``: why the
+    best is not valid (only where the start is invalid and no trial was valid)."""
 
     best: InsertionResult
     parameters: np.ndarray
@@ -120,6 +126,8 @@ class OptimisationResult:
     start_error_mm: float
     sensitivity: list[float]
     errors_mm: list[float] = field(default_factory=list)
+    improved: bool = False
+    invalid: str | None = None
 
     @property
     def exit_error_mm(self) -> float:
@@ -131,7 +139,8 @@ class OptimisationResult:
                 "insertions": self.insertions, "stopped": self.stopped,
                 "parameters": dict(zip(names, self.parameters.tolist(), strict=True)),
                 "sensitivity": dict(zip(names, self.sensitivity, strict=True)),
-                "errors_mm": self.errors_mm}
+                "errors_mm": self.errors_mm, "improved": self.improved,
+                "invalid": self.invalid}
 
 
 def optimise_stitch(scenario: Scenario, base: InsertionResult, *, tol_mm: float = 0.05,
@@ -152,24 +161,28 @@ def optimise_stitch(scenario: Scenario, base: InsertionResult, *, tol_mm: float 
     errors: list[float] = []
     floor = min(DET_F_FLOOR, base.tissue_load.min_jacobian)
 
+    def check(r: InsertionResult, sc: Scenario) -> str | None:
+        """Why the insertion ``r`` on ``sc`` is not valid, or None."""
+        if r.tissue_load.min_jacobian < floor:
+            return f"det F = {r.tissue_load.min_jacobian:.3g} < {floor:.3g}"
+        if sc.grasp is not None and r.tissue_load.peak_grasp_force_N > sc.grasp.force_limit_N:
+            return (f"grasp force {r.tissue_load.peak_grasp_force_N:.3g} N over the force "
+                    f"limit {sc.grasp.force_limit_N} N")
+        return None
+
     def run(p: np.ndarray) -> Trial:
         nonlocal count
         count += 1
         planner = CentreSchedule(base.path, tuple(knots),
                                  tuple(map(tuple, p[:2 * len(knots)].reshape(-1, 2))))
         sc = scenario
-        if pull:
-            sc = scenario.with_values(**{"grasp.pull_mm": tuple(pull0 + p[-2:])})
         try:
+            if pull:
+                sc = scenario.with_values(**{"grasp.pull_mm": tuple(pull0 + p[-2:])})
             r = simulate(sc, planner)
-        except (ConvergenceError, InsertionEnded, ValueError) as exc:
+        except (ConvergenceError, InputError) as exc:  # a trial the tissue cannot take
             return Trial(p, None, str(exc).splitlines()[0])
-        invalid = None
-        if r.tissue_load.min_jacobian < floor:
-            invalid = f"det F = {r.tissue_load.min_jacobian:.3g} < {floor:.3g}"
-        elif sc.grasp is not None and r.tissue_load.peak_grasp_force_N > sc.grasp.force_limit_N:
-            invalid = (f"grasp force {r.tissue_load.peak_grasp_force_N:.3g} N > "
-                       f"{sc.grasp.force_limit_N} N")
+        invalid = check(r, sc)
         if invalid is None:
             errors.append(r.exit_error_mm)
         if log:
@@ -178,9 +191,16 @@ def optimise_stitch(scenario: Scenario, base: InsertionResult, *, tol_mm: float 
         return Trial(p, None if invalid else r.underbite_mm, invalid, r)
 
     p = np.zeros(n)
-    current = Trial(p, base.underbite_mm, None, base)
-    best = current
-    errors.append(base.exit_error_mm)
+    start_invalid = check(base, scenario)
+    # the start's error drives the first step even where the start is not valid
+    current = Trial(p, base.underbite_mm, start_invalid, base)
+    best: Trial | None = current if start_invalid is None else None
+    if start_invalid is None:
+        errors.append(base.exit_error_mm)
+
+    def better(t: Trial) -> bool:
+        return t.underbite_mm is not None and (best is None or abs(t.underbite_mm) < abs(
+            best.underbite_mm))
     start_error = base.exit_error_mm
     sensitivity: list[float] = []
     stopped = ""
@@ -188,7 +208,7 @@ def optimise_stitch(scenario: Scenario, base: InsertionResult, *, tol_mm: float 
     gradient: np.ndarray | None = None
     fresh = False  # the gradient is a finite difference at the current point
     while True:
-        if abs(best.underbite_mm) <= tol_mm:
+        if best is not None and abs(best.underbite_mm) <= tol_mm:
             stopped = f"the exit error is within the tolerance {tol_mm} mm"
             break
         if count >= max_insertions:
@@ -210,7 +230,7 @@ def optimise_stitch(scenario: Scenario, base: InsertionResult, *, tol_mm: float 
                     gradient[k] = (current.underbite_mm - t.underbite_mm) / FD_STEP_MM
                 else:
                     gradient[k] = (t.underbite_mm - current.underbite_mm) / FD_STEP_MM
-                if abs(t.underbite_mm) < abs(best.underbite_mm):
+                if better(t):
                     best = t
             fresh = True
             if not sensitivity:
@@ -227,14 +247,14 @@ def optimise_stitch(scenario: Scenario, base: InsertionResult, *, tol_mm: float 
         if length > trust:
             step *= trust / length
         trial = run(current.parameters + step)
-        if trial.underbite_mm is not None and abs(trial.underbite_mm) < abs(
-                current.underbite_mm):
+        if trial.underbite_mm is not None and (current.invalid is not None or abs(
+                trial.underbite_mm) < abs(current.underbite_mm)):
             # Broyden update of the gradient along the step
             gradient = gradient + (trial.underbite_mm - current.underbite_mm
                                    - gradient @ step) * step / float(step @ step)
             current = trial
             fresh = False
-            if abs(trial.underbite_mm) < abs(best.underbite_mm):
+            if better(trial):
                 best = trial
             trust = min(2 * trust, 4 * INITIAL_TRUST_MM)
         else:
@@ -246,12 +266,15 @@ def optimise_stitch(scenario: Scenario, base: InsertionResult, *, tol_mm: float 
                 break
             if not fresh:
                 gradient = None  # a Broyden estimate that failed: differences again
-    result = best.result
+    chosen = best if best is not None else Trial(p, base.underbite_mm, start_invalid, base)
+    result = chosen.result
     assert result is not None
-    if result is not base:
-        result.plan = "optimised"
-    report = result.report or PlanReport(plan=result.plan)
-    result.report = dataclasses.replace(report, plan=result.plan, converged=abs(
-        best.underbite_mm) <= tol_mm, tol_mm=tol_mm, error_mm=result.exit_error_mm)
-    return OptimisationResult(result, best.parameters, names, count, stopped, start_error,
-                              sensitivity or [0.0] * n, errors)
+    improved = best is not None and result is not base
+    plan = "optimised" if improved else result.plan
+    invalid = None if best is not None else f"{start_invalid}, and no valid trial"
+    converged = invalid is None and abs(chosen.underbite_mm) <= tol_mm
+    report = result.report or PlanReport(plan=plan)
+    result = dataclasses.replace(result, plan=plan, report=dataclasses.replace(
+        report, plan=plan, converged=converged, tol_mm=tol_mm, error_mm=result.exit_error_mm))
+    return OptimisationResult(result, chosen.parameters, names, count, stopped, start_error,
+                              sensitivity or [0.0] * n, errors, improved, invalid)

@@ -170,4 +170,5 @@ def test_the_optimiser_is_never_worse_than_the_aim_rule(name):
     opt = optimise_stitch(sc, aim, tol_mm=0.05, max_insertions=8)
     assert opt.exit_error_mm <= aim.exit_error_mm
     if aim.exit_error_mm <= 0.05:
-        assert opt.insertions == 0 and opt.best is aim
+        assert opt.insertions == 0 and not opt.improved
+        assert opt.best.exit_error_mm == aim.exit_error_mm

@@ -141,7 +141,7 @@ class TissueLoad:
         return cls(**{f.name: float(data[f.name]) for f in dataclasses.fields(cls)})
 
 
-@dataclass
+@dataclass(frozen=True)
 class PlanReport:
     """What a planner did and whether its plan met its tolerance (``None`` fields: n/a).
 
@@ -211,7 +211,7 @@ def count_ends(reasons: Iterable[str | None]) -> dict[str, int]:
     return {end: reasons.count(end) for end in END_REASONS}
 
 
-@dataclass
+@dataclass(frozen=True)
 class InsertionResult:
     scenario: Scenario
     plan: str

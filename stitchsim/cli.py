@@ -514,12 +514,17 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     if study.grasp is not None:
         print(f"  open-loop and closed-loop with counter-traction: forceps at "
               f"{study.grasp.position_mm:.2f} mm (none: the needle alone)")
+    if study.nominal_plan_over_limit:
+        print(f"  the nominal plan does not meet its limits: {study.nominal_plan_over_limit}")
     print(f"{'strategy':>12} | {'median mm':>9} {'90th mm':>9} {'worst mm':>9} | "
           f"{format_ends_header()}")
     for name, s in study.summary().items():
         stats = (f"{s['median_mm']:9.4f} {s['p90_mm']:9.4f} {s['worst_mm']:9.4f}"
                  if s["runs"] else f"{'-':>9} {'-':>9} {'-':>9}")
         print(f"{name:>12} | {stats} | {format_ends(s['ends'])}")
+        if s["over_force_limit"]:
+            print(f"{'':>12}   {s['over_force_limit']} runs over the grasp force limit "
+                  f"{study.grasp.force_limit_N:g} N")
     if args.json:
         write_json(args.json, study.to_dict())
     if args.plot:

@@ -28,6 +28,7 @@ from typing import Any
 
 from stitchsim.errors import ConvergenceError, InsertionEnded, outcome_of
 from stitchsim.insertion import InsertionResult, simulate
+from stitchsim.insertion.result import over_force_limit
 from stitchsim.planning import OpenLoopPlanner
 from stitchsim.scenario import DEFAULT_JAW_WIDTH_MM, GRASP_BITE_CLEARANCE_MM, GraspSpec, Scenario
 from stitchsim.stitch_optimiser import OptimisationResult, optimise_stitch
@@ -179,13 +180,6 @@ def _aim(scenario: Scenario, strategy: str, tol_mm: float, grasp: GraspSpec | No
     return Outcome(strategy, r.exit_error_mm, 1, r.exit_error_mm <= tol_mm and not note,
                    grasp, force, note, r)
 
-
-def over_force_limit(grasp: GraspSpec | None, force_N: float | None) -> str | None:
-    """Why a plan with the grasp ``grasp`` and peak grasp force ``force_N`` is not
-    acceptable (over ``grasp.force_limit_N``), or None (within it, or no grasp)."""
-    if grasp is None or force_N is None or force_N <= grasp.force_limit_N:
-        return None
-    return f"grasp force {force_N:.3f} N over the force limit {grasp.force_limit_N:g} N"
 
 
 def _optimised(scenario: Scenario, base: Outcome, strategy: str, tol_mm: float,

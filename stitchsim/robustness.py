@@ -61,6 +61,8 @@ class SampleResult:
     failures: dict[str, str] = field(default_factory=dict)
     outcomes: dict[str, str] = field(default_factory=dict)
     fallbacks: dict[str, str] = field(default_factory=dict)
+    #: the strategies whose grasp force went over the force limit, with the line saying so
+    over_force_limit: dict[str, str] = field(default_factory=dict)
 
 
 def _run_sample(args) -> SampleResult:
@@ -82,6 +84,8 @@ def _run_sample(args) -> SampleResult:
         result.outcomes[name] = run.end_reason
         if run.end_reason != "exit":
             result.failures[name] = run.end_message
+        if run.force_limit_exceeded:
+            result.over_force_limit[name] = run.force_limit_exceeded
 
     svk, fallback = runs(true), None
     for name, run in svk.items():
@@ -117,6 +121,8 @@ class RobustnessStudy:
     samples: list[SampleResult]
     #: counter-traction of the planned strategies (None: the needle alone)
     grasp: GraspSpec | None = None
+    #: the nominal plan's grasp force over the force limit (the line saying so), or None
+    nominal_plan_over_limit: str | None = None
 
     def summary(self) -> dict[str, dict[str, float | int | dict[str, int]]]:
         """Per strategy: median / 90th percentile / worst exit error (mm) of the runs that
@@ -134,7 +140,8 @@ class RobustnessStudy:
             ends = count_ends(r.outcomes.get(s, "numerical_failure") for r in self.samples)
             counts: dict[str, float | int | dict[str, int]] = {
                 "runs": len(values), "ends": ends, "failed": ends["numerical_failure"],
-                "neo_hookean_fallbacks": sum(1 for r in self.samples if s in r.fallbacks)}
+                "neo_hookean_fallbacks": sum(1 for r in self.samples if s in r.fallbacks),
+                "over_force_limit": sum(1 for r in self.samples if s in r.over_force_limit)}
             if len(values):
                 counts = {"median_mm": float(np.median(values)),
                           "p90_mm": float(np.percentile(values, 90)),
@@ -147,6 +154,7 @@ class RobustnessStudy:
             "scenario": self.scenario, "spread": self.spread, "seed": self.seed,
             "noise_mm": self.noise_mm, "parameters": list(PARAMETERS),
             "nominal_plan_error_mm": self.nominal_plan_error_mm,
+            "nominal_plan_over_limit": self.nominal_plan_over_limit,
             "grasp": None if self.grasp is None else {
                 "position_mm": self.grasp.position_mm, "width_mm": self.grasp.width_mm,
                 "pull_mm": list(self.grasp.pull_mm)},
@@ -154,6 +162,8 @@ class RobustnessStudy:
             "samples": [{"index": r.index, "changes": r.changes, "errors_mm": r.errors_mm,
                          "outcomes": r.outcomes,
                          **({"svk_failures": r.fallbacks} if r.fallbacks else {}),
+                         **({"over_force_limit": r.over_force_limit}
+                            if r.over_force_limit else {}),
                          **({"failures": r.failures} if r.failures else {})}
                         for r in self.samples],
         }
@@ -174,7 +184,7 @@ def robustness(scenario: Scenario, samples: int = 16, spread: float = 0.3, seed:
              noise_mm, grasp) for i, row in enumerate(changes)]
     results = list(map_ordered(_run_sample, jobs, workers, progress))
     return RobustnessStudy(scenario.name, spread, seed, noise_mm, plan.exit_error_mm, results,
-                           grasp)
+                           grasp, plan.force_limit_exceeded)
 
 
 def plot_robustness(study: RobustnessStudy, path: str) -> None:

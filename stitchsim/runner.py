@@ -131,13 +131,18 @@ def run_plan(scenario: Scenario, plan: str = "none",
 def _mark_convergence(result: InsertionResult, tol_mm: float) -> InsertionResult:
     """``result``, the run on the model the plan was made on, marked converged or not."""
     report = result.report or PlanReport(plan=result.plan)
+    met = result.exit_error_mm <= tol_mm and result.force_limit_exceeded is None
     return dataclasses.replace(result, report=dataclasses.replace(
-        report, converged=bool(result.exit_error_mm <= tol_mm), tol_mm=tol_mm,
-        error_mm=result.exit_error_mm))
+        report, converged=bool(met), tol_mm=tol_mm, error_mm=result.exit_error_mm))
 
 
 def plan_failure_message(result: InsertionResult) -> str | None:
-    """One line saying how a plan missed its tolerance, or None if it met it (or no plan)."""
+    """One line saying how a plan missed its tolerance or the grasp force limit (any run
+    with a grasp, planned or not), or None if it met them (or no plan)."""
+    over = result.force_limit_exceeded
+    if over is not None:
+        return (f"{result.plan} run with the grasp at {result.scenario.grasp.position_mm:g} mm "
+                f"does not meet its limits: {over} (exit error {result.exit_error_mm:.4f} mm)")
     r = result.report
     if r is None or r.converged is None or r.converged:
         return None

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from stitchsim.errors import ConvergenceError, outcome_of
 from stitchsim.insertion import InsertionResult
-from stitchsim.insertion.result import count_ends
+from stitchsim.insertion.result import count_ends, over_force_limit
 from stitchsim.plan_stitch import (
     GRASP_CLEARANCES_MM,
     Outcome,
@@ -97,6 +97,9 @@ class Table1Row:
             "grasp_force_N": None if self.countertraction is None
             else self.countertraction.grasp_force_N,
             "ends": self.ends(),
+            "countertraction_over_limit": None if self.countertraction is None
+            else over_force_limit(self.countertraction.grasp,
+                                  self.countertraction.grasp_force_N),
             "tissue_load": {name: None if r is None or r.tissue_load is None
                             else r.tissue_load.to_dict() for name, r in (
                                 ("unplanned", self.unplanned), ("planned", self.planned),
@@ -178,6 +181,18 @@ def count_table_ends(rows: list[Table1Row]) -> dict[str, dict[str, int]]:
     return {c: count_ends(r.ends()[c] for r in rows) for c in columns}
 
 
+def _limit_lines(rows: list[Table1Row]) -> list[str]:
+    """The objects whose counter-traction column shows a plan over the grasp force limit
+    (no candidate met the tolerance within it: the best one is shown)."""
+    out = []
+    for r in rows:
+        c = r.countertraction
+        over = None if c is None else over_force_limit(c.grasp, c.grasp_force_N)
+        if over:
+            out.append(f"{r.object}: counter-traction not met: {over}")
+    return out
+
+
 def _ends_lines(rows: list[Table1Row]) -> list[str]:
     return [f"{column} insertions ended: " + ", ".join(f"{v} {k}" for k, v in ends.items())
             for column, ends in count_table_ends(rows).items()]
@@ -225,7 +240,8 @@ def format_table(rows: list[Table1Row]) -> str:
                      f"{_fmt(r.planned_mm, 4):>10} {r.paper_planned_mm:>6.2f} | {red:>9} | "
                      f"{_opt(r.centre_only_best_mm):>11} | {ct:>7} {at:>8} {force:>6} | "
                      f"{_loads(r, 'peak_displacement_mm', 1)}")
-    return "\n".join(lines + [f"  {line}" for line in _ends_lines(rows) + _verdict_lines(rows)])
+    notes = _limit_lines(rows) + _ends_lines(rows) + _verdict_lines(rows)
+    return "\n".join(lines + [f"  {line}" for line in notes])
 
 
 def format_markdown(rows: list[Table1Row]) -> str:
@@ -247,7 +263,7 @@ def format_markdown(rows: list[Table1Row]) -> str:
                      f"{_loads(r, 'peak_needle_force_N', 2)} |")
     verdicts = _verdict_lines(rows)
     notes = ["", "Tissue loads: unplanned / planned (aim rule) / counter-traction.", ""]
-    notes += [f"- {line}" for line in _ends_lines(rows)]
+    notes += [f"- {line}" for line in _limit_lines(rows) + _ends_lines(rows)]
     if verdicts:
         notes += ["", "Centre-only verdicts (stored; `stitchsim centre-verdict` regenerates "
                   "them):"] + [f"- {line}" for line in verdicts]

@@ -131,7 +131,7 @@ def test_table1_text_json_and_markdown_agree(tmp_path):
     assert set(d) == {"object", "unplanned_mm", "planned_mm", "paper_unplanned_mm",
                       "paper_planned_mm", "reduction_pct", "centre_only_best_mm",
                       "centre_only_verdict", "countertraction_mm", "grasp_position_mm",
-                      "grasp_force_N", "ends", "tissue_load"}
+                      "grasp_force_N", "ends", "countertraction_over_limit", "tissue_load"}
     assert d["countertraction_mm"] is None and d["tissue_load"]["planned"] is None
     assert d["reduction_pct"] == pytest.approx(100 * (1 - 0.0004 / 1.8912))
     json.dumps({"rows": [r.to_dict() for r in rows]}, allow_nan=False)

@@ -192,6 +192,15 @@ class PlanReport:
         return cls(plan=plan, **values)
 
 
+def over_force_limit(grasp: Any, force_N: float | None) -> str | None:
+    """Why a plan with the grasp ``grasp`` (a ``GraspSpec`` or None) and peak grasp force
+    ``force_N`` is not acceptable: the line naming the force limit, or None (within
+    ``grasp.force_limit_N``, or no grasp)."""
+    if grasp is None or force_N is None or force_N <= grasp.force_limit_N:
+        return None
+    return f"grasp force {force_N:.3f} N over the force limit {grasp.force_limit_N:g} N"
+
+
 #: What ends an insertion that gives a result: the tip reached the surface ("exit"), the
 #: layer over it tore ("tear"), or a solve near the surface failed and the exit is reported
 #: from the last equilibrium ("numerical_failure"). Runs that give no result end as
@@ -247,6 +256,14 @@ class InsertionResult:
     #: "tear" or "numerical_failure") and, unless "exit", why in words
     end_reason: str = "exit"
     end_message: str = ""
+
+    @property
+    def force_limit_exceeded(self) -> str | None:
+        """The line naming the grasp force limit where the insertion's peak grasp force is
+        over it (a plan that does so never meets its tolerance), else None."""
+        load = self.tissue_load
+        return over_force_limit(self.scenario.grasp,
+                                None if load is None else load.peak_grasp_force_N)
 
     def displacement(self, points: np.ndarray, step: int = -1) -> np.ndarray:
         """u (n, 2) mm at reference points after ``step`` (default: the end)."""

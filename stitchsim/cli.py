@@ -350,8 +350,10 @@ def run_table1(args: argparse.Namespace):
     verdict_file = getattr(args, "verdicts", None) or VERDICT_FILE
     if getattr(args, "verdicts", None) and not Path(verdict_file).is_file():
         raise InputError(f"--verdicts: {verdict_file}: file not found")
-    verdicts = read_verdicts(verdict_file)
     scenarios = paper_scenarios(args.scenarios)
+    verdicts, refused = read_verdicts(verdict_file, scenarios)
+    for line in refused:
+        print(f"  {line}")
     with _bar("Table 1 (4 objects: unplanned, planned, counter-traction)", args.quiet) as bar:
         rows = table1(scenarios, progress=bar, verdicts=verdicts)
     print("Table 1: exit error (mm), unplanned vs planned (open-loop), ours beside the paper's;"

@@ -7,17 +7,21 @@ correction along the stitch (d exit / d offset at each knot, mm/mm).
 
 It takes several minutes per thin object, so ``stitchsim demo`` reads the stored verdict
 (``VERDICT_FILE``, committed); ``stitchsim centre-verdict --write docs/centre_only_verdict.json``
-regenerates it.
+regenerates it. Each stored verdict carries the key of what it was computed on
+(``verdict_key``: the scenario's content hash, its resolution and the model revision); a
+reader is given it only for a scenario with the same key, never by object name alone.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from stitchsim import __version__
 from stitchsim.errors import InputError
 from stitchsim.plan_stitch import DEFAULT_TOL_MM, plan_stitch
 from stitchsim.pool import map_ordered
@@ -26,6 +30,36 @@ from stitchsim.scenario import Scenario
 VERDICT_FILE = Path(__file__).resolve().parents[1] / "docs" / "centre_only_verdict.json"
 #: Insertions the optimiser may use per object.
 VERDICT_INSERTIONS = 24
+#: Bumped whenever a change moves the model's numbers (a stored verdict of an older
+#: revision is refused): 2 = the consistent RK basis, thickness 4.5808 mm, eq. 10's root
+#: never the starting guess.
+MODEL_REVISION = 2
+
+
+def verdict_key(scenario: Scenario) -> dict[str, Any]:
+    """What a verdict was computed on: SHA-256 (16 hex digits) of the scenario's physics
+    (tissue, needle, bite, solver, grasp; not its name, description or robot), its
+    resolution (particle spacing, needle-zone spacing, step angle) and the code version
+    with ``MODEL_REVISION``."""
+    physics = {k: v for k, v in scenario.to_dict().items()
+               if k not in ("name", "description", "robot")}
+    text = json.dumps(physics, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return {"scenario_sha256": hashlib.sha256(text.encode()).hexdigest()[:16],
+            "spacing_mm": scenario.tissue.spacing_mm,
+            "needle_spacing_mm": scenario.tissue.needle_spacing_mm,
+            "step_rad": scenario.needle.step_rad,
+            "code_version": f"{__version__}+model{MODEL_REVISION}"}
+
+
+def key_mismatch(stored: dict[str, Any] | None, wanted: dict[str, Any]) -> str | None:
+    """Why a verdict stored with key ``stored`` is not the one for ``wanted``, or None."""
+    if stored is None:
+        return "stored without the key of its scenario (an older file)"
+    for name in ("code_version", "spacing_mm", "needle_spacing_mm", "step_rad",
+                 "scenario_sha256"):
+        if stored.get(name) != wanted[name]:
+            return f"stored for {name} {stored.get(name)!r}, not {wanted[name]!r}"
+    return None
 
 
 @dataclass(frozen=True)
@@ -41,13 +75,16 @@ class CentreVerdict:
     sensitivity: dict[str, float]
     reachable: bool
     tol_mm: float
+    #: what it was computed on (``verdict_key``); None in files written before the key
+    key: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> CentreVerdict:
-        return cls(**{k: data[k] for k in cls.__dataclass_fields__})
+        return cls(**{k: data[k] for k in cls.__dataclass_fields__ if k != "key"},
+                   key=data.get("key"))
 
     def text(self) -> str:
         if self.best_mm is None:
@@ -72,7 +109,7 @@ def _verdict_job(job: tuple[str, Scenario, float]) -> CentreVerdict:
         sensitivity={} if opt is None else dict(zip(opt.optimisation.parameter_names,
                                                     opt.optimisation.sensitivity,
                                                     strict=True)),
-        reachable=plan.met, tol_mm=tol)
+        reachable=plan.met, tol_mm=tol, key=verdict_key(scenario))
 
 
 def centre_verdicts(scenarios: dict[str, Scenario], tol_mm: float = DEFAULT_TOL_MM,
@@ -84,13 +121,29 @@ def centre_verdicts(scenarios: dict[str, Scenario], tol_mm: float = DEFAULT_TOL_
     return list(map_ordered(_verdict_job, jobs, workers, progress))
 
 
-def read_verdicts(path: str | Path = VERDICT_FILE) -> dict[str, CentreVerdict]:
-    """The stored verdicts by object; {} if the file does not exist."""
+def read_verdicts(path: str | Path, scenarios: dict[str, Scenario]
+                  ) -> tuple[dict[str, CentreVerdict], list[str]]:
+    """The stored verdicts of ``scenarios`` (object -> scenario) whose key is the
+    scenario's (``verdict_key``), and one line for each stored verdict refused (another
+    scenario, resolution or model revision). ({}, []) if the file does not exist;
+    InputError naming the file if it is not a verdict file."""
     path = Path(path)
     if not path.is_file():
-        return {}
+        return {}, []
     try:
         data = json.loads(path.read_text())
-        return {row["object"]: CentreVerdict.from_dict(row) for row in data["objects"]}
-    except (KeyError, TypeError, ValueError) as exc:
+        stored = {row["object"]: CentreVerdict.from_dict(row) for row in data["objects"]}
+    except (KeyError, TypeError, ValueError, AttributeError, OSError) as exc:
         raise InputError(f"{path}: damaged verdict file ({exc.__class__.__name__})") from None
+    found, refused = {}, []
+    for name, scenario in scenarios.items():
+        verdict = stored.get(name)
+        if verdict is None:
+            continue
+        why = key_mismatch(verdict.key, verdict_key(scenario))
+        if why is None:
+            found[name] = verdict
+        else:
+            refused.append(f"{path}: {name}: centre-only verdict not used: {why} "
+                           f"(regenerate it: stitchsim centre-verdict)")
+    return found, refused

@@ -1,0 +1,67 @@
+"""The stored centre-only verdict is read only for the scenario it was computed on: same
+content hash, resolution (spacing, needle-zone spacing, step) and model revision."""
+
+import dataclasses
+import json
+
+import pytest
+
+import stitchsim.verdict as vd
+from stitchsim.errors import InputError
+from stitchsim.table1 import paper_scenarios
+
+
+def stored(path, scenarios):
+    """A verdict file with one verdict per scenario, keyed to it."""
+    rows = [vd.CentreVerdict(name, 0.4, 0.3, "centre only, optimised", 9, "budget", {},
+                             False, 0.05, key=vd.verdict_key(s)).to_dict()
+            for name, s in scenarios.items()]
+    path.write_text(json.dumps({"objects": rows}))
+    return path
+
+
+def test_a_verdict_is_read_for_its_own_scenario_only(tmp_path):
+    paper = paper_scenarios("scenarios")
+    path = stored(tmp_path / "v.json", paper)
+    found, refused = vd.read_verdicts(path, paper)
+    assert set(found) == set(paper) and refused == []
+    # the foundation objects have the paper objects' names, not their physics
+    found, refused = vd.read_verdicts(path, paper_scenarios("scenarios/foundation"))
+    assert found == {} and len(refused) == 4
+    assert all("scenario_sha256" in line and str(path) in line for line in refused)
+
+
+@pytest.mark.parametrize("field, value, named", [
+    ("tissue.spacing_mm", 1.25, "spacing_mm"),
+    ("tissue.needle_spacing_mm", 0.3125, "needle_spacing_mm"),
+    ("needle.step_rad", 0.1, "step_rad"),
+    ("tissue.thickness_mm", 4.0, "scenario_sha256"),
+])
+def test_another_resolution_or_scenario_is_refused_and_named(tmp_path, field, value, named):
+    paper = {"10x10": paper_scenarios("scenarios")["10x10"]}
+    path = stored(tmp_path / "v.json", paper)
+    changed = {"10x10": paper["10x10"].with_values(**{field: value})}
+    found, refused = vd.read_verdicts(path, changed)
+    assert found == {} and len(refused) == 1 and named in refused[0]
+
+
+def test_another_model_revision_is_refused(tmp_path, monkeypatch):
+    paper = {"10x10": paper_scenarios("scenarios")["10x10"]}
+    path = stored(tmp_path / "v.json", paper)
+    monkeypatch.setattr(vd, "MODEL_REVISION", vd.MODEL_REVISION + 1)
+    found, refused = vd.read_verdicts(path, paper)
+    assert found == {} and "code_version" in refused[0]
+
+
+def test_a_verdict_without_a_key_is_refused_and_a_damaged_file_named(tmp_path):
+    paper = {"10x10": paper_scenarios("scenarios")["10x10"]}
+    row = dataclasses.replace(vd.CentreVerdict("10x10", 0.0, 0.0, "aim", 1, "met", {}, True,
+                                               0.05)).to_dict()
+    del row["key"]
+    path = tmp_path / "old.json"
+    path.write_text(json.dumps({"objects": [row]}))
+    found, refused = vd.read_verdicts(path, paper)
+    assert found == {} and "without the key" in refused[0]
+    path.write_text('{"objects": [1, 2]}')
+    with pytest.raises(InputError, match="old.json: damaged verdict file"):
+        vd.read_verdicts(path, paper)

@@ -745,7 +745,7 @@ def cmd_feasibility(args: argparse.Namespace) -> int:
     from stitchsim.robot.scene import NeedleGeometry, TissueBlock, write_scene_xml
     from stitchsim.robot.stitch import stitch_from_result_dict
     from stitchsim.runner import run_plan
-    from stitchsim.scenario import load_scenario
+    from stitchsim.scenario import load_scenario, physics_difference
 
     scenario = load_scenario(args.scenario)
     true = _true_tissue(args, scenario)
@@ -768,7 +768,7 @@ def cmd_feasibility(args: argparse.Namespace) -> int:
         if isinstance(data, dict) and "result_file" in data:
             data = None  # plan-stitch --json: its stored result (load_result reads it)
     if data is not None:
-        stitch = stitch_from_result_dict(data, scenario, source)
+        stitch = stitch_from_result_dict(data, scenario, source, executed=True)
         block = TissueBlock.of(scenario.tissue)
         scene = feasibility_scene(stitch, block, config, NeedleGeometry.of(scenario.needle))
         report, trajectory = check_feasibility(stitch, block, config, scene=scene)
@@ -778,6 +778,11 @@ def cmd_feasibility(args: argparse.Namespace) -> int:
     else:
         if source:
             result = load_result(source)
+            differs = physics_difference(result.scenario, scenario)
+            if differs is not None:
+                raise InputError(f"{source}: a result of scenario {result.scenario.name!r} "
+                                 f"({result.scenario.source}), not of {args.scenario}: "
+                                 f"{differs}")
         else:
             with _bar(f"{scenario.name} [{args.plan}]", args.quiet) as bar:
                 result = run_plan(scenario, args.plan, progress=bar, true_tissue=true,

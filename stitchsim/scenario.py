@@ -273,6 +273,42 @@ _SECTIONS: dict[str, type] = {"tissue": TissueSpec, "needle": NeedleSpec, "bite"
 _TOP_FIELDS = ("name", "description", *_SECTIONS, "grasp", "robot")
 
 
+#: The sections of a scenario that set the physics of an insertion (not its name,
+#: description or robot): what ``physics_digest`` and ``physics_difference`` compare.
+PHYSICS_SECTIONS = ("tissue", "needle", "bite", "solver", "grasp")
+
+
+def _physics(s: Scenario) -> dict[str, Any]:
+    data = s.to_dict()
+    return {k: data.get(k) for k in PHYSICS_SECTIONS}
+
+
+def physics_digest(s: Scenario) -> str:
+    """16 hex digits of SHA-256 of the scenario's physics (``PHYSICS_SECTIONS``, canonical
+    JSON): equal for two scenarios that give the same insertion."""
+    import hashlib
+    import json
+
+    text = json.dumps(_physics(s), sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def physics_difference(a: Scenario, b: Scenario) -> str | None:
+    """The first field (dotted) whose value differs between the physics of ``a`` and
+    ``b``, worded ``field: A, not B``; None if they give the same insertion."""
+    pa, pb = _physics(a), _physics(b)
+    for section in PHYSICS_SECTIONS:
+        va, vb = pa[section], pb[section]
+        if va == vb:
+            continue
+        if not (isinstance(va, dict) and isinstance(vb, dict)):
+            return f"{section}: {'present' if va else 'none'}, not {'present' if vb else 'none'}"
+        for key in sorted(set(va) | set(vb)):
+            if va.get(key) != vb.get(key):
+                return f"{section}.{key}: {va.get(key)!r}, not {vb.get(key)!r}"
+    return None
+
+
 def scenario_from_dict(data: dict[str, Any], source: str = "<memory>",
                        default_name: str = "scenario") -> Scenario:
     """Build and validate a Scenario from parsed TOML (a nested dict)."""

@@ -14,7 +14,6 @@ reader is given it only for a scenario with the same key, never by object name a
 
 from __future__ import annotations
 
-import hashlib
 import json
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -25,7 +24,7 @@ from stitchsim import __version__
 from stitchsim.errors import InputError
 from stitchsim.plan_stitch import DEFAULT_TOL_MM, plan_stitch
 from stitchsim.pool import map_ordered
-from stitchsim.scenario import Scenario
+from stitchsim.scenario import Scenario, physics_digest
 
 VERDICT_FILE = Path(__file__).resolve().parents[1] / "docs" / "centre_only_verdict.json"
 #: Insertions the optimiser may use per object.
@@ -37,14 +36,11 @@ MODEL_REVISION = 2
 
 
 def verdict_key(scenario: Scenario) -> dict[str, Any]:
-    """What a verdict was computed on: SHA-256 (16 hex digits) of the scenario's physics
-    (tissue, needle, bite, solver, grasp; not its name, description or robot), its
+    """What a verdict was computed on: the scenario's ``physics_digest`` (tissue, needle,
+    bite, solver, grasp; not its name, description or robot), its
     resolution (particle spacing, needle-zone spacing, step angle) and the code version
     with ``MODEL_REVISION``."""
-    physics = {k: v for k, v in scenario.to_dict().items()
-               if k not in ("name", "description", "robot")}
-    text = json.dumps(physics, sort_keys=True, separators=(",", ":"), allow_nan=False)
-    return {"scenario_sha256": hashlib.sha256(text.encode()).hexdigest()[:16],
+    return {"scenario_sha256": physics_digest(scenario),
             "spacing_mm": scenario.tissue.spacing_mm,
             "needle_spacing_mm": scenario.tissue.needle_spacing_mm,
             "step_rad": scenario.needle.step_rad,

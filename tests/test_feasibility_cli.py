@@ -60,7 +60,8 @@ def test_scene_out_reproduces_the_checked_needle_poses(tmp_path, monkeypatch, ca
         centre_offset.append(np.linalg.norm(data.site_xpos[centre]
                                             - waypoint["needle_centre_world_m"]))
         tip_offset.append(np.linalg.norm(data.site_xpos[tip] - waypoint["needle_tip_world_m"]))
-    assert len(centre_offset) == 5 * len(load_result(stored).steps) + 1
+    # every executed pose (the creep poses a later step replaced included), from the entry
+    assert len(centre_offset) == 5 * len(load_result(stored).path) + 1
     assert max(centre_offset) < 1e-6 and max(tip_offset) < 1e-6
     # The needle is the scenario's (SH): tip 8.88 mm from the centre.
     assert np.linalg.norm(data.site_xpos[tip] - data.site_xpos[centre]) == pytest.approx(

@@ -15,7 +15,7 @@ import numpy as np
 
 from stitchsim.needle_path import NeedlePath
 from stitchsim.rkpm.shape import RKShapeFunctions
-from stitchsim.scenario import Scenario
+from stitchsim.scenario import Scenario, physics_digest
 
 
 @dataclass
@@ -286,6 +286,7 @@ class InsertionResult:
     def to_dict(self) -> dict[str, Any]:
         out = {
             "scenario": self.scenario.name,
+            "scenario_sha256": physics_digest(self.scenario),
             "scenario_file": self.scenario.source,
             "plan": self.plan,
             "exit_error_mm": self.exit_error_mm,

@@ -704,11 +704,13 @@ def result_scene(result, config: RobotConfig | None = None) -> RobotScene:
 def check_result_feasibility(
     result, config: RobotConfig | None = None, scene: RobotScene | None = None
 ) -> tuple[FeasibilityReport, JointTrajectory]:
-    """check_feasibility of an insertion result's stitch (with its needle loads for the
-    replay) on result_scene(result, config), or on ``scene`` if given."""
-    from stitchsim.robot.stitch import stitch_from_result
+    """check_feasibility of an insertion result's executed path (every pose the needle
+    went through, ``along_path``: the creep poses a later step replaced included; with the
+    needle loads for the replay) on result_scene(result, config), or on ``scene`` if
+    given."""
+    from stitchsim.robot.stitch import along_path, stitch_from_result
 
-    stitch = stitch_from_result(result, with_loads=True)
+    stitch = along_path(stitch_from_result(result, with_loads=True), result.path)
     scene = scene or result_scene(result, config)
     return check_feasibility(stitch, scene.block, scene.config, scene=scene)
 

@@ -276,14 +276,66 @@ def stitch_from_result(result, with_loads: bool = False) -> Stitch:
     return Stitch(theta, centre, force, moment, **extra)
 
 
-def stitch_from_result_dict(data: Any, scenario, source: str, with_loads: bool = True
-                            ) -> Stitch:
+#: A path pose is a step record's pose when they agree to this (mm and rad).
+POSE_MATCH_TOL = 1e-9
+
+
+def along_path(stitch: Stitch, path) -> Stitch:
+    """``stitch`` (entry pose, then one pose per step record) on the poses the needle went
+    through: the entry pose, then every pose of the executed ``path`` (a ``NeedlePath``:
+    each accepted cut and creep pose, the creep poses a later step replaced included, and
+    the exit pose), so that none of them goes unchecked. The needle never turns back (as in
+    the step records, ``InsertionLoop._record``): a path angle behind the one before it (the
+    exit point can lie a little behind the last tip where the surface tents over it) is held
+    at that one. Loads and grasp forces: a pose the records hold takes its record's; one
+    that a later step replaced takes that step's (the next record's), and the exit pose the
+    last record's."""
+    theta, centre = stitch.theta_rad[1:], stitch.centre_mm[1:]
+    turn = np.sign(stitch.theta_rad[-1] - stitch.theta_rad[0])
+    path_theta = np.array(path.theta_rad, dtype=float)
+    for k in range(1, path_theta.size):
+        if turn * (path_theta[k] - path_theta[k - 1]) < 0:
+            path_theta[k] = path_theta[k - 1]
+    index: list[int | None] = []
+    first = 0
+    for k in range(len(path)):
+        match = next((m for m in range(first, len(theta))
+                      if abs(theta[m] - path_theta[k]) <= POSE_MATCH_TOL
+                      and np.abs(centre[m] - path.centre_mm[k]).max() <= POSE_MATCH_TOL),
+                     None)
+        index.append(match)
+        if match is not None:
+            first = match + 1
+    filled, later = [0] * len(index), len(theta) - 1
+    for k in range(len(index) - 1, -1, -1):  # unmatched: the next record's
+        later = index[k] if index[k] is not None else later
+        filled[k] = later + 1  # + 1: row 0 of the stitch is the entry pose
+
+    def rows(values):
+        return None if values is None else np.vstack([values[:1], values[filled]])
+
+    moment = stitch.needle_moment_Nmm
+    grasp = None
+    if stitch.grasp_centre_mm is not None and path.grasp is not None:
+        grasp = np.vstack([stitch.grasp_centre_mm[:1], path.grasp.centre_mm])
+    return Stitch(np.concatenate([stitch.theta_rad[:1], path_theta]),
+                  np.vstack([stitch.centre_mm[:1], path.centre_mm]),
+                  rows(stitch.needle_force_N),
+                  None if moment is None else np.concatenate([moment[:1], moment[filled]]),
+                  nominal_step_rad=stitch.nominal_step_rad, radius_mm=stitch.radius_mm,
+                  grasp_centre_mm=grasp, grasp_force_N=rows(stitch.grasp_force_N),
+                  grasp_width_mm=stitch.grasp_width_mm)
+
+
+def stitch_from_result_dict(data: Any, scenario, source: str, with_loads: bool = True,
+                            executed: bool = False) -> Stitch:
     """stitch_from_result for a result written as JSON (``InsertionResult.to_dict()``, e.g.
     ``stitchsim run --json``; extra top-level keys are ignored) of ``scenario``: the needle
     poses of its ``steps``, the loads, and the grasp of ``path.grasp`` if any. The entry
-    point is the scenario's (the JSON has no track). InputError (one line naming
-    ``source``) for a file that is not such a result or is of another scenario."""
-    from stitchsim.needle_path import GraspPath
+    point is the scenario's (the JSON has no track). ``executed``: on the executed path
+    (``along_path``) where the JSON has one. InputError (one line naming ``source``) for a
+    file that is not such a result or is of another scenario."""
+    from stitchsim.needle_path import GraspPath, NeedlePath
 
     if not isinstance(data, dict):
         raise InputError(f"{source}: not a stitchsim result (a JSON object is expected)")
@@ -292,6 +344,14 @@ def stitch_from_result_dict(data: Any, scenario, source: str, with_loads: bool =
         name, data = name.get("name"), data.get("result", {})
     if name is not None and name != scenario.name:
         raise InputError(f"{source}: a result of scenario {name!r}, not {scenario.name!r}")
+    digest = data.get("scenario_sha256")
+    if digest is not None:
+        from stitchsim.scenario import physics_digest
+
+        if digest != physics_digest(scenario):
+            raise InputError(f"{source}: a result of another scenario than {scenario.source} "
+                             f"(same name {scenario.name!r}, other physics: scenario_sha256 "
+                             f"{digest}, not {physics_digest(scenario)})")
     try:
         steps = data["steps"]
         sc = scenario
@@ -310,8 +370,13 @@ def stitch_from_result_dict(data: Any, scenario, source: str, with_loads: bool =
                 [grasp.reference_mm] + [np.asarray(s["grasp_centre_mm"], dtype=float)
                                         for s in steps])
             extra["grasp_width_mm"] = grasp.width_mm
+        path = NeedlePath.from_dict(data["path"]) if executed and data.get("path") else None
+
+        def on_path(stitch: Stitch) -> Stitch:
+            return stitch if path is None else along_path(stitch, path)
+
         if not with_loads:
-            return Stitch(theta, centre, **extra)
+            return on_path(Stitch(theta, centre, **extra))
         force = np.vstack([np.zeros(2)] + [np.asarray(s["needle_force_N"], dtype=float)
                                            for s in steps])
         moment = np.array([0.0] + [float(s["needle_moment_Nmm"]) for s in steps])
@@ -319,7 +384,7 @@ def stitch_from_result_dict(data: Any, scenario, source: str, with_loads: bool =
             extra["grasp_force_N"] = np.vstack(
                 [np.zeros(2)] + [np.asarray(s.get("grasp_force_N", [0.0, 0.0]), dtype=float)
                                  for s in steps])
-        return Stitch(theta, centre, force, moment, **extra)
+        return on_path(Stitch(theta, centre, force, moment, **extra))
     except InputError:
         raise
     except (KeyError, TypeError, ValueError, AttributeError) as exc:

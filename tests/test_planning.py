@@ -37,12 +37,16 @@ THIN_LIMIT = ("on the thin, cantilevered objects the strip sags under the needle
               "(see README, Limitations)")
 
 
+#: The known miss on the thin objects: the target assertion, never a crash (a TypeError or a
+#: ConvergenceError is a failure, not the expected miss).
+THIN_MISS = pytest.mark.xfail(strict=True, raises=AssertionError, reason=THIN_LIMIT)
+
+
 @pytest.mark.parametrize("name", [
     "block_10x10",
     pytest.param("block_5x10", marks=pytest.mark.slow),
-    pytest.param("block_4x10", marks=[pytest.mark.slow,
-                                      pytest.mark.xfail(strict=True, reason=THIN_LIMIT)]),
-    pytest.param("block_3x10", marks=pytest.mark.xfail(strict=True, reason=THIN_LIMIT)),
+    pytest.param("block_4x10", marks=[pytest.mark.slow, THIN_MISS]),
+    pytest.param("block_3x10", marks=THIN_MISS),
 ])
 def test_open_loop_beats_unplanned_and_meets_the_target(name):
     s = paper(name)

@@ -725,6 +725,13 @@ def _setup_feasibility(p: argparse.ArgumentParser) -> None:
                    help="the MJCF scene the check was made in (arm base, tissue block, needle "
                         "as built for this scenario), one self-contained file")
     p.add_argument("--quiet", action="store_true")
+    # unset unless given: with --from-result they would be ignored, so they are refused
+    p.set_defaults(plan=None, noise_mm=None)
+
+
+#: What --from-result already fixed: the options that would contradict it.
+_STORED_RESULT_FIXES = (("plan", "--plan"), ("true_tissue", "--true-tissue"),
+                        ("perturb", "--perturb"), ("noise_mm", "--noise-mm"))
 
 
 @command("feasibility", "can the robot arm execute the stitch? (mink IK + replay)",
@@ -747,6 +754,13 @@ def cmd_feasibility(args: argparse.Namespace) -> int:
     from stitchsim.runner import run_plan
     from stitchsim.scenario import load_scenario, physics_difference
 
+    if args.from_result is not None:
+        given = [flag for name, flag in _STORED_RESULT_FIXES if getattr(args, name) is not None]
+        if given:
+            raise InputError(f"--from-result and {given[0]}: the stored result is already "
+                             f"simulated (its plan, tissue and noise); give one of them")
+    plan = args.plan or "none"
+    noise_mm = 0.0 if args.noise_mm is None else args.noise_mm
     scenario = load_scenario(args.scenario)
     true = _true_tissue(args, scenario)
     for out in (args.json, args.trajectory, args.scene_out):
@@ -784,9 +798,9 @@ def cmd_feasibility(args: argparse.Namespace) -> int:
                                  f"({result.scenario.source}), not of {args.scenario}: "
                                  f"{differs}")
         else:
-            with _bar(f"{scenario.name} [{args.plan}]", args.quiet) as bar:
-                result = run_plan(scenario, args.plan, progress=bar, true_tissue=true,
-                                  noise_mm=args.noise_mm)
+            with _bar(f"{scenario.name} [{plan}]", args.quiet) as bar:
+                result = run_plan(scenario, plan, progress=bar, true_tissue=true,
+                                  noise_mm=noise_mm)
         scene = result_scene(result, config)
         report, trajectory = check_result_feasibility(result, scene=scene)
         exit_error, scenario_name, plan_name = (result.exit_error_mm, result.scenario.name,

@@ -94,3 +94,44 @@ def test_the_replayed_needle_never_turns_back():
     assert executed.theta_rad[-1] == result.steps[-1].theta_rad
     assert np.array_equal(executed.needle_force_N[-1], stitch_from_result(
         result, with_loads=True).needle_force_N[-1])
+
+
+@pytest.mark.parametrize("option", [["--plan", "open-loop"], ["--plan", "none"],
+                                    ["--perturb", "lam=+0.3"], ["--noise-mm", "0.1"],
+                                    ["--noise-mm", "0"],
+                                    ["--true-tissue", "scenarios/block_3x10.toml"]])
+def test_options_that_contradict_a_stored_result_are_refused(tmp_path, capsys, monkeypatch,
+                                                             option):
+    import stitchsim.runner as runner
+
+    def no_work(*args, **kwargs):
+        raise AssertionError("simulated although the options contradict each other")
+
+    monkeypatch.setattr(runner, "run_plan", no_work)
+    monkeypatch.setattr(feasibility, "check_feasibility", no_work)
+    stored = tmp_path / "r.json"
+    stored.write_text("{}")
+    rc = main(["feasibility", str(ROOT / "scenarios/block_3x10.toml"), "--from-result",
+               str(stored), *option, "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1
+    assert "--from-result" in err[0] and option[0] in err[0]
+
+
+def test_without_a_stored_result_the_plan_options_still_apply(monkeypatch, capsys):
+    import stitchsim.runner as runner
+
+    seen = {}
+
+    def capture(scenario, plan, **kwargs):
+        seen.update(plan=plan, noise_mm=kwargs["noise_mm"])
+        raise AssertionError("captured")
+
+    monkeypatch.setattr(runner, "run_plan", capture)
+    with pytest.raises(AssertionError, match="captured"):
+        main(["feasibility", str(ROOT / "scenarios/block_3x10.toml"), "--quiet"])
+    assert seen == {"plan": "none", "noise_mm": 0.0}
+    with pytest.raises(AssertionError, match="captured"):
+        main(["feasibility", str(ROOT / "scenarios/block_3x10.toml"), "--plan", "closed-loop",
+              "--noise-mm", "0.2", "--quiet"])
+    assert seen == {"plan": "closed-loop", "noise_mm": 0.2}

@@ -19,7 +19,8 @@ import numpy as np
 from stitchsim.errors import InputError
 from stitchsim.files import atomic_write_bytes
 
-__all__ = ["atomic_write_bytes", "check_writable", "load_result", "save_result", "write_json"]
+__all__ = ["atomic_write_bytes", "check_stored_numbers", "check_writable", "load_result",
+           "save_result", "write_json"]
 
 FORMAT_VERSION = 2  # 2: the displacement field and the needle path; no model rebuild
 
@@ -99,12 +100,14 @@ def load_result(path: str | Path):
     """Read a result stored by ``save_result``, or the chosen plan of a ``plan-stitch
     --json`` file (its ``result_file``, next to it); InputError for a missing or foreign
     file."""
+    import zipfile
+
     from stitchsim.insertion import DisplacementField
     from stitchsim.scenario import scenario_from_dict
 
     path = Path(path)
     if path.suffix == ".json":
-        return load_result(_result_file_of(path))
+        path = _result_file_of(path)
     try:
         with np.load(path) as data:
             meta = json.loads(bytes(data["meta"]).decode())
@@ -115,23 +118,90 @@ def load_result(path: str | Path):
             track_def = data["track_deformed_mm"]
     except FileNotFoundError:
         raise InputError(f"{path}: file not found") from None
-    except (OSError, KeyError, ValueError) as exc:
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        # a truncated file, another array under a name, a meta that is no JSON
         raise InputError(
             f"{path}: not a stitchsim result file ({exc.__class__.__name__})") from None
+    if not isinstance(meta, dict):
+        raise InputError(f"{path}: not a stitchsim result file (its meta is no JSON object)")
     if meta.get("format") != FORMAT_VERSION:
         raise InputError(f"{path}: result format {meta.get('format')!r} is not supported "
                          f"(expected {FORMAT_VERSION}; re-run the insertion)")
-    scenario = scenario_from_dict(meta["scenario"], meta.get("scenario_source", str(path)))
+    for key in ("scenario", "result"):
+        if not isinstance(meta.get(key), dict):
+            raise InputError(f"{path}: damaged result file ({key}: missing or not an object)")
     r = meta["result"]
+    check_stored_numbers(path, r, "result")
+    check_stored_numbers(path, meta.get("report"), "report")
     try:
-        field = DisplacementField(particles, dilation, coefficients)
-    except ValueError as exc:
-        raise InputError(f"{path}: {exc}") from None
+        scenario = scenario_from_dict(meta["scenario"], str(meta.get("scenario_source",
+                                                                     path)))
+    except InputError as exc:
+        raise InputError(f"{path}: damaged result file (its scenario: {exc})") from None
+    _check_stored_arrays(path, particles, dilation, coefficients, track_ref, track_def,
+                         r.get("steps"))
+    field = DisplacementField(particles, dilation, coefficients)
     try:
         return _result_from_meta(path, meta, r, scenario, field, track_ref, track_def)
-    except (KeyError, TypeError, ValueError) as exc:
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
         raise InputError(f"{path}: damaged result file ({exc.__class__.__name__}: "
                          f"{exc})") from None
+
+
+#: The largest magnitude a number of a stored result may have (mm, N, N mm, rad, s): far
+#: beyond any insertion's, far below where arithmetic on it overflows.
+STORED_NUMBER_MAX = 1e6
+
+
+def check_stored_numbers(path: str | Path, value: Any, where: str) -> None:
+    """InputError naming ``path`` and the field for a non-finite or huge number anywhere in
+    the stored JSON ``value``."""
+    if isinstance(value, bool) or value is None or isinstance(value, str):
+        return
+    if isinstance(value, (int, float)):
+        if not (math.isfinite(value) and abs(value) <= STORED_NUMBER_MAX):
+            raise InputError(f"{path}: damaged result file ({where}: {value!r}, a stored "
+                             f"number must be finite and at most {STORED_NUMBER_MAX:g} in "
+                             f"magnitude)")
+        return
+    if isinstance(value, dict):
+        for key, item in value.items():
+            check_stored_numbers(path, item, f"{where}.{key}")
+    elif isinstance(value, list):
+        for k, item in enumerate(value):
+            check_stored_numbers(path, item, f"{where}[{k}]")
+
+
+def _check_stored_arrays(path: Path, particles, dilation, coefficients, track_ref,
+                         track_def, steps: Any) -> None:
+    """InputError naming ``path`` unless the stored arrays are a displacement field of one
+    state per step and the entry (``len(steps) + 1``), with finite particles and
+    coefficients, positive dilations and finite (k, 2) tracks."""
+    def damaged(what: str) -> InputError:
+        return InputError(f"{path}: damaged result file ({what})")
+
+    arrays = {"particles": particles, "dilation": dilation, "coefficients": coefficients,
+              "track_reference_mm": track_ref, "track_deformed_mm": track_def}
+    for name, array in arrays.items():
+        if array.dtype.kind not in "fiu":
+            raise damaged(f"{name}: {array.dtype} array, not numbers")
+        if not np.all(np.isfinite(array)) or np.any(np.abs(array) > STORED_NUMBER_MAX):
+            raise damaged(f"{name}: a non-finite or huge value")
+    n = len(particles)
+    if particles.ndim != 2 or particles.shape[1] != 2 or n == 0:
+        raise damaged(f"particles: shape {particles.shape}, not (N, 2)")
+    if dilation.shape != (n,) or not np.all(dilation > 0):
+        raise damaged(f"dilation: shape {dilation.shape} or values not (N,) > 0")
+    if not isinstance(steps, list) or not steps:
+        raise damaged("result.steps: missing or empty")
+    expected = (len(steps) + 1, n, 2)
+    if coefficients.shape != expected:
+        raise damaged(f"coefficients: shape {coefficients.shape}, not {expected} (one field "
+                      f"per step and the entry)")
+    for name in ("track_reference_mm", "track_deformed_mm"):
+        array = arrays[name]
+        if array.ndim != 2 or array.shape[1] != 2 or len(array) == 0:
+            raise damaged(f"{name}: shape {array.shape}, not (k, 2)")
 
 
 def _result_file_of(path: Path) -> Path:
@@ -145,6 +215,8 @@ def _result_file_of(path: Path) -> Path:
     name = data.get("result_file") if isinstance(data, dict) else None
     if not isinstance(name, str) or not name:
         raise InputError(f"{path}: result_file: missing (not a plan-stitch JSON file)")
+    if Path(name).suffix.lower() != ".npz":
+        raise InputError(f"{path}: result_file: {name!r} is not a stored result (.npz)")
     return path.parent / name
 
 

@@ -352,6 +352,9 @@ def stitch_from_result_dict(data: Any, scenario, source: str, with_loads: bool =
             raise InputError(f"{source}: a result of another scenario than {scenario.source} "
                              f"(same name {scenario.name!r}, other physics: scenario_sha256 "
                              f"{digest}, not {physics_digest(scenario)})")
+    from stitchsim.results import check_stored_numbers
+
+    check_stored_numbers(source, data, "result")
     try:
         steps = data["steps"]
         sc = scenario
@@ -385,8 +388,10 @@ def stitch_from_result_dict(data: Any, scenario, source: str, with_loads: bool =
                 [np.zeros(2)] + [np.asarray(s.get("grasp_force_N", [0.0, 0.0]), dtype=float)
                                  for s in steps])
         return on_path(Stitch(theta, centre, force, moment, **extra))
-    except InputError:
-        raise
+    except InputError as exc:
+        text = str(exc)
+        raise (exc if text.startswith(f"{source}:") else
+               InputError(f"{source}: not a usable stitchsim result ({text})")) from None
     except (KeyError, TypeError, ValueError, AttributeError) as exc:
         raise InputError(f"{source}: not a stitchsim result ({exc.__class__.__name__}: "
                          f"{exc})") from None

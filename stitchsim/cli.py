@@ -910,8 +910,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 0
+    from stitchsim.pool import sigterm_as_interrupt
+
     try:
-        with warnings.catch_warnings(), np.errstate(all="ignore"):
+        # SIGTERM is Ctrl-C: one line, no partial file (atomic writes), no child left
+        with sigterm_as_interrupt(), warnings.catch_warnings(), np.errstate(all="ignore"):
             warnings.simplefilter("ignore", RuntimeWarning)
             check_options(parser.commands[args.command], args)
             return int(args.func(args) or 0)

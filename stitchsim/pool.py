@@ -36,7 +36,8 @@ What every worker process does (the initializer, before its first job):
   worker holding its files or locks;
 * ignores SIGINT: Ctrl-C reaches the whole process group, and the parent decides.
 
-The parent: within ``process_pool`` and the map calls, SIGTERM raises ``KeyboardInterrupt``
+The parent: within ``process_pool`` and the map calls (and in every ``stitchsim`` command:
+``cli.main``), SIGTERM raises ``KeyboardInterrupt``
 (main thread only; the previous handler is restored afterwards). Leaving ``process_pool``
 by any exception (Ctrl-C, SIGTERM, a job's error, closing a map iterator early) cancels the
 pending jobs and kills the running workers at once, without waiting for their jobs; a

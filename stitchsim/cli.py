@@ -579,10 +579,13 @@ def cmd_plan_stitch(args: argparse.Namespace) -> int:
         print(f"  {outcome.line()}")
     c = plan.chosen
     load = c.result.tissue_load if c.result is not None else None
-    print(f"chosen: {c.strategy}: exit error "
-          + ("-" if c.exit_error_mm is None else f"{c.exit_error_mm:.4f} mm")
-          + ("" if c.grasp_force_N is None else f", grasp force {c.grasp_force_N:.3f} N")
-          + f", {plan.insertions} insertion{'' if plan.insertions == 1 else 's'} in all")
+    count = f"{plan.insertions} insertion{'' if plan.insertions == 1 else 's'} in all"
+    if plan.all_failed:
+        print(f"chosen: none (every strategy failed), {count}")
+    else:
+        print(f"chosen: {c.strategy}: exit error {c.exit_error_mm:.4f} mm"
+              + ("" if c.grasp_force_N is None else f", grasp force {c.grasp_force_N:.3f} N")
+              + f", {count}")
     if load is not None:
         print(f"  tissue: peak displacement {load.peak_displacement_mm:.2f} mm, largest "
               f"stretch {load.max_principal_stretch:.3f}, smallest det F "

@@ -102,6 +102,8 @@ class StitchPlan:
     tol_mm: float
     chosen: Outcome
     tried: list[Outcome] = field(default_factory=list)
+    #: why the search stopped short of the grasp strategies ("" if it did not)
+    remark: str = ""
 
     @property
     def met(self) -> bool:
@@ -122,12 +124,18 @@ class StitchPlan:
         if self.met:
             return f"{self.chosen.strategy} meets {self.tol_mm} mm"
         c = self.chosen
+        remark = f"; {self.remark}" if self.remark else ""
         if c.exit_error_mm is None:
-            return f"no strategy tried meets {self.tol_mm} mm; all failed ({c.note})"
+            return f"no strategy tried meets {self.tol_mm} mm; all failed ({c.note}){remark}"
         limit = over_force_limit(c.grasp, c.grasp_force_N)
         return (f"no strategy tried meets {self.tol_mm} mm; the best is "
                 f"{c.strategy} with {c.exit_error_mm:.4f} mm"
-                + (f", but its {limit}" if limit else ""))
+                + (f", but its {limit}" if limit else "") + remark)
+
+    @property
+    def all_failed(self) -> bool:
+        """True if no strategy tried gave an insertion (every one failed)."""
+        return self.chosen.result is None
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON of ``plan-stitch``: the chosen strategy, its error, grasp and plan
@@ -235,6 +243,12 @@ def plan_stitch(scenario: Scenario, *, tol_mm: float = DEFAULT_TOL_MM, grasp: bo
         if not grasp:
             return done(best_outcome(tried))
     candidates = [scenario.grasp] if scenario.grasp is not None else grasp_candidates(scenario)
+    if not candidates:
+        remark = (f"no grasp candidate fits: {DEFAULT_JAW_WIDTH_MM:g} mm jaws "
+                  f"{', '.join(f'{g:g}' for g in GRASP_CLEARANCES_MM)} mm beside the exit "
+                  f"point (x = {scenario.desired_exit_mm[0]:.2f} mm) lie off the top edge")
+        say(remark)
+        return StitchPlan(scenario, tol_mm, best_outcome(tried), tried, remark)
     grasped: list[Outcome] = []
     for spec in candidates:
         say(f"grasp at {spec.position_mm:.2f} mm, {_motion(spec)}, aim rule ...")

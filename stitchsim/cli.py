@@ -14,6 +14,7 @@ this module alone words them as the command-line flags (``--noise-mm: ...``,
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import warnings
 from collections.abc import Callable
@@ -145,6 +146,92 @@ def check_options(parser: argparse.ArgumentParser, args: argparse.Namespace) -> 
         for v in value if isinstance(value, list) else [value]:
             if isinstance(v, str) and not v.strip():
                 raise InputError(flag, None, "empty (give a value, or leave the option out)")
+
+
+#: Options (dest) naming a file a command reads; what it writes must never be one of them.
+INPUT_FILE_OPTIONS = ("scenario", "spec", "true_tissue", "from_result", "verdicts")
+#: Options (dest) naming a file a command writes (calibrate's --write edits scenario files
+#: on purpose and sweep's --plot is a folder: not here).
+OUTPUT_FILE_OPTIONS = ("json", "save_result", "markdown", "trajectory", "scene_out",
+                       "output", "write", "plot")
+
+
+def _is_stitchsim_result(path: Path) -> bool:
+    """True if ``path`` is a stored result (an .npz with the result's meta array)."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as archive:
+            return "meta.npy" in archive.namelist()
+    except (OSError, zipfile.BadZipFile):
+        return False
+
+
+def output_files(command_name: str, args: argparse.Namespace) -> list[tuple[str, Path]]:
+    """(flag, path) of every file the command will write, the .npz that plan-stitch writes
+    beside its --json included."""
+    outputs = []
+    for dest in OUTPUT_FILE_OPTIONS:
+        if command_name == "calibrate" and dest == "write":
+            continue
+        if command_name in ("sweep", "demo") and dest == "plot":
+            continue
+        value = getattr(args, dest, None)
+        for v in value if isinstance(value, list) else [value]:
+            if isinstance(v, str) and v:
+                outputs.append((f"--{dest.replace('_', '-')}", Path(v)))
+    if command_name == "plan-stitch" and getattr(args, "json", None):
+        outputs.append(("--json (its stored result beside it)",
+                        Path(args.json).with_suffix(".npz")))
+    return outputs
+
+
+def input_files(args: argparse.Namespace) -> list[tuple[str, Path]]:
+    """(flag, path) of every file the command reads (a plan-stitch JSON's stored result
+    included)."""
+    import json
+
+    inputs = []
+    for dest in INPUT_FILE_OPTIONS:
+        value = getattr(args, dest, None)
+        flag = dest if dest in ("scenario", "spec") else f"--{dest.replace('_', '-')}"
+        for v in value if isinstance(value, list) else [value]:
+            if not (isinstance(v, str) and v):
+                continue
+            inputs.append((flag, Path(v)))
+            if dest == "from_result" and Path(v).suffix == ".json":
+                try:
+                    name = json.loads(Path(v).read_text()).get("result_file")
+                except (OSError, ValueError, AttributeError):
+                    continue
+                if isinstance(name, str) and name:
+                    inputs.append((f"{flag} (its result_file)", Path(v).parent / name))
+    return inputs
+
+
+def check_paths(command_name: str, args: argparse.Namespace) -> None:
+    """InputError, before any work, for an output that is a folder, is one of the command's
+    inputs, is also another output, or (plan-stitch's .npz beside --json) would overwrite a
+    file that is not a stitchsim result: inputs the tool did not write are never changed."""
+    def key(path: Path) -> str:
+        return os.path.realpath(path)
+
+    inputs = {key(path): (flag, path) for flag, path in input_files(args)}
+    written: dict[str, str] = {}
+    for flag, path in output_files(command_name, args):
+        if path.is_dir():
+            raise InputError(f"{flag}: {path}: is a directory")
+        k = key(path)
+        if k in inputs:
+            raise InputError(f"{flag}: {path}: is the input {inputs[k][0]} ({inputs[k][1]}); "
+                             "an input is never overwritten")
+        if k in written:
+            raise InputError(f"{flag}: {path}: also written as {written[k]}; give two files")
+        written[k] = flag
+        if flag.startswith("--json (") and path.exists() and not _is_stitchsim_result(path):
+            raise InputError(f"--json: {path} exists beside it and is not a stitchsim "
+                             "result; it is never overwritten (move it, or name another "
+                             "--json)")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -920,6 +1007,7 @@ def main(argv: list[str] | None = None) -> int:
         with sigterm_as_interrupt(), warnings.catch_warnings(), np.errstate(all="ignore"):
             warnings.simplefilter("ignore", RuntimeWarning)
             check_options(parser.commands[args.command], args)
+            check_paths(args.command, args)
             return int(args.func(args) or 0)
     except InputError as exc:
         print(f"stitchsim: error: {error_line(exc)}", file=sys.stderr)

@@ -839,7 +839,12 @@ def cmd_feasibility(args: argparse.Namespace) -> int:
         feasibility_scene,
         result_scene,
     )
-    from stitchsim.robot.scene import NeedleGeometry, TissueBlock, write_scene_xml
+    from stitchsim.robot.scene import (
+        NeedleGeometry,
+        TissueBlock,
+        check_scenario_scene,
+        write_scene_xml,
+    )
     from stitchsim.robot.stitch import stitch_from_result_dict
     from stitchsim.runner import run_plan
     from stitchsim.scenario import load_scenario, physics_difference
@@ -888,6 +893,8 @@ def cmd_feasibility(args: argparse.Namespace) -> int:
                                  f"({result.scenario.source}), not of {args.scenario}: "
                                  f"{differs}")
         else:
+            # the placement and the arm file are checked before the insertion, not after
+            check_scenario_scene(scenario, config, with_grasper=scenario.grasp is not None)
             with _bar(f"{scenario.name} [{plan}]", args.quiet) as bar:
                 result = run_plan(scenario, plan, progress=bar, true_tissue=true,
                                   noise_mm=noise_mm)

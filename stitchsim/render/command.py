@@ -166,6 +166,10 @@ def cmd_render(args: argparse.Namespace) -> int:
                 raise InputError(f"--step: must be in [0, {len(result.steps)}] (the stored "
                                  f"result has {len(result.steps)} steps), got {args.step}")
     check_gl_context()
+    from stitchsim.robot.scene import check_scenario_scene
+
+    # the arms' placement and arm file before any simulation (the views build the scene)
+    check_scenario_scene(scenario, with_grasper=any(grasp for _, grasp in plans))
 
     show = None if not args.quiet else False
     results = []

@@ -360,9 +360,14 @@ def load_scene_spec(arm_file: str | None = None) -> mujoco.MjSpec:
         raise RuntimeError(f"{SCENE_TEMPLATE_FILE} no longer contains {ARM_INCLUDE}")
     text = text.replace(ARM_INCLUDE, f'<include file="{arm_path}"/>')
     try:
-        return mujoco.MjSpec.from_string(text)
+        spec = mujoco.MjSpec.from_string(text)
     except ValueError as exc:
-        raise InputError(f"robot.arm_file: {arm_path}: {exc}") from exc
+        raise InputError(f"robot.arm_file: {arm_path}: not an MJCF arm ("
+                         f"{' '.join(str(exc).split())})") from None
+    if spec.body("base") is None:
+        raise InputError(f"robot.arm_file: {arm_path}: no body 'base' (an arm file keeps the "
+                         f"contract at the top of {ARM_FILE.name})")
+    return spec
 
 
 def _set_quat(element: mujoco.MjsBody | mujoco.MjsCamera, quat: NDArray[np.float64]) -> None:
@@ -523,7 +528,12 @@ def _place_grasper(
         config.base_offset_mm, base_rotation_in_tissue(config.base_yaw_deg))
     if position[2] < 0.0:
         raise InputError(f"{field_name}: the base would be {-position[2]:.3f} m below the floor")
-    arm_spec = mujoco.MjSpec.from_file(str(Path(arm_file).resolve() if arm_file else ARM_FILE))
+    arm_path = Path(arm_file).resolve() if arm_file else ARM_FILE
+    try:
+        arm_spec = mujoco.MjSpec.from_file(str(arm_path))
+    except ValueError as exc:
+        raise InputError(f"robot.arm_file: {arm_path}: not an MJCF arm ("
+                         f"{' '.join(str(exc).split())})") from None
     base = spec.worldbody.add_frame().attach_body(arm_spec.body("base"), GRASPER_PREFIX, "")
     base.pos = position
     _set_quat(base, quat)
@@ -943,6 +953,20 @@ def build_scenario_scene(
         needle=NeedleGeometry.of(scenario.needle),
         grasp_width_mm=grasp_width_mm,
     )
+
+
+def check_scenario_scene(scenario: Any, config: RobotConfig | None = None,
+                         with_grasper: bool = False) -> None:
+    """Build (and drop) the scenario's robot scene, so that a bad placement (an arm base
+    below the floor, a grasper base inside the table) or an arm file that is no MJCF arm is
+    an InputError before any simulation, not after it. ``with_grasper``: the second arm too
+    (a plan with a grasp), with the default jaws."""
+    from stitchsim.scenario import DEFAULT_JAW_WIDTH_MM
+
+    width = None
+    if with_grasper:
+        width = scenario.grasp.width_mm if scenario.grasp is not None else DEFAULT_JAW_WIDTH_MM
+    build_scenario_scene(scenario, config, grasp_width_mm=width)
 
 
 # (tag, attribute) -> compiled-model array (by the element's id) that holds its value.

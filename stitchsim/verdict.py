@@ -15,6 +15,7 @@ reader is given it only for a scenario with the same key, never by object name a
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -58,6 +59,26 @@ def key_mismatch(stored: dict[str, Any] | None, wanted: dict[str, Any]) -> str |
     return None
 
 
+def _finite(value: Any) -> bool:
+    return (isinstance(value, (int, float)) and not isinstance(value, bool)
+            and math.isfinite(value))
+
+
+#: What each stored field of a CentreVerdict must be.
+_VERDICT_TYPES: dict[str, Callable[[Any], bool]] = {
+    "object": lambda v: isinstance(v, str),
+    "aim_rule_mm": lambda v: v is None or (_finite(v) and v >= 0),
+    "best_mm": lambda v: v is None or (_finite(v) and v >= 0),
+    "strategy": lambda v: isinstance(v, str),
+    "insertions": lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 0,
+    "stopped": lambda v: isinstance(v, str),
+    "sensitivity": lambda v: isinstance(v, dict) and all(
+        isinstance(k, str) and _finite(x) for k, x in v.items()),
+    "reachable": lambda v: isinstance(v, bool),
+    "tol_mm": lambda v: _finite(v) and v > 0,
+}
+
+
 @dataclass(frozen=True)
 class CentreVerdict:
     """Centre-only planning on one object."""
@@ -79,8 +100,16 @@ class CentreVerdict:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> CentreVerdict:
-        return cls(**{k: data[k] for k in cls.__dataclass_fields__ if k != "key"},
-                   key=data.get("key"))
+        """The verdict stored as ``data``; ValueError naming the field whose value is not of
+        its type (so a damaged file is refused when read, not when printed)."""
+        values = {k: data[k] for k in cls.__dataclass_fields__ if k != "key"}
+        for name, value in values.items():
+            if not _VERDICT_TYPES[name](value):
+                raise ValueError(f"{values.get('object', '?')}: {name}: {value!r}")
+        key = data.get("key")
+        if key is not None and not isinstance(key, dict):
+            raise ValueError(f"{values['object']}: key: {key!r}")
+        return cls(**values, key=key)
 
     def text(self) -> str:
         if self.best_mm is None:
@@ -130,7 +159,8 @@ def read_verdicts(path: str | Path, scenarios: dict[str, Scenario]
         data = json.loads(path.read_text())
         stored = {row["object"]: CentreVerdict.from_dict(row) for row in data["objects"]}
     except (KeyError, TypeError, ValueError, AttributeError, OSError) as exc:
-        raise InputError(f"{path}: damaged verdict file ({exc.__class__.__name__})") from None
+        raise InputError(f"{path}: damaged verdict file ({exc.__class__.__name__}: "
+                         f"{' '.join(str(exc).split())[:200]})") from None
     found, refused = {}, []
     for name, scenario in scenarios.items():
         verdict = stored.get(name)

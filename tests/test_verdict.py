@@ -65,3 +65,36 @@ def test_a_verdict_without_a_key_is_refused_and_a_damaged_file_named(tmp_path):
     path.write_text('{"objects": [1, 2]}')
     with pytest.raises(InputError, match="old.json: damaged verdict file"):
         vd.read_verdicts(path, paper)
+
+
+@pytest.mark.parametrize("field,value", [("best_mm", "0.3"), ("best_mm", float("nan")),
+                                         ("sensitivity", [1.0]), ("insertions", 2.5),
+                                         ("reachable", "yes"), ("tol_mm", -1.0),
+                                         ("key", "abc")])
+def test_a_verdict_of_the_wrong_type_is_refused_when_read(tmp_path, field, value):
+    """(it used to pass the reader and break Table 1's printing after all its insertions)"""
+    paper = paper_scenarios("scenarios")
+    path = stored(tmp_path / "v.json", paper)
+    data = json.loads(path.read_text())
+    data["objects"][2][field] = value
+    path.write_text(json.dumps(data))
+    with pytest.raises(InputError, match=f"v.json: damaged verdict file .*{field}"):
+        vd.read_verdicts(path, paper)
+
+
+def test_table1_reads_a_bad_verdicts_file_before_any_insertion(tmp_path, monkeypatch,
+                                                              capsys):
+    import stitchsim.table1 as table1_module
+    from stitchsim.cli import main
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("Table 1 started before its --verdicts file was read")
+
+    monkeypatch.setattr(table1_module, "table1", refuse)
+    path = stored(tmp_path / "v.json", paper_scenarios("scenarios"))
+    data = json.loads(path.read_text())
+    data["objects"][0]["sensitivity"] = "none"
+    path.write_text(json.dumps(data))
+    rc = main(["table1", "--verdicts", str(path), "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and str(path) in err[0]

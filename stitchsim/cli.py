@@ -34,6 +34,11 @@ DEMO_FRAMES_PER_STEP = 3
 THIN_OBJECTS = ("3x10",)
 #: Most worker processes (``--workers``).
 MAX_WORKERS = 1024
+#: Largest exit-error tolerance, target or marker noise (mm; ``--tol-mm``, ``--target-mm``,
+#: ``--noise-mm``): ten times the largest unplanned error of Table 1.
+MAX_LENGTH_OPTION_MM = 50.0
+#: Largest insertion step index (``--step``; the scenario's own count is checked later).
+MAX_STEP_OPTION = 100_000
 
 #: Library (function, parameter) -> the command-line flag it comes from: how ``main`` words
 #: an InputError that a library function raised about its parameter.
@@ -98,18 +103,19 @@ def number_options() -> dict[str, dict[str, Any]]:
     from stitchsim.convergence import MAX_LEVELS
     from stitchsim.render.settings import RenderSettings
     from stitchsim.robustness import MAX_SAMPLES
+    from stitchsim.scenario import MAX_BLOCK_MM
 
     def like(cls: type, name: str, integer: bool) -> dict[str, Any]:
         rule = rule_of(cls.__dataclass_fields__[name])
         return {"gt": rule.gt, "ge": rule.ge, "lt": rule.lt, "le": rule.le, "integer": integer}
 
     return {
-        "noise_mm": {"ge": 0.0},
-        "tol_mm": {"gt": 0.0},
+        "noise_mm": {"ge": 0.0, "le": MAX_LENGTH_OPTION_MM},
+        "tol_mm": {"gt": 0.0, "le": MAX_LENGTH_OPTION_MM},
         "max_runs": {"integer": True, "ge": 1, "le": MAX_ITERATIVE_RUNS},
         "max_insertions": {"integer": True, "ge": 0, "le": MAX_OPTIMISER_INSERTIONS},
-        "target_mm": {"gt": 0.0},
-        "grasp_mm": {"ge": 0.0},
+        "target_mm": {"gt": 0.0, "le": MAX_LENGTH_OPTION_MM},
+        "grasp_mm": {"ge": 0.0, "le": MAX_BLOCK_MM},
         "samples": {"integer": True, "ge": 1, "le": MAX_SAMPLES},
         "spread": {"ge": 0.0, "lt": 1.0},
         "seed": {"integer": True, "ge": 0, "lt": 2**64},
@@ -117,7 +123,7 @@ def number_options() -> dict[str, dict[str, Any]]:
         "fps": like(RenderSettings, "fps", True),
         "frames_per_step": like(RenderSettings, "frames_per_step", True),
         "magnify": like(RenderSettings, "magnify", False),
-        "step": {"integer": True, "ge": 0},
+        "step": {"integer": True, "ge": 0, "le": MAX_STEP_OPTION},
         "levels": {"integer": True, "ge": 2, "le": MAX_LEVELS},
     }
 

@@ -116,24 +116,46 @@ MAX_PARTICLES = 60_000
 #: Most refinement levels between tissue.spacing_mm and tissue.needle_spacing_mm.
 MAX_REFINEMENT_LEVELS = 30
 
+#: Bounds of a scenario's numbers: every one has a lower and an upper bound, far outside
+#: any tissue, needle or solver setting that makes sense and inside what arithmetic on them
+#: keeps finite (a test holds every numeric field to having both).
+#: Shortest length (mm): a micrometre.
+MIN_LENGTH_MM = 1e-3
+#: Longest block side, spacing or depth (mm): a metre.
+MAX_BLOCK_MM = 1000.0
+#: Largest needle radius (mm).
+MAX_NEEDLE_RADIUS_MM = 100.0
+#: Moduli and support stiffness (MPa, MPa/mm): from far below soft tissue's (0.1 MPa) to
+#: above steel's (2e5 MPa).
+MIN_MODULUS_MPA = 1e-6
+MAX_MODULUS_MPA = 1e6
+#: Largest force, force per length or force limit (N, N/mm).
+MAX_FORCE_N = 1e4
+#: Most Newton iterations per solve.
+MAX_NEWTON_ITERATIONS = 10_000
+#: Narrowest jaws (mm).
+MIN_JAW_WIDTH_MM = 0.1
+
 #: Needle fields that ``needle.preset`` sets unless they are given explicitly.
 PRESET_FIELDS = ("radius_mm", "arc_rad", "wire_diameter_mm")
 
 
 @dataclass(frozen=True)
 class TissueSpec:
-    width_mm: float = setting(gt=0)
-    height_mm: float = setting(gt=0)
-    thickness_mm: float = setting(DEFAULT_THICKNESS_MM, gt=0)
-    lam_MPa: float = setting(PAPER_LAM_MPA, gt=0)
-    mu_MPa: float = setting(PAPER_MU_MPA, gt=0)
-    spacing_mm: float = setting(2.5, gt=0)
-    needle_spacing_mm: float = setting(0.625, gt=0)
+    #: no upper bound of their own: MAX_PARTICLES bounds them (with spacing_mm's bound)
+    width_mm: float = setting(ge=MIN_LENGTH_MM)
+    height_mm: float = setting(ge=MIN_LENGTH_MM)
+    thickness_mm: float = setting(DEFAULT_THICKNESS_MM, ge=MIN_LENGTH_MM, le=MAX_BLOCK_MM)
+    lam_MPa: float = setting(PAPER_LAM_MPA, ge=MIN_MODULUS_MPA, le=MAX_MODULUS_MPA)
+    mu_MPa: float = setting(PAPER_MU_MPA, ge=MIN_MODULUS_MPA, le=MAX_MODULUS_MPA)
+    spacing_mm: float = setting(2.5, ge=MIN_LENGTH_MM, le=MAX_BLOCK_MM)
+    needle_spacing_mm: float = setting(0.625, ge=MIN_LENGTH_MM, le=MAX_BLOCK_MM)
     dilation_factor: float = setting(DEFAULT_DILATION_FACTOR, gt=1.0, le=4.0)
     material: str = setting("svk", choices=MATERIALS)
     clamped_edge: str = setting("right", choices=("left", "right", "bottom"))
     supported_edge: str = setting("none", choices=("none", "left", "right", "bottom"))
-    support_stiffness_MPa_per_mm: float = setting(1.0, gt=0)
+    support_stiffness_MPa_per_mm: float = setting(1.0, ge=MIN_MODULUS_MPA,
+                                                  le=MAX_MODULUS_MPA)
 
 
 @dataclass(frozen=True)
@@ -141,15 +163,16 @@ class NeedleSpec:
     #: a name from ``stitchsim.needles.NEEDLE_PRESETS``; it sets radius_mm, arc_rad and
     #: wire_diameter_mm unless the file gives them
     preset: str = setting(DEFAULT_NEEDLE, choices=NEEDLE_PRESETS)
-    radius_mm: float = setting(SH_RADIUS_MM, gt=0)
+    radius_mm: float = setting(SH_RADIUS_MM, ge=MIN_LENGTH_MM, le=MAX_NEEDLE_RADIUS_MM)
     #: the needle's arc: at least a half circle, or it cannot reach from entry to exit
     arc_rad: float = setting(math.pi, ge=math.pi, lt=2 * math.pi, range_text="[pi, 2 pi)")
-    wire_diameter_mm: float = setting(NEEDLE_PRESETS[DEFAULT_NEEDLE].wire_diameter_mm, gt=0)
+    wire_diameter_mm: float = setting(NEEDLE_PRESETS[DEFAULT_NEEDLE].wire_diameter_mm,
+                                      ge=MIN_LENGTH_MM, le=MAX_NEEDLE_RADIUS_MM / 4)
     step_rad: float = setting(PAPER_STEP_RAD, gt=0, le=0.5)
-    friction_N_per_mm: float = setting(PAPER_FRICTION_N_PER_MM, ge=0)
-    cutting_force_N: float = setting(PAPER_CUTTING_FORCE_N, ge=0)
-    cutting_radius_mm: float = setting(1.5, ge=0)
-    breakthrough_mm: float = setting(0.25, ge=0)
+    friction_N_per_mm: float = setting(PAPER_FRICTION_N_PER_MM, ge=0, le=MAX_FORCE_N)
+    cutting_force_N: float = setting(PAPER_CUTTING_FORCE_N, ge=0, le=MAX_FORCE_N)
+    cutting_radius_mm: float = setting(1.5, ge=0, le=MAX_NEEDLE_RADIUS_MM)
+    breakthrough_mm: float = setting(0.25, ge=0, le=MAX_BLOCK_MM)
 
 
 @dataclass(frozen=True)
@@ -165,8 +188,8 @@ class BiteSpec:
 
 @dataclass(frozen=True)
 class SolverSpec:
-    max_newton_iterations: int = setting(30, ge=1)
-    constraint_tol_mm: float = setting(1e-9, gt=0)
+    max_newton_iterations: int = setting(30, ge=1, le=MAX_NEWTON_ITERATIONS)
+    constraint_tol_mm: float = setting(1e-9, ge=1e-15, le=0.1)
     linear_solver: str = setting("krylov", choices=("krylov", "direct"))
 
 
@@ -190,11 +213,11 @@ class GraspSpec:
     ``width_mm`` and move it by ``pull_mm`` (ramped in with the needle's turn)."""
 
     position_mm: float = setting()
-    width_mm: float = setting(DEFAULT_JAW_WIDTH_MM, gt=0)
+    width_mm: float = setting(DEFAULT_JAW_WIDTH_MM, ge=MIN_JAW_WIDTH_MM, le=MAX_BLOCK_MM)
     pull_mm: tuple[float, float] = setting((0.0, 0.0), ge=-GRASP_PULL_LIMIT_MM,
                                            le=GRASP_PULL_LIMIT_MM,
                                            what="2 numbers [x, y] in mm")
-    force_limit_N: float = setting(DEFAULT_GRASP_FORCE_LIMIT_N, gt=0)
+    force_limit_N: float = setting(DEFAULT_GRASP_FORCE_LIMIT_N, gt=0, le=MAX_FORCE_N)
 
     @property
     def holds_in_place(self) -> bool:

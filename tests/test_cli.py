@@ -50,7 +50,7 @@ def one_error_line(capsys, argv) -> str:
 @pytest.mark.parametrize("argv, line", [
     (["run", "{s}", "--noise-mm", "nan"], "--noise-mm: must be finite, got nan"),
     (["run", "{s}", "--plan", "closed-loop", "--noise-mm", "-0.1"],
-     "--noise-mm: must be >= 0, got -0.1"),
+     "--noise-mm: must be in [0, 50], got -0.1"),
     (["run", "{s}", "--tol-mm", "inf"], "--tol-mm: must be finite, got inf"),
     (["run", "{s}", "--max-runs", "100000"], "--max-runs: must be in [1, 100], got 100000"),
     (["feasibility", "{s}", "--noise-mm", "nan"], "--noise-mm: must be finite, got nan"),
@@ -74,6 +74,8 @@ def one_error_line(capsys, argv) -> str:
     (["robustness", "{s}", "--plot", ""], "--plot: empty"),
     (["feasibility", "{s}", "--trajectory", ""], "--trajectory: empty"),
     (["demo", "--out", ""], "--out: empty"),
+    (["run", "{s}", "--tol-mm", "1e300"], "--tol-mm: must be in (0, 50], got 1e+300"),
+    (["run", "{s}", "--noise-mm", "1e17"], "--noise-mm: must be in [0, 50]"),
     (["calibrate", "{s}", "--write", ""], "--write: empty"),
 ])
 def test_bad_numbers_and_empty_strings_are_one_line_before_any_work(small, capsys, argv, line):
@@ -89,6 +91,10 @@ def test_every_number_option_of_every_command_has_a_range():
         for action in command._actions:
             if action.type in (int, float):
                 assert action.dest in rules, f"{name} {action.option_strings}"
+                rule = rules[action.dest]
+                # both bounds: no number option is unbounded above (nor below)
+                assert rule.get("le") is not None or rule.get("lt") is not None, action.dest
+                assert rule.get("ge") is not None or rule.get("gt") is not None, action.dest
                 seen.add(action.dest)
     assert seen >= {"noise_mm", "tol_mm", "max_runs", "target_mm", "samples", "spread",
                     "seed", "workers", "fps", "frames_per_step", "magnify", "step"}

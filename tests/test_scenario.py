@@ -66,8 +66,9 @@ def test_counterclockwise_bite_mirrors(tmp_path):
         (VALID.replace("50.0", "true"), "tissue.height_mm", "must be a number"),
         (VALID + "[solver]\nmax_newton_iterations = 2.5\n", "solver.max_newton_iterations",
          "integer"),
-        (VALID.replace("50.0", "-3.0"), "tissue.height_mm", "must be > 0"),
-        (VALID + "[needle]\nfriction_N_per_mm = -0.1\n", "needle.friction_N_per_mm", ">= 0"),
+        (VALID.replace("50.0", "-3.0"), "tissue.height_mm", "must be >= 0.001"),
+        (VALID + "[needle]\nfriction_N_per_mm = -0.1\n", "needle.friction_N_per_mm",
+         "must be in [0, 10000]"),
         (VALID + "[bite]\ndirection = 'sideways'\n", "bite.direction", "must be one of"),
         (VALID.replace("[tissue]", "[tissue]\nmaterial = 'rubber'"), "tissue.material",
          "must be one of"),
@@ -213,7 +214,7 @@ def test_needle_preset_sets_radius_arc_and_wire(tmp_path):
     ("preset = 'XL'", "must be one of SH, CT-1"),
     ("arc_rad = 3.0", "must be in [pi, 2 pi)"),
     ("arc_rad = 6.2832", "must be in [pi, 2 pi)"),
-    ("wire_diameter_mm = 0.0", "must be > 0"),
+    ("wire_diameter_mm = 0.0", "must be in [0.001, 25]"),
     ("wire_diameter_mm = 2.5", "below a quarter of the needle radius"),
 ])
 def test_bad_needle_geometry(tmp_path, needle, what):
@@ -234,3 +235,61 @@ def test_a_scenario_without_thickness_gets_the_calibrated_one(tmp_path):
     paper = load_scenario(ROOT / "scenarios" / "block_10x10.toml")
     s = load_scenario(write(tmp_path, VALID))
     assert s.tissue.thickness_mm == paper.tissue.thickness_mm == DEFAULT_THICKNESS_MM
+
+
+#: Numeric fields bounded by a check against the block or the particle count instead of a
+#: range of their own (each has a test above or below).
+RELATIVELY_BOUNDED = {("TissueSpec", "width_mm"), ("TissueSpec", "height_mm"),
+                      ("BiteSpec", "centre_x_mm"), ("GraspSpec", "position_mm")}
+
+
+def test_every_number_of_a_scenario_has_both_bounds():
+    from stitchsim.config import rule_of
+    from stitchsim.robot.config import GrasperConfig, RobotConfig
+    from stitchsim.scenario import (
+        BiteSpec,
+        GraspSpec,
+        NeedleSpec,
+        SolverSpec,
+        TissueSpec,
+    )
+
+    unbounded = []
+    for cls in (TissueSpec, NeedleSpec, BiteSpec, SolverSpec, GraspSpec, RobotConfig,
+                GrasperConfig):
+        for f in dataclasses.fields(cls):
+            rule = rule_of(f)
+            if rule.choices is not None or f.type in ("str", "str | None", "bool"):
+                continue
+            if "float" not in str(f.type) and "int" not in str(f.type):
+                continue
+            low = rule.ge is not None or rule.gt is not None
+            high = rule.le is not None or rule.lt is not None
+            if (cls.__name__, f.name) in RELATIVELY_BOUNDED:
+                continue
+            if not (low and high):
+                unbounded.append(f"{cls.__name__}.{f.name}")
+    assert unbounded == []
+
+
+@pytest.mark.parametrize("section, line, field", [
+    ("solver", "max_newton_iterations = 100000000000000000", "solver.max_newton_iterations"),
+    ("solver", "constraint_tol_mm = 1e-300", "solver.constraint_tol_mm"),
+    ("tissue", "lam_MPa = 1e300", "tissue.lam_MPa"),
+    ("tissue", "thickness_mm = 1e-300", "tissue.thickness_mm"),
+    ("needle", "cutting_force_N = 1e300", "needle.cutting_force_N"),
+    ("needle", "radius_mm = 1e300", "needle.radius_mm"),
+])
+def test_a_number_out_of_its_bounds_is_refused_at_load(tmp_path, section, line, field):
+    text = VALID + f"[{section}]\n{line}\n" if section != "tissue" else VALID.replace(
+        "[tissue]", f"[tissue]\n{line}")
+    message = one_line_error(write(tmp_path, text))
+    assert f": {field}: must be" in message
+
+
+def test_grasp_width_and_force_limit_are_bounded(tmp_path):
+    grasp = "[grasp]\nposition_mm = 8.0\n"
+    for line, field in (("width_mm = 1e-300", "grasp.width_mm"),
+                        ("force_limit_N = 1e300", "grasp.force_limit_N")):
+        message = one_line_error(write(tmp_path, VALID + grasp + line + "\n"))
+        assert f": {field}: must be" in message

@@ -149,14 +149,75 @@ def _dask_client(address: str, workers: int | None) -> Iterator[tuple[Any, int |
                 Client(cluster) as client:
             yield client, n
         return
+    _probe_scheduler(address)
     try:
         client = Client(address, timeout=DASK_CONNECT_TIMEOUT_S)
     except (OSError, TimeoutError, ValueError) as exc:
-        raise InputError("run_sweep", "dask", f"cannot connect to {address}: {exc}") from None
+        raise InputError("run_sweep", "dask", f"cannot connect to {address}: "
+                         f"{_one_line(exc)}") from None
     try:
-        yield client, None
+        with _quiet_dask_logs():
+            yield client, None
     finally:
-        client.close()
+        with _quiet_dask_logs():
+            client.close()
+
+
+def _one_line(exc: BaseException) -> str:
+    """``exc``'s message on one line (Dask's span several)."""
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
+def _probe_scheduler(address: str) -> None:
+    """InputError unless a Dask scheduler at ``address`` answers an identity call within
+    ``DASK_CONNECT_TIMEOUT_S``: the client's connect timeout does not bound distributed's
+    handshake, so a port that accepts but never answers would hang the sweep."""
+    import asyncio
+
+    from distributed.core import rpc
+
+    async def identity() -> Any:
+        remote = rpc(address, timeout=DASK_CONNECT_TIMEOUT_S)
+        try:
+            return await remote.identity()
+        finally:
+            await remote.close_rpc()
+
+    try:
+        with _quiet_dask_logs():
+            asyncio.run(asyncio.wait_for(identity(), DASK_CONNECT_TIMEOUT_S))
+    except TimeoutError:
+        raise InputError("run_sweep", "dask", f"no answer from a Dask scheduler at {address} "
+                         f"within {DASK_CONNECT_TIMEOUT_S} s (something accepts connections "
+                         "there but does not answer)") from None
+    except (OSError, ValueError, TypeError) as exc:
+        raise InputError("run_sweep", "dask", f"cannot connect to {address}: "
+                         f"{_one_line(exc)}") from None
+
+
+#: Loggers that print Dask's reconnection attempts and tracebacks when a scheduler goes
+#: away; the sweep says what happened in one line instead.
+DASK_LOGGERS = ("distributed", "tornado", "asyncio")
+
+
+@contextmanager
+def _quiet_dask_logs() -> Iterator[None]:
+    """Within the block, Dask's (and its event loop's) log messages below CRITICAL are
+    dropped; the levels are restored afterwards."""
+    import logging
+
+    names = set(DASK_LOGGERS) | {  # Dask sets the levels of its modules' loggers itself
+        name for name in logging.root.manager.loggerDict
+        if any(name.startswith(prefix + ".") for prefix in DASK_LOGGERS)}
+    loggers = [logging.getLogger(name) for name in sorted(names)]
+    levels = [logger.level for logger in loggers]
+    for logger in loggers:
+        logger.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        for logger, level in zip(loggers, levels, strict=True):
+            logger.setLevel(level)
 
 
 # --------------------------------------------------------------------- sweep
@@ -226,7 +287,8 @@ def _run(todo: list[Variant], rows: Rows, results: ResultsFile, summary: SweepSu
                 return
             except Exception as exc:
                 left = len(todo) - summary.ran
-                raise SweepAborted(f"the workers stopped ({type(exc).__name__}: {exc}); "
+                raise SweepAborted(f"the workers stopped ({type(exc).__name__}: "
+                                   f"{_one_line(exc)}); "
                                    f"{left} variants not run; the {summary.ran} finished "
                                    f"ones are in {results.path}: rerun with --resume"
                                    ) from None

@@ -98,3 +98,22 @@ def test_table1_reads_a_bad_verdicts_file_before_any_insertion(tmp_path, monkeyp
     rc = main(["table1", "--verdicts", str(path), "--quiet"])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and str(path) in err[0]
+
+
+@pytest.mark.parametrize("objects", [
+    ("10x10", "5x10"),  # the aim rule meets it: one insertion each
+    pytest.param(("4x10", "3x10"), marks=pytest.mark.slow),  # the optimiser's 24 insertions
+])
+def test_the_stored_verdict_file_is_what_centre_verdict_computes_today(objects):
+    """docs/centre_only_verdict.json is regenerated here and must agree: a stale reference
+    (an older model's numbers, or no key) fails this test, not only Table 1's reader."""
+    paper = paper_scenarios("scenarios")
+    found, refused = vd.read_verdicts(vd.VERDICT_FILE, paper)
+    assert refused == [] and set(found) == set(paper)
+    fresh = vd.centre_verdicts({name: paper[name] for name in objects}, workers=1)
+    for verdict in fresh:
+        stored = found[verdict.object]
+        assert verdict.key == stored.key
+        assert verdict.best_mm == pytest.approx(stored.best_mm, rel=1e-9, abs=1e-12)
+        assert (verdict.strategy, verdict.reachable, verdict.insertions) == (
+            stored.strategy, stored.reachable, stored.insertions)

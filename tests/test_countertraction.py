@@ -101,8 +101,8 @@ def test_the_optimiser_corrects_a_poor_centre_path_and_never_loses_its_start():
 @pytest.mark.parametrize("grasp, problem", [
     ("position_mm = 0.5", "must lie on the top edge"),
     ("position_mm = 20.0", "overlap the bite"),
-    ("position_mm = 12.0\nwidth_mm = -1.0", "grasp.width_mm: must be > 0"),
-    ("position_mm = 12.0\nforce_limit_N = 0.0", "grasp.force_limit_N: must be > 0"),
+    ("position_mm = 12.0\nwidth_mm = -1.0", "grasp.width_mm: must be in [0.1, 1000]"),
+    ("position_mm = 12.0\nforce_limit_N = 0.0", "grasp.force_limit_N: must be in (0, 10000]"),
 ])
 def test_bad_grasp_fields_give_one_line_and_exit_2(tmp_path, grasp, problem):
     path = tmp_path / "bad.toml"

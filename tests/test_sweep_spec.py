@@ -147,7 +147,7 @@ OTHER_AXIS = '[[axis]]\nfield = "bite.centre_x_mm"\nvalues = [20.0]\n'
     (AXIS.replace("height_mm", "heigth_mm"), "axis[1].field", "unknown scenario field"),
     (AXIS.replace("tissue.", "tisue."), "axis[1].field", "unknown scenario section"),
     (AXIS.replace("30.0]", "5.0]"), "axis.tissue.height_mm.values", "rejected by the scenario"),
-    (AXIS.replace("30.0]", "-1.0]"), "axis.tissue.height_mm.values", "must be > 0"),
+    (AXIS.replace("30.0]", "-1.0]"), "axis.tissue.height_mm.values", "must be >= 0.001"),
     (AXIS.replace("30.0]", "25]"), "axis.tissue.height_mm.values", "appears twice"),
     (AXIS + "step = 1.0\n", "axis.tissue.height_mm.step", "unknown field"),
     (AXIS.replace("values = [25.0, 30.0]", "uniform = [20.0, 30.0]"), "samples", "missing"),

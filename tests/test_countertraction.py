@@ -33,14 +33,29 @@ def grasped_run():
     return simulate(small_block().with_values(**{"grasp.position_mm": 12.0}))
 
 
-def test_a_held_grasp_on_a_near_rigid_tissue_changes_nothing():
+def test_a_grasp_on_a_near_rigid_tissue_holds_its_jaws_and_changes_little_else():
+    """On a block 1000 times stiffer the jaws' material still does exactly what the grasp
+    says (held: it stays where it was, though without the grasp it moves by about 1e-3 mm;
+    pulled: it follows the jaws, which takes a large force), and the rest hardly changes.
+    A grasp constraint that holds nothing fails the first two, not only the last."""
     rigid = small_block(lam_MPa=189.151, mu_MPa=147.688)  # the paper's moduli x 1000
     alone = simulate(rigid)
     held = simulate(rigid.with_values(**{"grasp.position_mm": 12.0}))
+    jaw_ends = np.array([[10.5, 25.0], [13.5, 25.0]])
+    for step in (1, len(alone.steps) // 2, -1):
+        assert np.abs(alone.displacement(jaw_ends, step)).max() > 5e-4
+        assert np.abs(held.displacement(jaw_ends, step)).max() < 1e-12
+    assert np.linalg.norm(held.grasp_force_on_tissue_N) > 0.1  # holding it takes a force
+    pulled = simulate(rigid.with_values(**{"grasp.position_mm": 12.0,
+                                           "grasp.pull_mm": (-0.2, 0.0)}))
+    jaws_at_end = pulled.path.grasp.offsets_mm[-1]
+    assert jaws_at_end[0] < -0.15
+    assert np.allclose(pulled.displacement(jaw_ends), jaws_at_end, atol=1e-12)
+    assert np.linalg.norm(pulled.grasp_force_on_tissue_N) > 100.0  # dragging a stiff block
+    # the rest of the stiff block hardly notices a held grasp
     assert abs(held.exit_error_mm - alone.exit_error_mm) < 0.01
     points = alone.displacement_field.particles
-    change = np.abs(held.displacement(points) - alone.displacement(points)).max()
-    assert change < 0.01
+    assert np.abs(held.displacement(points) - alone.displacement(points)).max() < 0.01
 
 
 def test_clamp_needle_and_grasp_forces_balance(grasped_run):

@@ -16,7 +16,7 @@ from stitchsim.plan_stitch import grasp_candidates, grasp_outcome, least_invasiv
 from stitchsim.planning import OpenLoopPlanner
 from stitchsim.results import load_result
 from stitchsim.scenario import load_scenario, scenario_from_dict
-from stitchsim.stitch_optimiser import CentreSchedule, optimise_stitch
+from stitchsim.stitch_optimiser import DEFAULT_KNOTS, CentreSchedule, optimise_stitch
 
 
 def small_block(**tissue):
@@ -177,13 +177,31 @@ def test_countertraction_meets_the_tolerance_on_3x10_within_the_force_limit():
     assert chosen.result.tissue_load.min_jacobian > 0.5  # the strip is not folded
 
 
+def test_the_optimiser_leaves_a_plan_within_the_tolerance_as_it_is():
+    """10x10: the aim rule meets 0.05 mm, so the optimiser runs no insertion, moves no
+    parameter and hands back the aim rule's own insertion, not labelled improved."""
+    sc = load_scenario("scenarios/block_10x10.toml")
+    aim = simulate(sc, OpenLoopPlanner())
+    assert aim.exit_error_mm <= 0.05
+    opt = optimise_stitch(sc, aim, tol_mm=0.05, max_insertions=8)
+    assert opt.insertions == 0 and not opt.improved
+    assert not np.any(opt.parameters) and opt.best.exit_error_mm == aim.exit_error_mm
+    assert np.array_equal(opt.best.path.centre_mm, aim.path.centre_mm)
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["block_10x10", "block_4x10"])
-def test_the_optimiser_is_never_worse_than_the_aim_rule(name):
-    sc = load_scenario(f"scenarios/{name}.toml")
+def test_the_optimiser_improves_4x10_and_its_best_is_a_real_insertion():
+    """(replaces 'never worse than the aim rule', which held by construction: the optimiser
+    keeps its best.) On 4x10 it must find a better plan within 8 insertions (0.8118 ->
+    0.8094 mm measured; one that never moves fails), and that plan, replayed from its
+    parameters, must give the error it reports (a best it did not simulate fails)."""
+    sc = load_scenario("scenarios/block_4x10.toml")
     aim = simulate(sc, OpenLoopPlanner())
     opt = optimise_stitch(sc, aim, tol_mm=0.05, max_insertions=8)
-    assert opt.exit_error_mm <= aim.exit_error_mm
-    if aim.exit_error_mm <= 0.05:
-        assert opt.insertions == 0 and not opt.improved
-        assert opt.best.exit_error_mm == aim.exit_error_mm
+    assert opt.start_error_mm == aim.exit_error_mm and opt.insertions <= 8
+    assert opt.improved and opt.exit_error_mm < aim.exit_error_mm - 1e-3, opt.to_dict()
+    assert opt.best.exit_error_mm == opt.exit_error_mm
+    assert any(abs(s) > 0.01 for s in opt.sensitivity)
+    planner = CentreSchedule(aim.path, DEFAULT_KNOTS,
+                             tuple(map(tuple, opt.parameters.reshape(-1, 2))))
+    assert simulate(sc, planner).exit_error_mm == pytest.approx(opt.exit_error_mm, abs=1e-9)

@@ -203,6 +203,54 @@ def test_sh_needle_is_where_the_old_mjcf_put_it() -> None:
         np.testing.assert_allclose(in_jaws, old, rtol=0, atol=tol, err_msg=name)
 
 
+def _quat_matrix(quat) -> np.ndarray:
+    """Rotation matrix of the quaternion (w, x, y, z), normalised (as MJCF reads it)."""
+    w, x, y, z = np.asarray(quat, dtype=float) / np.linalg.norm(quat)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def _frame(rotation=np.eye(3), translation=(0.0, 0.0, 0.0)) -> np.ndarray:
+    out = np.eye(4)
+    out[:3, :3], out[:3, 3] = rotation, translation
+    return out
+
+
+#: models/panda.xml as written: the home posture, the driver's mount on the flange and the
+#: jaws on the driver (read here from the file's text, not from a compiled model).
+HOME_Q = [0.33, 0.34, 0.03, -1.9, -1.77, 1.8, 0.0]
+DRIVER_QUAT = (0.58896, 0.0, 0.0, 0.80817)
+JAWS_POS = (0.0, 0.0, 0.18)
+
+
+def test_the_old_world_sites_agree_with_an_independent_chain() -> None:
+    """OLD_DEFAULT_WORLD_SITES were printed from build_scene() itself; here they are derived
+    without it: the arm's base pose in the scene, then the FCI DH chain at the home posture,
+    the flange, the driver mount and the jaws as panda.xml writes them, and the old MJCF's
+    needle pose and sites (numpy only; MuJoCo is used for nothing but the base pose)."""
+    text = ARM_FILE.read_text()
+    assert 'qpos="0.33 0.34 0.03 -1.9 -1.77 1.8 0"' in text
+    assert 'name="driver" childclass="driver" quat="0.58896 0 0 0.80817"' in text
+    assert '<body name="jaws" pos="0 0 0.18"' in text
+    model = build_scene().model
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
+    mujoco.mj_kinematics(model, data)
+    base = model.body("base").id
+    world_T = _frame(data.xmat[base].reshape(3, 3), data.xpos[base])
+    for (a, d, alpha), theta in zip(DH_A_D_ALPHA, HOME_Q, strict=True):
+        world_T = world_T @ modified_dh(a, d, alpha, theta)
+    world_T = (world_T @ modified_dh(0.0, FLANGE_D, 0.0, 0.0)
+               @ _frame(_quat_matrix(DRIVER_QUAT)) @ _frame(translation=JAWS_POS)
+               @ _frame(_quat_matrix(OLD_NEEDLE_QUAT), OLD_NEEDLE_POS))
+    for name, expected in OLD_DEFAULT_WORLD_SITES.items():
+        local, tol = OLD_NEEDLE_SITES[name]
+        derived = world_T[:3, :3] @ np.array(local) + world_T[:3, 3]
+        np.testing.assert_allclose(derived, expected, rtol=0, atol=max(tol, 1e-9),
+                                   err_msg=name)
+
+
 def _wire_ends(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Start and end points (needle frame, m) and radii of the needle's capsules."""
     needle = model.body("needle").id

@@ -211,9 +211,10 @@ def _quat_matrix(quat) -> np.ndarray:
                      [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
 
 
-def _frame(rotation=np.eye(3), translation=(0.0, 0.0, 0.0)) -> np.ndarray:
+def _frame(rotation=None, translation=(0.0, 0.0, 0.0)) -> np.ndarray:
     out = np.eye(4)
-    out[:3, :3], out[:3, 3] = rotation, translation
+    out[:3, :3] = np.eye(3) if rotation is None else rotation
+    out[:3, 3] = translation
     return out
 
 

@@ -303,6 +303,10 @@ def test_robustness_counts_exits_tears_left_tissue_and_numerical_failures_apart(
         raise ConvergenceError("x.toml: insertion step 1: line search failed")
 
     class Done:
+        """Stands in for an InsertionResult (within its grasp force limit)."""
+
+        force_limit_exceeded = None
+
         def __init__(self, error_mm, end_reason, end_message=""):
             self.exit_error_mm, self.end_reason = error_mm, end_reason
             self.end_message = end_message

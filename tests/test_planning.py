@@ -326,7 +326,7 @@ def test_robustness_counts_exits_tears_left_tissue_and_numerical_failures_apart(
     none = {"exit": 0, "tear": 0, "left_tissue": 2, "exit_not_reached": 0,
             "numerical_failure": 0}
     assert summary["none"] == {"runs": 0, "ends": none, "failed": 0,
-                               "neo_hookean_fallbacks": 0}
+                               "neo_hookean_fallbacks": 0, "over_force_limit": 0}
     assert summary["open-loop"]["ends"] == {"exit": 0, "tear": 1, "left_tissue": 0,
                                             "exit_not_reached": 0, "numerical_failure": 1}
     # the numerical failure's 9 mm is not a result: only the tear's exit is

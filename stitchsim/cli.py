@@ -14,6 +14,7 @@ this module alone words them as the command-line flags (``--noise-mm: ...``,
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import warnings
 from collections.abc import Callable
@@ -34,6 +35,11 @@ DEMO_FRAMES_PER_STEP = 3
 THIN_OBJECTS = ("3x10",)
 #: Most worker processes (``--workers``).
 MAX_WORKERS = 1024
+#: Largest exit-error tolerance, target or marker noise (mm; ``--tol-mm``, ``--target-mm``,
+#: ``--noise-mm``): ten times the largest unplanned error of Table 1.
+MAX_LENGTH_OPTION_MM = 50.0
+#: Largest insertion step index (``--step``; the scenario's own count is checked later).
+MAX_STEP_OPTION = 100_000
 
 #: Library (function, parameter) -> the command-line flag it comes from: how ``main`` words
 #: an InputError that a library function raised about its parameter.
@@ -76,6 +82,21 @@ def error_line(exc: InputError) -> str:
     return f"{flag}: {exc.problem}" if flag else str(exc)
 
 
+#: How a study's line names each way an insertion ends (``END_REASONS``), in that order.
+END_LABELS = {"exit": "exits", "tear": "tears", "left_tissue": "left tissue",
+              "exit_not_reached": "no exit", "numerical_failure": "numerical failures"}
+
+
+def format_ends_header() -> str:
+    """The column heads of ``format_ends``."""
+    return " ".join(END_LABELS.values())
+
+
+def format_ends(ends: dict[str, int]) -> str:
+    """A study's count of insertion ends (``count_ends``), each under its head."""
+    return " ".join(f"{ends[key]:>{len(label)}}" for key, label in END_LABELS.items())
+
+
 def _render_rule(name: str, integer: bool) -> Callable[[], dict[str, Any]]:
     """The rule of the ``RenderSettings`` field ``name``, read when asked for."""
     def rule() -> dict[str, Any]:
@@ -99,17 +120,23 @@ def _levels_rule() -> dict[str, Any]:
     return {"integer": True, "ge": 2, "le": MAX_LEVELS}
 
 
+def _grasp_mm_rule() -> dict[str, Any]:
+    from stitchsim.scenario import MAX_BLOCK_MM
+
+    return {"ge": 0.0, "le": MAX_BLOCK_MM}
+
+
 def number_options(dests: set[str] | None = None) -> dict[str, dict[str, Any]]:
     """Option dest -> the checks of ``stitchsim.config.check_number`` (every int and float
     option of every subcommand has one; a test holds the parser to that). ``dests``: only
     these (default all); a rule that reads another module's limit imports it only then."""
     rules = {
-        "noise_mm": {"ge": 0.0},
-        "tol_mm": {"gt": 0.0},
+        "noise_mm": {"ge": 0.0, "le": MAX_LENGTH_OPTION_MM},
+        "tol_mm": {"gt": 0.0, "le": MAX_LENGTH_OPTION_MM},
         "max_runs": {"integer": True, "ge": 1, "le": MAX_ITERATIVE_RUNS},
         "max_insertions": {"integer": True, "ge": 0, "le": MAX_OPTIMISER_INSERTIONS},
-        "target_mm": {"gt": 0.0},
-        "grasp_mm": {"ge": 0.0},
+        "target_mm": {"gt": 0.0, "le": MAX_LENGTH_OPTION_MM},
+        "grasp_mm": _grasp_mm_rule,
         "samples": _samples_rule,
         "spread": {"ge": 0.0, "lt": 1.0},
         "seed": {"integer": True, "ge": 0, "lt": 2**64},
@@ -117,7 +144,7 @@ def number_options(dests: set[str] | None = None) -> dict[str, dict[str, Any]]:
         "fps": _render_rule("fps", True),
         "frames_per_step": _render_rule("frames_per_step", True),
         "magnify": _render_rule("magnify", False),
-        "step": {"integer": True, "ge": 0},
+        "step": {"integer": True, "ge": 0, "le": MAX_STEP_OPTION},
         "levels": _levels_rule,
     }
     return {dest: rule() if callable(rule) else rule for dest, rule in rules.items()
@@ -148,6 +175,92 @@ def check_options(parser: argparse.ArgumentParser, args: argparse.Namespace) -> 
         for v in value if isinstance(value, list) else [value]:
             if isinstance(v, str) and not v.strip():
                 raise InputError(flag, None, "empty (give a value, or leave the option out)")
+
+
+#: Options (dest) naming a file a command reads; what it writes must never be one of them.
+INPUT_FILE_OPTIONS = ("scenario", "spec", "true_tissue", "from_result", "verdicts")
+#: Options (dest) naming a file a command writes (calibrate's --write edits scenario files
+#: on purpose and sweep's --plot is a folder: not here).
+OUTPUT_FILE_OPTIONS = ("json", "save_result", "markdown", "trajectory", "scene_out",
+                       "output", "write", "plot")
+
+
+def _is_stitchsim_result(path: Path) -> bool:
+    """True if ``path`` is a stored result (an .npz with the result's meta array)."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as archive:
+            return "meta.npy" in archive.namelist()
+    except (OSError, zipfile.BadZipFile):
+        return False
+
+
+def output_files(command_name: str, args: argparse.Namespace) -> list[tuple[str, Path]]:
+    """(flag, path) of every file the command will write, the .npz that plan-stitch writes
+    beside its --json included."""
+    outputs = []
+    for dest in OUTPUT_FILE_OPTIONS:
+        if command_name == "calibrate" and dest == "write":
+            continue
+        if command_name in ("sweep", "demo") and dest == "plot":
+            continue
+        value = getattr(args, dest, None)
+        for v in value if isinstance(value, list) else [value]:
+            if isinstance(v, str) and v:
+                outputs.append((f"--{dest.replace('_', '-')}", Path(v)))
+    if command_name == "plan-stitch" and getattr(args, "json", None):
+        outputs.append(("--json (its stored result beside it)",
+                        Path(args.json).with_suffix(".npz")))
+    return outputs
+
+
+def input_files(args: argparse.Namespace) -> list[tuple[str, Path]]:
+    """(flag, path) of every file the command reads (a plan-stitch JSON's stored result
+    included)."""
+    import json
+
+    inputs = []
+    for dest in INPUT_FILE_OPTIONS:
+        value = getattr(args, dest, None)
+        flag = dest if dest in ("scenario", "spec") else f"--{dest.replace('_', '-')}"
+        for v in value if isinstance(value, list) else [value]:
+            if not (isinstance(v, str) and v):
+                continue
+            inputs.append((flag, Path(v)))
+            if dest == "from_result" and Path(v).suffix == ".json":
+                try:
+                    name = json.loads(Path(v).read_text()).get("result_file")
+                except (OSError, ValueError, AttributeError):
+                    continue
+                if isinstance(name, str) and name:
+                    inputs.append((f"{flag} (its result_file)", Path(v).parent / name))
+    return inputs
+
+
+def check_paths(command_name: str, args: argparse.Namespace) -> None:
+    """InputError, before any work, for an output that is a folder, is one of the command's
+    inputs, is also another output, or (plan-stitch's .npz beside --json) would overwrite a
+    file that is not a stitchsim result: inputs the tool did not write are never changed."""
+    def key(path: Path) -> str:
+        return os.path.realpath(path)
+
+    inputs = {key(path): (flag, path) for flag, path in input_files(args)}
+    written: dict[str, str] = {}
+    for flag, path in output_files(command_name, args):
+        if path.is_dir():
+            raise InputError(f"{flag}: {path}: is a directory")
+        k = key(path)
+        if k in inputs:
+            raise InputError(f"{flag}: {path}: is the input {inputs[k][0]} ({inputs[k][1]}); "
+                             "an input is never overwritten")
+        if k in written:
+            raise InputError(f"{flag}: {path}: also written as {written[k]}; give two files")
+        written[k] = flag
+        if flag.startswith("--json (") and path.exists() and not _is_stitchsim_result(path):
+            raise InputError(f"--json: {path} exists beside it and is not a stitchsim "
+                             "result; it is never overwritten (move it, or name another "
+                             "--json)")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -366,8 +479,10 @@ def run_table1(args: argparse.Namespace):
     verdict_file = getattr(args, "verdicts", None) or VERDICT_FILE
     if getattr(args, "verdicts", None) and not Path(verdict_file).is_file():
         raise InputError(f"--verdicts: {verdict_file}: file not found")
-    verdicts = read_verdicts(verdict_file)
     scenarios = paper_scenarios(args.scenarios)
+    verdicts, refused = read_verdicts(verdict_file, scenarios)
+    for line in refused:
+        print(f"  {line}")
     with _bar("Table 1 (4 objects: unplanned, planned, counter-traction)", args.quiet) as bar:
         rows = table1(scenarios, progress=bar, verdicts=verdicts,
                       refine=getattr(args, "refine", None))
@@ -470,7 +585,7 @@ def _setup_table2(p: argparse.ArgumentParser) -> None:
 def cmd_table2(args: argparse.Namespace) -> int:
     from stitchsim.results import check_writable, write_json
     from stitchsim.scenario import load_scenario
-    from stitchsim.table2 import PAPER_TABLE2_MM, mismatch_scan, parse_errors
+    from stitchsim.table2 import PAPER_TABLE2_MM, count_row_ends, mismatch_scan, parse_errors
 
     errors = parse_errors(args.errors)
     scenario = load_scenario(args.scenario)
@@ -479,7 +594,8 @@ def cmd_table2(args: argparse.Namespace) -> int:
     rows = mismatch_scan(scenario, errors)
     if args.json:
         write_json(args.json, {"scenario": scenario.name, "paper_table2_mm": PAPER_TABLE2_MM,
-                               "rows": [r.to_dict() for r in rows]})
+                               "rows": [r.to_dict() for r in rows],
+                               "ends": count_row_ends(rows)})
     return 0
 
 
@@ -533,16 +649,17 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     if study.grasp is not None:
         print(f"  open-loop and closed-loop with counter-traction: forceps at "
               f"{study.grasp.position_mm:.2f} mm (none: the needle alone)")
+    if study.nominal_plan_over_limit:
+        print(f"  the nominal plan does not meet its limits: {study.nominal_plan_over_limit}")
     print(f"{'strategy':>12} | {'median mm':>9} {'90th mm':>9} {'worst mm':>9} | "
-          f"failed (numerical) | ended (physical)")
+          f"{format_ends_header()}")
     for name, s in study.summary().items():
-        ended = ", ".join(f"{k[len('ended_'):]} {v}" for k, v in s.items()
-                          if k.startswith("ended_") and v) or "-"
-        if s["runs"]:
-            print(f"{name:>12} | {s['median_mm']:9.4f} {s['p90_mm']:9.4f} {s['worst_mm']:9.4f} "
-                  f"| {s['failed']:>18} | {ended}")
-        else:
-            print(f"{name:>12} | {'-':>9} {'-':>9} {'-':>9} | {s['failed']:>18} | {ended}")
+        stats = (f"{s['median_mm']:9.4f} {s['p90_mm']:9.4f} {s['worst_mm']:9.4f}"
+                 if s["runs"] else f"{'-':>9} {'-':>9} {'-':>9}")
+        print(f"{name:>12} | {stats} | {format_ends(s['ends'])}")
+        if s["over_force_limit"]:
+            print(f"{'':>12}   {s['over_force_limit']} runs over the grasp force limit "
+                  f"{study.grasp.force_limit_N:g} N")
     if args.json:
         write_json(args.json, study.to_dict())
     if args.plot:
@@ -595,10 +712,13 @@ def cmd_plan_stitch(args: argparse.Namespace) -> int:
         print(f"  {outcome.line()}")
     c = plan.chosen
     load = c.result.tissue_load if c.result is not None else None
-    print(f"chosen: {c.strategy}: exit error "
-          + ("-" if c.exit_error_mm is None else f"{c.exit_error_mm:.4f} mm")
-          + ("" if c.grasp_force_N is None else f", grasp force {c.grasp_force_N:.3f} N")
-          + f", {plan.insertions} insertion{'' if plan.insertions == 1 else 's'} in all")
+    count = f"{plan.insertions} insertion{'' if plan.insertions == 1 else 's'} in all"
+    if plan.all_failed:
+        print(f"chosen: none (every strategy failed), {count}")
+    else:
+        print(f"chosen: {c.strategy}: exit error {c.exit_error_mm:.4f} mm"
+              + ("" if c.grasp_force_N is None else f", grasp force {c.grasp_force_N:.3f} N")
+              + f", {count}")
     if load is not None:
         print(f"  tissue: peak displacement {load.peak_displacement_mm:.2f} mm, largest "
               f"stretch {load.max_principal_stretch:.3f}, smallest det F "
@@ -715,6 +835,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print(f"  ran {summary.ran} on {where} in {summary.elapsed_s:.1f} s "
               f"({summary.rate_per_min:.1f} variants/min)")
     print(f"{summary.failed} failed, {summary.ok} ok; results in {args.output}")
+    if summary.ran:
+        print("  insertions ended: " + ", ".join(
+            f"{summary.ends[k]} {label}" for k, label in END_LABELS.items()))
     for variant, error in summary.failures[:10]:
         values = ", ".join(f"{k}={v}" for k, v in variant.axis_values.items())
         print(f"  failed {variant.variant_id} [{variant.planner}] {values}: {error}")
@@ -743,6 +866,13 @@ def _setup_feasibility(p: argparse.ArgumentParser) -> None:
                         "as built for this scenario), one self-contained file")
     add_robot_argument(p)
     p.add_argument("--quiet", action="store_true")
+    # unset unless given: with --from-result they would be ignored, so they are refused
+    p.set_defaults(plan=None, noise_mm=None)
+
+
+#: What --from-result already fixed: the options that would contradict it.
+_STORED_RESULT_FIXES = (("plan", "--plan"), ("true_tissue", "--true-tissue"),
+                        ("perturb", "--perturb"), ("noise_mm", "--noise-mm"))
 
 
 @command("feasibility", "can the robot arm execute the stitch? (mink IK + replay)",
@@ -760,11 +890,23 @@ def cmd_feasibility(args: argparse.Namespace) -> int:
         feasibility_scene,
         result_scene,
     )
-    from stitchsim.robot.scene import NeedleGeometry, TissueBlock, write_scene_xml
+    from stitchsim.robot.scene import (
+        NeedleGeometry,
+        TissueBlock,
+        check_scenario_scene,
+        write_scene_xml,
+    )
     from stitchsim.robot.stitch import stitch_from_result_dict
     from stitchsim.runner import run_plan
-    from stitchsim.scenario import load_scenario
+    from stitchsim.scenario import load_scenario, physics_difference
 
+    if args.from_result is not None:
+        given = [flag for name, flag in _STORED_RESULT_FIXES if getattr(args, name) is not None]
+        if given:
+            raise InputError(f"--from-result and {given[0]}: the stored result is already "
+                             f"simulated (its plan, tissue and noise); give one of them")
+    plan = args.plan or "none"
+    noise_mm = 0.0 if args.noise_mm is None else args.noise_mm
     scenario = apply_robot_argument(load_scenario(args.scenario), args.robot)
     true = _true_tissue(args, scenario)
     for out in (args.json, args.trajectory, args.scene_out):
@@ -786,7 +928,7 @@ def cmd_feasibility(args: argparse.Namespace) -> int:
         if isinstance(data, dict) and "result_file" in data:
             data = None  # plan-stitch --json: its stored result (load_result reads it)
     if data is not None:
-        stitch = stitch_from_result_dict(data, scenario, source)
+        stitch = stitch_from_result_dict(data, scenario, source, executed=True)
         block = TissueBlock.of(scenario.tissue)
         scene = feasibility_scene(stitch, block, config, NeedleGeometry.of(scenario.needle))
         report, trajectory = check_feasibility(stitch, block, config, scene=scene)
@@ -796,10 +938,17 @@ def cmd_feasibility(args: argparse.Namespace) -> int:
     else:
         if source:
             result = load_result(source)
+            differs = physics_difference(result.scenario, scenario)
+            if differs is not None:
+                raise InputError(f"{source}: a result of scenario {result.scenario.name!r} "
+                                 f"({result.scenario.source}), not of {args.scenario}: "
+                                 f"{differs}")
         else:
-            with _bar(f"{scenario.name} [{args.plan}]", args.quiet) as bar:
-                result = run_plan(scenario, args.plan, progress=bar, true_tissue=true,
-                                  noise_mm=args.noise_mm)
+            # the placement and the arm file are checked before the insertion, not after
+            check_scenario_scene(scenario, config, with_grasper=scenario.grasp is not None)
+            with _bar(f"{scenario.name} [{plan}]", args.quiet) as bar:
+                result = run_plan(scenario, plan, progress=bar, true_tissue=true,
+                                  noise_mm=noise_mm)
         scene = result_scene(result, config)
         report, trajectory = check_result_feasibility(result, scene=scene)
         exit_error, scenario_name, plan_name = (result.exit_error_mm, result.scenario.name,
@@ -916,10 +1065,14 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     import numpy as np
 
+    from stitchsim.pool import sigterm_as_interrupt
+
     try:
-        with warnings.catch_warnings(), np.errstate(all="ignore"):
+        # SIGTERM is Ctrl-C: one line, no partial file (atomic writes), no child left
+        with sigterm_as_interrupt(), warnings.catch_warnings(), np.errstate(all="ignore"):
             warnings.simplefilter("ignore", RuntimeWarning)
             check_options(parser.commands[args.command], args)
+            check_paths(args.command, args)
             return int(args.func(args) or 0)
     except InputError as exc:
         print(f"stitchsim: error: {error_line(exc)}", file=sys.stderr)

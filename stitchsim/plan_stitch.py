@@ -26,8 +26,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from stitchsim.errors import ConvergenceError, InsertionEnded
+from stitchsim.errors import ConvergenceError, InsertionEnded, outcome_of
 from stitchsim.insertion import InsertionResult, simulate
+from stitchsim.insertion.result import over_force_limit
 from stitchsim.plan_names import STITCH_TOL_MM as DEFAULT_TOL_MM  # exit-error tolerance, mm
 from stitchsim.planning import OpenLoopPlanner
 from stitchsim.scenario import DEFAULT_JAW_WIDTH_MM, GRASP_BITE_CLEARANCE_MM, GraspSpec, Scenario
@@ -54,6 +55,16 @@ class Outcome:
     note: str = ""
     result: InsertionResult | None = None
     optimisation: OptimisationResult | None = None
+    #: what ended the insertion (one of ``END_REASONS``; a failed strategy: the physical end
+    #: or numerical failure that raised; "" where no insertion was run)
+    end_reason: str = ""
+
+    @property
+    def end(self) -> str | None:
+        """What ended the outcome's insertion (``END_REASONS``), None if none ran."""
+        if self.result is not None:
+            return self.result.end_reason
+        return self.end_reason or None
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -61,6 +72,7 @@ class Outcome:
             "insertions": self.insertions, "meets_tolerance": self.meets_tolerance,
             "grasp_position_mm": None if self.grasp is None else self.grasp.position_mm,
             "grasp_force_N": self.grasp_force_N, "note": self.note,
+            "end_reason": self.end,
             "tissue_load": None if self.result is None or self.result.tissue_load is None
             else self.result.tissue_load.to_dict()}
         if self.optimisation is not None:
@@ -89,6 +101,8 @@ class StitchPlan:
     tol_mm: float
     chosen: Outcome
     tried: list[Outcome] = field(default_factory=list)
+    #: why the search stopped short of the grasp strategies ("" if it did not)
+    remark: str = ""
 
     @property
     def met(self) -> bool:
@@ -108,8 +122,19 @@ class StitchPlan:
     def reason(self) -> str:
         if self.met:
             return f"{self.chosen.strategy} meets {self.tol_mm} mm"
+        c = self.chosen
+        remark = f"; {self.remark}" if self.remark else ""
+        if c.exit_error_mm is None:
+            return f"no strategy tried meets {self.tol_mm} mm; all failed ({c.note}){remark}"
+        limit = over_force_limit(c.grasp, c.grasp_force_N)
         return (f"no strategy tried meets {self.tol_mm} mm; the best is "
-                f"{self.chosen.strategy} with {self.chosen.exit_error_mm:.4f} mm")
+                f"{c.strategy} with {c.exit_error_mm:.4f} mm"
+                + (f", but its {limit}" if limit else "") + remark)
+
+    @property
+    def all_failed(self) -> bool:
+        """True if no strategy tried gave an insertion (every one failed)."""
+        return self.chosen.result is None
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON of ``plan-stitch``: the chosen strategy, its error, grasp and plan
@@ -155,12 +180,13 @@ def _aim(scenario: Scenario, strategy: str, tol_mm: float, grasp: GraspSpec | No
     try:
         r = simulate(scenario, OpenLoopPlanner())
     except (ConvergenceError, InsertionEnded) as exc:
-        return Outcome(strategy, None, 1, False, grasp, note=str(exc).splitlines()[0])
+        return Outcome(strategy, None, 1, False, grasp, note=str(exc).splitlines()[0],
+                       end_reason=outcome_of(exc))
     force = None if grasp is None else _grasp_force(r)
-    over = grasp is not None and force > grasp.force_limit_N
-    note = f"grasp force over the {grasp.force_limit_N} N limit" if over else ""
-    return Outcome(strategy, r.exit_error_mm, 1, r.exit_error_mm <= tol_mm and not over,
+    note = over_force_limit(grasp, force) or ""
+    return Outcome(strategy, r.exit_error_mm, 1, r.exit_error_mm <= tol_mm and not note,
                    grasp, force, note, r)
+
 
 
 def _optimised(scenario: Scenario, base: Outcome, strategy: str, tol_mm: float,
@@ -174,8 +200,15 @@ def _optimised(scenario: Scenario, base: Outcome, strategy: str, tol_mm: float,
         grasp = dataclasses.replace(grasp, pull_mm=tuple(
             float(v) for v in (opt.parameters[-2:] + grasp.pull_mm)))
     force = None if grasp is None else _grasp_force(r)
-    return Outcome(strategy, r.exit_error_mm, opt.insertions, r.exit_error_mm <= tol_mm,
-                   grasp, force, opt.stopped, r, opt)
+    limit = over_force_limit(grasp, force)
+    note = "; ".join(n for n in (limit, opt.stopped) if n)
+    if not opt.improved:
+        # the start stays the plan: it is not labelled optimised
+        strategy = (f"{base.strategy} (the optimiser found no better valid plan in "
+                    f"{opt.insertions} insertions)")
+    return Outcome(strategy, r.exit_error_mm, opt.insertions,
+                   r.exit_error_mm <= tol_mm and limit is None and opt.invalid is None,
+                   grasp, force, note, r, opt)
 
 
 def plan_stitch(scenario: Scenario, *, tol_mm: float = DEFAULT_TOL_MM, grasp: bool = True,
@@ -209,6 +242,12 @@ def plan_stitch(scenario: Scenario, *, tol_mm: float = DEFAULT_TOL_MM, grasp: bo
         if not grasp:
             return done(best_outcome(tried))
     candidates = [scenario.grasp] if scenario.grasp is not None else grasp_candidates(scenario)
+    if not candidates:
+        remark = (f"no grasp candidate fits: {DEFAULT_JAW_WIDTH_MM:g} mm jaws "
+                  f"{', '.join(f'{g:g}' for g in GRASP_CLEARANCES_MM)} mm beside the exit "
+                  f"point (x = {scenario.desired_exit_mm[0]:.2f} mm) lie off the top edge")
+        say(remark)
+        return StitchPlan(scenario, tol_mm, best_outcome(tried), tried, remark)
     grasped: list[Outcome] = []
     for spec in candidates:
         say(f"grasp at {spec.position_mm:.2f} mm, {_motion(spec)}, aim rule ...")

@@ -96,39 +96,46 @@ def run_plan(scenario: Scenario, plan: str = "none",
     if plan == "none":
         return simulate(true, progress=progress)
     if plan == "closed-loop":
-        result = simulate(true, ClosedLoopPlanner(noise_mm=noise_mm), progress=progress)
-        _mark_convergence(result, plan_tol_mm)
+        result = _mark_convergence(simulate(true, ClosedLoopPlanner(noise_mm=noise_mm),
+                                            progress=progress), plan_tol_mm)
     else:
         if plan == "open-loop":
-            nominal = simulate(scenario, OpenLoopPlanner(), progress=progress)
-            _mark_convergence(nominal, plan_tol_mm)
+            nominal = _mark_convergence(simulate(scenario, OpenLoopPlanner(),
+                                                 progress=progress), plan_tol_mm)
         else:
-            nominal = iterative_plan(scenario, tol_mm=iterative_tol_mm,
-                                     max_runs=iterative_max_runs, progress=progress, log=log)
-            _mark_convergence(nominal, iterative_tol_mm)
+            nominal = _mark_convergence(iterative_plan(
+                scenario, tol_mm=iterative_tol_mm, max_runs=iterative_max_runs,
+                progress=progress, log=log), iterative_tol_mm)
         if true_tissue is None:
             result = nominal
         else:
             # the robot executes the plan's needle poses on the true tissue
-            result = execute(nominal.path, true, progress=progress, name=plan)
-            result.report = dataclasses.replace(
-                nominal.report, nominal_exit_error_mm=nominal.exit_error_mm)
-    result.plan = plan
+            result = dataclasses.replace(
+                execute(nominal.path, true, progress=progress, name=plan),
+                report=dataclasses.replace(nominal.report,
+                                           nominal_exit_error_mm=nominal.exit_error_mm))
+    result = dataclasses.replace(result, plan=plan)
     if true_tissue is not None:
-        result.report = dataclasses.replace(result.report, true_tissue=true_tissue.to_dict(),
-                                            nominal_scenario=scenario.name)
+        result = dataclasses.replace(result, report=dataclasses.replace(
+            result.report, true_tissue=true_tissue.to_dict(), nominal_scenario=scenario.name))
     return result
 
 
-def _mark_convergence(result: InsertionResult, tol_mm: float) -> None:
-    """Mark ``result``, the run on the model the plan was made on, converged or not."""
+def _mark_convergence(result: InsertionResult, tol_mm: float) -> InsertionResult:
+    """``result``, the run on the model the plan was made on, marked converged or not."""
     report = result.report or PlanReport(plan=result.plan)
-    result.report = dataclasses.replace(report, converged=bool(result.exit_error_mm <= tol_mm),
-                                        tol_mm=tol_mm, error_mm=result.exit_error_mm)
+    met = result.exit_error_mm <= tol_mm and result.force_limit_exceeded is None
+    return dataclasses.replace(result, report=dataclasses.replace(
+        report, converged=bool(met), tol_mm=tol_mm, error_mm=result.exit_error_mm))
 
 
 def plan_failure_message(result: InsertionResult) -> str | None:
-    """One line saying how a plan missed its tolerance, or None if it met it (or no plan)."""
+    """One line saying how a plan missed its tolerance or the grasp force limit (any run
+    with a grasp, planned or not), or None if it met them (or no plan)."""
+    over = result.force_limit_exceeded
+    if over is not None:
+        return (f"{result.plan} run with the grasp at {result.scenario.grasp.position_mm:g} mm "
+                f"does not meet its limits: {over} (exit error {result.exit_error_mm:.4f} mm)")
     r = result.report
     if r is None or r.converged is None or r.converged:
         return None

@@ -18,8 +18,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from stitchsim.convergence import refined, resolution_tolerance_mm
-from stitchsim.errors import ConvergenceError
+from stitchsim.errors import ConvergenceError, outcome_of
 from stitchsim.insertion import InsertionResult
+from stitchsim.insertion.result import count_ends, over_force_limit
 from stitchsim.plan_stitch import (
     GRASP_CLEARANCES_MM,
     Outcome,
@@ -87,6 +88,18 @@ class Table1Row:
         if error is None or error <= resolution_tolerance_mm(finer):
             return None
         return (min(here, finer), max(here, finer))
+    #: what ended the unplanned and planned insertions that raised (``END_REASONS``;
+    #: those with a result say it in their ``end_reason``)
+    unplanned_end: str | None = None
+    planned_end: str | None = None
+
+    def ends(self) -> dict[str, str | None]:
+        """What ended each of the row's insertions (``END_REASONS``; None: not run)."""
+        c = self.countertraction
+        return {"unplanned": self.unplanned.end_reason if self.unplanned
+                else self.unplanned_end,
+                "planned": self.planned.end_reason if self.planned else self.planned_end,
+                "countertraction": None if c is None else c.end}
 
     @property
     def centre_only_best_mm(self) -> float | None:
@@ -118,6 +131,10 @@ class Table1Row:
             else self.countertraction.grasp.position_mm,
             "grasp_force_N": None if self.countertraction is None
             else self.countertraction.grasp_force_N,
+            "ends": self.ends(),
+            "countertraction_over_limit": None if self.countertraction is None
+            else over_force_limit(self.countertraction.grasp,
+                                  self.countertraction.grasp_force_N),
             "tissue_load": {name: None if r is None or r.tissue_load is None
                             else r.tissue_load.to_dict() for name, r in (
                                 ("unplanned", self.unplanned), ("planned", self.planned),
@@ -163,15 +180,15 @@ class Job:
     true_tissue: Scenario | None = None
 
 
-def _run_job(job: Job) -> tuple[InsertionResult | Outcome | None, str]:
-    """One Table 1 insertion (a pool worker): (result, "") or (None, why it failed); a
-    counter-traction candidate gives its ``Outcome``."""
+def _run_job(job: Job) -> tuple[InsertionResult | Outcome | None, str, str | None]:
+    """One Table 1 insertion (a pool worker): (result, "", None) or (None, why it failed,
+    what ended it); a counter-traction candidate gives its ``Outcome``."""
     if job.grasp is not None:
-        return grasp_outcome(job.scenario, job.grasp), ""
+        return grasp_outcome(job.scenario, job.grasp), "", None
     try:
-        return run_plan(job.scenario, job.plan, true_tissue=job.true_tissue), ""
+        return run_plan(job.scenario, job.plan, true_tissue=job.true_tissue), "", None
     except ConvergenceError as exc:
-        return None, f"{job.column}: {exc}"
+        return None, f"{job.column}: {exc}", outcome_of(exc)
 
 
 def table1(scenarios: dict[str, Scenario], workers: int | None = None,
@@ -205,7 +222,7 @@ def table1(scenarios: dict[str, Scenario], workers: int | None = None,
                  for spec in grasp_candidates(scenario, gaps_mm=TABLE1_GRASP_GAPS_MM)]
     jobs += [Job(key, finer[key], "none", "finer:unplanned") for key in finer]
     jobs += [Job(key, scenario, "none", "none") for key, scenario in scenarios.items()]
-    results: dict[tuple[str, str], tuple[InsertionResult | None, str]] = {}
+    results: dict[tuple[str, str], tuple[InsertionResult | None, str, str | None]] = {}
     grasped: dict[str, list[Outcome]] = {key: [] for key in scenarios}
     for job, outcome in zip(jobs, map_ordered(_run_job, jobs, workers, progress), strict=True):
         if job.grasp is not None:
@@ -229,7 +246,8 @@ def table1(scenarios: dict[str, Scenario], workers: int | None = None,
     rows = []
     for key in scenarios:
         paper_u, paper_p = PAPER_TABLE1_MM[key]
-        (u, fail_u), (p, fail_p) = results[key, "none"], results[key, "open-loop"]
+        (u, fail_u, end_u), (p, fail_p, end_p) = (results[key, "none"],
+                                                  results[key, "open-loop"])
         failure = "; ".join(f for f in (fail_u, fail_p) if f)
         finer_mm: dict[str, float | None] = {}
         on_finer_mm: dict[str, float | None] = {}
@@ -242,13 +260,38 @@ def table1(scenarios: dict[str, Scenario], workers: int | None = None,
                 got = results.get((key, f"on-finer:{column}"))
                 on_finer_mm[column] = None if got is None or got[0] is None \
                     else got[0].exit_error_mm
-        finer_failure = "; ".join(why for (k, c), (_, why) in results.items()
+        finer_failure = "; ".join(why for (k, c), (_, why, _) in results.items()
                                   if k == key and why and c.startswith(("finer:", "on-finer:")))
         rows.append(Table1Row(key, u.exit_error_mm if u else None,
                               p.exit_error_mm if p else None, paper_u, paper_p, failure, u, p,
                               (verdicts or {}).get(key), chosen[key], finer_mm, on_finer_mm,
-                              finer_failure))
+                              finer_failure, unplanned_end=end_u, planned_end=end_p))
     return rows
+
+
+def count_table_ends(rows: list[Table1Row]) -> dict[str, dict[str, int]]:
+    """Per column (unplanned, planned, counter-traction), how the rows' insertions ended
+    (``count_ends``: exits, tears, left-tissue ends, exits not reached and numerical
+    failures apart)."""
+    columns = ("unplanned", "planned", "countertraction")
+    return {c: count_ends(r.ends()[c] for r in rows) for c in columns}
+
+
+def _limit_lines(rows: list[Table1Row]) -> list[str]:
+    """The objects whose counter-traction column shows a plan over the grasp force limit
+    (no candidate met the tolerance within it: the best one is shown)."""
+    out = []
+    for r in rows:
+        c = r.countertraction
+        over = None if c is None else over_force_limit(c.grasp, c.grasp_force_N)
+        if over:
+            out.append(f"{r.object}: counter-traction not met: {over}")
+    return out
+
+
+def _ends_lines(rows: list[Table1Row]) -> list[str]:
+    return [f"{column} insertions ended: " + ", ".join(f"{v} {k}" for k, v in ends.items())
+            for column, ends in count_table_ends(rows).items()]
 
 
 def _fmt(value: float | None, digits: int = 3) -> str:
@@ -305,7 +348,8 @@ def format_table(rows: list[Table1Row]) -> str:
                      f"{_with_error(r, 'planned', 4):>10} {r.paper_planned_mm:>6.2f} | {red:>9} | "
                      f"{_opt(r.centre_only_best_mm):>11} | {ct:>7} {at:>8} {force:>6} | "
                      f"{_loads(r, 'peak_displacement_mm', 1)}")
-    return "\n".join(lines + [f"  {line}" for line in _verdict_lines(rows)])
+    notes = _limit_lines(rows) + _ends_lines(rows) + _verdict_lines(rows)
+    return "\n".join(lines + [f"  {line}" for line in notes])
 
 
 def format_markdown(rows: list[Table1Row]) -> str:
@@ -327,7 +371,8 @@ def format_markdown(rows: list[Table1Row]) -> str:
                      f"{_loads(r, 'max_principal_stretch', 2)} | "
                      f"{_loads(r, 'peak_needle_force_N', 2)} |")
     verdicts = _verdict_lines(rows)
-    notes = ["", "Tissue loads: unplanned / planned (aim rule) / counter-traction."]
+    notes = ["", "Tissue loads: unplanned / planned (aim rule) / counter-traction.", ""]
+    notes += [f"- {line}" for line in _limit_lines(rows) + _ends_lines(rows)]
     if any(r.finer_mm for r in rows):
         notes += ["", "\u00b1: the difference to the same column at the next finer level; "
                   "plans made here and executed on the finer model: " + "; ".join(

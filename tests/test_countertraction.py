@@ -16,7 +16,7 @@ from stitchsim.plan_stitch import grasp_candidates, grasp_outcome, least_invasiv
 from stitchsim.planning import OpenLoopPlanner
 from stitchsim.results import load_result
 from stitchsim.scenario import load_scenario, scenario_from_dict
-from stitchsim.stitch_optimiser import CentreSchedule, optimise_stitch
+from stitchsim.stitch_optimiser import DEFAULT_KNOTS, CentreSchedule, optimise_stitch
 
 
 def small_block(**tissue):
@@ -33,14 +33,29 @@ def grasped_run():
     return simulate(small_block().with_values(**{"grasp.position_mm": 12.0}))
 
 
-def test_a_held_grasp_on_a_near_rigid_tissue_changes_nothing():
+def test_a_grasp_on_a_near_rigid_tissue_holds_its_jaws_and_changes_little_else():
+    """On a block 1000 times stiffer the jaws' material still does exactly what the grasp
+    says (held: it stays where it was, though without the grasp it moves by about 1e-3 mm;
+    pulled: it follows the jaws, which takes a large force), and the rest hardly changes.
+    A grasp constraint that holds nothing fails the first two, not only the last."""
     rigid = small_block(lam_MPa=189.151, mu_MPa=147.688)  # the paper's moduli x 1000
     alone = simulate(rigid)
     held = simulate(rigid.with_values(**{"grasp.position_mm": 12.0}))
+    jaw_ends = np.array([[10.5, 25.0], [13.5, 25.0]])
+    for step in (1, len(alone.steps) // 2, -1):
+        assert np.abs(alone.displacement(jaw_ends, step)).max() > 5e-4
+        assert np.abs(held.displacement(jaw_ends, step)).max() < 1e-12
+    assert np.linalg.norm(held.grasp_force_on_tissue_N) > 0.1  # holding it takes a force
+    pulled = simulate(rigid.with_values(**{"grasp.position_mm": 12.0,
+                                           "grasp.pull_mm": (-0.2, 0.0)}))
+    jaws_at_end = pulled.path.grasp.offsets_mm[-1]
+    assert jaws_at_end[0] < -0.15
+    assert np.allclose(pulled.displacement(jaw_ends), jaws_at_end, atol=1e-12)
+    assert np.linalg.norm(pulled.grasp_force_on_tissue_N) > 100.0  # dragging a stiff block
+    # the rest of the stiff block hardly notices a held grasp
     assert abs(held.exit_error_mm - alone.exit_error_mm) < 0.01
     points = alone.displacement_field.particles
-    change = np.abs(held.displacement(points) - alone.displacement(points)).max()
-    assert change < 0.01
+    assert np.abs(held.displacement(points) - alone.displacement(points)).max() < 0.01
 
 
 def test_clamp_needle_and_grasp_forces_balance(grasped_run):
@@ -101,8 +116,8 @@ def test_the_optimiser_corrects_a_poor_centre_path_and_never_loses_its_start():
 @pytest.mark.parametrize("grasp, problem", [
     ("position_mm = 0.5", "must lie on the top edge"),
     ("position_mm = 20.0", "overlap the bite"),
-    ("position_mm = 12.0\nwidth_mm = -1.0", "grasp.width_mm: must be > 0"),
-    ("position_mm = 12.0\nforce_limit_N = 0.0", "grasp.force_limit_N: must be > 0"),
+    ("position_mm = 12.0\nwidth_mm = -1.0", "grasp.width_mm: must be in [0.1, 1000]"),
+    ("position_mm = 12.0\nforce_limit_N = 0.0", "grasp.force_limit_N: must be in (0, 10000]"),
 ])
 def test_bad_grasp_fields_give_one_line_and_exit_2(tmp_path, grasp, problem):
     path = tmp_path / "bad.toml"
@@ -162,12 +177,31 @@ def test_countertraction_meets_the_tolerance_on_3x10_within_the_force_limit():
     assert chosen.result.tissue_load.min_jacobian > 0.5  # the strip is not folded
 
 
+def test_the_optimiser_leaves_a_plan_within_the_tolerance_as_it_is():
+    """10x10: the aim rule meets 0.05 mm, so the optimiser runs no insertion, moves no
+    parameter and hands back the aim rule's own insertion, not labelled improved."""
+    sc = load_scenario("scenarios/block_10x10.toml")
+    aim = simulate(sc, OpenLoopPlanner())
+    assert aim.exit_error_mm <= 0.05
+    opt = optimise_stitch(sc, aim, tol_mm=0.05, max_insertions=8)
+    assert opt.insertions == 0 and not opt.improved
+    assert not np.any(opt.parameters) and opt.best.exit_error_mm == aim.exit_error_mm
+    assert np.array_equal(opt.best.path.centre_mm, aim.path.centre_mm)
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["block_10x10", "block_4x10"])
-def test_the_optimiser_is_never_worse_than_the_aim_rule(name):
-    sc = load_scenario(f"scenarios/{name}.toml")
+def test_the_optimiser_improves_4x10_and_its_best_is_a_real_insertion():
+    """(replaces 'never worse than the aim rule', which held by construction: the optimiser
+    keeps its best.) On 4x10 it must find a better plan within 8 insertions (0.8118 ->
+    0.8094 mm measured; one that never moves fails), and that plan, replayed from its
+    parameters, must give the error it reports (a best it did not simulate fails)."""
+    sc = load_scenario("scenarios/block_4x10.toml")
     aim = simulate(sc, OpenLoopPlanner())
     opt = optimise_stitch(sc, aim, tol_mm=0.05, max_insertions=8)
-    assert opt.exit_error_mm <= aim.exit_error_mm
-    if aim.exit_error_mm <= 0.05:
-        assert opt.insertions == 0 and opt.best is aim
+    assert opt.start_error_mm == aim.exit_error_mm and opt.insertions <= 8
+    assert opt.improved and opt.exit_error_mm < aim.exit_error_mm - 1e-3, opt.to_dict()
+    assert opt.best.exit_error_mm == opt.exit_error_mm
+    assert any(abs(s) > 0.01 for s in opt.sensitivity)
+    planner = CentreSchedule(aim.path, DEFAULT_KNOTS,
+                             tuple(map(tuple, opt.parameters.reshape(-1, 2))))
+    assert simulate(sc, planner).exit_error_mm == pytest.approx(opt.exit_error_mm, abs=1e-9)

@@ -37,12 +37,16 @@ THIN_LIMIT = ("on the thin, cantilevered objects the strip sags under the needle
               "(see README, Limitations)")
 
 
+#: The known miss on the thin objects: the target assertion, never a crash (a TypeError or a
+#: ConvergenceError is a failure, not the expected miss).
+THIN_MISS = pytest.mark.xfail(strict=True, raises=AssertionError, reason=THIN_LIMIT)
+
+
 @pytest.mark.parametrize("name", [
     "block_10x10",
     pytest.param("block_5x10", marks=pytest.mark.slow),
-    pytest.param("block_4x10", marks=[pytest.mark.slow,
-                                      pytest.mark.xfail(strict=True, reason=THIN_LIMIT)]),
-    pytest.param("block_3x10", marks=pytest.mark.xfail(strict=True, reason=THIN_LIMIT)),
+    pytest.param("block_4x10", marks=[pytest.mark.slow, THIN_MISS]),
+    pytest.param("block_3x10", marks=THIN_MISS),
 ])
 def test_open_loop_beats_unplanned_and_meets_the_target(name):
     s = paper(name)
@@ -118,18 +122,47 @@ def test_literal_paper_rule_is_available_and_helps_on_a_mild_case():
 
 def test_table1_text_json_and_markdown_agree(tmp_path):
     rows = [Table1Row("10x10", 1.8912, 0.0004, 1.89, 0.01),
-            Table1Row("3x10", None, None, 4.35, 0.01, failure="none: diverged")]
+            Table1Row("3x10", None, None, 4.35, 0.01, failure="none: diverged",
+                      unplanned_end="numerical_failure", planned_end="left_tissue")]
     text = format_table(rows)
     md = format_markdown(rows)
     assert "1.891" in text and "1.891" in md and "0.0004" in md and "failed" in md
+    # how each insertion ended is counted apart, per column
+    for out in (text, md):
+        assert ("unplanned insertions ended: 0 exit, 0 tear, 0 left_tissue, "
+                "0 exit_not_reached, 1 numerical_failure") in out
+        assert ("planned insertions ended: 0 exit, 0 tear, 1 left_tissue, "
+                "0 exit_not_reached, 0 numerical_failure") in out
+    assert rows[1].to_dict()["ends"] == {"unplanned": "numerical_failure",
+                                         "planned": "left_tissue", "countertraction": None}
     d = rows[0].to_dict()
     assert set(d) == {"object", "unplanned_mm", "planned_mm", "paper_unplanned_mm",
                       "paper_planned_mm", "reduction_pct", "centre_only_best_mm",
                       "centre_only_verdict", "countertraction_mm", "grasp_position_mm",
-                      "grasp_force_N", "tissue_load"}
+                      "grasp_force_N", "ends", "countertraction_over_limit", "tissue_load"}
     assert d["countertraction_mm"] is None and d["tissue_load"]["planned"] is None
     assert d["reduction_pct"] == pytest.approx(100 * (1 - 0.0004 / 1.8912))
     json.dumps({"rows": [r.to_dict() for r in rows]}, allow_nan=False)
+
+
+def test_table1_jobs_and_plan_stitch_outcomes_say_how_a_failed_run_ended(monkeypatch):
+    import stitchsim.plan_stitch as ps
+    import stitchsim.table1 as t1
+    from stitchsim.errors import ConvergenceError, InsertionEnded
+
+    def left(*args, **kwargs):
+        raise InsertionEnded("left_tissue", "x.toml: step 2: the tip left the tissue")
+
+    monkeypatch.setattr(t1, "run_plan", left)
+    assert t1._run_job(("3x10", small_block(), "none", None))[2] == "left_tissue"
+
+    def diverged(*args, **kwargs):
+        raise ConvergenceError("x.toml: step 4: Newton did not converge")
+
+    monkeypatch.setattr(ps, "simulate", diverged)
+    outcome = ps._aim(small_block(), "centre only, aim rule", 0.05, None)
+    assert outcome.end == "numerical_failure"
+    assert outcome.to_dict()["end_reason"] == "numerical_failure"
 
 
 def test_robustness_is_deterministic_for_a_seed():
@@ -205,6 +238,34 @@ def test_table2_scan_rows_and_bad_errors():
     assert main(["scenarios/block_10x10.toml", "--errors", "-1"]) == 2
 
 
+def test_table2_runs_each_strategy_apart_and_counts_how_each_ended(monkeypatch):
+    """One run of a row that left the tissue or failed does not take the others with it;
+    every way a run ends is counted apart (a tear still reports its exit error)."""
+    import stitchsim.table2 as t2
+    from stitchsim.errors import ConvergenceError, InsertionEnded
+
+    class Done:
+        exit_error_mm, end_reason, end_message = 0.3, "tear", "the layer over the tip tore"
+
+    def fake_simulate(true, planner=None):
+        if planner is None:
+            raise InsertionEnded("left_tissue", "x.toml: step 2: the tip left the tissue")
+        raise ConvergenceError("x.toml: step 4: Newton did not converge")
+
+    monkeypatch.setattr(t2, "simulate", fake_simulate)
+    monkeypatch.setattr(t2, "execute", lambda *a, **k: Done())
+    row = t2._scan_job((small_block(), None, 0.4))
+    assert (row.unplanned_mm, row.open_loop_mm, row.closed_loop_mm) == (None, 0.3, None)
+    assert row.ends == {"unplanned": "left_tissue", "open-loop": "tear",
+                        "closed-loop": "numerical_failure"}
+    assert "left the tissue" in row.failure and "Newton" in row.failure
+    ends = t2.count_row_ends([row, row])
+    assert ends["open-loop"]["tear"] == 2 and ends["unplanned"]["left_tissue"] == 2
+    assert ends["closed-loop"] == {"exit": 0, "tear": 0, "left_tissue": 0,
+                                   "exit_not_reached": 0, "numerical_failure": 2}
+    assert "0.300 mm" in t2.format_row(row)
+
+
 def test_iterative_keeps_its_best_run_and_says_why_it_stopped(monkeypatch):
     import stitchsim.planning
     from stitchsim.errors import ConvergenceError
@@ -228,9 +289,11 @@ def test_iterative_keeps_its_best_run_and_says_why_it_stopped(monkeypatch):
     assert np.isfinite(r.exit_error_mm)
 
 
-def test_robustness_names_each_outcome_and_counts_only_numerical_failures(monkeypatch):
-    """A run that ends for a physical reason (the needle left the tissue) is an outcome of
-    the study, named per sample; only solves that failed count as ``failed``."""
+def test_robustness_counts_exits_tears_left_tissue_and_numerical_failures_apart(
+        monkeypatch):
+    """Every way a run ends is named per sample and counted apart in the summary: a run that
+    left the tissue, a tear, a result whose final solve failed (a numerical failure: its
+    exit error is not among the statistics) and a solve that failed."""
     import pickle
 
     import stitchsim.robustness as rb
@@ -245,24 +308,41 @@ def test_robustness_names_each_outcome_and_counts_only_numerical_failures(monkey
         raise ConvergenceError("x.toml: insertion step 1: line search failed")
 
     class Done:
-        exit_error_mm = 0.25
+        """Stands in for an InsertionResult (within its grasp force limit)."""
 
+        force_limit_exceeded = None
+
+        def __init__(self, error_mm, end_reason, end_message=""):
+            self.exit_error_mm, self.end_reason = error_mm, end_reason
+            self.end_message = end_message
+
+    replays = iter([Done(0.25, "tear", "the layer over the tip tore"),
+                    Done(9.0, "numerical_failure", "the final equilibrium failed")])
     monkeypatch.setattr(rb, "simulate", fake_simulate)
-    monkeypatch.setattr(rb, "execute", lambda *a, **k: Done())
-    sample = rb._run_sample((0, small_block(), None, {p: 0.0 for p in rb.PARAMETERS}, 0.0,
-                               None))
-    assert sample.outcomes == {"none": "left_tissue", "open-loop": "exit",
-                               "closed-loop": "numerical"}
-    study = rb.RobustnessStudy("small", 0.3, 0, 0.0, 0.0, [sample])
+    monkeypatch.setattr(rb, "execute", lambda *a, **k: next(replays))
+    samples = [rb._run_sample((i, small_block(), None, {p: 0.0 for p in rb.PARAMETERS},
+                               0.0, None)) for i in range(2)]
+    assert samples[0].outcomes == {"none": "left_tissue", "open-loop": "tear",
+                                   "closed-loop": "numerical_failure"}
+    assert samples[1].outcomes["open-loop"] == "numerical_failure"
+    assert samples[1].failures["open-loop"] == "the final equilibrium failed"
+    study = rb.RobustnessStudy("small", 0.3, 0, 0.0, 0.0, samples)
     summary = study.summary()
-    assert summary["none"] == {"runs": 0, "failed": 0, "ended_left_tissue": 1,
-                               "ended_exit_not_reached": 0, "neo_hookean_fallbacks": 0}
+    none = {"exit": 0, "tear": 0, "left_tissue": 2, "exit_not_reached": 0,
+            "numerical_failure": 0}
+    assert summary["none"] == {"runs": 0, "ends": none, "failed": 0,
+                               "neo_hookean_fallbacks": 0, "over_force_limit": 0}
+    assert summary["open-loop"]["ends"] == {"exit": 0, "tear": 1, "left_tissue": 0,
+                                            "exit_not_reached": 0, "numerical_failure": 1}
+    # the numerical failure's 9 mm is not a result: only the tear's exit is
+    assert summary["open-loop"]["runs"] == 1 and summary["open-loop"]["worst_mm"] == 0.25
     # a numerical failure of the SVK tissue is tried again neo-Hookean (here it fails too)
-    assert sample.fallbacks.keys() == {"closed-loop"}
-    assert summary["closed-loop"]["failed"] == 1
-    assert summary["closed-loop"]["neo_hookean_fallbacks"] == 1
-    assert summary["open-loop"]["median_mm"] == 0.25
+    assert samples[0].fallbacks.keys() == {"closed-loop"}
+    assert summary["closed-loop"]["failed"] == 2
+    assert summary["closed-loop"]["ends"]["numerical_failure"] == 2
+    assert summary["closed-loop"]["neo_hookean_fallbacks"] == 2
     assert study.to_dict()["samples"][0]["outcomes"]["none"] == "left_tissue"
+    assert study.to_dict()["summary"]["open-loop"]["ends"]["tear"] == 1
 
 
 @pytest.mark.slow

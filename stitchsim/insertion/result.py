@@ -7,6 +7,7 @@ Units: mm, N (whole object: the 2D model's per-mm-of-thickness forces times
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
@@ -14,7 +15,7 @@ import numpy as np
 
 from stitchsim.needle_path import NeedlePath
 from stitchsim.rkpm.shape import RKShapeFunctions
-from stitchsim.scenario import Scenario
+from stitchsim.scenario import Scenario, physics_digest
 
 
 @dataclass
@@ -173,7 +174,7 @@ class TissueLoad:
                    min_subcell_jacobian_step=None if step is None else int(step))
 
 
-@dataclass
+@dataclass(frozen=True)
 class PlanReport:
     """What a planner did and whether its plan met its tolerance (``None`` fields: n/a).
 
@@ -224,7 +225,35 @@ class PlanReport:
         return cls(plan=plan, **values)
 
 
-@dataclass
+def over_force_limit(grasp: Any, force_N: float | None) -> str | None:
+    """Why a plan with the grasp ``grasp`` (a ``GraspSpec`` or None) and peak grasp force
+    ``force_N`` is not acceptable: the line naming the force limit, or None (within
+    ``grasp.force_limit_N``, or no grasp)."""
+    if grasp is None or force_N is None or force_N <= grasp.force_limit_N:
+        return None
+    return f"grasp force {force_N:.3f} N over the force limit {grasp.force_limit_N:g} N"
+
+
+#: What ends an insertion that gives a result: the tip reached the surface ("exit"), the
+#: layer over it tore ("tear"), or a solve near the surface failed and the exit is reported
+#: from the last equilibrium ("numerical_failure"). Runs that give no result end as
+#: "left_tissue", "exit_not_reached" (``InsertionEnded``) or "numerical_failure" (a
+#: ``ConvergenceError``): ``END_REASONS`` are all of them, the keys of every study count.
+RESULT_END_REASONS = ("exit", "tear", "numerical_failure")
+END_REASONS = ("exit", "tear", "left_tissue", "exit_not_reached", "numerical_failure")
+
+
+def count_ends(reasons: Iterable[str | None]) -> dict[str, int]:
+    """How many runs ended each way: every one of ``END_REASONS`` a key (0 where none did);
+    None (a run that never started: not an insertion end) is not counted."""
+    reasons = [r for r in reasons if r is not None]
+    unknown = sorted(set(reasons) - set(END_REASONS))
+    if unknown:
+        raise ValueError(f"end reasons must be among {END_REASONS}, got {unknown}")
+    return {end: reasons.count(end) for end in END_REASONS}
+
+
+@dataclass(frozen=True)
 class InsertionResult:
     scenario: Scenario
     plan: str
@@ -256,6 +285,18 @@ class InsertionResult:
     grasp_force_on_tissue_N: np.ndarray = dataclasses.field(
         default_factory=lambda: np.zeros(2))
     tissue_load: TissueLoad | None = None
+    #: what ended the insertion (one of ``END_REASONS`` that a result can carry: "exit",
+    #: "tear" or "numerical_failure") and, unless "exit", why in words
+    end_reason: str = "exit"
+    end_message: str = ""
+
+    @property
+    def force_limit_exceeded(self) -> str | None:
+        """The line naming the grasp force limit where the insertion's peak grasp force is
+        over it (a plan that does so never meets its tolerance), else None."""
+        load = self.tissue_load
+        return over_force_limit(self.scenario.grasp,
+                                None if load is None else load.peak_grasp_force_N)
 
     def displacement(self, points: np.ndarray, step: int = -1) -> np.ndarray:
         """u (n, 2) mm at reference points after ``step`` (default: the end)."""
@@ -278,6 +319,7 @@ class InsertionResult:
     def to_dict(self) -> dict[str, Any]:
         out = {
             "scenario": self.scenario.name,
+            "scenario_sha256": physics_digest(self.scenario),
             "scenario_file": self.scenario.source,
             "plan": self.plan,
             "exit_error_mm": self.exit_error_mm,
@@ -304,6 +346,8 @@ class InsertionResult:
             "pose_miss_max_rad": self.pose_miss_max_rad,
             "grasp_force_on_tissue_N": self.grasp_force_on_tissue_N.tolist(),
             "tissue_load": None if self.tissue_load is None else self.tissue_load.to_dict(),
+            "end_reason": self.end_reason,
+            "end_message": self.end_message,
         }
         if self.report is not None:
             out.update(self.report.to_dict())

@@ -126,14 +126,12 @@ def test_sample_sweep_is_the_24_run_table1_grid():
     assert len(spec.variants) == 24 and spec.feasibility
     assert spec.planners == ("none", "open-loop")
     assert spec.axes[0].values == (100.0, 50.0, 40.0, 30.0)
-    # the height axis on block_10x10 gives exactly the physics of the four paper files, at
-    # the 1.25 mm background (the 3x10 file's own, where every object converges)
+    # the height axis on block_10x10 gives exactly the physics of the four paper files
     sections = ("tissue", "needle", "bite", "solver")
     for name, height in (("10x10", 100.0), ("5x10", 50.0), ("4x10", 40.0), ("3x10", 30.0)):
-        paper = load_scenario(ROOT / "scenarios" / f"block_{name}.toml").with_values(
-            **{"tissue.spacing_mm": 1.25}).to_dict()
+        paper = load_scenario(ROOT / "scenarios" / f"block_{name}.toml").to_dict()
         mine = next(v for v in spec.variants if v.axis_values == {
-            "tissue.height_mm": height, "bite.centre_x_mm": 25.0, "tissue.spacing_mm": 1.25})
+            "tissue.height_mm": height, "bite.centre_x_mm": 25.0})
         assert {k: paper[k] for k in sections} == {k: mine.scenario[k] for k in sections}
 
 

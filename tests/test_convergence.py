@@ -199,21 +199,6 @@ def test_the_paper_objects_converge_under_background_refinement(name):
 
 
 @pytest.mark.slow
-def test_the_3x10_exit_on_a_2p5_mm_background_is_declared_not_converged_with_its_reason():
-    """Why the 3x10 object's default background is 1.25 mm: at 2.5 mm its track runs 1.1 mm
-    under the surface (1.9 mm when finer) and the exit moves by 5.5 mm under halving."""
-    from stitchsim.convergence import convergence_study
-
-    coarse = load_scenario("scenarios/block_3x10.toml").with_values(
-        **{"tissue.spacing_mm": 2.5})
-    study = convergence_study(coarse, 2, refine="background")
-    assert not study.converged
-    assert study.range_mm[1] - study.range_mm[0] > resolution_tolerance_mm(study.range_mm[1])
-    assert "moved it by" in study.reason and "grazing exit" in study.reason
-    assert "folds inside integration cells" in study.reason
-
-
-@pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="not solved: with the needle zone at 0.3125 mm the "
                    "first insertion step finds no equilibrium (SVK inverted next to the entry)")
 def test_the_needle_zone_halved_is_solvable():

@@ -32,8 +32,8 @@ def small_block():
 
 
 THIN_LIMIT = ("on the thin, cantilevered objects the strip sags under the needle and then "
-              "moves with it (du(X_exit)/dO about 0.85-1), so moving the centre barely moves "
-              "the needle through the tissue: the exit error stays at 0.4-2.3 mm "
+              "moves with it, so moving the centre barely moves the needle through the tissue: "
+              "the aim rule leaves 0.8-3.2 mm "
               "(see README, Limitations)")
 
 
@@ -67,11 +67,11 @@ def test_open_loop_meets_the_target_on_the_thinnest_object_resting_on_a_foundati
 
 
 def test_open_loop_beats_unplanned_on_the_thinnest_object():
-    """Converged (1.25 mm background): 3.17 against 4.91 mm. The aim rule removes a third
-    of the error but cannot reach the exit (the strip rides with the needle)."""
+    """The aim rule removes more than half of the error but cannot reach the exit (the
+    strip rides with the needle)."""
     s = paper("block_3x10")
     planned, unplanned = run_plan(s, "open-loop").exit_error_mm, simulate(s).exit_error_mm
-    assert planned < 0.75 * unplanned
+    assert planned < 0.5 * unplanned
     assert planned > 0.05  # and it does not meet the tolerance: counter-traction does
 
 
@@ -154,7 +154,7 @@ def test_table1_jobs_and_plan_stitch_outcomes_say_how_a_failed_run_ended(monkeyp
         raise InsertionEnded("left_tissue", "x.toml: step 2: the tip left the tissue")
 
     monkeypatch.setattr(t1, "run_plan", left)
-    assert t1._run_job(("3x10", small_block(), "none", None))[2] == "left_tissue"
+    assert t1._run_job(t1.Job("3x10", small_block(), "none", "none"))[2] == "left_tissue"
 
     def diverged(*args, **kwargs):
         raise ConvergenceError("x.toml: step 4: Newton did not converge")

@@ -69,6 +69,13 @@ def _start(tmp_path: Path) -> Running:
             assert proc.poll() is None, proc.communicate()
             assert time.monotonic() < deadline, "the long variants did not start"
             time.sleep(0.05)
+        # and the parent has written the quick variants' rows (on a loaded machine it can
+        # lag behind its workers)
+        while not (out.exists() and sorted(r["variant_id"] for r in read_rows(out))
+                   == sorted(quick)):
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline, "the quick variants' rows were not written"
+            time.sleep(0.05)
         run.workers = {json.loads((marks / f"{i}.json").read_text())["pid"] for i in long}
         run.workers |= {p.pid for p in psutil.Process(proc.pid).children(recursive=True)}
     except BaseException:

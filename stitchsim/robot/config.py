@@ -25,6 +25,8 @@ DEFAULT_BASE_YAW_DEG = 52.0
 
 BASE_OFFSET_LIMIT_MM = 3000.0
 """Largest accepted |component| of base_offset_mm (mm)."""
+#: Largest accepted |component| of a shaft direction (any length: it is normalised).
+SHAFT_DIRECTION_LIMIT = 1000.0
 
 STEP_TIME_LIMIT_S = 60.0
 """Longest accepted time per insertion step (s)."""
@@ -103,7 +105,8 @@ class GrasperConfig:
         DEFAULT_GRASPER_PORT_MM, ge=-PORT_LIMIT_MM, le=PORT_LIMIT_MM,
         what="3 numbers [x_t, y_t, n_t] in mm")
     shaft_direction: tuple[float, float, float] | None = setting(
-        None, what="3 numbers [x_t, y_t, n_t]")
+        None, ge=-SHAFT_DIRECTION_LIMIT, le=SHAFT_DIRECTION_LIMIT,
+        what="3 numbers [x_t, y_t, n_t]")
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-type dictionary (TOML/JSON friendly); the PSM fields only when set."""
@@ -163,7 +166,8 @@ class RobotConfig:
         DEFAULT_PORT_MM, ge=-PORT_LIMIT_MM, le=PORT_LIMIT_MM,
         what="3 numbers [x_t, y_t, n_t] in mm")
     shaft_direction: tuple[float, float, float] | None = setting(
-        None, what="3 numbers [x_t, y_t, n_t]")
+        None, ge=-SHAFT_DIRECTION_LIMIT, le=SHAFT_DIRECTION_LIMIT,
+        what="3 numbers [x_t, y_t, n_t]")
 
     @property
     def grasper_kind(self) -> str:

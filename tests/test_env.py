@@ -47,7 +47,7 @@ def random_episode(env: gymnasium.Env, seed: int, options: dict | None = None
 def test_registered_with_the_10x10_default_and_float32_spaces():
     env = gymnasium.make(ENV_ID)
     assert Path(env.unwrapped.nominal.source).resolve() == BLOCK_10X10.resolve()
-    assert env.observation_space.shape == (14,)
+    assert env.observation_space.shape == (16,)
     assert env.observation_space.dtype == np.float32
     assert env.action_space.shape == (2,)
     np.testing.assert_array_equal(env.action_space.high, [MAX_CENTRE_MOVE_MM] * 2)
@@ -147,7 +147,7 @@ def test_vector_env_with_two_workers_matches_the_single_env():
         [lambda: gymnasium.make(ENV_ID, max_steps=2)] * 2)
     try:
         observations, _ = vector.reset(seed=[3, 4])
-        assert observations.shape == (2, 14)
+        assert observations.shape == (2, 16)
         for _ in range(2):
             observations, rewards, terminated, truncated, _ = vector.step(actions)
     finally:
@@ -201,7 +201,7 @@ def test_a_failed_solve_truncates_with_the_reason_and_the_last_state():
 def test_grasp_scenario_adds_the_jaws_to_action_and_observation():
     env = StitchEnv(GRASP_3X10, max_steps=2)
     assert env.action_space.shape == (4,)
-    assert env.observation_space.shape == (18,)
+    assert env.observation_space.shape == (20,)
     observation, _ = env.reset(seed=0)
     np.testing.assert_array_equal(observation_field(observation, "grasp_offset_mm"), [0, 0])
     observation, *_ = env.step(np.array([0.0, 0.0, -0.5, 0.25], dtype=np.float32))
@@ -225,9 +225,28 @@ def test_aim_policy_puts_the_marker_on_the_circle_within_the_rate_limit():
     centre = np.array(fields["centre_mm"]) + action
     assert np.linalg.norm(np.array(fields["exit_marker_mm"]) - centre) == pytest.approx(
         8.88, abs=1e-5)
+    # it aims at the marker extrapolated by its last move
+    observation[stitch_env.OBSERVATION_FIELDS["exit_marker_mm"]] = [15.8, 100.3]
+    observation[stitch_env.OBSERVATION_FIELDS["exit_marker_step_mm"]] = [0.2, 0.2]
+    np.testing.assert_allclose(aim_policy(observation), action, atol=1e-6)
     observation[stitch_env.OBSERVATION_FIELDS["exit_marker_mm"]] = [10.0, 100.0]
+    observation[stitch_env.OBSERVATION_FIELDS["exit_marker_step_mm"]] = [0.0, 0.0]
     action = aim_policy(observation)
     assert np.linalg.norm(action) == pytest.approx(MAX_CENTRE_MOVE_MM, rel=1e-6)
+    env.close()
+
+
+def test_the_marker_step_is_the_markers_move_over_the_last_step():
+    env = StitchEnv(max_steps=3)
+    observation, _ = env.reset(seed=0)
+    np.testing.assert_array_equal(observation_field(observation, "exit_marker_step_mm"), [0, 0])
+    for _ in range(2):
+        before = observation_field(observation, "exit_marker_mm")
+        observation, *_ = env.step(aim_policy(observation))
+        step = observation_field(observation, "exit_marker_step_mm")
+        np.testing.assert_allclose(step, observation_field(observation, "exit_marker_mm")
+                                   - before, atol=2e-5)
+    assert np.linalg.norm(step) > 1e-3  # the tissue moves under the needle
     env.close()
 
 
@@ -271,38 +290,36 @@ def test_zero_actions_are_the_unplanned_insertion_and_the_plan_replays():
         assert info["exit_error_mm"] == pytest.approx(result.exit_error_mm, abs=1e-6)
 
 
-@pytest.mark.slow
-def test_aim_policy_episode_against_the_open_loop_plan():
-    """The aim rule as a policy sees the marker of the last equilibrium, the planner the
-    marker of the step it is solving: the policy removes most of the unplanned error but
-    not all that the planner does."""
-    scenario = load_scenario(BLOCK_10X10)
-    unplanned = simulate(scenario).exit_error_mm
-    planned = simulate(scenario, OpenLoopPlanner()).exit_error_mm
-    env = StitchEnv(scenario)
-    observation, _ = env.reset(seed=0)
-    while True:
-        observation, reward, terminated, truncated, info = env.step(aim_policy(observation))
-        if terminated or truncated:
-            break
-    env.close()
-    assert terminated and reward == -info["exit_error_mm"]
-    assert planned < info["exit_error_mm"] < 0.2 * unplanned
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 26 asks the aim policy to end at the open-loop "
-                   "plan's exit error (1e-6 mm); a policy of the observation aims at the "
-                   "marker of the last equilibrium, the planner at the marker of the "
-                   "equilibrium it is solving, and the lag leaves 0.18 mm on 10x10")
-def test_aim_policy_reproduces_the_open_loop_plan():
-    scenario = load_scenario(BLOCK_10X10)
-    planned = simulate(scenario, OpenLoopPlanner()).exit_error_mm
+def _aim_policy_episode(scenario) -> tuple[bool, dict]:
     env = StitchEnv(scenario)
     observation, _ = env.reset(seed=0)
     terminated = truncated = False
     while not (terminated or truncated):
-        observation, _, terminated, truncated, info = env.step(aim_policy(observation))
+        observation, reward, terminated, truncated, info = env.step(aim_policy(observation))
     env.close()
+    assert not terminated or reward == -info["exit_error_mm"]
+    return terminated, info
+
+
+def test_aim_policy_meets_the_open_loop_plans_tolerance():
+    """The planner solves each step for trial centres, the policy sees the marker after
+    each step and extrapolates it by its last move: on 10x10 it ends within the plan's
+    0.05 mm tolerance, as the open-loop plan does (without the extrapolation: 0.18 mm)."""
+    scenario = load_scenario(BLOCK_10X10)
+    planned = simulate(scenario, OpenLoopPlanner()).exit_error_mm
+    terminated, info = _aim_policy_episode(scenario)
+    assert terminated and planned < 0.05
+    assert info["exit_error_mm"] < 0.05, info
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="issue 26 asks the aim policy to end at the open-loop "
+                   "plan's exit error to 1e-6 mm; a float32 observation resolves a 100 mm "
+                   "coordinate to 8e-6 mm, and a policy sees the marker only after each "
+                   "step: it ends at 0.009 mm on 10x10")
+def test_aim_policy_reproduces_the_open_loop_plan_to_1e_6_mm():
+    scenario = load_scenario(BLOCK_10X10)
+    planned = simulate(scenario, OpenLoopPlanner()).exit_error_mm
+    terminated, info = _aim_policy_episode(scenario)
     assert terminated
     assert info["exit_error_mm"] == pytest.approx(planned, abs=1e-6)

@@ -14,19 +14,19 @@ from stitchsim.env.stitch_env import (
 def aim_policy(observation: np.ndarray) -> np.ndarray:
     """The aim rule (Algorithm 2, the open-loop planner's ``"aim"`` form) as a policy.
 
-    From the observed centre O, the desired exit marker's current position x_e = X_exit +
-    u(X_exit) and the needle radius R, the next centre is the point on the line from x_e
-    through O whose circle passes through the marker,
+    The planner solves each step's equilibrium for trial centres until the desired exit
+    marker lies on the needle circle there; a policy sees the tissue only after each step.
+    So it aims at the marker extrapolated by its last move, x_e = x_k(X_exit) + (x_k -
+    x_(k-1))(X_exit) (the marker moves smoothly with the needle), and from the observed
+    centre O and the needle radius R takes the point on the line from x_e through O whose
+    circle passes through it,
 
         O' = x_e + R (O - x_e) / |O - x_e|,
 
-    moved at most ``MAX_CENTRE_MOVE_MM`` (the planner's rate limit, along that line). The
-    marker is the one of the last equilibrium: unlike the planner, which solves the new
-    step's equilibrium for each trial centre until the marker lies on the circle there,
-    a policy sees the tissue only after each step, so its aim lags by one step.
+    moved at most ``MAX_CENTRE_MOVE_MM`` (the planner's rate limit, along that line).
 
     Args:
-        observation: (14,) or, with a grasp, (18,) a ``StitchEnv`` observation.
+        observation: (16,) or, with a grasp, (20,) a ``StitchEnv`` observation.
 
     Returns:
         (2,) float32 the needle-centre increment O' - O (mm); with a grasp (4,), the jaws'
@@ -34,7 +34,8 @@ def aim_policy(observation: np.ndarray) -> np.ndarray:
     """
     obs = np.asarray(observation)
     centre = observation_field(obs, "centre_mm")
-    marker = observation_field(obs, "exit_marker_mm")
+    marker = (observation_field(obs, "exit_marker_mm")
+              + observation_field(obs, "exit_marker_step_mm"))
     radius = float(observation_field(obs, "radius_mm")[0])
     away = centre - marker
     target = marker + radius * away / np.linalg.norm(away)

@@ -49,14 +49,15 @@ OBSERVATION_FIELDS: dict[str, slice] = {
     "exit_marker_displacement_mm": slice(9, 11),
     "needle_force_N": slice(11, 13),
     "radius_mm": slice(13, 14),
+    "exit_marker_step_mm": slice(14, 16),
 }
 #: ... and with a ``[grasp]`` scenario, appended:
 GRASP_OBSERVATION_FIELDS: dict[str, slice] = {
-    "grasp_force_N": slice(14, 16),
-    "grasp_offset_mm": slice(16, 18),
+    "grasp_force_N": slice(16, 18),
+    "grasp_offset_mm": slice(18, 20),
 }
-OBSERVATION_SIZE = 14
-GRASP_OBSERVATION_SIZE = 18
+OBSERVATION_SIZE = 16
+GRASP_OBSERVATION_SIZE = 20
 
 
 #: The options ``StitchEnv.reset`` accepts.
@@ -103,7 +104,7 @@ class StitchEnv(gym.Env):
     outside the box are clipped. The scenario's own ``grasp.pull_mm`` ramp is not used:
     the jaws move by the actions only (they start holding in place).
 
-    Observation (``Box``, float32, shape (14,), with a grasp (18,)), after the last
+    Observation (``Box``, float32, shape (16,), with a grasp (20,)), after the last
     accepted step (at reset: the undeformed tissue, the needle at the entry):
 
     ====== =============================== ======================================== =====
@@ -122,8 +123,10 @@ class StitchEnv(gym.Env):
     11:13  ``needle_force_N``              force of the tissue on the needle,       N
                                            whole object
     13     ``radius_mm``                   needle radius R                          mm
-    14:16  ``grasp_force_N``               force of the jaws on the tissue (grasp)  N
-    16:18  ``grasp_offset_mm``             jaws' offset from their reference        mm
+    14:16  ``exit_marker_step_mm``         the marker's move over the last step,    mm
+                                           x_k(X_exit) - x_(k-1)(X_exit) (0 at reset)
+    16:18  ``grasp_force_N``               force of the jaws on the tissue (grasp)  N
+    18:20  ``grasp_offset_mm``             jaws' offset from their reference        mm
     ====== =============================== ======================================== =====
 
     Reward: per step, -aim_miss_weight x aim_miss_mm, with aim_miss_mm = | |x(X_exit) - O|
@@ -211,6 +214,8 @@ class StitchEnv(gym.Env):
         self.driver: CommandedPose | None = None
         self.steps_taken = 0
         self._ended = True
+        self._marker_mm: np.ndarray | None = None  # the marker of the last observation
+        self._last_observed: tuple[np.ndarray, float] | None = None
         #: this episode's relative tissue changes {parameter: c}
         self.tissue_changes: dict[str, float] = {}
 
@@ -276,6 +281,7 @@ class StitchEnv(gym.Env):
         self.insertion = StepwiseInsertion(tissue, self.driver, grasp)
         self.steps_taken = 0
         self._ended = False
+        self._marker_mm = None
         observation, aim_miss = self._observe(self.insertion.state)
         return observation, {"step": 0, "aim_miss_mm": aim_miss, "steps_kind": "start",
                              "scenario": self.scenario.name,
@@ -321,7 +327,7 @@ class StitchEnv(gym.Env):
     def _truncate(self, reason: str, message: str, info: dict[str, Any]):
         """The episode cut short without an exit: the last accepted state is observed."""
         self._ended = True
-        observation, aim_miss = self._observe(self.insertion.state)
+        observation, aim_miss = self._last_observed  # the state has not changed
         info.update(aim_miss_mm=aim_miss, steps_kind="failed", truncated_reason=reason,
                     message=message)
         return observation, -self.aim_miss_weight * aim_miss, False, True, info
@@ -331,12 +337,17 @@ class StitchEnv(gym.Env):
               marker: np.ndarray, marker_u: np.ndarray, needle_force: np.ndarray,
               grasp_force: np.ndarray, grasp_offset: np.ndarray) -> tuple[np.ndarray, float]:
         radius = self.scenario.needle.radius_mm
-        parts = [centre, [theta], tip, entry, marker, marker_u, needle_force, [radius]]
+        marker = np.asarray(marker, dtype=float)
+        marker_step = np.zeros(2) if self._marker_mm is None else marker - self._marker_mm
+        self._marker_mm = marker
+        parts = [centre, [theta], tip, entry, marker, marker_u, needle_force, [radius],
+                 marker_step]
         if self.has_grasp:
             parts += [grasp_force, grasp_offset]
         observation = np.concatenate([np.asarray(p, dtype=np.float64).ravel() for p in parts])
         aim_miss = abs(float(np.linalg.norm(marker - centre)) - radius)
-        return observation.astype(np.float32), aim_miss
+        self._last_observed = (observation.astype(np.float32), aim_miss)
+        return self._last_observed
 
     def _observe(self, state: InsertionState) -> tuple[np.ndarray, float]:
         """(observation, aim_miss_mm) of an accepted state (see the class docstring)."""

@@ -991,7 +991,8 @@ def cmd_render(args: argparse.Namespace) -> int:
 def _setup_demo(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenarios", default="scenarios", metavar="DIR")
     p.add_argument("--out", default="renders", metavar="DIR",
-                   help="folder for the videos and tables (default renders)")
+                   help="folder for the videos and tables, created if missing "
+                        "(default renders)")
     p.add_argument("--no-video", action="store_true", help="only the table")
     p.add_argument("--quiet", action="store_true")
 
@@ -1000,8 +1001,12 @@ def _setup_demo(p: argparse.ArgumentParser) -> None:
          _setup_demo)
 def cmd_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
-    if not out.is_dir():
+    if out.exists() and not out.is_dir():
         raise InputError(f"--out: {out} is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"--out: cannot create the folder {out} ({exc.strerror})") from None
     args.json = str(out / "table1.json")
     args.markdown = str(out / "table1.md")
     rows = run_table1(args)

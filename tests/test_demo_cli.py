@@ -1,0 +1,28 @@
+"""`stitchsim demo`'s output folder: created where missing, refused where it is a file."""
+
+from __future__ import annotations
+
+import stitchsim.cli as cli
+from stitchsim.cli import main
+
+
+def test_demo_creates_a_missing_output_folder(tmp_path, monkeypatch):
+    seen = []
+
+    def table1(args):
+        seen.append((args.json, args.markdown))
+        return []
+
+    monkeypatch.setattr(cli, "run_table1", table1)
+    out = tmp_path / "a" / "renders"
+    assert main(["demo", "--out", str(out), "--no-video", "--quiet"]) == 0
+    assert out.is_dir() and seen == [(str(out / "table1.json"), str(out / "table1.md"))]
+
+
+def test_demo_refuses_an_output_that_is_a_file(tmp_path, capsys):
+    out = tmp_path / "renders"
+    out.write_text("not a folder")
+    assert main(["demo", "--out", str(out), "--no-video", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "is not a folder" in err[0]
+    assert out.read_text() == "not a folder"

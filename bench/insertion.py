@@ -47,7 +47,7 @@ if spacing > 0:
     sc = dataclasses.replace(sc, tissue=dataclasses.replace(t, spacing_mm=spacing))
 planner = None
 if sys.argv[2] == "open-loop":
-    from stitchsim.planning import OpenLoopPlanner
+    from stitchsim.planning.planners import OpenLoopPlanner
     planner = OpenLoopPlanner()
 r = simulate(sc, planner)
 print(json.dumps({"wall": r.wall_time_s, "exit_error_mm": r.exit_error_mm,
@@ -85,7 +85,7 @@ def _planner(name: str):
     """None (unplanned) or the open-loop planner (``stitchsim run --plan open-loop``)."""
     if name == "none":
         return None
-    from stitchsim.planning import OpenLoopPlanner
+    from stitchsim.planning.planners import OpenLoopPlanner
 
     return OpenLoopPlanner()
 

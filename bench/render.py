@@ -37,11 +37,11 @@ def main() -> None:
 
     import mujoco
 
+    from stitchsim.planning.runner import run_plan
     from stitchsim.render.settings import RenderSettings, parse_size
     from stitchsim.render.timeline import Timeline
     from stitchsim.render.video import open_renderer, panels_at, prepare_views, render_video
     from stitchsim.results import load_result
-    from stitchsim.runner import run_plan
     from stitchsim.scenario import load_scenario
 
     root = Path(__file__).resolve().parents[1]

@@ -5,7 +5,7 @@ with the tissue's load on the needle, and the verdict.
 """
 
 from stitchsim import load_scenario, simulate
-from stitchsim.planning import OpenLoopPlanner
+from stitchsim.planning.planners import OpenLoopPlanner
 from stitchsim.robot.feasibility import check_result_feasibility, feasibility_report_lines
 
 result = simulate(load_scenario("scenarios/block_10x10.toml"), OpenLoopPlanner())

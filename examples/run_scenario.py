@@ -6,7 +6,7 @@
 import sys
 
 from stitchsim import load_scenario, simulate
-from stitchsim.planning import OpenLoopPlanner
+from stitchsim.planning.planners import OpenLoopPlanner
 
 scenario = load_scenario(sys.argv[1] if len(sys.argv) > 1 else "scenarios/block_10x10.toml")
 unplanned = simulate(scenario)

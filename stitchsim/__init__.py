@@ -12,8 +12,8 @@ _PUBLIC = {
     "load_scenario": "stitchsim.scenario",
     "simulate": "stitchsim.insertion",
     "execute": "stitchsim.insertion",
-    "make_plan": "stitchsim.planning",
-    "run_plan": "stitchsim.runner",
+    "make_plan": "stitchsim.planning.planners",
+    "run_plan": "stitchsim.planning.runner",
     "NeedlePath": "stitchsim.needle_path",
     "InsertionResult": "stitchsim.insertion",
 }

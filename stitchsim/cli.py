@@ -109,13 +109,13 @@ def _render_rule(name: str, integer: bool) -> Callable[[], dict[str, Any]]:
 
 
 def _samples_rule() -> dict[str, Any]:
-    from stitchsim.robustness import MAX_SAMPLES  # scipy.stats: only for --samples
+    from stitchsim.studies.robustness import MAX_SAMPLES  # scipy.stats: only for --samples
 
     return {"integer": True, "ge": 1, "le": MAX_SAMPLES}
 
 
 def _levels_rule() -> dict[str, Any]:
-    from stitchsim.convergence import MAX_LEVELS
+    from stitchsim.studies.convergence import MAX_LEVELS
 
     return {"integer": True, "ge": 2, "le": MAX_LEVELS}
 
@@ -321,7 +321,7 @@ class _Bars:
 
 def _true_tissue(args: argparse.Namespace, scenario):
     """The --true-tissue / --perturb tissue, or None (the nominal model is exact)."""
-    from stitchsim.runner import parse_perturbation, perturbed
+    from stitchsim.planning.runner import parse_perturbation, perturbed
     from stitchsim.scenario import load_scenario
 
     if args.true_tissue is not None and args.perturb is not None:
@@ -334,7 +334,7 @@ def _true_tissue(args: argparse.Namespace, scenario):
 
 
 def _plan_arguments(p: argparse.ArgumentParser) -> None:
-    from stitchsim.plan_names import PLANS
+    from stitchsim.planning.names import PLANS
 
     p.add_argument("--plan", default="none", choices=PLANS, help="path planner (default none)")
     p.add_argument("--true-tissue", metavar="OTHER.toml",
@@ -364,9 +364,8 @@ def _setup_run(p: argparse.ArgumentParser) -> None:
 @command("run", "simulate one needle insertion (paper Algorithm 1), optionally planned",
          _setup_run)
 def cmd_run(args: argparse.Namespace) -> int:
-    from stitchsim.plan_names import ITERATIVE_TOL_MM, PLAN_TOL_MM
+    from stitchsim.planning.names import ITERATIVE_TOL_MM, PLAN_TOL_MM
     from stitchsim.results import check_writable, save_result, write_json
-    from stitchsim.runner import plan_failure_message, run_plan
     from stitchsim.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
@@ -374,6 +373,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     for out in (args.json, args.save_result):
         if out:
             check_writable(out)
+    # the model, after the checks
+    from stitchsim.planning.runner import plan_failure_message, run_plan
+
     with _bar(f"{scenario.name} [{args.plan}]", args.quiet) as bar:
         result = run_plan(scenario, args.plan, progress=bar, true_tissue=true,
                           noise_mm=args.noise_mm, log=None if args.quiet else print,
@@ -416,7 +418,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 # ------------------------------------------------------------------ calibrate
 def _setup_calibrate(p: argparse.ArgumentParser) -> None:
-    from stitchsim.calibration import PAPER_UNPLANNED_10X10_MM
+    from stitchsim.studies.calibration import PAPER_UNPLANNED_10X10_MM
 
     p.add_argument("scenario", help="scenario to calibrate on (the paper: block_10x10.toml)")
     p.add_argument("--target-mm", type=float, default=PAPER_UNPLANNED_10X10_MM,
@@ -430,8 +432,8 @@ def _setup_calibrate(p: argparse.ArgumentParser) -> None:
 @command("calibrate", "calibrate thickness_mm against the paper's unplanned 10x10 error",
          _setup_calibrate)
 def cmd_calibrate(args: argparse.Namespace) -> int:
-    from stitchsim.calibration import calibrate_thickness, write_thickness
     from stitchsim.scenario import load_scenario
+    from stitchsim.studies.calibration import calibrate_thickness, write_thickness
 
     scenario = load_scenario(args.scenario)
     for path in args.write:  # validate every file before the long work
@@ -452,7 +454,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
 # --------------------------------------------------------------------- table1
 def _setup_table1(p: argparse.ArgumentParser) -> None:
-    from stitchsim.convergence import REFINEMENTS
+    from stitchsim.studies.convergence import REFINEMENTS
 
     p.add_argument("--scenarios", default="scenarios", metavar="DIR",
                    help="folder with block_10x10.toml ... block_3x10.toml (default scenarios)")
@@ -470,8 +472,8 @@ def _setup_table1(p: argparse.ArgumentParser) -> None:
 
 def run_table1(args: argparse.Namespace):
     from stitchsim.results import atomic_write_bytes, check_writable, write_json
-    from stitchsim.table1 import format_markdown, format_table, paper_scenarios, table1
-    from stitchsim.verdict import VERDICT_FILE, read_verdicts
+    from stitchsim.studies.table1 import format_markdown, format_table, paper_scenarios, table1
+    from stitchsim.studies.verdict import VERDICT_FILE, read_verdicts
 
     for out in (args.json, args.markdown):
         if out:
@@ -509,8 +511,8 @@ def cmd_table1(args: argparse.Namespace) -> int:
 
 # ------------------------------------------------------------------- converge
 def _setup_converge(p: argparse.ArgumentParser) -> None:
-    from stitchsim.convergence import REFINEMENTS
-    from stitchsim.plan_names import PLANS
+    from stitchsim.planning.names import PLANS
+    from stitchsim.studies.convergence import REFINEMENTS
 
     p.add_argument("scenario", help="scenario TOML file")
     p.add_argument("--levels", type=int, default=3,
@@ -527,9 +529,9 @@ def _setup_converge(p: argparse.ArgumentParser) -> None:
 @command("converge", "is the exit error converged? the scenario at successively halved "
          "spacings and step", _setup_converge)
 def cmd_converge(args: argparse.Namespace) -> int:
-    from stitchsim.convergence import check_levels, convergence_study
     from stitchsim.results import check_writable, write_json
     from stitchsim.scenario import load_scenario
+    from stitchsim.studies.convergence import check_levels, convergence_study
 
     scenario = load_scenario(args.scenario)
     check_levels(scenario, args.levels, args.refine)
@@ -585,7 +587,12 @@ def _setup_table2(p: argparse.ArgumentParser) -> None:
 def cmd_table2(args: argparse.Namespace) -> int:
     from stitchsim.results import check_writable, write_json
     from stitchsim.scenario import load_scenario
-    from stitchsim.table2 import PAPER_TABLE2_MM, count_row_ends, mismatch_scan, parse_errors
+    from stitchsim.studies.table2 import (
+        PAPER_TABLE2_MM,
+        count_row_ends,
+        mismatch_scan,
+        parse_errors,
+    )
 
     errors = parse_errors(args.errors)
     scenario = load_scenario(args.scenario)
@@ -622,8 +629,8 @@ def _setup_robustness(p: argparse.ArgumentParser) -> None:
          _setup_robustness)
 def cmd_robustness(args: argparse.Namespace) -> int:
     from stitchsim.results import check_writable, write_json
-    from stitchsim.robustness import plot_robustness, robustness, sample_perturbations
     from stitchsim.scenario import load_scenario
+    from stitchsim.studies.robustness import plot_robustness, robustness, sample_perturbations
 
     scenario = load_scenario(args.scenario)
     grasp = None
@@ -669,7 +676,7 @@ def cmd_robustness(args: argparse.Namespace) -> int:
 
 # ---------------------------------------------------------------- plan-stitch
 def _setup_plan_stitch(p: argparse.ArgumentParser) -> None:
-    from stitchsim.plan_names import STITCH_TOL_MM as DEFAULT_TOL_MM
+    from stitchsim.planning.names import STITCH_TOL_MM as DEFAULT_TOL_MM
 
     p.add_argument("scenario", help="scenario TOML file (with [grasp]: that grasp only)")
     p.add_argument("--no-grasp", action="store_true",
@@ -689,7 +696,7 @@ def _setup_plan_stitch(p: argparse.ArgumentParser) -> None:
 @command("plan-stitch", "where must the needle go, and is a second instrument needed?",
          _setup_plan_stitch)
 def cmd_plan_stitch(args: argparse.Namespace) -> int:
-    from stitchsim.plan_stitch import plan_stitch
+    from stitchsim.planning.plan_stitch import plan_stitch
     from stitchsim.results import check_writable, save_result, write_json
     from stitchsim.scenario import load_scenario
 
@@ -739,7 +746,7 @@ def cmd_plan_stitch(args: argparse.Namespace) -> int:
 
 # ------------------------------------------------------------- centre-verdict
 def _setup_centre_verdict(p: argparse.ArgumentParser) -> None:
-    from stitchsim.verdict import VERDICT_FILE
+    from stitchsim.studies.verdict import VERDICT_FILE
 
     p.add_argument("--scenarios", default="scenarios", metavar="DIR",
                    help="folder with block_10x10.toml ... block_3x10.toml (default scenarios)")
@@ -755,8 +762,8 @@ def _setup_centre_verdict(p: argparse.ArgumentParser) -> None:
          "(the whole-stitch optimiser; minutes)", _setup_centre_verdict)
 def cmd_centre_verdict(args: argparse.Namespace) -> int:
     from stitchsim.results import check_writable, write_json
-    from stitchsim.table1 import paper_scenarios
-    from stitchsim.verdict import VERDICT_INSERTIONS, centre_verdicts
+    from stitchsim.studies.table1 import paper_scenarios
+    from stitchsim.studies.verdict import VERDICT_INSERTIONS, centre_verdicts
 
     check_writable(args.write)
     scenarios = paper_scenarios(args.scenarios)
@@ -881,6 +888,7 @@ def cmd_feasibility(args: argparse.Namespace) -> int:
     import json
     import zipfile
 
+    from stitchsim.planning.runner import run_plan
     from stitchsim.results import check_writable, load_result, write_json
     from stitchsim.robot.config import RobotConfig
     from stitchsim.robot.feasibility import (
@@ -897,7 +905,6 @@ def cmd_feasibility(args: argparse.Namespace) -> int:
         write_scene_xml,
     )
     from stitchsim.robot.stitch import stitch_from_result_dict
-    from stitchsim.runner import run_plan
     from stitchsim.scenario import load_scenario, physics_difference
 
     if args.from_result is not None:

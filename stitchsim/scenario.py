@@ -89,7 +89,7 @@ from stitchsim.config import (
 from stitchsim.errors import InputError
 from stitchsim.needles import DEFAULT_NEEDLE, NEEDLE_PRESETS
 from stitchsim.rkpm.material import MATERIALS
-from stitchsim.rkpm.model import DEFAULT_DILATION_FACTOR, graded_particle_count
+from stitchsim.rkpm.particles import DEFAULT_DILATION_FACTOR, graded_particle_count
 
 #: Paper values (Heydari Khabbaz & Patriciu 2011).
 PAPER_LAM_MPA = 0.189151

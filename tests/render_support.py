@@ -11,8 +11,8 @@ import functools
 from pathlib import Path
 
 import stitchsim.render  # noqa: F401  (MUJOCO_GL before mujoco)
+from stitchsim.planning.runner import run_plan
 from stitchsim.results import save_result
-from stitchsim.runner import run_plan
 from stitchsim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]

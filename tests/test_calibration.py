@@ -2,10 +2,10 @@
 
 import pytest
 
-from stitchsim.calibration import calibrate_thickness, write_thickness
 from stitchsim.errors import InputError
 from stitchsim.insertion import simulate
 from stitchsim.scenario import load_scenario, scenario_from_dict
+from stitchsim.studies.calibration import calibrate_thickness, write_thickness
 
 TEXT = """# a comment
 name = "c"

@@ -22,18 +22,18 @@ PACKAGE = ROOT / "stitchsim"
 @pytest.fixture
 def small(tmp_path, monkeypatch):
     """A cheap scenario file; any simulation started fails the test."""
-    import stitchsim.calibration
-    import stitchsim.robustness
-    import stitchsim.runner
-    import stitchsim.table2
+    import stitchsim.planning.runner
+    import stitchsim.studies.calibration
+    import stitchsim.studies.robustness
+    import stitchsim.studies.table2
 
     def no_work(*args, **kwargs):
         raise AssertionError("the command started a simulation")
 
-    for module in (stitchsim.runner, stitchsim.robustness, stitchsim.table2,
-                   stitchsim.calibration):
+    for module in (stitchsim.planning.runner, stitchsim.studies.robustness,
+                   stitchsim.studies.table2, stitchsim.studies.calibration):
         monkeypatch.setattr(module, "simulate", no_work)
-    monkeypatch.setattr(stitchsim.runner, "iterative_plan", no_work)
+    monkeypatch.setattr(stitchsim.planning.runner, "iterative_plan", no_work)
     path = tmp_path / "small.toml"
     path.write_text(CHEAP_BASE)
     return str(path)
@@ -101,11 +101,11 @@ def test_every_number_option_of_every_command_has_a_range():
 
 
 def test_library_errors_name_parameters_and_the_cli_words_them_as_flags():
+    from stitchsim.planning.runner import parse_perturbation, run_plan
     from stitchsim.render.settings import RenderSettings, parse_size
-    from stitchsim.robustness import sample_perturbations
-    from stitchsim.runner import parse_perturbation, run_plan
     from stitchsim.scenario import scenario_from_dict
-    from stitchsim.table2 import parse_errors
+    from stitchsim.studies.robustness import sample_perturbations
+    from stitchsim.studies.table2 import parse_errors
 
     scenario = scenario_from_dict({"tissue": {"width_mm": 50.0, "height_mm": 25.0}})
     cases = [

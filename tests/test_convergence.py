@@ -10,7 +10,9 @@ import math
 import pytest
 
 import stitchsim.cli as cli
-from stitchsim.convergence import (
+from stitchsim.errors import InputError
+from stitchsim.scenario import load_scenario
+from stitchsim.studies.convergence import (
     ConvergenceLevel,
     check_levels,
     judge,
@@ -18,8 +20,6 @@ from stitchsim.convergence import (
     resolution_tolerance_mm,
     richardson,
 )
-from stitchsim.errors import InputError
-from stitchsim.scenario import load_scenario
 from tests.sweep_support import CHEAP_BASE
 
 
@@ -149,12 +149,12 @@ def test_levels_are_checked_before_any_work(block, levels, words):
 
 
 def test_converge_refuses_bad_levels_in_one_line(tmp_path, capsys, monkeypatch):
-    import stitchsim.runner
+    import stitchsim.planning.runner
 
     def no_work(*args, **kwargs):
         raise AssertionError("the command started a simulation")
 
-    monkeypatch.setattr(stitchsim.runner, "run_plan", no_work)
+    monkeypatch.setattr(stitchsim.planning.runner, "run_plan", no_work)
     path = tmp_path / "small.toml"
     path.write_text(CHEAP_BASE)
     for argv in (["converge", str(path), "--levels", "1"],
@@ -190,7 +190,7 @@ def test_converge_on_a_cheap_block_end_to_end(tmp_path, capsys):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["10x10", "5x10", "4x10", "3x10"])
 def test_the_paper_objects_converge_under_background_refinement(name):
-    from stitchsim.convergence import convergence_study
+    from stitchsim.studies.convergence import convergence_study
 
     study = convergence_study(load_scenario(f"scenarios/block_{name}.toml"), 2,
                               refine="background")
@@ -218,7 +218,7 @@ def test_the_needle_zone_halved_is_solvable():
 
 
 def test_table1_rows_carry_the_resolution_error_and_the_range_where_not_converged():
-    from stitchsim.table1 import Table1Row, format_markdown, format_table
+    from stitchsim.studies.table1 import Table1Row, format_markdown, format_table
 
     thick = Table1Row("10x10", 1.8886, 0.0001, 1.89, 0.01,
                       finer_mm={"unplanned": 1.8874, "planned": 0.0003,

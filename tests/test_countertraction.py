@@ -12,11 +12,11 @@ import pytest
 
 from stitchsim.insertion import execute, simulate
 from stitchsim.needle_path import GraspPath, NeedlePath
-from stitchsim.plan_stitch import grasp_candidates, grasp_outcome, least_invasive
-from stitchsim.planning import OpenLoopPlanner
+from stitchsim.planning.plan_stitch import grasp_candidates, grasp_outcome, least_invasive
+from stitchsim.planning.planners import OpenLoopPlanner
+from stitchsim.planning.stitch_optimiser import DEFAULT_KNOTS, CentreSchedule, optimise_stitch
 from stitchsim.results import load_result
 from stitchsim.scenario import load_scenario, scenario_from_dict
-from stitchsim.stitch_optimiser import DEFAULT_KNOTS, CentreSchedule, optimise_stitch
 
 
 def small_block(**tissue):

@@ -20,10 +20,10 @@ from stitchsim.env import (
 )
 from stitchsim.errors import InputError
 from stitchsim.insertion import simulate
-from stitchsim.planning import OpenLoopPlanner
-from stitchsim.robustness import PARAMETERS, sample_perturbations
-from stitchsim.runner import perturbed
+from stitchsim.planning.planners import OpenLoopPlanner
+from stitchsim.planning.runner import perturbed
 from stitchsim.scenario import load_scenario
+from stitchsim.studies.robustness import PARAMETERS, sample_perturbations
 
 ROOT = Path(__file__).resolve().parents[1]
 BLOCK_10X10 = ROOT / "scenarios" / "block_10x10.toml"

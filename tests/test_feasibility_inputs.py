@@ -102,7 +102,7 @@ def test_the_replayed_needle_never_turns_back():
                                     ["--true-tissue", "scenarios/block_3x10.toml"]])
 def test_options_that_contradict_a_stored_result_are_refused(tmp_path, capsys, monkeypatch,
                                                              option):
-    import stitchsim.runner as runner
+    import stitchsim.planning.runner as runner
 
     def no_work(*args, **kwargs):
         raise AssertionError("simulated although the options contradict each other")
@@ -119,7 +119,7 @@ def test_options_that_contradict_a_stored_result_are_refused(tmp_path, capsys, m
 
 
 def test_without_a_stored_result_the_plan_options_still_apply(monkeypatch, capsys):
-    import stitchsim.runner as runner
+    import stitchsim.planning.runner as runner
 
     seen = {}
 

@@ -6,12 +6,12 @@ import dataclasses
 
 import pytest
 
-import stitchsim.robustness as rb
+import stitchsim.studies.robustness as rb
 from stitchsim.cli import main
-from stitchsim.plan_stitch import grasp_outcome
-from stitchsim.runner import _mark_convergence, plan_failure_message
+from stitchsim.planning.plan_stitch import grasp_outcome
+from stitchsim.planning.runner import _mark_convergence, plan_failure_message
 from stitchsim.scenario import GraspSpec, scenario_from_dict
-from stitchsim.table1 import Table1Row, format_markdown, format_table
+from stitchsim.studies.table1 import Table1Row, format_markdown, format_table
 
 SMALL = {"tissue": {"width_mm": 50.0, "height_mm": 25.0, "thickness_mm": 8.0,
                     "needle_spacing_mm": 1.25},

@@ -69,7 +69,7 @@ def test_a_bad_option_is_refused_without_heavy_modules(argv):
     assert imported.isdisjoint(HEAVY), imported & set(HEAVY)
 
 
-@pytest.mark.parametrize("module", ["stitchsim.robustness", "stitchsim.sweep.spec"])
+@pytest.mark.parametrize("module", ["stitchsim.studies.robustness", "stitchsim.sweep.spec"])
 def test_scipy_stats_is_imported_only_to_sample(module):
     """Latin hypercubes only: importing these modules (the Gymnasium environment imports
     robustness) does not import scipy.stats."""

@@ -12,9 +12,9 @@ import stitchsim
 from stitchsim.insertion import NeedleTissue, execute, simulate
 from stitchsim.insertion.loop import InsertionLoop, _FixedCentre
 from stitchsim.insertion.problem import NeedleTrack, PointHold, equilibrium_problem
-from stitchsim.planning import ClosedLoopPlanner, OpenLoopPlanner, make_plan
+from stitchsim.planning.planners import ClosedLoopPlanner, OpenLoopPlanner, make_plan
+from stitchsim.planning.runner import perturbed
 from stitchsim.results import load_result, save_result
-from stitchsim.runner import perturbed
 from stitchsim.scenario import scenario_from_dict
 
 

@@ -9,7 +9,7 @@ from stitchsim.errors import ConvergenceError, InsertionEnded
 from stitchsim.insertion import NeedleTissue, execute, simulate
 from stitchsim.insertion import loop as loop_module
 from stitchsim.insertion.loop import layer_above_mm
-from stitchsim.planning import OpenLoopPlanner, make_plan
+from stitchsim.planning.planners import OpenLoopPlanner, make_plan
 from stitchsim.results import load_result, save_result
 from stitchsim.scenario import load_scenario, scenario_from_dict
 

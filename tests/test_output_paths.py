@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-import stitchsim.plan_stitch as plan_stitch_module
-import stitchsim.runner as runner
+import stitchsim.planning.plan_stitch as plan_stitch_module
+import stitchsim.planning.runner as runner
 from stitchsim.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]

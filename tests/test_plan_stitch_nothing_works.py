@@ -5,10 +5,10 @@ from pathlib import Path
 
 import pytest
 
-import stitchsim.plan_stitch as plan_stitch_module
+import stitchsim.planning.plan_stitch as plan_stitch_module
 from stitchsim.cli import main
 from stitchsim.errors import ConvergenceError
-from stitchsim.plan_stitch import grasp_candidates, plan_stitch
+from stitchsim.planning.plan_stitch import grasp_candidates, plan_stitch
 from stitchsim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]

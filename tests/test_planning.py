@@ -10,10 +10,10 @@ import pytest
 
 from stitchsim.errors import InputError
 from stitchsim.insertion import execute, simulate
-from stitchsim.planning import ClosedLoopPlanner, OpenLoopPlanner
-from stitchsim.runner import parse_perturbation, perturbed, run_plan
+from stitchsim.planning.planners import ClosedLoopPlanner, OpenLoopPlanner
+from stitchsim.planning.runner import parse_perturbation, perturbed, run_plan
 from stitchsim.scenario import load_scenario, scenario_from_dict
-from stitchsim.table1 import Table1Row, format_markdown, format_table
+from stitchsim.studies.table1 import Table1Row, format_markdown, format_table
 from tests.sweep_support import CHEAP_BASE
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -146,8 +146,8 @@ def test_table1_text_json_and_markdown_agree(tmp_path):
 
 
 def test_table1_jobs_and_plan_stitch_outcomes_say_how_a_failed_run_ended(monkeypatch):
-    import stitchsim.plan_stitch as ps
-    import stitchsim.table1 as t1
+    import stitchsim.planning.plan_stitch as ps
+    import stitchsim.studies.table1 as t1
     from stitchsim.errors import ConvergenceError, InsertionEnded
 
     def left(*args, **kwargs):
@@ -166,7 +166,7 @@ def test_table1_jobs_and_plan_stitch_outcomes_say_how_a_failed_run_ended(monkeyp
 
 
 def test_robustness_is_deterministic_for_a_seed():
-    from stitchsim.robustness import robustness
+    from stitchsim.studies.robustness import robustness
 
     a = robustness(small_block(), samples=2, spread=0.2, seed=3, workers=1)
     b = robustness(small_block(), samples=2, spread=0.2, seed=3, workers=2)
@@ -225,7 +225,7 @@ def test_a_plan_that_misses_its_tolerance_says_so_and_exits_1(tmp_path):
 
 def test_table2_scan_rows_and_bad_errors():
     from stitchsim.cli import main as cli_main
-    from stitchsim.table2 import mismatch_scan
+    from stitchsim.studies.table2 import mismatch_scan
 
     def main(argv):
         return cli_main(["table2", *argv])
@@ -241,7 +241,7 @@ def test_table2_scan_rows_and_bad_errors():
 def test_table2_runs_each_strategy_apart_and_counts_how_each_ended(monkeypatch):
     """One run of a row that left the tissue or failed does not take the others with it;
     every way a run ends is counted apart (a tear still reports its exit error)."""
-    import stitchsim.table2 as t2
+    import stitchsim.studies.table2 as t2
     from stitchsim.errors import ConvergenceError, InsertionEnded
 
     class Done:
@@ -267,9 +267,9 @@ def test_table2_runs_each_strategy_apart_and_counts_how_each_ended(monkeypatch):
 
 
 def test_iterative_keeps_its_best_run_and_says_why_it_stopped(monkeypatch):
-    import stitchsim.planning
+    import stitchsim.planning.planners
     from stitchsim.errors import ConvergenceError
-    from stitchsim.runner import plan_failure_message
+    from stitchsim.planning.runner import plan_failure_message
 
     calls = []
 
@@ -279,7 +279,7 @@ def test_iterative_keeps_its_best_run_and_says_why_it_stopped(monkeypatch):
             raise ConvergenceError("step 3: line search failed")
         return simulate(*args, **kwargs)
 
-    monkeypatch.setattr(stitchsim.planning, "simulate", flaky)
+    monkeypatch.setattr(stitchsim.planning.planners, "simulate", flaky)
     r = run_plan(small_block(), "iterative", iterative_tol_mm=1e-12, iterative_max_runs=4)
     assert len(calls) == 2 and len(r.report.iterative_errors_mm) == 1
     assert r.report.converged is False
@@ -296,7 +296,7 @@ def test_robustness_counts_exits_tears_left_tissue_and_numerical_failures_apart(
     exit error is not among the statistics) and a solve that failed."""
     import pickle
 
-    import stitchsim.robustness as rb
+    import stitchsim.studies.robustness as rb
     from stitchsim.errors import ConvergenceError, InsertionEnded
 
     ended = InsertionEnded("left_tissue", "x.toml: step 3: the needle tip left the tissue")
@@ -355,7 +355,7 @@ def test_robustness_counts_exits_tears_left_tissue_and_numerical_failures_apart(
 def test_the_softest_robustness_samples_complete(changes):
     """SVK folds under the cutting load at the first step of these true tissues (a
     numerical failure: no equilibrium); the study runs them neo-Hookean and gets an exit."""
-    import stitchsim.robustness as rb
+    import stitchsim.studies.robustness as rb
     from stitchsim.errors import ConvergenceError
 
     nominal = paper("block_10x10")

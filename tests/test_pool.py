@@ -40,7 +40,9 @@ def _fail_on_two(value: int) -> int:
 def _threads(_: int) -> tuple[list[dict], dict[str, str | None]]:
     from threadpoolctl import threadpool_info
 
-    import stitchsim.rkpm.linalg  # noqa: F401  (pypardiso's MKL, where installed)
+    from stitchsim.rkpm.linalg import available_backends
+
+    available_backends()  # loads pypardiso's MKL, where installed
 
     return threadpool_info(), {k: os.environ.get(k) for k in THREAD_VARIABLES}
 

@@ -126,8 +126,8 @@ def test_side_by_side_video(tmp_path, stored, capsys, monkeypatch):
     the unplanned stitch with fewer steps) right; frames = max(N) x frames per step."""
     import dataclasses
 
-    import stitchsim.plan_names
-    import stitchsim.runner
+    import stitchsim.planning.names
+    import stitchsim.planning.runner
     from stitchsim.insertion import DisplacementField
 
     base = unplanned_3x10()
@@ -138,9 +138,9 @@ def test_side_by_side_video(tmp_path, stored, capsys, monkeypatch):
                                       base.displacement_field.dilation,
                                       base.displacement_field.coefficients[:short + 1]),
                                   track_reference_mm=base.track_reference_mm[:short + 1])
-    monkeypatch.setattr(stitchsim.runner, "PLANS", ("none", "stand-in"))
-    monkeypatch.setattr(stitchsim.plan_names, "PLANS", ("none", "stand-in"))
-    monkeypatch.setattr(stitchsim.runner, "run_plan", lambda scenario, plan, progress=None:
+    monkeypatch.setattr(stitchsim.planning.runner, "PLANS", ("none", "stand-in"))
+    monkeypatch.setattr(stitchsim.planning.names, "PLANS", ("none", "stand-in"))
+    monkeypatch.setattr(stitchsim.planning.runner, "run_plan", lambda scenario, plan, progress=None:
                         planned)
     out = tmp_path / "both.mp4"
     rc, io = _render(capsys, "-o", out, "--from-result", stored, "--plan", "stand-in",

@@ -35,7 +35,7 @@ def test_a_solve_under_a_thread_limit_uses_the_factors_thread_count() -> None:
     # and the pin is undone: the limit's thread count is back after the call
     with threadpool_limits(limits=1, user_api=None):
         solver.solve(rhs)
-        assert solver._mkl.get_max_threads() == 1
+        assert solver._pardiso._mkl.get_max_threads() == 1
 
 
 @pytest.mark.parametrize("backend", available_backends())

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-import stitchsim.runner as runner
+import stitchsim.planning.runner as runner
 from stitchsim.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]

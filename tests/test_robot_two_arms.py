@@ -195,8 +195,8 @@ def test_bad_grasper_table_in_a_scenario_is_exit_2(tmp_path: Path, capsys) -> No
 def grasped_3x10_json(folder: str) -> Path:
     """The unplanned 3x10 stitch with the jaws holding the surface at x = 13 mm, written
     as JSON like ``run --json`` plus the keys plan-stitch adds (simulated once)."""
+    from stitchsim.planning.runner import run_plan
     from stitchsim.results import write_json
-    from stitchsim.runner import run_plan
     from stitchsim.scenario import load_scenario
 
     scenario = load_scenario(ROOT / "scenarios" / "block_3x10.toml").with_values(

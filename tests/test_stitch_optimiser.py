@@ -7,11 +7,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-import stitchsim.stitch_optimiser as so
+import stitchsim.planning.stitch_optimiser as so
 from stitchsim.errors import ConvergenceError
 from stitchsim.insertion import simulate
-from stitchsim.plan_stitch import StitchPlan, _optimised, grasp_outcome
-from stitchsim.planning import OpenLoopPlanner
+from stitchsim.planning.plan_stitch import StitchPlan, _optimised, grasp_outcome
+from stitchsim.planning.planners import OpenLoopPlanner
 from stitchsim.scenario import GraspSpec, scenario_from_dict
 
 

@@ -6,9 +6,9 @@ import json
 
 import pytest
 
-import stitchsim.verdict as vd
+import stitchsim.studies.verdict as vd
 from stitchsim.errors import InputError
-from stitchsim.table1 import paper_scenarios
+from stitchsim.studies.table1 import paper_scenarios
 
 
 def stored(path, scenarios):
@@ -84,7 +84,7 @@ def test_a_verdict_of_the_wrong_type_is_refused_when_read(tmp_path, field, value
 
 def test_table1_reads_a_bad_verdicts_file_before_any_insertion(tmp_path, monkeypatch,
                                                               capsys):
-    import stitchsim.table1 as table1_module
+    import stitchsim.studies.table1 as table1_module
     from stitchsim.cli import main
 
     def refuse(*args, **kwargs):

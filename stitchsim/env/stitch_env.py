@@ -24,9 +24,9 @@ from stitchsim.insertion.result import InsertionResult
 from stitchsim.insertion.state import InsertionState
 from stitchsim.insertion.stepwise import CommandedPose, StepwiseInsertion
 from stitchsim.package_data import SCENARIOS_DIR
-from stitchsim.robustness import PARAMETERS, sample_perturbations
-from stitchsim.runner import perturbed
+from stitchsim.planning.runner import perturbed
 from stitchsim.scenario import GRASP_PULL_LIMIT_MM, Scenario, load_scenario
+from stitchsim.studies.robustness import PARAMETERS, sample_perturbations
 
 #: The 10x10 object of the paper (the env's default scenario).
 DEFAULT_SCENARIO = SCENARIOS_DIR / "block_10x10.toml"

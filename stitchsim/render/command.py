@@ -34,7 +34,7 @@ SIDE_BY_SIDE_SIZE = "1280x480"
 
 def setup_render(p: argparse.ArgumentParser) -> None:
     """Arguments of ``stitchsim render``."""
-    from stitchsim.plan_names import PLANS
+    from stitchsim.planning.names import PLANS
     from stitchsim.render import GL_BACKENDS
     from stitchsim.render.settings import CAMERAS, RenderSettings
 
@@ -124,11 +124,11 @@ def cmd_render(args: argparse.Namespace) -> int:
     if args.step is not None and args.step < 0:
         raise InputError(f"--step: must be >= 0, got {args.step}")
 
+    from stitchsim.planning.runner import run_plan
     from stitchsim.progress import ProgressBar
     from stitchsim.render.renderer import check_gl_context
     from stitchsim.results import load_result
     from stitchsim.robot.arm_option import apply_robot_argument
-    from stitchsim.runner import run_plan
     from stitchsim.scenario import load_scenario
 
     scenario = apply_robot_argument(load_scenario(args.scenario), args.robot)

@@ -8,13 +8,11 @@ a total-Lagrangian Newton solver with the consistent tangent (``discretization``
 """
 
 from stitchsim.errors import ConvergenceError
-from stitchsim.rkpm.model import (
-    DEFAULT_DILATION_FACTOR,
-    RKPMModel,
-    RKPMSolution,
-    grid_particles,
-    jittered_particles,
-)
+from stitchsim.rkpm.particles import DEFAULT_DILATION_FACTOR, grid_particles, jittered_particles
+
+#: the model's names, imported on first use (``stitchsim.rkpm.material`` and
+#: ``stitchsim.rkpm.particles`` stay cheap for the scenario checks)
+_FROM_MODEL = ("RKPMModel", "RKPMSolution")
 
 __all__ = [
     "DEFAULT_DILATION_FACTOR",
@@ -24,3 +22,11 @@ __all__ = [
     "grid_particles",
     "jittered_particles",
 ]
+
+
+def __getattr__(name: str):
+    if name in _FROM_MODEL:
+        from stitchsim.rkpm import model
+
+        return getattr(model, name)
+    raise AttributeError(f"module 'stitchsim.rkpm' has no attribute {name!r}")

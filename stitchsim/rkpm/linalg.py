@@ -14,22 +14,33 @@ from __future__ import annotations
 
 import os
 
-# MKL's conditional numerical reproducibility: without it PARDISO's threaded
-# factorisation rounds differently from run to run (seen here: 5e-12 relative).
-# "AUTO,STRICT" keeps the fast code path and costs nothing measurable here.
-os.environ.setdefault("MKL_CBWR", "AUTO,STRICT")
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
-import numpy as np  # noqa: E402
-import scipy.sparse as sp  # noqa: E402
-import scipy.sparse.linalg as spla  # noqa: E402
+#: pypardiso, once ``_pardiso_module`` has imported it (False: not importable here)
+_PYPARDISO = None
 
-try:  # pragma: no cover - depends on the platform
-    import pypardiso as _pypardiso
 
-    _HAVE_PARDISO = True
-except Exception:  # ImportError, or OSError when the MKL runtime cannot be loaded
-    _pypardiso = None
-    _HAVE_PARDISO = False
+def _pardiso_module():
+    """pypardiso, imported on first use (None where it cannot be: no wheel, or no MKL
+    runtime). Before the import, which loads MKL, it sets what MKL and pypardiso read once:
+
+    - ``MKL_CBWR = AUTO,STRICT`` (unless set): MKL's conditional numerical reproducibility;
+      without it PARDISO's threaded factorisation rounds differently from run to run;
+    - ``PYPARDISO_MKL_RT``: where the ``mkl`` wheel put ``libmkl_rt`` (``_locate_mkl_runtime``).
+    """
+    global _PYPARDISO
+    if _PYPARDISO is None:
+        os.environ.setdefault("MKL_CBWR", "AUTO,STRICT")
+        _locate_mkl_runtime()
+        try:  # pragma: no cover - depends on the platform
+            import pypardiso
+
+            _PYPARDISO = pypardiso
+        except Exception:  # ImportError, or OSError when the MKL runtime cannot be loaded
+            _PYPARDISO = False
+    return _PYPARDISO or None
 
 
 _CONTROLLER = None
@@ -99,7 +110,7 @@ PARDISO_THREADS = 1
 
 def available_backends() -> list[str]:
     """Linear-solver backends usable on this machine, fastest first."""
-    return (["pardiso"] if _HAVE_PARDISO else []) + ["superlu"]
+    return (["pardiso"] if _pardiso_module() is not None else []) + ["superlu"]
 
 
 def default_backend() -> str:
@@ -112,6 +123,100 @@ def default_backend() -> str:
             )
         return wanted
     return available_backends()[0]
+
+
+class PardisoCall:
+    """MKL PARDISO for one sequence of matrices: pypardiso's solver object (its handle
+    ``pt``, ``iparm``, ``perm`` and the loaded ``mkl_pardiso``), called directly.
+
+    pypardiso's public ``solve`` hashes the matrix and rebuilds its 1-based index arrays
+    at every call (two 1 MB copies, 6 of the 9 ms of a solve on the 10x10 tangent); this
+    class takes index arrays made once per pattern and the values in the factors'
+    precision, so it reads pypardiso's private attributes (``_mkl_pardiso``, ``_pt_type``):
+    they are confined here. ``tests/test_rkpm_linalg.py`` checks its solves against SciPy.
+
+    Settings (``iparm``, 1-based): (1) = 1 use these; (2) = 2 METIS nested dissection;
+    (10) pivot perturbation 1e-8 (symmetric, Bunch-Kaufman) / 1e-13 (non-symmetric);
+    (11), (13) = 0 no scaling or weighted matching (for saddle-point matrices, which ours
+    are not; they cost 8-15 %); (24) = 1 the two-level factorisation, whose layout makes a
+    one-vector solve 3x faster (1.6 against 5.3 ms on the 10x10 tangent); (25) = 0
+    sequential solve; (28) single precision when asked.
+
+    Every call runs on the MKL thread count the solver was made with (``threads``,
+    default ``PARDISO_THREADS``, at most MKL's maximum): two-level factors solved on another
+    count give wrong solutions (residual 1e2 instead of 1e-12, factored on 2 threads and
+    solved on 1, e.g. under a threadpoolctl limit).
+
+    Args:
+        symmetric: real symmetric indefinite (mtype -2; the upper triangle is passed)
+            rather than real non-symmetric (mtype 11).
+        single_precision: factor and solve in float32.
+        threads: MKL threads of every call.
+    """
+
+    def __init__(self, symmetric: bool, single_precision: bool = False,
+                 threads: int | None = None):
+        pypardiso = _pardiso_module()
+        if pypardiso is None:
+            raise ValueError("PARDISO is not available here (no pypardiso or no MKL runtime)")
+        self._error_type = pypardiso.pardiso_wrapper.PyPardisoError
+        self._solver = pypardiso.PyPardisoSolver(mtype=-2 if symmetric else 11)
+        for index, value in self.settings(symmetric, single_precision):
+            self._solver.set_iparm(index, value)
+        self._mkl = _MKLThreads(self._solver.libmkl)
+        count = PARDISO_THREADS if threads is None else int(threads)
+        self.threads = max(1, min(count, self._mkl.get_max_threads()))
+
+    @staticmethod
+    def settings(symmetric: bool, single_precision: bool = False
+                 ) -> tuple[tuple[int, int], ...]:
+        """The (1-based iparm index, value) pairs set (see the class docstring)."""
+        return ((1, 1), (2, 2), (10, 8 if symmetric else 13), (11, 0), (13, 0), (24, 1),
+                (25, 0), (28, 1 if single_precision else 0))
+
+    def __call__(self, phase: int, values: np.ndarray, ia: np.ndarray, ja: np.ndarray,
+                 b: np.ndarray) -> np.ndarray:
+        """One PARDISO call.
+
+        Args:
+            phase: 12 analyse and factor, 22 factor, 33 solve.
+            values: (nnz,) the CSR values PARDISO reads (float64, or float32 in single
+                precision).
+            ia, ja: (n + 1,), (nnz,) int32 1-based CSR row pointers and column indices.
+            b: (n, m) right-hand sides.
+
+        Returns:
+            (n, m) float64 solutions (zeros for the factorisation phases).
+        """
+        import ctypes
+
+        p = self._solver
+        b = np.asfortranarray(b, dtype=values.dtype)
+        x = np.zeros_like(b)
+        error = ctypes.c_int32(0)
+        i32 = ctypes.POINTER(ctypes.c_int32)
+        f64 = ctypes.POINTER(ctypes.c_double)
+
+        def c(value: int):
+            return ctypes.byref(ctypes.c_int32(value))
+
+        previous = self._mkl.set_local(self.threads)
+        try:
+            p._mkl_pardiso(p.pt.ctypes.data_as(ctypes.POINTER(p._pt_type[0])), c(1), c(1),
+                           c(p.mtype), c(phase), c(len(ia) - 1), values.ctypes.data_as(f64),
+                           ia.ctypes.data_as(i32), ja.ctypes.data_as(i32),
+                           p.perm.ctypes.data_as(i32), c(b.shape[1]),
+                           p.iparm.ctypes.data_as(i32), c(0), b.ctypes.data_as(f64),
+                           x.ctypes.data_as(f64), ctypes.byref(error))
+        finally:
+            self._mkl.set_local(previous)
+        if error.value != 0:
+            raise self._error_type(error.value)
+        return x if values.dtype == np.float64 else x.astype(np.float64)
+
+    def free_memory(self) -> None:
+        """Release the analysis and the factors (a new sparsity pattern comes next)."""
+        self._solver.free_memory(everything=True)
 
 
 class SparseSolver:
@@ -157,27 +262,8 @@ class SparseSolver:
         #: matrix object again, with no factorisation between, has the same slots
         self._slots_memo: tuple[sp.spmatrix, np.ndarray] | None = None
         if self.backend == "pardiso":
-            _locate_mkl_runtime()
-            self._pardiso = _pypardiso.PyPardisoSolver(mtype=-2 if symmetric else 11)
-            # iparm(1) = 1: use the settings below; (2) = 2: METIS nested dissection;
-            # (10): pivot perturbation 1e-8 (symmetric) / 1e-13 (non-symmetric);
-            # (24) = 1: the two-level factorisation, whose factor layout makes a
-            # one-vector solve 3x faster here (1.6 against 5.3 ms on the 10x10 tangent,
-            # the same factor size and residual); (25) = 0: sequential solve. Scaling and
-            # weighted matching (11, 13) are for saddle-point matrices; ours are not,
-            # and they cost 8-15 % here.
-            for index, value in ((1, 1), (2, 2), (10, 8 if symmetric else 13), (11, 0),
-                                 (13, 0), (24, 1), (25, 0),
-                                 (28, 1 if self.single_precision else 0)):
-                self._pardiso.set_iparm(index, value)
+            self._pardiso = PardisoCall(symmetric, self.single_precision, threads)
             self._analysed = False
-            # The two-level factors must be solved with the thread count they were made
-            # with (MKL gives a wrong solution otherwise: residual 1e2 instead of 1e-12
-            # here, factored on 2 threads and solved on 1, e.g. under a threadpoolctl
-            # limit). Every call of this solver runs on the count MKL had when it was made.
-            self._mkl = _MKLThreads(self._pardiso.libmkl)
-            count = PARDISO_THREADS if threads is None else int(threads)
-            self._threads = max(1, min(count, self._mkl.get_max_threads()))
 
     def factorize(self, matrix: sp.csr_matrix) -> None:
         if not np.all(np.isfinite(matrix.data)):
@@ -193,7 +279,7 @@ class SparseSolver:
         if not same:
             self._pattern = (matrix.indptr.copy(), matrix.indices.copy())
             if self._analysed:
-                self._pardiso.free_memory(everything=True)
+                self._pardiso.free_memory()
                 self._analysed = False
         if not self.symmetric:
             self._upper = matrix  # the full matrix
@@ -213,40 +299,8 @@ class SparseSolver:
         self._analysed = True
 
     def _call(self, phase: int, b: np.ndarray) -> np.ndarray:
-        """One PARDISO call (pypardiso's ``_call_pardiso`` with the cached index arrays),
-        on the thread count of the factors."""
-        previous = self._mkl.set_local(self._threads)
-        try:
-            return self._call_pardiso(phase, b)
-        finally:
-            self._mkl.set_local(previous)
-
-    def _call_pardiso(self, phase: int, b: np.ndarray) -> np.ndarray:
-        import ctypes
-
-        p = self._pardiso
-        A = self._upper
         ia, ja = self._one_based
-        data = self._values
-        dtype = data.dtype
-        b = np.asfortranarray(b, dtype=dtype)
-        x = np.zeros_like(b)
-        error = ctypes.c_int32(0)
-        i32 = ctypes.POINTER(ctypes.c_int32)
-        f64 = ctypes.POINTER(ctypes.c_double)
-
-        def c(value: int):
-            return ctypes.byref(ctypes.c_int32(value))
-
-        p._mkl_pardiso(p.pt.ctypes.data_as(ctypes.POINTER(p._pt_type[0])), c(1), c(1),
-                       c(p.mtype), c(phase), c(A.shape[0]), data.ctypes.data_as(f64),
-                       ia.ctypes.data_as(i32), ja.ctypes.data_as(i32),
-                       p.perm.ctypes.data_as(i32), c(1 if b.ndim == 1 else b.shape[1]),
-                       p.iparm.ctypes.data_as(i32), c(0), b.ctypes.data_as(f64),
-                       x.ctypes.data_as(f64), ctypes.byref(error))
-        if error.value != 0:
-            raise _pypardiso.pardiso_wrapper.PyPardisoError(error.value)
-        return x if dtype == np.float64 else x.astype(np.float64)
+        return self._pardiso(phase, self._values, ia, ja, b)
 
     def factorize_symmetric_part(self, matrix: sp.csr_matrix) -> None:
         """Factor (K + K^T) / 2 of a structurally symmetric K (a symmetric solver only):

@@ -12,7 +12,7 @@ Layout (defaults in brackets)::
     description = "..."                # [""]
     combine = "product"                # ["product"]: every combination of the axes;
                                        # "zip": the i-th values of all axes together
-    planners = ["none", "open-loop"]   # [["none"]] any of stitchsim.runner.PLANS
+    planners = ["none", "open-loop"]   # [["none"]] any of stitchsim.planning.runner.PLANS
     feasibility = false                # [false] run the robot feasibility check per variant
     samples = 16                       # Latin hypercube points (required with uniform axes)
     seed = 0                           # [0] Latin hypercube seed
@@ -67,7 +67,7 @@ from stitchsim.config import (
     check_text,
 )
 from stitchsim.errors import InputError
-from stitchsim.plan_names import PLANS
+from stitchsim.planning.names import PLANS
 from stitchsim.scenario import (
     PRESET_FIELDS,
     Scenario,
@@ -115,7 +115,7 @@ class Variant:
     Attributes:
         variant_id: stable 16-hex-digit hash (see the module docstring).
         axis_values: swept field -> value, in axis order.
-        planner: one of ``stitchsim.runner.PLANS``.
+        planner: one of ``stitchsim.planning.runner.PLANS``.
         scenario: the variant's full scenario as a plain dict (``Scenario.to_dict()``); it
             is what travels to the worker, which rebuilds the Scenario from it.
     """

@@ -15,7 +15,7 @@ import time
 from typing import Any
 
 from stitchsim.errors import ConvergenceError, outcome_of
-from stitchsim.runner import run_plan
+from stitchsim.planning.runner import run_plan
 from stitchsim.scenario import scenario_from_dict
 
 #: Result columns the worker fills (None where not applicable), in CSV order.

@@ -29,10 +29,10 @@ from typing import Any
 from stitchsim.errors import ConvergenceError, InsertionEnded, outcome_of
 from stitchsim.insertion import InsertionResult, simulate
 from stitchsim.insertion.result import over_force_limit
-from stitchsim.plan_names import STITCH_TOL_MM as DEFAULT_TOL_MM  # exit-error tolerance, mm
-from stitchsim.planning import OpenLoopPlanner
+from stitchsim.planning.names import STITCH_TOL_MM as DEFAULT_TOL_MM  # exit-error tolerance, mm
+from stitchsim.planning.planners import OpenLoopPlanner
+from stitchsim.planning.stitch_optimiser import OptimisationResult, optimise_stitch
 from stitchsim.scenario import DEFAULT_JAW_WIDTH_MM, GRASP_BITE_CLEARANCE_MM, GraspSpec, Scenario
-from stitchsim.stitch_optimiser import OptimisationResult, optimise_stitch
 
 #: Gaps (mm) between the desired exit point and the jaws' near edge, candidates in order.
 GRASP_CLEARANCES_MM = (1.0, 3.0, 6.0)

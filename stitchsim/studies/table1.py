@@ -1,6 +1,6 @@
 """The paper's Table 1 reproduced: unplanned vs planned (open-loop) exit error, four objects,
 and what the product adds: the best that centre motion alone reaches (the stored verdict,
-``stitchsim.verdict``) and the plan with counter-traction (``plan_stitch``: the least
+``stitchsim.studies.verdict``) and the plan with counter-traction (``plan_stitch``: the least
 invasive grasp candidate that meets the tolerance), each with what it does to the tissue
 (``TissueLoad``).
 
@@ -17,11 +17,10 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from stitchsim.convergence import refined, resolution_tolerance_mm
 from stitchsim.errors import ConvergenceError, outcome_of
 from stitchsim.insertion import InsertionResult
 from stitchsim.insertion.result import count_ends, over_force_limit
-from stitchsim.plan_stitch import (
+from stitchsim.planning.plan_stitch import (
     GRASP_CLEARANCES_MM,
     Outcome,
     best_outcome,
@@ -29,10 +28,11 @@ from stitchsim.plan_stitch import (
     grasp_outcome,
     least_invasive,
 )
+from stitchsim.planning.runner import run_plan
 from stitchsim.pool import map_ordered
-from stitchsim.runner import run_plan
 from stitchsim.scenario import GraspSpec, Scenario, load_scenario
-from stitchsim.verdict import CentreVerdict
+from stitchsim.studies.convergence import refined, resolution_tolerance_mm
+from stitchsim.studies.verdict import CentreVerdict
 
 #: Table 1 of Heydari Khabbaz & Patriciu (2011): (unplanned, planned) exit error, mm.
 PAPER_TABLE1_MM = {

@@ -25,8 +25,8 @@ from collections.abc import Callable
 from stitchsim.config import check_choice, check_number
 from stitchsim.errors import InputError
 from stitchsim.insertion import InsertionResult, PlanReport, execute, simulate
-from stitchsim.plan_names import ITERATIVE_TOL_MM, PLAN_TOL_MM, PLANS
-from stitchsim.planning import ClosedLoopPlanner, OpenLoopPlanner, iterative_plan
+from stitchsim.planning.names import ITERATIVE_TOL_MM, PLAN_TOL_MM, PLANS
+from stitchsim.planning.planners import ClosedLoopPlanner, OpenLoopPlanner, iterative_plan
 from stitchsim.scenario import Scenario
 
 #: --perturb names -> scenario fields (relative changes of the true tissue)

@@ -23,11 +23,11 @@ from typing import Any
 
 from stitchsim import __version__
 from stitchsim.errors import InputError
-from stitchsim.plan_stitch import DEFAULT_TOL_MM, plan_stitch
+from stitchsim.planning.plan_stitch import DEFAULT_TOL_MM, plan_stitch
 from stitchsim.pool import map_ordered
 from stitchsim.scenario import Scenario, physics_digest
 
-VERDICT_FILE = Path(__file__).resolve().parents[1] / "docs" / "centre_only_verdict.json"
+VERDICT_FILE = Path(__file__).resolve().parents[2] / "docs" / "centre_only_verdict.json"
 #: Insertions the optimiser may use per object.
 VERDICT_INSERTIONS = 24
 #: Bumped whenever a change moves the model's numbers (a stored verdict of an older

@@ -43,7 +43,7 @@ def calibrate_thickness(scenario: Scenario, target_mm: float = PAPER_UNPLANNED_1
     """Thickness (mm) at which the unplanned exit error of ``scenario`` equals ``target_mm``.
 
     ``progress(label)`` may return a progress callback for each simulation (as in
-    ``stitchsim.table1.table1``)."""
+    ``stitchsim.studies.table1.table1``)."""
     check_number(target_mm, "calibrate_thickness", "target_mm", gt=0)
     evaluations: list[tuple[float, float]] = []
 

@@ -212,7 +212,7 @@ def convergence_study(scenario: Scenario, levels: int = 3, plan: str = "none",
     the exit error's convergence (module docstring); ``refine`` says what each level
     halves (``REFINEMENTS``). ``progress(label)`` gives each run's
     progress callback; ``log`` receives one line per finished level."""
-    from stitchsim.runner import PLANS, run_plan
+    from stitchsim.planning.runner import PLANS, run_plan
 
     if plan not in PLANS:
         raise InputError("convergence_study", "plan", f"must be one of {', '.join(PLANS)}, "

@@ -23,9 +23,9 @@ from stitchsim.errors import ConvergenceError, InputError, outcome_of
 from stitchsim.insertion import InsertionResult, execute, simulate
 from stitchsim.insertion.result import count_ends
 from stitchsim.needle_path import NeedlePath
-from stitchsim.planning import ClosedLoopPlanner, OpenLoopPlanner
+from stitchsim.planning.planners import ClosedLoopPlanner, OpenLoopPlanner
+from stitchsim.planning.runner import PERTURBABLE, perturbed
 from stitchsim.pool import map_ordered
-from stitchsim.runner import PERTURBABLE, perturbed
 from stitchsim.scenario import GraspSpec, Scenario
 
 STRATEGIES = ("none", "open-loop", "closed-loop")

@@ -57,6 +57,10 @@ Layout (defaults in brackets; ``width_mm`` and ``height_mm`` are required)::
     linear_solver = "krylov"             # ["krylov"]: GMRES on the exact tangent with a
                                          # reused factorisation as preconditioner;
                                          # "direct": factor at every Newton iteration
+    backend = "auto"                     # ["auto"]: PARDISO where pypardiso loads, else
+                                         # SuperLU; or "pardiso", "superlu"
+    single_precision_preconditioner = true  # [true] krylov: the preconditioner's factors
+                                         # in single precision (PARDISO)
 
     [grasp]                              # [none] counter-traction: forceps hold the
                                          # top surface next to the bite
@@ -191,6 +195,8 @@ class SolverSpec:
     max_newton_iterations: int = setting(30, ge=1, le=MAX_NEWTON_ITERATIONS)
     constraint_tol_mm: float = setting(1e-9, ge=1e-15, le=0.1)
     linear_solver: str = setting("krylov", choices=("krylov", "direct"))
+    backend: str = setting("auto", choices=("auto", "pardiso", "superlu"))
+    single_precision_preconditioner: bool = setting(True)
 
 
 #: The grasp force a forceps holds without slipping (N): at a 5 N pull, profiled jaws held

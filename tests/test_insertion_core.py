@@ -367,3 +367,34 @@ def test_screened_line_search_trials_change_nothing_but_the_work(mid_insertion):
     a, b = problem(x0, lam0, True, screen=True), problem(x0, lam0, True)
     assert not a.invalid
     np.testing.assert_array_equal(a.residual, b.residual)
+
+
+def _solver(scenario, **values):
+    return dataclasses.replace(scenario, solver=dataclasses.replace(scenario.solver, **values))
+
+
+def test_the_solver_options_go_from_the_scenario_to_newton():
+    """``[solver]`` is the one place the linear solver is chosen: its backend and the
+    preconditioner's precision reach the factorisation, and SuperLU gives PARDISO's
+    insertion (the same equilibria to the Newton tolerances)."""
+    from stitchsim.insertion.problem import newton_settings
+    from stitchsim.rkpm.linalg import available_backends
+
+    s = small_block()
+    assert newton_settings(s).backend is None  # auto: the fastest here
+    superlu = _solver(s, backend="superlu", single_precision_preconditioner=False)
+    tissue = NeedleTissue(superlu)
+    assert tissue.solver.backend == "superlu" and not tissue.solver.single_precision
+    if "pardiso" in available_backends():
+        assert NeedleTissue(s).solver.single_precision
+        assert abs(simulate(superlu).exit_error_mm - simulate(s).exit_error_mm) < 1e-6
+
+
+def test_a_backend_this_machine_lacks_is_bad_input(monkeypatch):
+    import stitchsim.rkpm.linalg as linalg
+    from stitchsim.errors import InputError
+
+    monkeypatch.setattr(linalg, "available_backends", lambda: ["superlu"])
+    s = _solver(small_block(), backend="pardiso")
+    with pytest.raises(InputError, match=r"solver\.backend: .*not available here"):
+        NeedleTissue(s)

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from stitchsim.errors import InputError
 from stitchsim.insertion.state import InsertionState, TipLoad, Track
 from stitchsim.needle import TrackState, tip_load_points, track_state
 from stitchsim.rkpm.discretization import Discretization
@@ -109,8 +110,9 @@ class Timer:
 class _TimedSolver(SparseSolver):
     """A SparseSolver whose factorize / solve time goes to a ``Timer``."""
 
-    def __init__(self, timer: Timer, symmetric: bool, single_precision: bool = False):
-        super().__init__(symmetric=symmetric, single_precision=single_precision)
+    def __init__(self, timer: Timer, backend: str | None, symmetric: bool,
+                 single_precision: bool = False):
+        super().__init__(backend, symmetric=symmetric, single_precision=single_precision)
         self._timer = timer
 
     def factorize(self, matrix: sp.csr_matrix) -> None:
@@ -126,6 +128,16 @@ class _TimedSolver(SparseSolver):
             return super().solve(rhs)
         finally:
             self._timer.totals["solve"] += time.perf_counter() - t
+
+
+def newton_settings(scenario: Scenario) -> NewtonSettings:
+    """The scenario's ``[solver]`` as the one options object Newton takes."""
+    spec = scenario.solver
+    return NewtonSettings(max_iterations=spec.max_newton_iterations,
+                          constraint_tol=spec.constraint_tol_mm,
+                          linear_solver=spec.linear_solver,
+                          backend=None if spec.backend == "auto" else spec.backend,
+                          single_precision_preconditioner=spec.single_precision_preconditioner)
 
 
 class NeedleTissue:
@@ -151,16 +163,18 @@ class NeedleTissue:
         self.thickness = t.thickness_mm
         self.friction = n.friction_N_per_mm / t.thickness_mm  # N/mm per mm thickness
         self.cutting = n.cutting_force_N / t.thickness_mm  # N per mm thickness
-        self.settings = NewtonSettings(max_iterations=scenario.solver.max_newton_iterations,
-                                       constraint_tol=scenario.solver.constraint_tol_mm,
-                                       linear_solver=scenario.solver.linear_solver)
+        self.settings = newton_settings(scenario)
         #: lazy linearisations (the tangent applied matrix-free, assembled on demand)
-        self.lazy = scenario.solver.linear_solver == "krylov"
+        self.lazy = self.settings.linear_solver == "krylov"
         # the Krylov path's preconditioner factors the tangent's symmetric part (the
-        # clamp's Petrov-Galerkin term is K's only asymmetry, 1e-3 of its entries), in
-        # single precision: a preconditioner needs no more (see SparseSolver)
-        self.solver = _TimedSolver(self.timer, symmetric=self.disc.symmetric or self.lazy,
-                                   single_precision=self.lazy)
+        # clamp's Petrov-Galerkin term is K's only asymmetry, 1e-3 of its entries)
+        try:
+            self.solver = _TimedSolver(
+                self.timer, self.settings.backend, symmetric=self.disc.symmetric or self.lazy,
+                single_precision=self.lazy and self.settings.single_precision_preconditioner)
+        except ValueError as exc:  # a backend this machine does not have
+            raise InputError(scenario.source, "solver.backend",
+                             str(exc)) from None
         self.centre0 = np.array([scenario.bite.centre_x_mm, t.height_mm])
         self.theta0 = 0.0 if self.turn < 0 else math.pi
         self.entry = np.array(scenario.entry_point_mm)

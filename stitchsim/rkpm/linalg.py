@@ -114,14 +114,7 @@ def available_backends() -> list[str]:
 
 
 def default_backend() -> str:
-    """``STITCHSIM_SOLVER`` if set (pardiso or superlu), else the fastest available."""
-    wanted = os.environ.get("STITCHSIM_SOLVER", "").strip().lower()
-    if wanted:
-        if wanted not in available_backends():
-            raise ValueError(
-                f"STITCHSIM_SOLVER={wanted!r} is not available here (have: {available_backends()})"
-            )
-        return wanted
+    """The fastest backend available here (PARDISO where pypardiso loads, else SuperLU)."""
     return available_backends()[0]
 
 
@@ -241,7 +234,8 @@ class SparseSolver:
         self.symmetric = symmetric
         self.single_precision = bool(single_precision)
         if self.backend not in available_backends():
-            raise ValueError(f"linear solver backend {self.backend!r} is not available")
+            raise ValueError(f"linear solver backend {self.backend!r} is not available here "
+                             f"(have: {', '.join(available_backends())})")
         self._pattern: tuple[np.ndarray, np.ndarray] | None = None
         self._upper_index: np.ndarray | None = None
         self._upper: sp.csr_matrix | None = None

@@ -304,7 +304,8 @@ class RKPMModel:
         disc = self.discretization
         f_ext_full = self.external_force()
         f_ext = disc.reduce(f_ext_full).ravel()
-        solver = SparseSolver(solver_backend, symmetric=disc.symmetric)
+        settings = settings or NewtonSettings()
+        solver = SparseSolver(solver_backend or settings.backend, symmetric=disc.symmetric)
 
         def problem_at(s: float):
             def linearize(x, lam, tangent=True, screen=False):  # (never screens)
@@ -317,7 +318,7 @@ class RKPMModel:
             return linearize
 
         result = continuation(problem_at, np.zeros(2 * disc.n_free), load_steps=load_steps,
-                              settings=settings or NewtonSettings(), solver=solver,
+                              settings=settings, solver=solver,
                               where="tissue solve", length_scale=self.spacing)
         d_full = disc.expand(result.x.reshape(-1, 2), 1.0)
         residual_full = disc.internal_force_full(d_full) - f_ext_full

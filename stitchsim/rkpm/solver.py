@@ -112,15 +112,26 @@ class Linearization:
 
 @dataclass(frozen=True)
 class NewtonSettings:
+    """The solver's options, one object from the scenario's ``[solver]`` to Newton.
+
+    ``linear_solver``: "krylov" (GMRES on the exact tangent, preconditioned by a reused
+    factorisation, the default) or "direct" (a factorisation every iteration); see the
+    module docstring. ``backend``: the sparse factorisation, "pardiso" or "superlu", None
+    for the fastest available (``linalg.default_backend``). ``single_precision_preconditioner``:
+    the Krylov path factors its preconditioner in single precision (PARDISO only; about
+    1e-5 relative, which a preconditioner needs no better). Tolerances: ``residual_rtol``
+    relative to the problem's force scale, ``residual_atol`` in N per mm of thickness,
+    ``constraint_tol`` in mm."""
+
     max_iterations: int = 30
     residual_rtol: float = 1e-10  # ||R|| <= rtol * force_scale
     residual_atol: float = 1e-13  # N per mm of thickness
     constraint_tol: float = 1e-9  # mm, max |g|
     max_halvings: int = 6
     line_search: bool = True
-    #: "direct" (factor every iteration) or "krylov" (GMRES on the exact tangent,
-    #: preconditioned by a reused factorisation; see the module docstring)
-    linear_solver: str = "direct"
+    linear_solver: str = "krylov"
+    backend: str | None = None
+    single_precision_preconditioner: bool = True
     #: GMRES residual / right-hand side at the first iteration and at most; later ones
     #: follow Eisenstat-Walker (see ``_forcing``)
     krylov_rtol: float = 1e-2
@@ -131,6 +142,9 @@ class NewtonSettings:
         if self.linear_solver not in ("direct", "krylov"):
             raise ValueError(f"linear_solver must be 'direct' or 'krylov', got "
                              f"{self.linear_solver!r}")
+        if self.backend not in (None, "pardiso", "superlu"):
+            raise ValueError(f"backend must be 'pardiso', 'superlu' or None, got "
+                             f"{self.backend!r}")
 
 
 @dataclass

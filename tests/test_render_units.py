@@ -16,7 +16,7 @@ from stitchsim.render.settings import RenderSettings, parse_size
 from stitchsim.render.timeline import Timeline
 from stitchsim.render.tissue_mesh import TissueMesh, tissue_grid
 from stitchsim.robot.frames import TissueFrame
-from tests.render_support import unplanned_3x10
+from tests.render_support import ROOT, unplanned_3x10
 
 
 @pytest.fixture(scope="module")
@@ -194,3 +194,41 @@ def test_tissue_frame_from_scene_matches_mesh_geom(result):
     world = data.geom_xpos[geom] + m.mesh_vert[adr:adr + n] @ data.geom_xmat[geom].reshape(3, 3).T
     expected = scene.frame.points3_to_world(mesh.vertices_mm(mesh.grid.points_mm))
     assert np.abs(world - expected).max() < 1e-6  # m (float32 mesh vertices)
+
+
+def test_forceps_blades_replace_the_box_jaws():
+    """The render scene draws each forceps jaw as a thin blade that tapers to its tip, in
+    the box jaw's place (the boxes are hidden; the physics scenes keep them)."""
+    from stitchsim.render.renderer import BLADE_TIP_FRACTION, add_forceps_blades
+    from stitchsim.render.tissue_mesh import HIDDEN_GEOM_GROUP
+    from stitchsim.robot.scene import (
+        GRASPER_GEOM_GROUP,
+        JAW_DEPTH_MM,
+        JAW_TOP_MM,
+        build_scenario_scene,
+    )
+    from stitchsim.scenario import load_scenario
+
+    scenario = load_scenario(ROOT / "scenarios" / "countertraction" / "block_3x10.toml")
+    model = build_scenario_scene(scenario, grasp_width_mm=3.0,
+                                 edit_spec=add_forceps_blades).model
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    body = model.body("forceps").id
+    for name in ("near", "far"):
+        jaw, blade = model.geom(f"grasp_jaw_{name}"), model.geom(f"render_blade_{name}")
+        assert model.geom_group[jaw.id] == HIDDEN_GEOM_GROUP
+        assert model.geom_group[blade.id] == GRASPER_GEOM_GROUP
+        assert model.geom_contype[blade.id] == 0 and model.geom_conaffinity[blade.id] == 0
+        mesh = model.geom_dataid[blade.id]
+        start, count = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
+        world = (data.geom_xpos[blade.id]
+                 + model.mesh_vert[start:start + count] @ data.geom_xmat[blade.id].reshape(3, 3).T)
+        local = (world - data.xpos[body]) @ data.xmat[body].reshape(3, 3)  # forceps frame, m
+        half = model.geom_size[jaw.id]
+        assert np.allclose(sorted({round(v, 9) for v in local[:, 1]}),
+                           [-JAW_DEPTH_MM * 1e-3, JAW_TOP_MM * 1e-3], atol=1e-9)
+        top = local[:, 1] > 0
+        assert np.allclose(np.abs(local[top, 0]), half[0], atol=1e-9)
+        assert np.allclose(np.abs(local[~top, 0]), BLADE_TIP_FRACTION * half[0], atol=1e-9)
+        assert np.allclose(np.abs(local[:, 2] - model.geom_pos[jaw.id][2]), half[2], atol=1e-9)

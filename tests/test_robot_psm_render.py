@@ -40,11 +40,13 @@ def test_overview_shows_the_shaft_on_both_sides_of_the_port(psm_overview):
     model = scene.model
     assert scene.joint_names[2] == "outer_insertion"
     data = prepared.views[0].apply(prepared.views[0].state_at(step))
-    camera = CameraView.from_model(model, data, "overview", *SIZE)
+    rect = renderer.layout(renderer.viewports(1)[0], titled=True).scene  # the 3D view
+    camera = CameraView.from_model(model, data, "overview", rect.width, rect.height)
     rcm = data.site_xpos[model.site("rcm").id]
     wrist = data.xpos[model.body("outer_roll_link").id]
     axis = (wrist - rcm) / np.linalg.norm(wrist - rcm)
     pixels, depth = camera.project(np.array([rcm - 0.04 * axis, rcm, rcm + 0.04 * axis]))
+    pixels += [rect.left, SIZE[1] - rect.bottom - rect.height]
     assert (depth > 0).all()
     segments = renderer.render(panels_at(prepared, step), segmentation=True)
     shafts = {g for g in range(model.ngeom) if model.geom(g).name.startswith("shaft_")}

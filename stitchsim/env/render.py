@@ -70,7 +70,7 @@ class EnvFrames:
         state = view.state_at(float(view.n_steps))
         if insertion.result is None:  # a step in progress, not the end of the stitch
             state = dataclasses.replace(state, final=False, exit_mm=None)
-        with open_renderer(prepared, self.settings) as renderer:
+        with open_renderer(prepared, self.settings, titled=False) as renderer:
             image = renderer.render([Panel(view, state, None)])
         return np.ascontiguousarray(image, dtype=np.uint8)
 

@@ -19,16 +19,27 @@ from numpy.typing import NDArray
 from stitchsim.errors import InputError
 from stitchsim.render import active_gl_backend
 from stitchsim.render.overlay import (
-    draw_bottom_text,
-    draw_legend,
+    STRIP_BACKGROUND_RGBA,
+    PanelLayout,
     draw_separator,
-    draw_text,
+    draw_strip,
     draw_title,
+    fill,
+    panel_layout,
+    strip_text_width,
     text_width,
 )
 from stitchsim.render.stitch_view import FrameState, StitchView
 from stitchsim.render.tissue_mesh import HIDDEN_GEOM_GROUP
-from stitchsim.robot.scene import GRASPER_GEOM_GROUP
+from stitchsim.robot.frames import MM_TO_M
+from stitchsim.robot.scene import (
+    FORCEPS_RGBA,
+    GRASPER_GEOM_GROUP,
+    GRASPER_PREFIX,
+    JAW_DEPTH_MM,
+    JAW_HALF_THICKNESS_MM,
+    JAW_TOP_MM,
+)
 
 MULTISAMPLES = 4
 """Off-screen multisampling with antialiasing on."""
@@ -48,6 +59,18 @@ TABLE_GEOM_GROUP = 3
 close-up, which looks along -n_t from in front of the block just above the table top, where
 the table top lies between the camera and any tissue that sags below y_t = 0 (the model has
 no support under the block); the overview shows it."""
+
+ARM_LINK_GEOM_GROUP = TABLE_GEOM_GROUP
+"""Geom group of the needle arm's links (all but the instrument on its flange): hidden in
+the close-up as well, where the links nearest the camera would fill the top of the frame
+out of focus; the overview shows them."""
+
+GRASPER_LINK_GEOM_GROUP = 4
+"""Geom group of the second arm's links and pedestal: shown only in the overview of a
+panel with a grasp (its forceps stay in GRASPER_GEOM_GROUP, shown in the close-up too)."""
+
+FLANGE_BODY = "flange"
+"""The arm body that carries the instrument (driver and needle, or forceps)."""
 
 TABLE_GEOMS = ("table", "table_leg_0", "table_leg_1", "table_leg_2", "table_leg_3")
 
@@ -78,6 +101,77 @@ def group_table(spec: mujoco.MjSpec) -> None:
         geom = spec.geom(name)
         if geom is not None:
             geom.group = TABLE_GEOM_GROUP
+
+
+def group_arm_links(model: mujoco.MjModel) -> None:
+    """Move the arms' link geoms (the bodies from each arm's base to its flange, and the
+    second arm's pedestal) to ARM_LINK_GEOM_GROUP / GRASPER_LINK_GEOM_GROUP of the compiled
+    render model; the instruments on the flanges keep their groups. An arm without a
+    FLANGE_BODY is left as it is."""
+    for prefix, group in (("", ARM_LINK_GEOM_GROUP), (GRASPER_PREFIX, GRASPER_LINK_GEOM_GROUP)):
+        try:
+            flange = model.body(prefix + FLANGE_BODY).id
+        except KeyError:
+            continue
+        chain = set()
+        body = int(model.body_parentid[flange])
+        while body > 0:
+            chain.add(body)
+            body = int(model.body_parentid[body])
+        links = chain | {b for b in range(1, model.nbody)
+                         if model.body(b).name == prefix + "pedestal" and prefix}
+        for geom in range(model.ngeom):
+            if (int(model.geom_bodyid[geom]) in links
+                    or model.geom(geom).name == INSTRUMENT_MOUNTS[prefix]):
+                model.geom_group[geom] = group
+
+
+BLADE_TIP_FRACTION = 0.4
+"""A drawn forceps blade narrows to this fraction of the jaw width at its tip."""
+
+BLADE_RGBA = tuple(0.85 * c for c in FORCEPS_RGBA[:3]) + (1.0,)
+INSTRUMENT_MOUNTS = {"": "driver_adapter", GRASPER_PREFIX: "forceps_adapter"}
+"""Each arm's (by prefix) instrument mount on the flange: grouped with the links (hidden in
+the close-up, where it shows as a dark disc behind the tissue)."""
+
+
+def _prism(half_top: float, half_tip: float, y_top: float, y_tip: float, z_low: float,
+           z_high: float) -> list[float]:
+    """Vertices (flat, m) of a prism whose x extent tapers from half_top to half_tip."""
+    out = []
+    for y, half in ((y_top, half_top), (y_tip, half_tip)):
+        for x in (-half, half):
+            for z in (z_low, z_high):
+                out += [x, y, z]
+    return out
+
+
+def add_forceps_blades(spec: mujoco.MjSpec) -> None:
+    """Draw the forceps' jaws as two thin steel blades that taper to their tips (before
+    compiling; render scene only): each box jaw ``grasp_jaw_near`` / ``grasp_jaw_far`` goes
+    to HIDDEN_GEOM_GROUP and a tapered mesh of its size and place, without contacts or
+    mass, is drawn instead; the hinge gets the blades' colour. Nothing without forceps."""
+    body = spec.body("forceps")
+    if body is None:
+        return
+    mm = MM_TO_M
+    for name in ("near", "far"):
+        jaw = spec.geom(f"grasp_jaw_{name}")
+        if jaw is None:
+            continue
+        jaw.group = HIDDEN_GEOM_GROUP
+        half = float(jaw.size[0])  # the box's x half size
+        z = float(jaw.pos[2])
+        vertices = _prism(half, BLADE_TIP_FRACTION * half, JAW_TOP_MM * mm,
+                          -JAW_DEPTH_MM * mm, z - JAW_HALF_THICKNESS_MM * mm,
+                          z + JAW_HALF_THICKNESS_MM * mm)
+        mesh = spec.add_mesh(name=f"render_blade_{name}", uservert=vertices)
+        body.add_geom(name=f"render_blade_{name}", type=mujoco.mjtGeom.mjGEOM_MESH,
+                      meshname=mesh.name, contype=0, conaffinity=0,
+                      group=GRASPER_GEOM_GROUP, rgba=list(BLADE_RGBA))
+    hinge = spec.geom("grasp_hinge")
+    if hinge is not None:
+        hinge.rgba = list(BLADE_RGBA)
 
 
 def add_backdrop(spec: mujoco.MjSpec) -> None:
@@ -187,11 +281,15 @@ class StitchRenderer:
         self.scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = segmentation
         self.scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = segmentation
         lookups = []
+        closeup = self.camera.fixedcamid == self.model.camera(INSET_CAMERA).id
         for viewport, panel in zip(self.viewports(len(panels)), panels, strict=True):
-            # the forceps' arm only in the panels of a plan with a grasp
+            layout = self.layout(viewport, panel.title is not None)
+            # the forceps' arm only in the panels of a plan with a grasp; the table and the
+            # arms' links not in the close-up
             self.option.geomgroup[GRASPER_GEOM_GROUP] = int(panel.view.shows_grasper)
-            self.option.geomgroup[TABLE_GEOM_GROUP] = int(
-                self.camera.fixedcamid != self.model.camera(INSET_CAMERA).id)
+            self.option.geomgroup[TABLE_GEOM_GROUP] = int(not closeup)
+            self.option.geomgroup[GRASPER_LINK_GEOM_GROUP] = int(
+                panel.view.shows_grasper and not closeup)
             data = panel.view.apply(panel.state)
             mujoco.mjr_uploadMesh(self.model, con, self.mesh_id)
             mujoco.mjv_updateScene(self.model, data, self.option, None, self.camera,
@@ -200,7 +298,9 @@ class StitchRenderer:
             panel.view.decorate(panel.state, self.scene)
             if segmentation:
                 lookups.append(self._segment_lookup(model_geoms))
-            mujoco.mjr_render(viewport, self.scene, con)
+            # the panel outside the 3D view: the strip's colour (segment id 0: background)
+            fill(viewport, (0.0, 0.0, 0.0, 1.0) if segmentation else STRIP_BACKGROUND_RGBA)
+            mujoco.mjr_render(layout.scene, self.scene, con)
             if not segmentation:
                 if self.inset_camera is not None:
                     self._render_inset(panel, data, viewport)
@@ -218,12 +318,21 @@ class StitchRenderer:
             out[:, cols] = lookup[np.clip(ids[:, cols], 0, len(lookup) - 1)]
         return out
 
+    def layout(self, viewport: mujoco.MjrRect, titled: bool) -> PanelLayout:
+        """The panel's title bar, 3D view and info strip (``overlay.panel_layout``)."""
+        return panel_layout(viewport, int(self.context.charHeight), titled)
+
+    def scene_aspect(self, count: int, titled: bool) -> float:
+        """Width / height of the 3D view of each of ``count`` panels side by side."""
+        scene = self.layout(self.viewports(count)[0], titled).scene
+        return scene.width / scene.height
+
     def inset_viewport(self, viewport: mujoco.MjrRect) -> mujoco.MjrRect:
-        """The picture-in-picture rectangle: bottom left, INSET_FRACTION of the panel width,
-        4:3, above the marker key."""
+        """The picture-in-picture rectangle: bottom left of the 3D view, INSET_FRACTION of
+        the panel width, 4:3."""
         width = int(INSET_FRACTION * viewport.width)
         height = int(0.75 * width)
-        bottom = viewport.bottom + int(self.context.charHeight) + 18
+        bottom = self.layout(viewport, False).scene.bottom + 8
         return mujoco.MjrRect(viewport.left + 8, bottom, width, height)
 
     def _render_inset(self, panel: Panel, data: mujoco.MjData, viewport: mujoco.MjrRect) -> None:
@@ -231,11 +340,14 @@ class StitchRenderer:
         rect = self.inset_viewport(viewport)
         frame = mujoco.MjrRect(rect.left - 2, rect.bottom - 2, rect.width + 4, rect.height + 4)
         mujoco.mjr_rectangle(frame, 0.9, 0.9, 0.9, 1.0)
-        shown = self.option.geomgroup[TABLE_GEOM_GROUP]
-        self.option.geomgroup[TABLE_GEOM_GROUP] = 0
+        hidden = (TABLE_GEOM_GROUP, GRASPER_LINK_GEOM_GROUP)
+        shown = [self.option.geomgroup[g] for g in hidden]
+        for group in hidden:
+            self.option.geomgroup[group] = 0
         mujoco.mjv_updateScene(self.model, data, self.option, None, self.inset_camera,
                                mujoco.mjtCatBit.mjCAT_ALL.value, self.scene)
-        self.option.geomgroup[TABLE_GEOM_GROUP] = shown
+        for group, value in zip(hidden, shown, strict=True):
+            self.option.geomgroup[group] = value
         panel.view.decorate(panel.state, self.scene)
         mujoco.mjr_render(rect, self.scene, self.context)
 
@@ -249,15 +361,23 @@ class StitchRenderer:
         return lookup
 
     def annotate(self, panel: Panel, viewport: mujoco.MjrRect) -> None:
-        """The panel's 2D overlay: text, legend, marker key and title."""
+        """The panel's 2D overlay: title bar, info strip (state, marker key, colour scale)
+        and the separator from the panel on its left."""
         con = self.context
-        text_area = draw_title(con, viewport, panel.title) if panel.title else viewport
+        layout = self.layout(viewport, panel.title is not None)
+        if layout.title is not None:
+            title = panel.title
+            if text_width(con, title) + 8 > viewport.width:  # a narrow panel: the numbers
+                title = title.replace("exit error ", "")
+            draw_title(con, layout.title, title)
+        room = strip_text_width(con, viewport.width)
+        lines = panel.view.text(panel.state)
+        if max(text_width(con, line) for line in lines) > room:
+            lines = panel.view.text(panel.state, short=True)
+        key = MARKER_KEY if text_width(con, MARKER_KEY) <= room else SHORT_KEY
+        draw_strip(con, layout.strip, lines, key, panel.view.colour_max_mm)
         if viewport.left > 0:
             draw_separator(viewport)
-        draw_text(con, text_area, panel.view.text(panel.state))
-        draw_legend(con, viewport, panel.view.colour_max_mm)
-        key = MARKER_KEY if text_width(con, MARKER_KEY) + 12 <= viewport.width else SHORT_KEY
-        draw_bottom_text(con, viewport, key)
 
     def gl_renderer(self) -> str:
         """The OpenGL renderer string (e.g. 'llvmpipe (LLVM ...)' or the GPU's name)."""

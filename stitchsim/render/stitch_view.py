@@ -238,28 +238,24 @@ class StitchView:
                                           _depth(EXIT_RADIUS_MM))[0], EXIT_RADIUS_MM * mm_to_m,
                        EXIT_RGBA)
 
-    def text(self, state: FrameState) -> list[tuple[str, str]]:
-        """(label, value) lines of the panel's text overlay."""
+    def text(self, state: FrameState, short: bool = False) -> list[str]:
+        """The info strip's two state rows: step, tip angle (and the drawing scale, IK
+        misses); exit error (and grasp force). ``short``: terser words for a narrow panel."""
         r = self.result
         if state.final:
-            error = f"{r.exit_error_mm:.2f} mm (final)"
+            error = f"{r.exit_error_mm:.2f} mm" + ("" if short else " (final)")
         elif state.exit_error_estimate_mm is not None:
-            error = f"{state.exit_error_estimate_mm:.2f} mm (estimate)"
+            error = f"{state.exit_error_estimate_mm:.2f} mm" + (" est." if short
+                                                                 else " (estimate)")
         else:
             error = "-"
-        lines = [
-            ("scenario", r.scenario.name),
-            ("planner", r.plan),
-            ("step", f"{state.step:.1f} / {self.n_steps}"),
-            ("theta", f"{state.theta_rad:+.3f} rad ({math.degrees(state.theta_rad):+.0f} deg)"),
-            ("exit error", error),
-            ("deformation", "true scale" if self.magnify == 1.0
-             else f"x {self.magnify:g} (magnified)"),
-        ]
-        if state.grasp_force_N is not None:
-            fx, fy = state.grasp_force_N
-            lines.append(("grasp force", f"{math.hypot(fx, fy):.2f} N on the tissue "
-                          f"({fx:+.2f}, {fy:+.2f})"))
+        first = (f"step {state.step:.1f} / {self.n_steps}   "
+                 f"theta {math.degrees(state.theta_rad):+.0f} deg")
+        if self.magnify != 1.0:
+            first += f"   deformation x{self.magnify:g}"
         if self.ik_misses:
-            lines.append(("arm", f"IK missed {self.ik_misses} waypoints"))
-        return lines
+            first += f"   IK missed {self.ik_misses}"
+        second = ("exit " if short else "exit error ") + error
+        if state.grasp_force_N is not None:
+            second += f"   grasp {math.hypot(*state.grasp_force_N):.2f} N"
+        return [first, second]

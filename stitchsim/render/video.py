@@ -22,7 +22,14 @@ from stitchsim.errors import InputError
 from stitchsim.files import atomic_path, atomic_write_bytes
 from stitchsim.render.arm import build_render_scene, grasp_width_mm, solve_arm_motion
 from stitchsim.render.colormap import nice_upper_bound
-from stitchsim.render.renderer import Panel, StitchRenderer, add_backdrop, group_table
+from stitchsim.render.renderer import (
+    Panel,
+    StitchRenderer,
+    add_backdrop,
+    add_forceps_blades,
+    group_arm_links,
+    group_table,
+)
 from stitchsim.render.settings import RenderSettings
 from stitchsim.render.stitch_view import StitchView
 from stitchsim.render.timeline import Timeline
@@ -42,11 +49,13 @@ VIDEO_PRESET = "veryfast"
 
 @dataclass
 class PreparedViews:
-    """The render scene, its tissue mesh and one StitchView per result."""
+    """The render scene, its tissue mesh and one StitchView per result; ``framing_mm``
+    is the tissue-plane box (low, high) (mm) that the close-up keeps in view."""
 
     scene: RobotScene
     mesh: TissueMesh
     views: list[StitchView]
+    framing_mm: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
 
     @property
     def n_steps(self) -> int:
@@ -85,8 +94,10 @@ def prepare_views(results: Sequence, settings: RenderSettings) -> PreparedViews:
         mesh.add_to_spec(spec, frame)
         add_backdrop(spec)
         group_table(spec)
+        add_forceps_blades(spec)
 
     scene = build_render_scene(results[0], edit_spec, grasp_width_mm(results))
+    group_arm_links(scene.model)
     data = mujoco.MjData(scene.model)
     mujoco.mj_kinematics(scene.model, data)
     mesh.bind(scene.model, data)
@@ -95,34 +106,45 @@ def prepare_views(results: Sequence, settings: RenderSettings) -> PreparedViews:
     # The close-up keeps the deformed tissue, the needle and the forceps in view in every
     # frame of every panel (one fixed camera for the whole video).
     points = np.vstack([view.framing_points_mm() for view in views])
+    framing = (points.min(axis=0), points.max(axis=0))
+    # the panel's aspect; open_renderer aims again for the 3D view within the panel
     panel_width = settings.width // len(results)
-    aim_closeup(scene.model, scene.block, points.min(axis=0), points.max(axis=0),
-                panel_width / settings.height)
+    aim_closeup(scene.model, scene.block, *framing, panel_width / settings.height)
     colour_max = nice_upper_bound(max(view.max_displacement_mm() for view in views))
     for view in views:
         view.colour_max_mm = colour_max
-    return PreparedViews(scene, mesh, views)
+    return PreparedViews(scene, mesh, views, framing)
 
 
-def panel_title(result) -> str:
-    """Side-by-side label: plan name (and the grasp) and final exit error."""
+def panel_title(result, with_scenario: bool = False) -> str:
+    """A panel's title: plan name (and the grasp's x), final exit error; ``with_scenario``:
+    the scenario's name first (a single panel)."""
     grasp = getattr(getattr(result, "path", None), "grasp", None)
     name = result.plan if grasp is None else (
-        f"{result.plan} + grasp at x = {grasp.reference_mm[0]:g} mm")
-    return f"plan {name}: exit error {result.exit_error_mm:.2f} mm"
+        f"{result.plan} + grasp at {grasp.reference_mm[0]:.1f} mm")
+    title = f"plan {name}: exit error {result.exit_error_mm:.2f} mm"
+    return f"{result.scenario.name}, {title}" if with_scenario else title
 
 
 def panels_at(prepared: PreparedViews, step: float) -> list[Panel]:
-    """The panels of the frame at fractional step ``step`` (titled when side by side)."""
-    titled = len(prepared.views) > 1
-    return [Panel(view, view.state_at(step), panel_title(view.result) if titled else None)
+    """The panels of the frame at fractional step ``step`` (each titled; a single panel's
+    title names the scenario too)."""
+    single = len(prepared.views) == 1
+    return [Panel(view, view.state_at(step), panel_title(view.result, with_scenario=single))
             for view in prepared.views]
 
 
-def open_renderer(prepared: PreparedViews, settings: RenderSettings) -> StitchRenderer:
-    return StitchRenderer(prepared.scene.model, prepared.mesh.mesh_id, settings.width,
-                          settings.height, settings.camera, shadows=settings.shadows,
-                          antialias=settings.antialias, inset=settings.inset)
+def open_renderer(prepared: PreparedViews, settings: RenderSettings,
+                  titled: bool = True) -> StitchRenderer:
+    """A renderer for the prepared views; the close-up is aimed for its 3D view (the
+    panel less title bar, if ``titled``, and info strip)."""
+    renderer = StitchRenderer(prepared.scene.model, prepared.mesh.mesh_id, settings.width,
+                              settings.height, settings.camera, shadows=settings.shadows,
+                              antialias=settings.antialias, inset=settings.inset)
+    if prepared.framing_mm is not None:
+        aim_closeup(prepared.scene.model, prepared.scene.block, *prepared.framing_mm,
+                    renderer.scene_aspect(len(prepared.views), titled))
+    return renderer
 
 
 def render_frame(prepared: PreparedViews, renderer: StitchRenderer, step: float

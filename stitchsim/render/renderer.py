@@ -78,7 +78,10 @@ MAX_USER_GEOMS = 2000
 """Room in the scene for decorations beyond the model's own geoms."""
 
 MARKER_KEY = "green: entry  x: desired exit  red: exit  orange: track  line: undeformed"
+MEDIUM_KEY = "green entry  x desired exit  red exit  orange track"
 SHORT_KEY = "green entry  x desired  red exit"
+KEYS = (MARKER_KEY, MEDIUM_KEY, SHORT_KEY)
+"""The marker keys, longest first: the strip shows the longest that fits."""
 
 
 @dataclass(frozen=True)
@@ -374,7 +377,7 @@ class StitchRenderer:
         lines = panel.view.text(panel.state)
         if max(text_width(con, line) for line in lines) > room:
             lines = panel.view.text(panel.state, short=True)
-        key = MARKER_KEY if text_width(con, MARKER_KEY) <= room else SHORT_KEY
+        key = next((k for k in KEYS if text_width(con, k) <= room), SHORT_KEY)
         draw_strip(con, layout.strip, lines, key, panel.view.colour_max_mm)
         if viewport.left > 0:
             draw_separator(viewport)

@@ -3,7 +3,8 @@
 A frame is one or more panels side by side in one off-screen buffer; each panel is one
 result's ``StitchView`` at a ``FrameState``: pose the arm, write and upload the deformed
 tissue mesh (``mjr_uploadMesh``), ``mjv_updateScene`` for the fixed camera, add the
-decorations (user geoms), ``mjr_render`` into the panel's viewport, then the 2D overlay.
+decorations (user geoms), ``mjr_render`` into the panel's 3D view, then the 2D overlay
+(title bar and info strip around the 3D view, ``overlay.panel_layout``).
 ``mjr_readPixels`` reads the whole buffer back (flipped: OpenGL's rows go bottom-up).
 """
 
@@ -72,6 +73,15 @@ panel with a grasp (its forceps stay in GRASPER_GEOM_GROUP, shown in the close-u
 FLANGE_BODY = "flange"
 """The arm body that carries the instrument (driver and needle, or forceps)."""
 
+BLADE_TIP_FRACTION = 0.4
+"""A drawn forceps blade narrows to this fraction of the jaw width at its tip."""
+
+BLADE_RGBA = tuple(0.85 * c for c in FORCEPS_RGBA[:3]) + (1.0,)
+INSTRUMENT_MOUNTS = {"": "driver_adapter", GRASPER_PREFIX: "forceps_adapter"}
+"""Each arm's (by prefix) instrument mount on the flange: grouped with the links (hidden in
+the close-up, where it shows as a dark disc behind the tissue)."""
+
+
 TABLE_GEOMS = ("table", "table_leg_0", "table_leg_1", "table_leg_2", "table_leg_3")
 
 MAX_USER_GEOMS = 2000
@@ -129,15 +139,6 @@ def group_arm_links(model: mujoco.MjModel) -> None:
                 model.geom_group[geom] = group
 
 
-BLADE_TIP_FRACTION = 0.4
-"""A drawn forceps blade narrows to this fraction of the jaw width at its tip."""
-
-BLADE_RGBA = tuple(0.85 * c for c in FORCEPS_RGBA[:3]) + (1.0,)
-INSTRUMENT_MOUNTS = {"": "driver_adapter", GRASPER_PREFIX: "forceps_adapter"}
-"""Each arm's (by prefix) instrument mount on the flange: grouped with the links (hidden in
-the close-up, where it shows as a dark disc behind the tissue)."""
-
-
 def _prism(half_top: float, half_tip: float, y_top: float, y_tip: float, z_low: float,
            z_high: float) -> list[float]:
     """Vertices (flat, m) of a prism whose x extent tapers from half_top to half_tip."""
@@ -152,8 +153,9 @@ def _prism(half_top: float, half_tip: float, y_top: float, y_tip: float, z_low: 
 def add_forceps_blades(spec: mujoco.MjSpec) -> None:
     """Draw the forceps' jaws as two thin steel blades that taper to their tips (before
     compiling; render scene only): each box jaw ``grasp_jaw_near`` / ``grasp_jaw_far`` goes
-    to HIDDEN_GEOM_GROUP and a tapered mesh of its size and place, without contacts or
-    mass, is drawn instead; the hinge gets the blades' colour. Nothing without forceps."""
+    to HIDDEN_GEOM_GROUP and a tapered mesh of its size and place, without contacts, is
+    drawn instead; the hinge gets the blades' colour. Nothing without forceps. (The render
+    scene is only posed, never stepped: the meshes' mass changes nothing.)"""
     body = spec.body("forceps")
     if body is None:
         return

@@ -1,5 +1,6 @@
 """The command line: numbers and empty strings refused before any work, library errors
-worded as flags by cli.py alone, numpy warnings kept off the terminal, python -m stitchsim."""
+worded as flags by the cli package alone, numpy warnings kept off the terminal,
+python -m stitchsim."""
 
 from __future__ import annotations
 
@@ -148,7 +149,8 @@ def test_no_library_module_imports_the_cli():
     """Library code must not depend on the command line (it words errors as flags)."""
     offenders = []
     for path in _python_files():
-        if path.name in ("cli.py", "__main__.py") and path.parent == PACKAGE:
+        if (path.name == "__main__.py" and path.parent == PACKAGE) or \
+                path.parent == PACKAGE / "cli":
             continue
         for node in ast.walk(ast.parse(path.read_text(), str(path))):
             names = []
@@ -162,9 +164,11 @@ def test_no_library_module_imports_the_cli():
     assert offenders == []
 
 
-#: Modules allowed to word an InputError as a flag: the render subcommand's own argument
-#: handling (argparse set-up and checks of its flags, called only by cli.py).
-FLAG_WORDING_ALLOWED = {"cli.py", "render/command.py"}
+#: Modules allowed to word an InputError as a flag: the command line's, and the render
+#: subcommand's own argument handling (argparse set-up and checks of its flags, called only
+#: by the command line).
+FLAG_WORDING_ALLOWED = {"cli/__init__.py", "cli/common.py", "cli/run.py", "cli/studies.py",
+                        "cli/plan.py", "cli/robot.py", "render/command.py"}
 
 
 def test_library_modules_do_not_word_errors_as_flags():

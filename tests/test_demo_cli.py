@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import stitchsim.cli as cli
+import stitchsim.cli.studies as studies_cli
 from stitchsim.cli import main
 
 
@@ -13,7 +13,7 @@ def test_demo_creates_a_missing_output_folder(tmp_path, monkeypatch):
         seen.append((args.json, args.markdown))
         return []
 
-    monkeypatch.setattr(cli, "run_table1", table1)
+    monkeypatch.setattr(studies_cli, "run_table1", table1)
     out = tmp_path / "a" / "renders"
     assert main(["demo", "--out", str(out), "--no-video", "--quiet"]) == 0
     assert out.is_dir() and seen == [(str(out / "table1.json"), str(out / "table1.md"))]

@@ -1,0 +1,151 @@
+"""The robot commands: ``feasibility`` (mink IK and the dynamic replay) and ``render``."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from stitchsim.cli.common import (
+    _bar,
+    _plan_arguments,
+    _true_tissue,
+    command,
+)
+from stitchsim.errors import InputError
+from stitchsim.robot.arm_option import add_robot_argument, apply_robot_argument
+
+
+# ---------------------------------------------------------------- feasibility
+def _setup_feasibility(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", help="scenario TOML file (its [robot] table places the arm)")
+    _plan_arguments(p)
+    p.add_argument("--from-result", metavar="R.npz|R.json",
+                   help="a stored insertion result (run --save-result) or a result written "
+                        "as JSON (run --json, plan-stitch --json; extra keys are ignored) of "
+                        "SCENARIO; a plan with a grasp is checked with both arms")
+    p.add_argument("--json", metavar="OUT.json", help="the report, per waypoint")
+    p.add_argument("--trajectory", metavar="OUT.csv|OUT.json", help="the joint trajectory")
+    p.add_argument("--scene-out", metavar="OUT.xml",
+                   help="the MJCF scene the check was made in (arm base, tissue block, needle "
+                        "as built for this scenario), one self-contained file")
+    add_robot_argument(p)
+    p.add_argument("--quiet", action="store_true")
+    # unset unless given: with --from-result they would be ignored, so they are refused
+    p.set_defaults(plan=None, noise_mm=None)
+
+
+#: What --from-result already fixed: the options that would contradict it.
+_STORED_RESULT_FIXES = (("plan", "--plan"), ("true_tissue", "--true-tissue"),
+                        ("perturb", "--perturb"), ("noise_mm", "--noise-mm"))
+
+
+@command("feasibility", "can the robot arm execute the stitch? (mink IK + replay)",
+         _setup_feasibility)
+def cmd_feasibility(args: argparse.Namespace) -> int:
+    import json
+    import zipfile
+
+    from stitchsim.planning.runner import run_plan
+    from stitchsim.results import check_writable, load_result, write_json
+    from stitchsim.robot.config import RobotConfig
+    from stitchsim.robot.feasibility import (
+        check_feasibility,
+        check_result_feasibility,
+        feasibility_report_lines,
+        feasibility_scene,
+        result_scene,
+    )
+    from stitchsim.robot.scene import (
+        NeedleGeometry,
+        TissueBlock,
+        check_scenario_scene,
+        write_scene_xml,
+    )
+    from stitchsim.robot.stitch import stitch_from_result_dict
+    from stitchsim.scenario import load_scenario, physics_difference
+
+    if args.from_result is not None:
+        given = [flag for name, flag in _STORED_RESULT_FIXES if getattr(args, name) is not None]
+        if given:
+            raise InputError(f"--from-result and {given[0]}: the stored result is already "
+                             f"simulated (its plan, tissue and noise); give one of them")
+    plan = args.plan or "none"
+    noise_mm = 0.0 if args.noise_mm is None else args.noise_mm
+    scenario = apply_robot_argument(load_scenario(args.scenario), args.robot)
+    true = _true_tissue(args, scenario)
+    for out in (args.json, args.trajectory, args.scene_out):
+        if out:
+            check_writable(out)
+    if args.trajectory and Path(args.trajectory).suffix.lower() not in (".csv", ".json"):
+        raise InputError(f"--trajectory: {args.trajectory}: use a .csv or .json file")
+    if args.scene_out and Path(args.scene_out).suffix.lower() != ".xml":
+        raise InputError(f"--scene-out: {args.scene_out}: use a .xml file")
+    config = scenario.robot or RobotConfig()
+    source = args.from_result
+    data = None
+    if source and Path(source).is_file() and not zipfile.is_zipfile(source):
+        try:
+            data = json.loads(Path(source).read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise InputError(f"{source}: not a stitchsim result ({exc.__class__.__name__})"
+                             ) from None
+        if isinstance(data, dict) and "result_file" in data:
+            data = None  # plan-stitch --json: its stored result (load_result reads it)
+    if data is not None:
+        stitch = stitch_from_result_dict(data, scenario, source, executed=True)
+        block = TissueBlock.of(scenario.tissue)
+        scene = feasibility_scene(stitch, block, config, NeedleGeometry.of(scenario.needle))
+        report, trajectory = check_feasibility(stitch, block, config, scene=scene)
+        plan = data.get("plan") if isinstance(data.get("plan"), str) else "stored"
+        exit_error = data.get("exit_error_mm")
+        scenario_name, plan_name = scenario.name, plan
+    else:
+        if source:
+            result = load_result(source)
+            differs = physics_difference(result.scenario, scenario)
+            if differs is not None:
+                raise InputError(f"{source}: a result of scenario {result.scenario.name!r} "
+                                 f"({result.scenario.source}), not of {args.scenario}: "
+                                 f"{differs}")
+        else:
+            # the placement and the arm file are checked before the insertion, not after
+            check_scenario_scene(scenario, config, with_grasper=scenario.grasp is not None)
+            with _bar(f"{scenario.name} [{plan}]", args.quiet) as bar:
+                result = run_plan(scenario, plan, progress=bar, true_tissue=true,
+                                  noise_mm=noise_mm)
+        scene = result_scene(result, config)
+        report, trajectory = check_result_feasibility(result, scene=scene)
+        exit_error, scenario_name, plan_name = (result.exit_error_mm, result.scenario.name,
+                                                result.plan)
+    if args.json:
+        write_json(args.json, {"scenario": scenario.name, "plan": plan_name,
+                               "exit_error_mm": exit_error, **report.to_dict()})
+    if args.trajectory:
+        if args.trajectory.lower().endswith(".csv"):
+            trajectory.write_csv(args.trajectory)
+        else:
+            trajectory.write_json(args.trajectory)
+    if args.scene_out:
+        write_scene_xml(scene, args.scene_out,
+                        f"stitchsim feasibility scene: scenario {scenario_name}, "
+                        f"plan {plan_name}.\n"
+                        "Set the joints of a waypoint of the trajectory file and run "
+                        "mj_kinematics:\nthe needle_centre (and grasp_centre) site is where "
+                        "the check put it.")
+    if not args.quiet:
+        print("\n".join(feasibility_report_lines(report)))
+    return 0 if report.feasible else 1
+
+
+# --------------------------------------------------------------------- render
+def _setup_render(p: argparse.ArgumentParser) -> None:
+    from stitchsim.render.command import setup_render
+
+    setup_render(p)
+
+
+@command("render", "render a stitch off-screen: MP4 video or PNG frame (MuJoCo)", _setup_render)
+def cmd_render(args: argparse.Namespace) -> int:
+    from stitchsim.render.command import cmd_render as render
+
+    return render(args)

@@ -14,17 +14,8 @@ evaluated at X_I - s, cut to the body. The weight w_I = phi(|X_I - q_{n+1}| / r)
 is the cubic B-spline window of radius r = ``TRANSPORT_RADIUS_MM``. Where w = 0, the
 guess is linear extrapolation, 2 d_n - d_{n-1}.
 
-The guess only changes where Newton starts. The converged state is the same to the
-Newton tolerance. Measured on the unplanned insertions (Newton iterations over all
-steps; the median residual at the guess, N per mm of thickness, 10x10):
-
-- 10x10, linear extrapolation: 130 (0.068);
-- 10x10, moved with the tip, r = 3 / 4 / 5 / 8 mm: 105 / 104 / 104 (0.020) / 103;
-- 10x10, the whole increment moved (r covering the body): 103 (0.013), but the
-  interpolation at every particle costs about 46 ms a step, against about 4 ms at 5 mm;
-- 5x10 / 4x10 / 3x10 at r = 5 mm: 104 / 111 / 98, against 130 / 129 / 107.
-
-The exit errors are unchanged to 1e-10 mm.
+The guess only changes where Newton starts: the converged state is the same to the
+Newton tolerance. (Its effect on the Newton iterations: docs/performance.md.)
 """
 
 from __future__ import annotations

@@ -167,8 +167,8 @@ def test_no_library_module_imports_the_cli():
 #: Modules allowed to word an InputError as a flag: the command line's, and the render
 #: subcommand's own argument handling (argparse set-up and checks of its flags, called only
 #: by the command line).
-FLAG_WORDING_ALLOWED = {"cli/__init__.py", "cli/common.py", "cli/run.py", "cli/studies.py",
-                        "cli/plan.py", "cli/robot.py", "render/command.py"}
+FLAG_WORDING_ALLOWED = {"cli/__init__.py", "cli/__main__.py", "cli/common.py", "cli/run.py",
+                        "cli/studies.py", "cli/plan.py", "cli/robot.py", "render/command.py"}
 
 
 def test_library_modules_do_not_word_errors_as_flags():

@@ -14,23 +14,13 @@ Formulations (``OpenLoopPlanner(mode=...)``):
   step). At the end the circle passes through the desired exit material point, so the
   needle leaves the surface there. This keeps Algorithm 2's idea (compensate the exit
   point's displacement) but not its second condition (keep the exit point at the same
-  angle about the centre), which is what fails on thin objects: there the exit point
-  follows the needle (J = du(X_exit)/dO reaches 0.85 vertically on the 3x10 object, which
-  sags 9 mm at the first step), so O = O_0 + u(X_exit; O) has its fixed point tens of mm
-  away (1 / (1 - J)) and any iteration on it creeps or diverges. Along the radial line the
-  response is weaker and the condition is reachable on all four objects.
-
-* ``"literal"``: u(X_exit) from the last equilibrium, i.e. before the new centre is
-  applied (explicit, lagged by one step). Its error feeds back only at the next step;
-  with J = du(X_exit)/dO (how much the exit point follows the centre) the lag gives the
-  iteration O_n = O_0 + u_{n-1} + J (O_n - O_{n-1}) style overshoot: on thin objects,
-  where |J| approaches 1, it oscillates and can diverge (seen in our prototype).
-* ``"relaxed"``: the literal update under-relaxed, O_n = O_{n-1} + alpha (O_0 + u - O_{n-1}):
-  damps the oscillation but lags further behind the deformation.
-* ``"implicit"``: the rule holds *at* the new equilibrium, O_n = O_0 +
-  u(X_exit; O_n): a 2D fixed point per step, solved by Newton-Broyden on re-solves of the
-  step's equilibrium (3-4 warm-started solves per step). The centre then compensates the
-  deformation the move itself causes, with no lag, so nothing is left over to oscillate.
+  angle about the centre), which fails where the exit point follows the needle: with
+  J = du(X_exit)/dO near 1, O = O_0 + u(X_exit; O) has its fixed point 1 / (1 - J) away
+  and any iteration on it creeps or diverges, while along the radial line the response
+  is weaker.
+* ``"literal"``: Algorithm 2 as written, u(X_exit) from the last equilibrium, i.e. before
+  the new centre is applied (explicit, lagged by one step). Its error feeds back only at
+  the next step, so where J approaches 1 it overshoots and oscillates.
 
 ``iterative_plan`` re-simulates the whole insertion and corrects a one-parameter family
 of trajectories (the aim target shifted along the surface) by secant steps on the signed
@@ -57,31 +47,9 @@ from stitchsim.insertion.loop import Progress
 from stitchsim.needle_path import NeedlePath
 from stitchsim.scenario import Scenario
 
-OPEN_LOOP_MODES = ("aim", "implicit", "literal", "relaxed")
+OPEN_LOOP_MODES = ("aim", "literal")
 #: iterative shooting stops when the exit moves less than this per mm of target shift
 MIN_SHOOTING_SLOPE = 0.05
-
-
-def _solve_fixed_point(residual: Callable[[np.ndarray], np.ndarray], start: np.ndarray,
-                       jacobian: np.ndarray, tol: float, max_iterations: int,
-                       where: str) -> tuple[np.ndarray, np.ndarray, int]:
-    """Solve residual(O) = 0 in 2D by Newton with Broyden updates of the Jacobian."""
-    o = np.array(start, dtype=float)
-    r = residual(o)
-    J = np.array(jacobian, dtype=float)
-    for k in range(max_iterations):
-        if np.max(np.abs(r)) <= tol:
-            return o, J, k
-        step = -np.linalg.solve(J, r)
-        o_new = o + step
-        r_new = residual(o_new)
-        dr = r_new - r
-        J = J + np.outer(dr - J @ step, step) / (step @ step)  # Broyden's good update
-        o, r = o_new, r_new
-    if np.max(np.abs(r)) <= tol:
-        return o, J, max_iterations
-    raise ConvergenceError(f"{where}: the centre did not converge in {max_iterations} "
-                           f"iterations (residual {np.max(np.abs(r)):.3e} mm)")
 
 
 @dataclass(frozen=True)
@@ -92,7 +60,6 @@ class OpenLoopPlanner:
     same planner gives the same plan every time."""
 
     mode: str = "aim"
-    alpha: float = 0.3  # under-relaxation of mode "relaxed"
     target_offset_mm: tuple[float, float] = (0.0, 0.0)
     max_move_mm: float = 1.0  # per step ("aim": a rate limit; large jumps tear the entry)
     tol_mm: float = 1e-6
@@ -102,8 +69,6 @@ class OpenLoopPlanner:
     def __post_init__(self):
         if self.mode not in OPEN_LOOP_MODES:
             raise ValueError(f"mode must be one of {OPEN_LOOP_MODES}, got {self.mode!r}")
-        if not 0 < self.alpha <= 1:
-            raise ValueError(f"alpha must be in (0, 1], got {self.alpha}")
 
     def start(self, scenario: Scenario | None = None) -> _AimRun:
         return _AimRun(self)
@@ -115,7 +80,6 @@ class _AimRun:
     def __init__(self, planner: OpenLoopPlanner):
         self.planner = planner
         self.offset = np.asarray(planner.target_offset_mm, dtype=float)
-        self.jacobian = -np.eye(2)
         self.slope: list[float] = []
         #: fixed-point iterations / measurements per step
         self.iterations: list[int] = []
@@ -138,24 +102,9 @@ class _AimRun:
         exit_point = ctx.desired_exit_mm[None, :]
         if p.mode == "literal":
             return self.target(ctx, ctx.displacement(exit_point)[0])
-        if p.mode == "relaxed":
-            goal = self.target(ctx, ctx.displacement(exit_point)[0])
-            return ctx.previous_centre_mm + p.alpha * (goal - ctx.previous_centre_mm)
-        if p.mode == "aim":
-            return self._aim(ctx, lambda c: ctx.solve_with_centre(c)(
-                (ctx.desired_exit_mm + self.offset)[None, :])[0], p.tol_mm,
-                f"open-loop planner, step {ctx.step}")
-
-        def residual(centre: np.ndarray) -> np.ndarray:
-            u = ctx.solve_with_centre(centre)(exit_point)[0]
-            return self.target(ctx, u) - centre
-
-        start = self.target(ctx, ctx.displacement(exit_point)[0])
-        centre, self.jacobian, k = _solve_fixed_point(
-            residual, start, self.jacobian, p.tol_mm, p.max_iterations,
+        return self._aim(ctx, lambda c: ctx.solve_with_centre(c)(
+            (ctx.desired_exit_mm + self.offset)[None, :])[0], p.tol_mm,
             f"open-loop planner, step {ctx.step}")
-        self.iterations.append(k)
-        return centre
 
     def _aim(self, ctx: PlannerContext, displacement_of_target, tol: float,
              where: str) -> np.ndarray:

@@ -15,7 +15,8 @@ import time
 import numpy as np
 
 from stitchsim.robot.ik import IkSettings, solve_stitch_ik
-from stitchsim.robot.scene import TissueBlock, build_scene
+from stitchsim.robot.scene import build_scene
+from stitchsim.robot.scene_common import TissueBlock
 from stitchsim.robot.stitch import synthetic_stitch
 
 

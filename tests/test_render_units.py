@@ -201,12 +201,8 @@ def test_forceps_blades_replace_the_box_jaws():
     the box jaw's place (the boxes are hidden; the physics scenes keep them)."""
     from stitchsim.render.renderer import BLADE_TIP_FRACTION, add_forceps_blades
     from stitchsim.render.tissue_mesh import HIDDEN_GEOM_GROUP
-    from stitchsim.robot.scene import (
-        GRASPER_GEOM_GROUP,
-        JAW_DEPTH_MM,
-        JAW_TOP_MM,
-        build_scenario_scene,
-    )
+    from stitchsim.robot.forceps import GRASPER_GEOM_GROUP, JAW_DEPTH_MM, JAW_TOP_MM
+    from stitchsim.robot.scene import build_scenario_scene
     from stitchsim.scenario import load_scenario
 
     scenario = load_scenario(ROOT / "scenarios" / "countertraction" / "block_3x10.toml")

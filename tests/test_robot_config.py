@@ -8,7 +8,7 @@ import pytest
 
 from stitchsim.errors import InputError
 from stitchsim.robot.config import RobotConfig, robot_config_from_dict
-from stitchsim.robot.scene import ARM_FILE
+from stitchsim.robot.scene_common import ARM_FILE
 
 SOURCE = "scenarios/demo.toml"
 

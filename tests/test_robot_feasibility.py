@@ -18,8 +18,10 @@ from stitchsim.robot.feasibility import (
     feasibility_report_lines,
 )
 from stitchsim.robot.ik import solve_stitch_ik
+from stitchsim.robot.needle_model import NeedleGeometry
 from stitchsim.robot.replay import replay_trajectory
-from stitchsim.robot.scene import NeedleGeometry, TissueBlock, build_scene
+from stitchsim.robot.scene import build_scene
+from stitchsim.robot.scene_common import TissueBlock
 from stitchsim.robot.stitch import synthetic_stitch
 
 

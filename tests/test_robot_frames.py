@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from stitchsim.robot.frames import TissueFrame, canonical_quats, rotation_angle_between
-from stitchsim.robot.scene import TissueBlock, build_scene
+from stitchsim.robot.scene import build_scene
+from stitchsim.robot.scene_common import TissueBlock
 
 
 @pytest.fixture(scope="module")

@@ -11,7 +11,8 @@ import pytest
 
 from stitchsim.robot.frames import rotation_angle_between, rotations_to_quats
 from stitchsim.robot.ik import IkSettings, solve_stitch_ik
-from stitchsim.robot.scene import RobotScene, TissueBlock, build_scene
+from stitchsim.robot.scene import RobotScene, build_scene
+from stitchsim.robot.scene_common import TissueBlock
 from stitchsim.robot.stitch import interpolate_stitch, synthetic_stitch
 from stitchsim.robot.trajectory import JointTrajectory, read_csv_rows
 

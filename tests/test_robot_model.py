@@ -12,16 +12,15 @@ import pytest
 
 from stitchsim.errors import InputError
 from stitchsim.robot.config import RobotConfig
+from stitchsim.robot.needle_model import NeedleGeometry
 from stitchsim.robot.scene import (
-    ARM_FILE,
     DEFAULT_SCENARIO_FILE,
     SCENE_FILE,
-    NeedleGeometry,
-    TissueBlock,
     build_scenario_scene,
     build_scene,
     write_scene_xml,
 )
+from stitchsim.robot.scene_common import ARM_FILE, TissueBlock
 from stitchsim.scenario import DEFAULT_THICKNESS_MM, load_scenario
 
 # Franka Control Interface docs, "Robot and interface specifications"

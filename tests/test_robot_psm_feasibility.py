@@ -19,7 +19,8 @@ from stitchsim.robot.feasibility import (
     feasibility_report_lines,
     feasibility_scene,
 )
-from stitchsim.robot.scene import TissueBlock, build_scene, write_scene_xml
+from stitchsim.robot.scene import build_scene, write_scene_xml
+from stitchsim.robot.scene_common import TissueBlock
 from stitchsim.robot.stitch import synthetic_stitch
 from stitchsim.scenario import load_scenario
 

@@ -20,7 +20,8 @@ from stitchsim.robot.replay import (
     robot_rate_limits,
     segment_velocities,
 )
-from stitchsim.robot.scene import RobotScene, TissueBlock, build_scene
+from stitchsim.robot.scene import RobotScene, build_scene
+from stitchsim.robot.scene_common import TissueBlock
 from stitchsim.robot.stitch import Stitch, synthetic_stitch
 from stitchsim.robot.trajectory import JointTrajectory
 

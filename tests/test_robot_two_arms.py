@@ -20,7 +20,8 @@ from stitchsim.robot.feasibility import (
     feasibility_scene,
 )
 from stitchsim.robot.frames import rotation_angle_between, rotations_to_quats
-from stitchsim.robot.scene import TissueBlock, build_scene, write_scene_xml
+from stitchsim.robot.scene import build_scene, write_scene_xml
+from stitchsim.robot.scene_common import TissueBlock
 from stitchsim.robot.stitch import Stitch, synthetic_stitch
 
 ROOT = Path(__file__).resolve().parents[1]

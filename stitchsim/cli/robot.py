@@ -55,12 +55,9 @@ def cmd_feasibility(args: argparse.Namespace) -> int:
         feasibility_scene,
         result_scene,
     )
-    from stitchsim.robot.scene import (
-        NeedleGeometry,
-        TissueBlock,
-        check_scenario_scene,
-        write_scene_xml,
-    )
+    from stitchsim.robot.needle_model import NeedleGeometry
+    from stitchsim.robot.scene import check_scenario_scene, write_scene_xml
+    from stitchsim.robot.scene_common import TissueBlock
     from stitchsim.robot.stitch import stitch_from_result_dict
     from stitchsim.scenario import load_scenario, physics_difference
 

@@ -32,8 +32,7 @@ from stitchsim.render.overlay import (
 )
 from stitchsim.render.stitch_view import FrameState, StitchView
 from stitchsim.render.tissue_mesh import HIDDEN_GEOM_GROUP
-from stitchsim.robot.frames import MM_TO_M
-from stitchsim.robot.scene import (
+from stitchsim.robot.forceps import (
     FORCEPS_RGBA,
     GRASPER_GEOM_GROUP,
     GRASPER_PREFIX,
@@ -41,6 +40,7 @@ from stitchsim.robot.scene import (
     JAW_HALF_THICKNESS_MM,
     JAW_TOP_MM,
 )
+from stitchsim.robot.frames import MM_TO_M
 
 MULTISAMPLES = 4
 """Off-screen multisampling with antialiasing on."""

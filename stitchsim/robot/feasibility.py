@@ -64,14 +64,10 @@ from stitchsim.robot.ik import (
     grasp_targets,
     solve_stitch_ik,
 )
+from stitchsim.robot.needle_model import NeedleGeometry
 from stitchsim.robot.replay import ReplayResult, ReplaySettings, replay_trajectory
-from stitchsim.robot.scene import (
-    NeedleGeometry,
-    RobotScene,
-    TissueBlock,
-    build_scenario_scene,
-    build_scene,
-)
+from stitchsim.robot.scene import RobotScene, build_scenario_scene, build_scene
+from stitchsim.robot.scene_common import TissueBlock
 from stitchsim.robot.stitch import Stitch
 from stitchsim.robot.trajectory import JointTrajectory
 

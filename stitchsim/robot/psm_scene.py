@@ -17,7 +17,7 @@ names (``needle_centre``, ``grasp_centre``), as in the Panda scene.
 Collision pairs: every PSM geom that collides (the shaft capsules and the instrument
 housing; not the wrist, the jaws or the needle) against the environment, and (two arms)
 every needle-arm geom against every forceps-arm geom. The forceps arm's geoms are in
-stitchsim.robot.scene.GRASPER_GEOM_GROUP (the renderer hides them in a panel without the
+stitchsim.robot.forceps.GRASPER_GEOM_GROUP (the renderer hides them in a panel without the
 grasp). The keyframe ``home`` has the shaft along d, the wrist straight, the jaws closed,
 and outer_insertion such that the wrist pitch axis is at the distance from the port to the
 shaft's aim point minus HOME_STANDOFF_MM.
@@ -35,7 +35,9 @@ from numpy.typing import NDArray
 from stitchsim.errors import InputError
 from stitchsim.robot import psm
 from stitchsim.robot.config import RobotConfig
+from stitchsim.robot.forceps import GRASPER_GEOM_GROUP, Forceps
 from stitchsim.robot.frames import MM_TO_M, TissueFrame
+from stitchsim.robot.needle_model import _build_needle
 
 NEEDLE_PREFIX_TWO_ARMS = "psm1_"
 GRASPER_PREFIX = "psm2_"
@@ -133,12 +135,9 @@ def build_psm_scene(block, config: RobotConfig, direction: int,
     RobotScene contract; see the module docstring)."""
     from stitchsim.robot.scene import (
         ENVIRONMENT_GEOMS,
-        GRASPER_GEOM_GROUP,
-        Forceps,
         RobotScene,
         _actuated_joints,
         _aim_cameras,
-        _build_needle,
         _resize_environment,
     )
 

@@ -78,8 +78,9 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from stitchsim.robot.forceps import GRASPER_PREFIX
 from stitchsim.robot.frames import rotation_angle_between, rotations_to_quats
-from stitchsim.robot.scene import GRASPER_PREFIX, RobotScene
+from stitchsim.robot.scene import RobotScene
 from stitchsim.robot.stitch import Stitch
 from stitchsim.robot.trajectory import JointTrajectory
 

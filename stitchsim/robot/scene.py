@@ -7,23 +7,13 @@
   front of the block's near face) and the cameras follow it;
 * the arm's ``base`` body is placed at ``RobotConfig.base_offset_mm`` / ``base_yaw_deg``
   relative to the tissue frame, on a pedestal that reaches the floor;
-* the needle is built from the scenario's ``[needle]`` (``NeedleGeometry``: radius R, arc,
-  wire diameter) as capsule segments on the radius-R circle, with its sites, and attached to
-  the jaws for ``RobotConfig.grasp_from_swage_rad`` and the stitch direction (clockwise:
-  body over local angles [0, arc]; counter-clockwise: the mirrored needle, body over
-  [-arc, 0], so that the site frame's z axis stays +n_t).
-
+* the needle is built from the scenario's ``[needle]`` and attached to the jaws
+  (stitchsim.robot.needle_model: ``NeedleGeometry``, ``_build_needle``);
 * for a plan with a grasp (counter-traction), a second arm of the same kind (the same arm
-  file, every name prefixed ``grasper_``) is placed at ``RobotConfig.grasper``; its needle
-  driver is replaced by a forceps built in code (``_build_forceps``): an adapter, a straight
-  shaft of FORCEPS_LENGTH_M and two flat jaws that close along n_t on the block's near and
-  far faces, holding the top surface strip of the grasp's width between them. The site
-  ``grasp_centre`` is the jaws' centre: on the top surface, in the tissue plane (mid-depth,
-  halfway between the jaws), with the tissue's axes (x = x_t along the surface, y = y_t up,
-  z = n_t the closing direction), so that the grasp's target orientation is world_R_tissue
-  for the whole stitch (the jaws do not rotate). The shaft leaves the jaws upward, tilted
-  FORCEPS_TILT_DEG from y_t toward -x_t (away from the needle, over the free-edge side).
-  Sites ``grasp_jaw_tip_near`` / ``grasp_jaw_tip_far`` mark the jaw tips (-n_t / +n_t face).
+  file, every name prefixed ``grasper_``) is placed at ``RobotConfig.grasper`` and its needle
+  driver is replaced by a forceps whose jaws hold the top surface strip of the grasp's width
+  (stitchsim.robot.forceps: ``Forceps``, ``_place_grasper``, ``_build_forceps``; the site
+  ``grasp_centre`` is the jaws' centre, with the tissue's axes).
   One arm is built when the plan has no grasp: exactly today's scene.
 
 ``models/scene.xml`` is what this module builds for the default scenario
@@ -67,24 +57,40 @@ import numpy as np
 from numpy.typing import NDArray
 
 from stitchsim.errors import InputError
-from stitchsim.needles import DEFAULT_NEEDLE, NEEDLE_PRESETS
 from stitchsim.package_data import MODELS_DIR, SCENARIOS_DIR
-from stitchsim.robot.config import GrasperConfig, RobotConfig
+from stitchsim.robot.config import RobotConfig
+from stitchsim.robot.forceps import (
+    FORCEPS_TIP_CLEARANCE_MM,
+    GRASPER_PREFIX,
+    Forceps,
+    _build_forceps,
+    _merge_home_keys,
+    _place_grasper,
+)
 from stitchsim.robot.frames import MM_TO_M, TissueFrame
+from stitchsim.robot.needle_model import (
+    CLOCKWISE,
+    COUNTER_CLOCKWISE,
+    NeedleGeometry,
+    _build_needle,
+)
+from stitchsim.robot.scene_common import (
+    ARM_FILE,
+    PEDESTAL_HALF_WIDTH_M,
+    TABLE_DEPTH_MM,
+    TABLE_EDGE_GAP_MM,
+    TABLE_MARGIN_X_MM,
+    TissueBlock,
+    _set_quat,
+    base_rotation_in_tissue,
+)
 
 SCENE_TEMPLATE_FILE = MODELS_DIR / "scene_template.xml"
 """The hand-written scene (table, block, clamp, lights, cameras) that includes the arm."""
 SCENE_FILE = MODELS_DIR / "scene.xml"
 """The scene as built for DEFAULT_SCENARIO_FILE (generated; see the module docstring)."""
-ARM_FILE = MODELS_DIR / "panda.xml"
 DEFAULT_SCENARIO_FILE = SCENARIOS_DIR / "block_10x10.toml"
 ARM_INCLUDE = '<include file="panda.xml"/>'
-
-CLOCKWISE = -1
-COUNTER_CLOCKWISE = 1
-
-TABLE_EDGE_GAP_MM = 5.0
-"""Distance from the block's near face (n_t = -thickness/2) to the table edge, mm."""
 
 SHAFT_CLEARANCE_MM = 5.0
 """Shaft segments nearer than thickness/2 + this to the needle plane are not collision-checked."""
@@ -92,66 +98,15 @@ SHAFT_CLEARANCE_MM = 5.0
 CLAMP_WIDTH_MM = 15.0
 CLAMP_OVERHANG_MM = 5.0
 TABLE_TOP_THICKNESS_MM = 40.0
-TABLE_MARGIN_X_MM = 350.0
-TABLE_DEPTH_MM = 600.0
 TABLE_LEG_INSET_MM = 50.0
-PEDESTAL_HALF_WIDTH_M = 0.12
 CLOSEUP_DISTANCE_MM = 100.0
 OVERVIEW_DISTANCE_M = 2.0
-
-NEEDLE_SEGMENT_RAD = math.pi / 18.0
-"""Largest arc per capsule segment of the needle wire (rad): 18 segments for a 1/2 circle."""
-
-NEEDLE_DENSITY_KG_M3 = 7850.0
-"""Surgical steel [EST]; the needle's mass and inertia come from its capsules."""
-
-NEEDLE_RGBA = (0.85, 0.85, 0.9, 1.0)
-NEEDLE_CENTRE_SITE_SIZE_M = 0.001
-NEEDLE_SITE_SIZE_M = 0.0006
-
-GRASPER_PREFIX = "grasper_"
-"""Prefix of every element of the second arm (the forceps' arm) in the scene."""
 
 ARM_NAMES = ("needle", "grasper")
 """The arms of a scene, in the order of their joints and actuators."""
 
-GRASPER_HOME_Q = (0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785)
-"""The second arm's start posture (rad): the Panda's "ready" posture, flange pointing down."""
-
-FORCEPS_LENGTH_M = 0.2
-"""Flange to the jaws' centre (grasp_centre) along the forceps shaft, m [EST]."""
-
-FORCEPS_TILT_DEG = 30.0
-"""The forceps shaft leaves the jaws tilted this far from y_t (up) toward -x_t, degrees."""
-
-FORCEPS_SHAFT_RADIUS_MM = 2.5
-FORCEPS_ADAPTER_RADIUS_MM = 25.0
-FORCEPS_ADAPTER_LENGTH_MM = 20.0
-FORCEPS_SHAFT_SEGMENTS = 6
-FORCEPS_SHAFT_START_MM = 4.0
-"""The shaft starts this far above the jaws' centre (on the hinge over the top surface)."""
-
-JAW_HALF_THICKNESS_MM = 0.4
-JAW_DEPTH_MM = 3.0
-"""How far the jaws reach down the block's faces below the top surface, mm."""
-
-JAW_TOP_MM = 1.0
-"""Jaw tops (and the hinge's underside) this far above the top surface, mm."""
-
-FORCEPS_TIP_CLEARANCE_MM = 25.0
-"""Forceps shaft segments nearer than this to grasp_centre are not collision-checked."""
-
-FORCEPS_RGBA = (0.7, 0.72, 0.76, 1.0)
-JAW_RGBA = (0.35, 0.55, 0.85, 1.0)
-
-GRASPER_GEOM_GROUP = 2
-"""Geom group of the second arm and its forceps (a renderer can hide them per panel)."""
-
 CLOSEUP_MARGIN = 1.12
 """aim_closeup leaves this factor of room around the box it frames."""
-
-GRASPER_CONTYPE = 4
-GRASPER_CONAFFINITY = 3
 
 ENVIRONMENT_GEOMS = (
     "table",
@@ -162,81 +117,6 @@ ENVIRONMENT_GEOMS = (
     "tissue",
     "clamp",
 )
-
-
-@dataclass(frozen=True)
-class TissueBlock:
-    """Tissue block size, mm: cross-section width W (x_t), height H (y_t), depth (n_t)."""
-
-    width_mm: float = 100.0
-    height_mm: float = 100.0
-    thickness_mm: float = 40.0
-
-    def __post_init__(self) -> None:
-        for name in ("width_mm", "height_mm", "thickness_mm"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise InputError(f"tissue block: {name} must be > 0, got {value!r}")
-
-    @classmethod
-    def of(cls, tissue) -> TissueBlock:
-        """The block of a scenario's ``tissue`` section (width, height, thickness)."""
-        return cls(tissue.width_mm, tissue.height_mm, tissue.thickness_mm)
-
-
-_SH = NEEDLE_PRESETS[DEFAULT_NEEDLE]
-
-
-@dataclass(frozen=True)
-class NeedleGeometry:
-    """The rigid circular needle the driver holds (the scenario's ``[needle]``).
-
-    Attributes:
-        radius_mm: radius R of the needle's circle (wire centre line), mm.
-        arc_rad: angle the needle spans about its centre, rad (pi: a 1/2 circle).
-        wire_diameter_mm: diameter of the wire (the capsules), mm.
-    """
-
-    radius_mm: float = _SH.radius_mm
-    arc_rad: float = _SH.arc_rad
-    wire_diameter_mm: float = _SH.wire_diameter_mm
-
-    def __post_init__(self) -> None:
-        for name in ("radius_mm", "arc_rad", "wire_diameter_mm"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise InputError(f"needle: {name} must be > 0, got {value!r}")
-        if self.arc_rad > 2.0 * math.pi:
-            raise InputError(f"needle: arc_rad must be <= 2 pi, got {self.arc_rad!r}")
-        if self.wire_diameter_mm >= self.radius_mm:
-            raise InputError(
-                f"needle: wire_diameter_mm ({self.wire_diameter_mm:g}) must be less than "
-                f"radius_mm ({self.radius_mm:g})"
-            )
-
-    @classmethod
-    def of(cls, needle: Any) -> NeedleGeometry:
-        """The needle of a scenario's ``needle`` section (radius, arc, wire diameter)."""
-        return cls(
-            float(needle.radius_mm),
-            float(getattr(needle, "arc_rad", _SH.arc_rad)),
-            float(getattr(needle, "wire_diameter_mm", _SH.wire_diameter_mm)),
-        )
-
-    @property
-    def radius_m(self) -> float:
-        """R in metres."""
-        return self.radius_mm * MM_TO_M
-
-    @property
-    def wire_radius_m(self) -> float:
-        """Half the wire diameter, metres."""
-        return 0.5 * self.wire_diameter_mm * MM_TO_M
-
-    @property
-    def segments(self) -> int:
-        """Number of capsules along the arc (each at most NEEDLE_SEGMENT_RAD)."""
-        return max(1, math.ceil(self.arc_rad / NEEDLE_SEGMENT_RAD - 1e-9))
 
 
 @dataclass(frozen=True)
@@ -320,33 +200,6 @@ class RobotScene:
         return tuple(name for name in ARM_NAMES if name in self.arm_columns)
 
 
-@dataclass(frozen=True)
-class Forceps:
-    """The second arm's forceps in a compiled scene.
-
-    Attributes:
-        grasp_centre_site: site at the jaws' centre (tissue axes, see the module docstring).
-        jaw_tip_sites: (near, far) jaw tip sites.
-        body: the forceps body (for the grasp's reaction, xfrc_applied).
-        width_mm: jaw width along x_t (the grasp's width), mm.
-        opening_mm: distance between the jaws' inner faces (the block thickness), mm.
-    """
-
-    grasp_centre_site: int
-    jaw_tip_sites: tuple[int, int]
-    body: int
-    width_mm: float
-    opening_mm: float
-
-
-def base_rotation_in_tissue(yaw_deg: float) -> NDArray[np.float64]:
-    """(3, 3) axes of the arm base in tissue axes: x = (sin yaw, 0, cos yaw), z = y_t."""
-    yaw = math.radians(yaw_deg)
-    x_axis = np.array([math.sin(yaw), 0.0, math.cos(yaw)])
-    z_axis = np.array([0.0, 1.0, 0.0])
-    return np.column_stack([x_axis, np.cross(z_axis, x_axis), z_axis])
-
-
 def load_scene_spec(arm_file: str | None = None) -> mujoco.MjSpec:
     """Parse models/scene_template.xml, including ``arm_file`` instead of panda.xml if given."""
     if arm_file is None:
@@ -367,11 +220,6 @@ def load_scene_spec(arm_file: str | None = None) -> mujoco.MjSpec:
         raise InputError(f"robot.arm_file: {arm_path}: no body 'base' (an arm file keeps the "
                          f"contract at the top of {ARM_FILE.name})")
     return spec
-
-
-def _set_quat(element: mujoco.MjsBody | mujoco.MjsCamera, quat: NDArray[np.float64]) -> None:
-    element.alt.type = mujoco.mjtOrientation.mjORIENTATION_QUAT
-    element.quat = quat
 
 
 def _resize_environment(spec: mujoco.MjSpec, block: TissueBlock) -> None:
@@ -422,222 +270,6 @@ def _place_base(spec: mujoco.MjSpec, frame: TissueFrame, config: RobotConfig) ->
     pedestal.size = [PEDESTAL_HALF_WIDTH_M, PEDESTAL_HALF_WIDTH_M, half_height]
     pedestal.quat = quat
     return position
-
-
-def _z_rotation_quat(angle_rad: float) -> NDArray[np.float64]:
-    """Quaternion (w, x, y, z) of a rotation by angle_rad about z."""
-    return np.array([math.cos(angle_rad / 2), 0.0, 0.0, math.sin(angle_rad / 2)])
-
-
-def _build_needle(
-    spec: mujoco.MjSpec, needle: NeedleGeometry, grasp_from_swage_rad: float, direction: int
-) -> None:
-    """Build the needle body on the jaws for the grasp angle and stitch direction.
-
-    Needle frame (= site needle_centre): origin at the needle centre, z = rotation axis
-    (= shaft axis), x toward the tip. The body spans local angles s * [0, arc] (s = +1
-    clockwise stitch, -1 counter-clockwise: the mirrored needle), tip at 0, swage at s arc;
-    the grasp is at phi = s * (arc - grasp_from_swage_rad). The jaws frame has x along the
-    needle's radial direction at the grasp, so the needle sits at pos = (-R, 0, 0), rotated
-    by -phi about z. Grasping near the swage keeps the back of the needle out of the tissue:
-    for the default grasp (0.35 rad) the grasp point is above the tissue surface for most of
-    a 1/2-circle stitch (tip angle theta in (-pi + 0.35, 0.35)).
-
-    The wire is ``needle.segments`` capsules of the wire's radius whose ends lie on the
-    radius-R circle. The jaw geoms (``jaw_upper`` / ``jaw_lower``, if the arm has them) are
-    moved to close on the wire: their inner faces touch its surface. A ``needle`` body
-    already in the arm file is replaced.
-    """
-    jaws = spec.body("jaws")
-    if jaws is None:
-        raise InputError("the arm has no body 'jaws' to hold the needle")
-    old = spec.body("needle")
-    if old is not None:
-        spec.delete(old)
-    radius = needle.radius_m
-    wire_radius = needle.wire_radius_m
-    side = 1.0 if direction == CLOCKWISE else -1.0
-    if not 0.0 < grasp_from_swage_rad < needle.arc_rad:
-        raise InputError(
-            f"robot.grasp_from_swage_rad: {grasp_from_swage_rad:g} rad is not on the needle "
-            f"(arc {needle.arc_rad:g} rad)"
-        )
-    grasp_angle = side * (needle.arc_rad - grasp_from_swage_rad)
-    swage_angle = side * needle.arc_rad
-    body = jaws.add_body(
-        name="needle", pos=[-radius, 0.0, 0.0], quat=_z_rotation_quat(-grasp_angle), gravcomp=1.0
-    )
-    body.add_site(
-        name="needle_centre", size=[NEEDLE_CENTRE_SITE_SIZE_M, 0, 0], rgba=[0.0, 1.0, 0.0, 1.0]
-    )
-    for name, angle, rgba in (
-        ("needle_tip", 0.0, [1.0, 0.0, 0.0, 1.0]),
-        ("needle_grasp", grasp_angle, [0.0, 0.0, 1.0, 1.0]),
-        ("needle_swage", swage_angle, [1.0, 1.0, 0.0, 1.0]),
-    ):
-        body.add_site(
-            name=name,
-            pos=[radius * math.cos(angle), radius * math.sin(angle), 0.0],
-            size=[NEEDLE_SITE_SIZE_M, 0, 0],
-            rgba=rgba,
-        )
-    angles = side * np.linspace(0.0, needle.arc_rad, needle.segments + 1)
-    points = radius * np.column_stack([np.cos(angles), np.sin(angles)])
-    for index, (start, end) in enumerate(zip(points[:-1], points[1:], strict=True)):
-        body.add_geom(
-            name=f"needle_wire_{index:02d}",
-            type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-            fromto=[start[0], start[1], 0.0, end[0], end[1], 0.0],
-            size=[wire_radius, 0.0, 0.0],
-            density=NEEDLE_DENSITY_KG_M3,
-            contype=0,
-            conaffinity=0,
-            group=1,
-            rgba=list(NEEDLE_RGBA),
-        )
-    for name, sign in (("jaw_upper", 1.0), ("jaw_lower", -1.0)):
-        jaw = spec.geom(name)
-        if jaw is not None:
-            jaw.pos = [sign * (wire_radius + jaw.size[0]), jaw.pos[1], jaw.pos[2]]
-
-
-def _table_footprint_mm(block: TissueBlock) -> tuple[tuple[float, float], tuple[float, float]]:
-    """(x_t range, n_t range) of the table top, mm (as _resize_environment builds it)."""
-    edge = -(0.5 * block.thickness_mm + TABLE_EDGE_GAP_MM)
-    half_x = 0.5 * block.width_mm + TABLE_MARGIN_X_MM
-    return ((0.5 * block.width_mm - half_x, 0.5 * block.width_mm + half_x),
-            (edge, edge + TABLE_DEPTH_MM))
-
-
-def _place_grasper(
-    spec: mujoco.MjSpec, frame: TissueFrame, block: TissueBlock, config: GrasperConfig,
-    arm_file: str | None,
-) -> NDArray[np.float64]:
-    """Attach a second copy of the arm (names prefixed GRASPER_PREFIX) at ``config``, on a
-    pedestal from the floor (beside the table) or from the table top (over the table), with
-    its needle driver removed. Returns the base position (world, m)."""
-    field_name = "robot.grasper.base_offset_mm"
-    x_t, y_t, n_t = config.base_offset_mm
-    (x_low, x_high), (n_low, n_high) = _table_footprint_mm(block)
-    over_table = x_low < x_t < x_high and n_low < n_t < n_high
-    if over_table and y_t < 0.0:
-        raise InputError(f"{field_name}: the base ({x_t:g}, {y_t:g}, {n_t:g}) mm would be "
-                         f"{-y_t:g} mm inside the table (over the table y_t must be >= 0)")
-    position, quat = frame.body_pose_to_world(
-        config.base_offset_mm, base_rotation_in_tissue(config.base_yaw_deg))
-    if position[2] < 0.0:
-        raise InputError(f"{field_name}: the base would be {-position[2]:.3f} m below the floor")
-    arm_path = Path(arm_file).resolve() if arm_file else ARM_FILE
-    try:
-        arm_spec = mujoco.MjSpec.from_file(str(arm_path))
-    except ValueError as exc:
-        raise InputError(f"robot.arm_file: {arm_path}: not an MJCF arm ("
-                         f"{' '.join(str(exc).split())})") from None
-    base = spec.worldbody.add_frame().attach_body(arm_spec.body("base"), GRASPER_PREFIX, "")
-    base.pos = position
-    _set_quat(base, quat)
-    driver = spec.body(GRASPER_PREFIX + "driver")
-    if driver is None:
-        raise InputError("the second arm has no body 'driver' to replace by the forceps")
-    spec.delete(driver)
-    for geom in base.find_all(mujoco.mjtObj.mjOBJ_GEOM):
-        geom.group = GRASPER_GEOM_GROUP
-        if geom.contype or geom.conaffinity:
-            geom.contype = GRASPER_CONTYPE
-            geom.conaffinity = GRASPER_CONAFFINITY
-    floor_z = position[2] - frame.offsets_to_world([0.0, y_t, 0.0])[0][2] if over_table else 0.0
-    half_height = 0.5 * (position[2] - floor_z)
-    if half_height > 1e-4:
-        pedestal = spec.worldbody.add_body(name=GRASPER_PREFIX + "pedestal")
-        pedestal.add_geom(
-            name=GRASPER_PREFIX + "pedestal", type=mujoco.mjtGeom.mjGEOM_BOX,
-            pos=[position[0], position[1], floor_z + half_height],
-            size=[PEDESTAL_HALF_WIDTH_M, PEDESTAL_HALF_WIDTH_M, half_height], quat=quat,
-            contype=1, conaffinity=2, group=GRASPER_GEOM_GROUP, rgba=[0.2, 0.2, 0.22, 1.0])
-    return position
-
-
-def forceps_rotation_in_flange() -> NDArray[np.float64]:
-    """(3, 3) flange_R_forceps: the forceps frame (= grasp_centre: x_t, y_t, n_t at the
-    target) in the flange frame.
-
-    In forceps axes the shaft runs from the jaws to the flange along
-    d = (-sin b, cos b, 0), b = FORCEPS_TILT_DEG; the flange's z axis (toward the tool) is
-    -d, its x axis n_t = (0, 0, 1), its y axis z x x = (-cos b, -sin b, 0). The columns of
-    forceps_R_flange are those axes; flange_R_forceps is its transpose."""
-    tilt = math.radians(FORCEPS_TILT_DEG)
-    x_f = np.array([0.0, 0.0, 1.0])
-    z_f = np.array([math.sin(tilt), -math.cos(tilt), 0.0])
-    forceps_R_flange = np.column_stack([x_f, np.cross(z_f, x_f), z_f])
-    return forceps_R_flange.T
-
-
-def _build_forceps(spec: mujoco.MjSpec, block: TissueBlock, width_mm: float) -> None:
-    """The forceps on the second arm's flange (see the module docstring), in metres.
-
-    Body frame = the grasp_centre site frame: x = x_t, y = y_t, z = n_t at the target, so
-    the body sits at (0, 0, FORCEPS_LENGTH_M) on the flange's z axis with
-    flange_R_forceps. Jaws: boxes width_mm (x) by JAW_TOP_MM + JAW_DEPTH_MM (y) by
-    2 JAW_HALF_THICKNESS_MM (z), inner faces on the block's faces n_t = -+thickness/2; a
-    hinge box joins them over the top surface; the shaft (capsules) runs along d to the
-    adapter at the flange. Jaws and hinge: contype = conaffinity = 0 (they hold the tissue
-    by design; the tissue's reaction is an applied force)."""
-    flange = spec.body(GRASPER_PREFIX + "flange")
-    if flange is None:
-        raise InputError("the second arm has no body 'flange' to carry the forceps")
-    quat = np.empty(4)
-    mujoco.mju_mat2Quat(quat, forceps_rotation_in_flange().ravel())
-    body = flange.add_body(name="forceps", pos=[0.0, 0.0, FORCEPS_LENGTH_M], quat=quat,
-                           gravcomp=1.0)
-    mm = MM_TO_M
-    half_open = 0.5 * block.thickness_mm * mm
-    jaw_half = [0.5 * width_mm * mm, 0.5 * (JAW_TOP_MM + JAW_DEPTH_MM) * mm,
-                JAW_HALF_THICKNESS_MM * mm]
-    jaw_y = 0.5 * (JAW_TOP_MM - JAW_DEPTH_MM) * mm
-    jaw_z = half_open + JAW_HALF_THICKNESS_MM * mm
-    for name, sign in (("near", -1.0), ("far", 1.0)):
-        body.add_geom(name=f"grasp_jaw_{name}", type=mujoco.mjtGeom.mjGEOM_BOX,
-                      pos=[0.0, jaw_y, sign * jaw_z], size=jaw_half, contype=0,
-                      conaffinity=0, group=GRASPER_GEOM_GROUP, density=NEEDLE_DENSITY_KG_M3,
-                      rgba=list(JAW_RGBA))
-        body.add_site(name=f"grasp_jaw_tip_{name}", pos=[0.0, -JAW_DEPTH_MM * mm, sign * jaw_z],
-                      size=[NEEDLE_SITE_SIZE_M, 0, 0], rgba=[1.0, 1.0, 0.0, 1.0])
-    hinge_half_y = 0.5 * (FORCEPS_SHAFT_START_MM - JAW_TOP_MM) * mm
-    body.add_geom(name="grasp_hinge", type=mujoco.mjtGeom.mjGEOM_BOX,
-                  pos=[0.0, JAW_TOP_MM * mm + hinge_half_y, 0.0],
-                  size=[jaw_half[0], hinge_half_y, jaw_z + jaw_half[2]], contype=0,
-                  conaffinity=0, group=GRASPER_GEOM_GROUP, density=NEEDLE_DENSITY_KG_M3,
-                      rgba=list(JAW_RGBA))
-    body.add_site(name="grasp_centre", size=[NEEDLE_CENTRE_SITE_SIZE_M, 0, 0],
-                  rgba=[0.0, 1.0, 1.0, 1.0])
-    tilt = math.radians(FORCEPS_TILT_DEG)
-    d = np.array([-math.sin(tilt), math.cos(tilt), 0.0])
-    start = FORCEPS_SHAFT_START_MM * mm / math.cos(tilt)
-    end = FORCEPS_LENGTH_M - FORCEPS_ADAPTER_LENGTH_MM * mm
-    stations = np.linspace(start, end, FORCEPS_SHAFT_SEGMENTS + 1)
-    for index, (a, b) in enumerate(zip(stations[:-1], stations[1:], strict=True)):
-        body.add_geom(name=f"forceps_shaft_{index}", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-                      fromto=[*(a * d), *(b * d)], size=[FORCEPS_SHAFT_RADIUS_MM * mm, 0, 0],
-                      contype=GRASPER_CONTYPE, conaffinity=GRASPER_CONAFFINITY,
-                      group=GRASPER_GEOM_GROUP,
-                      density=NEEDLE_DENSITY_KG_M3, rgba=list(FORCEPS_RGBA))
-    body.add_geom(name="forceps_adapter", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
-                  fromto=[*(end * d), *(FORCEPS_LENGTH_M * d)],
-                  size=[FORCEPS_ADAPTER_RADIUS_MM * mm, 0, 0], contype=GRASPER_CONTYPE,
-                  conaffinity=GRASPER_CONAFFINITY, group=GRASPER_GEOM_GROUP, density=2700.0,
-                  rgba=[0.3, 0.3, 0.32, 1.0])
-
-
-def _merge_home_keys(spec: mujoco.MjSpec, needle_q: list[float], needle_ctrl: list[float]
-                     ) -> None:
-    """One keyframe "home" for both arms: the needle arm's home (read before the second arm
-    was attached: attaching clears the keyframes' values), then GRASPER_HOME_Q."""
-    home = spec.key("home")
-    other = spec.key(GRASPER_PREFIX + "home")
-    home.qpos = list(needle_q) + list(GRASPER_HOME_Q)
-    home.ctrl = needle_ctrl + list(GRASPER_HOME_Q)
-    if other is not None:
-        spec.delete(other)
 
 
 def _look_at_quat(

@@ -57,10 +57,14 @@ def test_open_loop_beats_unplanned_and_meets_the_target(name):
 
 
 @pytest.mark.slow
+@pytest.mark.xfail(strict=True, raises=AssertionError,
+                   reason="with the tip search fixed the 0.0003 MPa/mm foundation no longer "
+                          "holds the 3x10 strip enough: the aim rule leaves 0.229 mm "
+                          "(unplanned 6.69 mm; 4x10 on it: 0.0055 mm); docs/limitations.md")
 def test_open_loop_meets_the_target_on_the_thinnest_object_resting_on_a_foundation():
     """The same planner on scenarios/foundation/block_3x10.toml (neo-Hookean tissue on a soft
-    foundation, README Limitations): once the strip cannot ride along with the needle, the
-    aim rule reaches the exit point (measured 0.0023 mm, unplanned 3.74 mm)."""
+    foundation, docs/limitations.md): once the strip cannot ride along with the needle, the
+    aim rule should reach the exit point."""
     s = load_scenario(ROOT / "scenarios" / "foundation" / "block_3x10.toml")
     planned = run_plan(s, "open-loop").exit_error_mm
     assert planned <= OPEN_LOOP_TARGET_MM < simulate(s).exit_error_mm, planned

@@ -42,24 +42,12 @@ _STORED_RESULT_FIXES = (("plan", "--plan"), ("true_tissue", "--true-tissue"),
 @command("feasibility", "can the robot arm execute the stitch? (mink IK + replay)",
          _setup_feasibility)
 def cmd_feasibility(args: argparse.Namespace) -> int:
-    import json
-    import zipfile
-
-    from stitchsim.planning.runner import run_plan
-    from stitchsim.results import check_writable, load_result, write_json
+    from stitchsim.results import check_writable, write_json
+    from stitchsim.robot.check import check_plan, check_stored
     from stitchsim.robot.config import RobotConfig
-    from stitchsim.robot.feasibility import (
-        check_feasibility,
-        check_result_feasibility,
-        feasibility_report_lines,
-        feasibility_scene,
-        result_scene,
-    )
-    from stitchsim.robot.needle_model import NeedleGeometry
-    from stitchsim.robot.scene import check_scenario_scene, write_scene_xml
-    from stitchsim.robot.scene_common import TissueBlock
-    from stitchsim.robot.stitch import stitch_from_result_dict
-    from stitchsim.scenario import load_scenario, physics_difference
+    from stitchsim.robot.feasibility import feasibility_report_lines
+    from stitchsim.robot.scene import write_scene_xml
+    from stitchsim.scenario import load_scenario
 
     if args.from_result is not None:
         given = [flag for name, flag in _STORED_RESULT_FIXES if getattr(args, name) is not None]
@@ -78,54 +66,25 @@ def cmd_feasibility(args: argparse.Namespace) -> int:
     if args.scene_out and Path(args.scene_out).suffix.lower() != ".xml":
         raise InputError(f"--scene-out: {args.scene_out}: use a .xml file")
     config = scenario.robot or RobotConfig()
-    source = args.from_result
-    data = None
-    if source and Path(source).is_file() and not zipfile.is_zipfile(source):
-        try:
-            data = json.loads(Path(source).read_text())
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise InputError(f"{source}: not a stitchsim result ({exc.__class__.__name__})"
-                             ) from None
-        if isinstance(data, dict) and "result_file" in data:
-            data = None  # plan-stitch --json: its stored result (load_result reads it)
-    if data is not None:
-        stitch = stitch_from_result_dict(data, scenario, source, executed=True)
-        block = TissueBlock.of(scenario.tissue)
-        scene = feasibility_scene(stitch, block, config, NeedleGeometry.of(scenario.needle))
-        report, trajectory = check_feasibility(stitch, block, config, scene=scene)
-        plan = data.get("plan") if isinstance(data.get("plan"), str) else "stored"
-        exit_error = data.get("exit_error_mm")
-        scenario_name, plan_name = scenario.name, plan
+    if args.from_result:
+        check = check_stored(scenario, args.from_result, config)
     else:
-        if source:
-            result = load_result(source)
-            differs = physics_difference(result.scenario, scenario)
-            if differs is not None:
-                raise InputError(f"{source}: a result of scenario {result.scenario.name!r} "
-                                 f"({result.scenario.source}), not of {args.scenario}: "
-                                 f"{differs}")
-        else:
-            # the placement and the arm file are checked before the insertion, not after
-            check_scenario_scene(scenario, config, with_grasper=scenario.grasp is not None)
-            with _bar(f"{scenario.name} [{plan}]", args.quiet) as bar:
-                result = run_plan(scenario, plan, progress=bar, true_tissue=true,
-                                  noise_mm=noise_mm)
-        scene = result_scene(result, config)
-        report, trajectory = check_result_feasibility(result, scene=scene)
-        exit_error, scenario_name, plan_name = (result.exit_error_mm, result.scenario.name,
-                                                result.plan)
+        with _bar(f"{scenario.name} [{plan}]", args.quiet) as bar:
+            check = check_plan(scenario, plan, config, true_tissue=true, noise_mm=noise_mm,
+                               progress=bar)
+    report = check.report
     if args.json:
-        write_json(args.json, {"scenario": scenario.name, "plan": plan_name,
-                               "exit_error_mm": exit_error, **report.to_dict()})
+        write_json(args.json, {"scenario": scenario.name, "plan": check.plan,
+                               "exit_error_mm": check.exit_error_mm, **report.to_dict()})
     if args.trajectory:
         if args.trajectory.lower().endswith(".csv"):
-            trajectory.write_csv(args.trajectory)
+            check.trajectory.write_csv(args.trajectory)
         else:
-            trajectory.write_json(args.trajectory)
+            check.trajectory.write_json(args.trajectory)
     if args.scene_out:
-        write_scene_xml(scene, args.scene_out,
-                        f"stitchsim feasibility scene: scenario {scenario_name}, "
-                        f"plan {plan_name}.\n"
+        write_scene_xml(check.scene, args.scene_out,
+                        f"stitchsim feasibility scene: scenario {check.scenario_name}, "
+                        f"plan {check.plan}.\n"
                         "Set the joints of a waypoint of the trajectory file and run "
                         "mj_kinematics:\nthe needle_centre (and grasp_centre) site is where "
                         "the check put it.")

@@ -489,7 +489,18 @@ def read_toml(path: str | Path) -> dict[str, Any]:
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario TOML file (InputError with a one-line message)."""
+    """Read and validate a scenario TOML file.
+
+    Args:
+        path: the scenario file (TOML; lengths mm, forces N, moduli MPa, angles rad).
+
+    Returns:
+        The frozen, validated ``Scenario``.
+
+    Raises:
+        InputError: a missing or unreadable file, or a wrong field (one line naming the
+            file, the field and the problem).
+    """
     path = Path(path)
     return scenario_from_dict(read_toml(path), str(path), default_name=path.stem)
 

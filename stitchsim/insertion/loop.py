@@ -590,11 +590,23 @@ def _check_inside(tip: np.ndarray, width: float, step: int, source: str) -> None
 def simulate(scenario: Scenario, planner: Planner | None = None,
              progress: Progress | None = None, max_steps: int | None = None
              ) -> InsertionResult:
-    """Run the insertion of ``scenario`` to the exit; ``planner`` moves the centre (None: the
-    centre stays fixed, the paper's unplanned insertion).
+    """Run the insertion of ``scenario`` to the exit (the paper's Algorithm 1).
 
-    Raises ``ConvergenceError`` (naming the step and the residual) if an equilibrium or a
-    new tip point cannot be found.
+    Args:
+        scenario: the tissue, needle, bite and solver settings.
+        planner: moves the needle centre each step (``OpenLoopPlanner``,
+            ``ClosedLoopPlanner``, ...); None: the centre stays fixed, the paper's unplanned
+            insertion.
+        progress: called as ``progress(done, total, label)`` after each step.
+        max_steps: stop after this many steps (None: the scenario's own bound).
+
+    Returns:
+        The ``InsertionResult``: exit error (mm), the steps, the needle path (the plan a
+        robot executes), the tissue load and what ended the insertion (``end_reason``).
+
+    Raises:
+        ConvergenceError: an equilibrium or a new tip point cannot be found (naming the step
+            and the residual).
     """
     started = time.perf_counter()  # wall_time_s counts the model's set-up too
     tissue = NeedleTissue(scenario)
@@ -606,10 +618,21 @@ def simulate(scenario: Scenario, planner: Planner | None = None,
 
 def execute(path: NeedlePath, scenario: Scenario, progress: Progress | None = None,
             name: str = "path") -> InsertionResult:
-    """Execute a needle path on the tissue of ``scenario``: each cut step brings the needle
-    to the commanded angle about the commanded centre (see ``PathFollower``). On the
-    tissue the path was planned on, this reproduces the planning run. A path with a grasp
-    (``path.grasp``) holds and moves the tissue by it, whatever the scenario's ``[grasp]``."""
+    """Execute a needle path on the tissue of ``scenario``.
+
+    Each cut step brings the needle to the commanded angle about the commanded centre (see
+    ``PathFollower``). On the tissue the path was planned on, this reproduces the planning
+    run. A path with a grasp (``path.grasp``) holds and moves the tissue by it, whatever the
+    scenario's ``[grasp]``.
+
+    Args:
+        path: the plan (needle centre, mm, and angle, rad, per step; optionally the grasp).
+        scenario: the tissue to execute it on (e.g. a perturbed one).
+        progress: called as ``progress(done, total, label)`` after each step.
+        name: the plan's name in the result.
+
+    Returns:
+        The ``InsertionResult`` of the executed path."""
     started = time.perf_counter()
     tissue = NeedleTissue(scenario)
     driver = PathFollower(path, scenario.bite.turn_sign, name)

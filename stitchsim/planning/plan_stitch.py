@@ -215,8 +215,20 @@ def plan_stitch(scenario: Scenario, *, tol_mm: float = DEFAULT_TOL_MM, grasp: bo
                 centre_insertions: int = 20, grasp_insertions: int = 16,
                 log: Log | None = None) -> StitchPlan:
     """Try the strategies of the module docstring in order; the first that meets
-    ``tol_mm`` is chosen, else the best one. ``grasp=False``: centre only. A scenario
-    with its own ``[grasp]`` is planned with that grasp only (no candidate search)."""
+    ``tol_mm`` is chosen, else the best one.
+
+    Args:
+        scenario: the stitch to plan. With its own ``[grasp]`` it is planned with that
+            grasp only (no candidate search).
+        tol_mm: the exit error to reach (mm).
+        grasp: False: centre motion only, no second instrument.
+        centre_insertions: the whole-stitch optimiser's budget of insertions.
+        grasp_insertions: the budget per grasp candidate.
+        log: called with one line per strategy tried.
+
+    Returns:
+        The ``StitchPlan``: every outcome tried and the chosen one (``chosen``) with its
+        needle and grasp poses per step."""
     say = log or (lambda _: None)
     tried: list[Outcome] = []
 

@@ -230,10 +230,18 @@ class _ServoRun(_AimRun):
 
 def make_plan(nominal: Scenario, planner: Planner | None = None,
               progress: Progress | None = None) -> NeedlePath:
-    """The plan a robot executes: the needle poses (centre and angle per step) that
-    ``planner`` (default: the open-loop aim rule, Algorithm 2) finds on the nominal model.
+    """The plan a robot executes, found on the nominal model.
+
     ``execute(path, tissue)`` runs it on any tissue; ``simulate(nominal, planner)`` gives the
-    planning run itself (its ``path`` is this plan, its ``report`` how well it did)."""
+    planning run itself (its ``path`` is this plan, its ``report`` how well it did).
+
+    Args:
+        nominal: the model the plan is made on.
+        planner: default the open-loop aim rule (Algorithm 2, ``OpenLoopPlanner()``).
+        progress: called as ``progress(done, total, label)`` after each step.
+
+    Returns:
+        The ``NeedlePath``: needle centre (mm) and angle (rad) per step."""
     return simulate(nominal, planner or OpenLoopPlanner(), progress=progress).path
 
 

@@ -81,11 +81,29 @@ def run_plan(scenario: Scenario, plan: str = "none",
              iterative_tol_mm: float = ITERATIVE_TOL_MM, iterative_max_runs: int = 4,
              log: Callable[[str], None] | None = None,
              plan_tol_mm: float = PLAN_TOL_MM) -> InsertionResult:
-    """Simulate ``scenario`` under ``plan`` (one of PLANS); see the module docstring.
+    """Simulate ``scenario`` under a named plan (see the module docstring).
 
     Planned results carry a ``PlanReport`` (``result.report``): whether the plan met its
-    tolerance (``plan_tol_mm`` on the exit error of the model it was computed or servoed
-    on; ``iterative_tol_mm`` for ``iterative``). ``plan_failure_message`` words a miss.
+    tolerance. ``plan_failure_message`` words a miss.
+
+    Args:
+        scenario: the nominal model (the plan is computed on it).
+        plan: one of ``PLANS``: "none", "open-loop", "iterative", "closed-loop".
+        progress: called as ``progress(done, total, label)`` after each step.
+        true_tissue: the tissue the plan is executed on (None: the nominal one).
+        noise_mm: closed loop: standard deviation of the exit-marker measurement (mm).
+        iterative_tol_mm: iterative: exit error to reach on the nominal model (mm).
+        iterative_max_runs: iterative: most re-simulations.
+        log: called with one line per iterative run.
+        plan_tol_mm: the tolerance on the exit error of the model the plan was computed
+            (open-loop) or servoed (closed-loop) on (mm).
+
+    Returns:
+        The ``InsertionResult`` of the executed plan.
+
+    Raises:
+        InputError: an unknown plan or a bad number (naming the parameter).
+        ConvergenceError: the insertion or the planner found no equilibrium.
     """
     check_choice(plan, "run_plan", "plan", PLANS)
     check_number(noise_mm, "run_plan", "noise_mm", ge=0)

@@ -598,7 +598,8 @@ def simulate(scenario: Scenario, planner: Planner | None = None,
             ``ClosedLoopPlanner``, ...); None: the centre stays fixed, the paper's unplanned
             insertion.
         progress: called as ``progress(done, total, label)`` after each step.
-        max_steps: stop after this many steps (None: the scenario's own bound).
+        max_steps: most insertion steps (None: twice the half-turn's steps, pi / step_rad,
+            plus 5).
 
     Returns:
         The ``InsertionResult``: exit error (mm), the steps, the needle path (the plan a

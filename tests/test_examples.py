@@ -12,7 +12,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @pytest.mark.parametrize("script, says", [
     ("run_scenario.py", "block_10x10: unplanned 1.8886 mm, planned 0.0000 mm"),
-    ("plan_on_perturbed_tissue.py", "executed on the stiffer one: exit error 0.208 mm"),
+    pytest.param("plan_on_perturbed_tissue.py",
+                 "executed on the stiffer one: exit error 0.208 mm",
+                 marks=pytest.mark.slow),  # 16 s: the two others keep the default run short
     ("feasibility_check.py", "verdict feasible"),
 ])
 def test_an_example_runs_and_prints_its_result(script, says):

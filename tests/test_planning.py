@@ -169,6 +169,7 @@ def test_table1_jobs_and_plan_stitch_outcomes_say_how_a_failed_run_ended(monkeyp
     assert outcome.to_dict()["end_reason"] == "numerical_failure"
 
 
+@pytest.mark.slow  # 13 s
 def test_robustness_is_deterministic_for_a_seed():
     from stitchsim.studies.robustness import robustness
 

@@ -40,10 +40,20 @@ def calibrate_thickness(scenario: Scenario, target_mm: float = PAPER_UNPLANNED_1
                         log: Callable[[str], None] | None = None,
                         progress: Callable[[str], Callable[[int, int, str], None] | None]
                         | None = None) -> Calibration:
-    """Thickness (mm) at which the unplanned exit error of ``scenario`` equals ``target_mm``.
+    """The thickness at which the unplanned exit error of ``scenario`` equals ``target_mm``
+    (secant on log error against log thickness).
 
-    ``progress(label)`` may return a progress callback for each simulation (as in
-    ``stitchsim.studies.table1.table1``)."""
+    Args:
+        scenario: the object calibrated on (the paper: 10x10).
+        target_mm: the unplanned exit error to match (mm; the paper's 1.89).
+        rtol: relative tolerance on the error.
+        max_evaluations: most simulations.
+        log: called with one line per simulation.
+        progress: ``progress(label)`` may return a progress callback for each simulation.
+
+    Returns:
+        The ``Calibration``: the thickness (mm), the error reached and the target (mm), and
+        each evaluation (thickness, error)."""
     check_number(target_mm, "calibrate_thickness", "target_mm", gt=0)
     evaluations: list[tuple[float, float]] = []
 

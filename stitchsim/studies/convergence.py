@@ -208,10 +208,23 @@ def convergence_study(scenario: Scenario, levels: int = 3, plan: str = "none",
                       refine: str = "all",
                       progress: Callable[[str], Progress | None] | None = None,
                       log: Callable[[str], None] | None = None) -> ConvergenceStudy:
-    """Run ``scenario`` under ``plan`` (``runner.PLANS``) at levels 0 .. levels-1 and judge
-    the exit error's convergence (module docstring); ``refine`` says what each level
-    halves (``REFINEMENTS``). ``progress(label)`` gives each run's
-    progress callback; ``log`` receives one line per finished level."""
+    """Run ``scenario`` at successively halved resolution and judge the exit error's
+    convergence (module docstring).
+
+    Args:
+        scenario: level 0 (its own resolution).
+        levels: how many levels, 0 .. levels - 1.
+        plan: one of ``runner.PLANS``; a planned level 0's plan is also executed on the
+            finer levels.
+        refine: what each level halves (``REFINEMENTS``: "all", "spacings", "background",
+            "needle-zone").
+        progress: ``progress(label)`` gives each run's progress callback.
+        log: called with one line per finished level.
+
+    Returns:
+        The ``ConvergenceStudy``: per level the particles, exit error (mm), track depth
+        (mm) and time; the verdict, estimate and resolution error (mm), or the range and
+        the reason."""
     from stitchsim.planning.runner import PLANS, run_plan
 
     if plan not in PLANS:

@@ -174,8 +174,22 @@ def robustness(scenario: Scenario, samples: int = 16, spread: float = 0.3, seed:
                noise_mm: float = 0.0, workers: int | None = None,
                progress: Callable[[int, int, str], None] | None = None,
                grasp: GraspSpec | None = None) -> RobustnessStudy:
-    """Exit-error distribution of the three strategies over perturbed true tissues
-    (``grasp``: the planned strategies with counter-traction; default the scenario's)."""
+    """Exit-error distribution of none / open-loop / closed-loop over perturbed true
+    tissues (the plans made on ``scenario``, executed on each true tissue).
+
+    Args:
+        scenario: the nominal model.
+        samples: true tissues drawn (``sample_perturbations``, Latin hypercube).
+        spread: each parameter (``PARAMETERS``) scaled by 1 + c, |c| <= spread.
+        seed: the draw's seed (the same seed, the same study).
+        noise_mm: closed loop: standard deviation of the marker measurement (mm).
+        workers: processes (None: the cores).
+        progress: called as ``progress(done, total, message)`` after each sample.
+        grasp: the planned strategies with these forceps (default the scenario's).
+
+    Returns:
+        The ``RobustnessStudy``: per sample and strategy the exit error (mm) and how the
+        insertion ended (``summary()``: medians, 90th percentiles, worst cases, ends)."""
     changes = sample_perturbations(samples, spread, seed)
     grasp = grasp if grasp is not None else scenario.grasp
     nominal = dataclasses.replace(scenario, grasp=None)

@@ -195,16 +195,24 @@ def table1(scenarios: dict[str, Scenario], workers: int | None = None,
            progress: Callable[[int, int, str], None] | None = None,
            verdicts: dict[str, CentreVerdict] | None = None,
            countertraction: bool = True, refine: str | None = None) -> list[Table1Row]:
-    """Run unplanned and open-loop planned insertions of each object and (with
-    ``countertraction``) each grasp candidate of ``plan_stitch.grasp_candidates``, on
-    ``workers`` processes (``stitchsim.pool``; default: the cores), the longest first.
-    ``verdicts``: the stored centre-only verdicts by object. ``refine`` (a
-    ``convergence.REFINEMENTS`` name): also each column at the next finer level and the
-    plans executed on the finer model (module docstring); then a second pass runs the
-    chosen counter-traction plan there.
+    """Table 1: unplanned and open-loop planned insertions of each object and, with
+    counter-traction, each grasp candidate of ``plan_stitch.grasp_candidates``, the
+    longest runs first. A run that does not converge becomes a row with ``failure`` set
+    (and None for its error), not an exception.
 
-    ``progress(done, total, message)`` after each run. A run that does not converge becomes
-    a row with ``failure`` set (and None for its error), not an exception.
+    Args:
+        scenarios: the objects by name ("10x10", ...; ``paper_scenarios``).
+        workers: processes (``stitchsim.pool``; None: the cores).
+        progress: called as ``progress(done, total, message)`` after each run.
+        verdicts: the stored centre-only verdicts by object (``verdict.read_verdicts``).
+        countertraction: also plan each object with forceps.
+        refine: a ``convergence.REFINEMENTS`` name: also each column at the next finer
+            level and the plans executed on the finer model (module docstring); then a
+            second pass runs the chosen counter-traction plan there.
+
+    Returns:
+        One ``Table1Row`` per object: exit errors (mm), ends, tissue loads, and with
+        ``refine`` the resolution errors and the plans on the finer model.
     """
     finer = {key: refined(s, 1, refine) for key, s in scenarios.items()} if refine else {}
     # the longest first, so that no worker idles at the end: the finer models' plans, the

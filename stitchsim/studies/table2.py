@@ -90,8 +90,17 @@ def count_row_ends(rows: list[MismatchRow]) -> dict[str, dict[str, int]]:
 
 def mismatch_scan(nominal: Scenario, errors: list[float], log=print,
                   workers: int | None = None) -> list[MismatchRow]:
-    """One row per stiffness error s (see the module docstring), the rows on ``workers``
-    processes (``stitchsim.pool``)."""
+    """The shape of the paper's Table 2 (see the module docstring).
+
+    Args:
+        nominal: the model the plan is made on.
+        errors: stiffness errors s: the true tissue's lambda and mu are (1 + s) times the
+            model's (each > -1).
+        log: called with one line per finished row.
+        workers: processes (``stitchsim.pool``; None: the cores).
+
+    Returns:
+        One ``MismatchRow`` per s: unplanned, open-loop and closed-loop exit errors (mm)."""
     plan = simulate(nominal, OpenLoopPlanner())
     log(f"{nominal.name}: nominal open-loop plan {plan.exit_error_mm:.4f} mm")
     rows = []

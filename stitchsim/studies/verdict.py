@@ -141,7 +141,17 @@ def centre_verdicts(scenarios: dict[str, Scenario], tol_mm: float = DEFAULT_TOL_
                     workers: int | None = None,
                     progress: Callable[[int, int, str], None] | None = None
                     ) -> list[CentreVerdict]:
-    """The verdict for each object, on ``workers`` processes."""
+    """What centre motion alone reaches on each object (the aim rule, then the whole-stitch
+    optimiser where it misses).
+
+    Args:
+        scenarios: the objects by name.
+        tol_mm: the exit error that counts as reached (mm).
+        workers: processes (None: the cores).
+        progress: called as ``progress(done, total, message)`` after each object.
+
+    Returns:
+        One ``CentreVerdict`` per object, keyed to its scenario (``verdict_key``)."""
     jobs = [(key, s, tol_mm) for key, s in scenarios.items()]
     return list(map_ordered(_verdict_job, jobs, workers, progress))
 

@@ -177,6 +177,7 @@ def test_countertraction_meets_the_tolerance_on_3x10_within_the_force_limit():
     assert chosen.result.tissue_load.min_jacobian > 0.5  # the strip is not folded
 
 
+@pytest.mark.slow  # 7 s
 def test_the_optimiser_leaves_a_plan_within_the_tolerance_as_it_is():
     """10x10: the aim rule meets 0.05 mm, so the optimiser runs no insertion, moves no
     parameter and hands back the aim rule's own insertion, not labelled improved."""

@@ -15,7 +15,7 @@ ROOT = Path(__file__).resolve().parents[1]
     pytest.param("plan_on_perturbed_tissue.py",
                  "executed on the stiffer one: exit error 0.208 mm",
                  marks=pytest.mark.slow),  # 16 s: the two others keep the default run short
-    ("feasibility_check.py", "verdict feasible"),
+    pytest.param("feasibility_check.py", "verdict feasible", marks=pytest.mark.slow),  # 8 s
 ])
 def test_an_example_runs_and_prints_its_result(script, says):
     done = subprocess.run([sys.executable, str(ROOT / "examples" / script)], cwd=ROOT,

@@ -96,6 +96,7 @@ def test_sigterm_stops_render_without_part_file_or_ffmpeg(tmp_path):
     assert list(out.iterdir()) == []
 
 
+@pytest.mark.slow  # 8 s
 def test_sigterm_stops_plan_stitch_with_one_line_and_no_file(tmp_path):
     out = tmp_path / "plan"
     out.mkdir()

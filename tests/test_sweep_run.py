@@ -46,6 +46,7 @@ def test_two_local_workers_give_the_same_rows(grid, tmp_path, capsys):
     assert len(rows) == 4 and without_timing(rows) == reference
 
 
+@pytest.mark.slow  # 7 s
 def test_dask_local_gives_the_same_rows(grid, tmp_path):
     pytest.importorskip("distributed")
     spec, reference = grid

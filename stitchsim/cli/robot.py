@@ -44,7 +44,6 @@ _STORED_RESULT_FIXES = (("plan", "--plan"), ("true_tissue", "--true-tissue"),
 def cmd_feasibility(args: argparse.Namespace) -> int:
     from stitchsim.results import check_writable, write_json
     from stitchsim.robot.check import check_plan, check_stored
-    from stitchsim.robot.config import RobotConfig
     from stitchsim.robot.feasibility import feasibility_report_lines
     from stitchsim.robot.scene import write_scene_xml
     from stitchsim.scenario import load_scenario
@@ -65,12 +64,11 @@ def cmd_feasibility(args: argparse.Namespace) -> int:
         raise InputError(f"--trajectory: {args.trajectory}: use a .csv or .json file")
     if args.scene_out and Path(args.scene_out).suffix.lower() != ".xml":
         raise InputError(f"--scene-out: {args.scene_out}: use a .xml file")
-    config = scenario.robot or RobotConfig()
     if args.from_result:
-        check = check_stored(scenario, args.from_result, config)
+        check = check_stored(scenario, args.from_result)
     else:
         with _bar(f"{scenario.name} [{plan}]", args.quiet) as bar:
-            check = check_plan(scenario, plan, config, true_tissue=true, noise_mm=noise_mm,
+            check = check_plan(scenario, plan, true_tissue=true, noise_mm=noise_mm,
                                progress=bar)
     report = check.report
     if args.json:

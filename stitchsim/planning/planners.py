@@ -81,7 +81,7 @@ class _AimRun:
         self.planner = planner
         self.offset = np.asarray(planner.target_offset_mm, dtype=float)
         self.slope: list[float] = []
-        #: fixed-point iterations / measurements per step
+        #: re-solves of the step (the aim rule's secant) / measurements (closed loop) per step
         self.iterations: list[int] = []
         #: (insertion step, how far in mm the chosen centre's circle misses the exit point)
         self.aim_misses: list[tuple[int, float]] = []

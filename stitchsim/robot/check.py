@@ -62,6 +62,16 @@ def _stored_poses(source: str | Path) -> dict[str, Any] | None:
     return data
 
 
+def _check_result(result, config: RobotConfig) -> RobotCheck:
+    """Check a simulated insertion (``InsertionResult``) on the robot of ``config``."""
+    from stitchsim.robot.feasibility import check_result_feasibility, result_scene
+
+    scene = result_scene(result, config)
+    report, trajectory = check_result_feasibility(result, scene=scene)
+    return RobotCheck(report, trajectory, scene, result.scenario.name, result.plan,
+                      result.exit_error_mm)
+
+
 def check_stored(scenario: Scenario, source: str | Path,
                  config: RobotConfig | None = None) -> RobotCheck:
     """Check a stored result of ``scenario`` on the robot (``config``, default the
@@ -71,12 +81,7 @@ def check_stored(scenario: Scenario, source: str | Path,
         InputError: the file is no stitchsim result, is damaged, or is another scenario's.
     """
     from stitchsim.results import load_result
-    from stitchsim.robot.feasibility import (
-        check_feasibility,
-        check_result_feasibility,
-        feasibility_scene,
-        result_scene,
-    )
+    from stitchsim.robot.feasibility import check_feasibility, feasibility_scene
     from stitchsim.robot.needle_model import NeedleGeometry
     from stitchsim.robot.scene_common import TissueBlock
     from stitchsim.robot.stitch import stitch_from_result_dict
@@ -97,10 +102,7 @@ def check_stored(scenario: Scenario, source: str | Path,
     if differs is not None:
         raise InputError(f"{source}: a result of scenario {result.scenario.name!r} "
                          f"({result.scenario.source}), not of {scenario.source}: {differs}")
-    scene = result_scene(result, config)
-    report, trajectory = check_result_feasibility(result, scene=scene)
-    return RobotCheck(report, trajectory, scene, result.scenario.name, result.plan,
-                      result.exit_error_mm)
+    return _check_result(result, config)
 
 
 def check_plan(scenario: Scenario, plan: str = "none", config: RobotConfig | None = None,
@@ -111,14 +113,10 @@ def check_plan(scenario: Scenario, plan: str = "none", config: RobotConfig | Non
     it on the robot. The arm placement and the arm file are checked before the insertion
     (an ``InputError`` then, not after a simulation)."""
     from stitchsim.planning.runner import run_plan
-    from stitchsim.robot.feasibility import check_result_feasibility, result_scene
     from stitchsim.robot.scene import check_scenario_scene
 
     config = config or scenario.robot or RobotConfig()
     check_scenario_scene(scenario, config, with_grasper=scenario.grasp is not None)
     result = run_plan(scenario, plan, progress=progress, true_tissue=true_tissue,
                       noise_mm=noise_mm)
-    scene = result_scene(result, config)
-    report, trajectory = check_result_feasibility(result, scene=scene)
-    return RobotCheck(report, trajectory, scene, result.scenario.name, result.plan,
-                      result.exit_error_mm)
+    return _check_result(result, config)

@@ -51,9 +51,13 @@ def single_threaded_openblas():
     (PARDISO) keeps its threads.
 
     The dense products of a Newton step are small (n x 40 by 40 columns): threading them
-    gains nothing, and on a busy 2-core machine two OpenBLAS threads, spinning while they
-    wait for each other, made one 36 x 5000 x 36 product take 300 ms instead of 0.5 ms
-    (measured here; 7.8 s of a 54 s insertion). A no-op where NumPy uses another BLAS."""
+    gains nothing, and on a busy machine OpenBLAS threads spin while they wait for each
+    other, which makes these small products many times slower. A no-op where NumPy uses
+    another BLAS.
+
+    Returns:
+        A threadpoolctl context manager (``with single_threaded_openblas(): ...``).
+    """
     global _CONTROLLER
     from threadpoolctl import ThreadpoolController
 
@@ -66,8 +70,8 @@ def _locate_mkl_runtime() -> None:
     """Point pypardiso at MKL's runtime library (``PYPARDISO_MKL_RT``) where the ``mkl``
     wheel put it, ``sys.prefix/lib``. Otherwise every new PyPardisoSolver, after
     ``ctypes.util.find_library`` misses a library outside the system paths, globs the
-    whole environment recursively for it (0.3-0.9 s per insertion here). A path already
-    set is left alone, and where none is found pypardiso searches as before."""
+    whole environment recursively for it. A path already set is left alone, and where none
+    is found pypardiso searches as before."""
     import glob
     import sys
 
@@ -123,28 +127,31 @@ class PardisoCall:
     ``pt``, ``iparm``, ``perm`` and the loaded ``mkl_pardiso``), called directly.
 
     pypardiso's public ``solve`` hashes the matrix and rebuilds its 1-based index arrays
-    at every call (two 1 MB copies, 6 of the 9 ms of a solve on the 10x10 tangent); this
-    class takes index arrays made once per pattern and the values in the factors'
+    at every call (two copies of the index arrays per solve); this class takes index
+    arrays made once per pattern and the values in the factors'
     precision, so it reads pypardiso's private attributes (``_mkl_pardiso``, ``_pt_type``):
     they are confined here. ``tests/test_rkpm_linalg.py`` checks its solves against SciPy.
 
     Settings (``iparm``, 1-based): (1) = 1 use these; (2) = 2 METIS nested dissection;
     (10) pivot perturbation 1e-8 (symmetric, Bunch-Kaufman) / 1e-13 (non-symmetric);
     (11), (13) = 0 no scaling or weighted matching (for saddle-point matrices, which ours
-    are not; they cost 8-15 %); (24) = 1 the two-level factorisation, whose layout makes a
-    one-vector solve 3x faster (1.6 against 5.3 ms on the 10x10 tangent); (25) = 0
-    sequential solve; (28) single precision when asked.
+    are not; they only add time); (24) = 1 the two-level factorisation, whose layout makes
+    a one-vector solve faster; (25) = 0 sequential solve; (28) single precision when
+    asked.
 
     Every call runs on the MKL thread count the solver was made with (``threads``,
     default ``PARDISO_THREADS``, at most MKL's maximum): two-level factors solved on another
-    count give wrong solutions (residual 1e2 instead of 1e-12, factored on 2 threads and
-    solved on 1, e.g. under a threadpoolctl limit).
+    count give wrong solutions (e.g. factored on 2 threads and solved on 1 under a
+    threadpoolctl limit).
 
     Args:
         symmetric: real symmetric indefinite (mtype -2; the upper triangle is passed)
             rather than real non-symmetric (mtype 11).
         single_precision: factor and solve in float32.
-        threads: MKL threads of every call.
+        threads: MKL threads of every call (None: ``PARDISO_THREADS``).
+
+    Raises:
+        ValueError: PARDISO is not available here (no pypardiso or no MKL runtime).
     """
 
     def __init__(self, symmetric: bool, single_precision: bool = False,
@@ -163,7 +170,16 @@ class PardisoCall:
     @staticmethod
     def settings(symmetric: bool, single_precision: bool = False
                  ) -> tuple[tuple[int, int], ...]:
-        """The (1-based iparm index, value) pairs set (see the class docstring)."""
+        """The (1-based iparm index, value) pairs set (see the class docstring).
+
+        Args:
+            symmetric: the real symmetric indefinite mode (pivot perturbation 1e-8) rather
+                than the non-symmetric one (1e-13).
+            single_precision: iparm(28) = 1.
+
+        Returns:
+            The pairs, in iparm order.
+        """
         return ((1, 1), (2, 2), (10, 8 if symmetric else 13), (11, 0), (13, 0), (24, 1),
                 (25, 0), (28, 1 if single_precision else 0))
 
@@ -180,6 +196,9 @@ class PardisoCall:
 
         Returns:
             (n, m) float64 solutions (zeros for the factorisation phases).
+
+        Raises:
+            PyPardisoError: PARDISO returned a non-zero error code.
         """
         import ctypes
 
@@ -217,15 +236,21 @@ class SparseSolver:
 
     ``factorize(K)`` takes the full (both triangles) CSR matrix with sorted indices;
     ``solve(b)`` solves K x = b for one (n,) or several (n, m) right-hand sides.
-    ``symmetric=True`` promises K = K^T (only the upper triangle is then used).
-    ``single_precision=True`` (PARDISO only; SuperLU ignores it) factors and solves in
-    single precision (iparm 28): solutions to about 1e-5 relative, for a preconditioner
-    (the Krylov path's GMRES on the exact tangent needs no more: 473 GMRES iterations on
-    the 10x10 insertion either way), at 10-15 % less time per solve.
-    ``threads``: MKL threads of PARDISO's calls (default ``PARDISO_THREADS``, read when the
-    solver is made; at most MKL's maximum); every call of
-    one solver runs on the same count, since two-level factors solved on another count give
-    wrong solutions.
+
+    Args:
+        backend: "pardiso" or "superlu"; None: ``default_backend()``.
+        symmetric: promises K = K^T (only the upper triangle is then used).
+        single_precision: (PARDISO only; SuperLU ignores it) factor and solve in single
+            precision (iparm 28): solutions to about 1e-5 relative, for a preconditioner
+            (the Krylov path's GMRES on the exact tangent needs no more), at less time per
+            solve.
+        threads: MKL threads of PARDISO's calls (default ``PARDISO_THREADS``, read when the
+            solver is made; at most MKL's maximum); every call of one solver runs on the
+            same count, since two-level factors solved on another count give wrong
+            solutions.
+
+    Raises:
+        ValueError: ``backend`` is not available here.
     """
 
     def __init__(self, backend: str | None = None, symmetric: bool = True,
@@ -260,6 +285,15 @@ class SparseSolver:
             self._analysed = False
 
     def factorize(self, matrix: sp.csr_matrix) -> None:
+        """Factor K (reusing the symbolic analysis when the sparsity pattern is the last
+        one's); clears the ``solve_cached`` cache.
+
+        Args:
+            matrix: (n, n) CSR, both triangles, sorted indices.
+
+        Raises:
+            FloatingPointError: the matrix has non-finite entries.
+        """
         if not np.all(np.isfinite(matrix.data)):
             raise FloatingPointError("non-finite entries in the stiffness matrix")
         self._cache.clear()
@@ -298,7 +332,14 @@ class SparseSolver:
 
     def factorize_symmetric_part(self, matrix: sp.csr_matrix) -> None:
         """Factor (K + K^T) / 2 of a structurally symmetric K (a symmetric solver only):
-        a preconditioner for a nearly symmetric K at half the cost of its LU factors."""
+        a preconditioner for a nearly symmetric K at half the cost of its LU factors.
+
+        Args:
+            matrix: (n, n) CSR K, both triangles, sorted indices.
+
+        Raises:
+            ValueError: the solver is not symmetric, or K is not structurally symmetric.
+        """
         if not self.symmetric:
             raise ValueError("factorize_symmetric_part needs a symmetric solver")
         if self._mirror is None or not self._same_pattern(matrix):
@@ -339,6 +380,14 @@ class SparseSolver:
                 and np.array_equal(indices, matrix.indices))
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
+        """K^-1 b with the current factorisation.
+
+        Args:
+            rhs: (n,) or (n, m) float right-hand sides.
+
+        Returns:
+            The solutions, the shape of ``rhs``.
+        """
         rhs = np.asarray(rhs, dtype=float)
         if self.backend == "superlu":
             return self._lu.solve(rhs)
@@ -389,9 +438,16 @@ class SparseSolver:
         return slots
 
     def solve_cached(self, columns: sp.csc_matrix) -> np.ndarray:
-        """K^-1 E (n, p) for sparse columns E, each column solved once per factorisation:
+        """K^-1 E for sparse columns E, each column solved once per factorisation:
         columns seen since the last ``factorize`` (same indices and values) come from a
-        cache, the others are solved together (see ``_cached_slots``)."""
+        cache, the others are solved together (see ``_cached_slots``).
+
+        Args:
+            columns: (n, p) sparse E.
+
+        Returns:
+            (n, p) float K^-1 E.
+        """
         slots = self._cached_slots(columns)
         if len(slots) == 0:
             return np.zeros((columns.shape[0], 0))
@@ -399,9 +455,17 @@ class SparseSolver:
 
     def solve_cached_combination(self, columns: sp.csc_matrix, coefficients: sp.spmatrix
                                  ) -> np.ndarray:
-        """K^-1 E C (n, k) for sparse columns E (n, p) (cached as in ``solve_cached``) and
-        sparse coefficients C (p, k): one sparse product with the cached solutions, whose
-        rows C^T picks by remapping its column indices (no gather of K^-1 E)."""
+        """K^-1 E C for sparse columns E (cached as in ``solve_cached``) and sparse
+        coefficients C: one sparse product with the cached solutions, whose rows C^T picks
+        by remapping its column indices (no gather of K^-1 E).
+
+        Args:
+            columns: (n, p) sparse E.
+            coefficients: (p, k) sparse C.
+
+        Returns:
+            (n, k) float K^-1 E C.
+        """
         slots = self._cached_slots(columns)
         ct = sp.csr_matrix(coefficients.T)
         if len(slots) == 0 or ct.nnz == 0:

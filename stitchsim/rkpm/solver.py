@@ -16,7 +16,7 @@ Each Newton iteration solves the saddle-point system
 by a Schur complement on the m multipliers (m is small: the needle track):
 factor K once, solve K [y, X] = [-R, U], then (U^T X) mu = U^T y + g. The
 matrix C carries non-symmetric tangent terms whose force acts along the
-constraint normals (follower friction on the needle track, ``insertion.py``):
+constraint normals (follower friction on the needle track, ``stitchsim.insertion``):
 they are absorbed exactly into the multiplier update, so the tangent stays
 consistent (Newton converges quadratically) without a new sparsity pattern.
 Other low-rank tangent terms P Q (k columns, e.g. the follower cutting load
@@ -51,8 +51,9 @@ Two ways to solve it (``NewtonSettings.linear_solver``):
   force_scale / length_scale like the merit below), so an inexact step never stops
   Newton short of them: the convergence test is the same as the direct path's.
 
-Globalisation: a backtracking line search on the merit ||R||^2 + ||g||^2 / h^2
-(step halving, up to ``max_halvings`` times). Its trial states are linearised with
+Globalisation: a backtracking line search on the merit ||R||^2 + (f / h)^2 ||g||^2
+(f = ``Linearization.force_scale``, h = the ``length_scale`` argument; step halving, up to
+``max_halvings`` times). Its trial states are linearised with
 ``screen=True``: a problem may then return, for an inadmissible state (inverted
 material), a Linearization with only ``invalid`` set (residual NaN, never read) without
 the rest of the work; the step is halved as before. ``continuation`` adds load
@@ -76,6 +77,11 @@ from stitchsim.rkpm.linalg import SparseSolver
 
 @dataclass
 class Linearization:
+    """A ``NonlinearProblem``'s linearisation at (x, lam): the residual R, the tangent K,
+    the constraints (U, g), the coupling C and the low-rank terms P Q of the module
+    docstring. Each field's shape and unit is in the comment next to it.
+    """
+
     residual: np.ndarray  # (n,) N per mm of thickness (plane model)
     #: (n, n) N/mm per mm of thickness; symmetric without a clamp, non-symmetric (but
     #: structurally symmetric) with one (the Petrov-Galerkin edge term, ``discretization``)
@@ -96,7 +102,13 @@ class Linearization:
     border_coefficients: sp.csr_matrix | None = None  # C (p, m + k)
 
     def tangent_matrix(self) -> sp.csr_matrix:
-        """K, assembled now if the linearisation is lazy (then kept)."""
+        """K (n, n), N/mm per mm of thickness, assembled now if the linearisation is lazy
+        (then kept).
+
+        Raises:
+            ValueError: the linearisation has neither ``stiffness`` nor
+                ``assemble_stiffness``.
+        """
         if self.stiffness is None:
             if self.assemble_stiffness is None:
                 raise ValueError("the linearisation has no tangent")
@@ -104,7 +116,15 @@ class Linearization:
         return self.stiffness
 
     def apply_stiffness(self, v: np.ndarray) -> np.ndarray:
-        """K v (matrix-free where ``matvec`` is given)."""
+        """K v, matrix-free where ``matvec`` is given.
+
+        Args:
+            v: (n,) float, in the units of the unknowns x (mm in the tissue model).
+
+        Returns:
+            (n,) float, in the units of the residual (N per mm of thickness in the tissue
+            model).
+        """
         if self.matvec is not None:
             return self.matvec(v)
         return self.tangent_matrix() @ v
@@ -114,14 +134,32 @@ class Linearization:
 class NewtonSettings:
     """The solver's options, one object from the scenario's ``[solver]`` to Newton.
 
-    ``linear_solver``: "krylov" (GMRES on the exact tangent, preconditioned by a reused
-    factorisation, the default) or "direct" (a factorisation every iteration); see the
-    module docstring. ``backend``: the sparse factorisation, "pardiso" or "superlu", None
-    for the fastest available (``linalg.default_backend``). ``single_precision_preconditioner``:
-    the Krylov path factors its preconditioner in single precision (PARDISO only; about
-    1e-5 relative, which a preconditioner needs no better). Tolerances: ``residual_rtol``
-    relative to the problem's force scale, ``residual_atol`` in N per mm of thickness,
-    ``constraint_tol`` in mm."""
+    Attributes:
+        max_iterations: Newton iterations per solve before it is reported as not converged.
+        residual_rtol: ||R|| <= residual_rtol * force_scale converges (dimensionless,
+            relative to ``Linearization.force_scale``).
+        residual_atol: or ||R|| <= residual_atol, N per mm of thickness.
+        constraint_tol: and max |g| <= constraint_tol, mm.
+        max_halvings: step halvings of the backtracking line search before it fails.
+        line_search: test the merit decrease (False: take the first admissible step).
+        linear_solver: "krylov" (GMRES on the exact tangent, preconditioned by a reused
+            factorisation, the default) or "direct" (a factorisation every iteration); see
+            the module docstring.
+        backend: the sparse factorisation, "pardiso" or "superlu", None for the fastest
+            available (``linalg.default_backend``).
+        single_precision_preconditioner: the Krylov path factors its preconditioner in
+            single precision (PARDISO only; about 1e-5 relative, which a preconditioner
+            needs no better).
+        krylov_rtol: GMRES residual / right-hand side at the first iteration and at most
+            (dimensionless); later ones follow Eisenstat-Walker (see ``_forcing``).
+        krylov_max_iterations: GMRES iterations before the factorisation is refreshed and
+            the solve repeated.
+        krylov_refactor_iterations: a solve that needed more GMRES iterations than this
+            refactors before the next solve.
+
+    Raises:
+        ValueError: ``linear_solver`` or ``backend`` is not one of the names above.
+    """
 
     max_iterations: int = 30
     residual_rtol: float = 1e-10  # ||R|| <= rtol * force_scale
@@ -149,6 +187,19 @@ class NewtonSettings:
 
 @dataclass
 class NewtonResult:
+    """What ``newton`` ends with (converged or not).
+
+    Attributes:
+        x: (n,) float, the last accepted unknowns (the tissue model's: displacement
+            coefficients, mm).
+        multipliers: (m,) float, the last accepted constraint multipliers, in the units of
+            the residual (N per mm of thickness in the tissue model).
+        iterations: Newton iterations taken.
+        residual_history: ||R|| per accepted iterate, starting with x0's.
+        converged: whether the tolerances of ``NewtonSettings`` were met.
+        message: "converged", or why it stopped.
+    """
+
     x: np.ndarray
     multipliers: np.ndarray
     iterations: int
@@ -186,8 +237,27 @@ def newton(
     solver: SparseSolver | None = None,
     length_scale: float = 1.0,
 ) -> NewtonResult:
-    """Solve R(x, lam) = 0, g(x) = 0 from (x0, lam0). Never raises on non-convergence:
-    the result says ``converged=False`` with a message (``continuation`` decides)."""
+    """Solve R(x, lam) = 0, g(x) = 0 from (x0, lam0) by Newton with a line search.
+
+    Never raises on non-convergence: the result says ``converged=False`` with a message
+    (``continuation`` decides).
+
+    Args:
+        problem: ``problem(x, lam, tangent, screen=False) -> Linearization`` (``Problem``).
+        x0: (n,) float, the starting unknowns (in the tissue model: displacement
+            coefficients, mm).
+        lam0: (m,) float, the starting multipliers (units of the residual: N per mm of
+            thickness in the tissue model); None: no multipliers (zeros(0)).
+        settings: tolerances, line search and linear solver.
+        solver: the sparse solver whose factorisation is reused across iterations (and
+            across calls, on the Krylov path); None: a new non-symmetric ``SparseSolver``.
+        length_scale: h of the merit ||R||^2 + (f / h)^2 ||g||^2, in the units of g (mm in
+            the tissue model: the particle spacing).
+
+    Returns:
+        The ``NewtonResult``: the last accepted (x, lam), iterations, ||R|| history, and
+        whether it converged.
+    """
     solver = solver or SparseSolver(symmetric=False)
     x = np.array(x0, dtype=float)
     lam = np.zeros(0) if lam0 is None else np.array(lam0, dtype=float)
@@ -451,6 +521,18 @@ def _gmres(apply_a: Callable[[np.ndarray], np.ndarray],
 
 @dataclass
 class ContinuationResult:
+    """The converged end (s = 1) of ``continuation``.
+
+    Attributes:
+        x: (n,) float, the solution at s = 1 (the tissue model's: displacement
+            coefficients, mm).
+        multipliers: (m,) float, its constraint multipliers (N per mm of thickness in the
+            tissue model).
+        newton_iterations: Newton iterations over all increments, failed tries included.
+        increments: converged load increments.
+        residual_histories: ||R|| per iterate, one list per converged increment.
+    """
+
     x: np.ndarray
     multipliers: np.ndarray
     newton_iterations: int  # total over all increments
@@ -474,6 +556,33 @@ def continuation(
 
     A failed increment is halved (down to ``min_increment``); each converged
     increment's solution, extrapolated linearly from the last two, starts the next.
+
+    Args:
+        problem_at: the problem at load factor s (dimensionless, in [0, 1]).
+        x0: (n,) float, the solution at s = 0 (the tissue model's: displacement
+            coefficients, mm).
+        lam0: (m,) float, its multipliers (N per mm of thickness in the tissue model);
+            None: no multipliers.
+        load_steps: equal increments of s to start with (>= 1).
+        settings: Newton's options (``newton``).
+        solver: the sparse solver shared by all increments; None: a new non-symmetric
+            ``SparseSolver``.
+        min_increment: smallest increment of s a failed one may be halved to
+            (dimensionless).
+        where: prefix of the error message (e.g. "tissue solve").
+        length_scale: h of Newton's merit, in the units of g (mm in the tissue model).
+        predictor: start each increment from the linear extrapolation of the last two
+            solutions (and retry from the last solution if that fails); False: from the
+            last solution.
+
+    Returns:
+        The ``ContinuationResult`` at s = 1.
+
+    Raises:
+        ValueError: ``load_steps`` < 1.
+        ConvergenceError: an increment failed with its size already below twice
+            ``min_increment``; the message names the load step, the load factors, the
+            Newton iteration and the residual.
     """
     if load_steps < 1:
         raise ValueError("load_steps must be >= 1")

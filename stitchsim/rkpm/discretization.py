@@ -20,7 +20,7 @@ no saddle point.
 Variational consistency on the fixed edges. The test functions T^T N vanish at
 the fixed particles but not between them, so the weak form keeps the boundary
 term - int_{Gamma_g} v . P N dGamma. Without it a linear field is *not*
-reproduced (we measured 5e-3 relative error on a jittered patch). In SCNI the
+reproduced on a jittered patch. In SCNI the
 term is exactly the Gamma_g part of the cells' boundary integrals, so it is
 included by giving the *test* functions the smoothed gradient without the
 Gauss points on Gamma_g (a Petrov-Galerkin SCNI): sum_c A_c grad~^test N_J
@@ -57,7 +57,18 @@ EDGES = ("left", "right", "bottom", "top")
 
 def edge_mask(points: NDArray[np.float64], edge: str, width: float, height: float,
               tol: float) -> NDArray[np.bool_]:
-    """Which points lie on a named edge of [0, W] x [0, H] (within tol mm)."""
+    """Which points lie on a named edge of [0, W] x [0, H].
+
+    Args:
+        points: (n, 2) float, reference coordinates, mm.
+        edge: one of ``EDGES`` ("left", "right", "bottom", "top").
+        width: W, mm.
+        height: H, mm.
+        tol: distance from the edge that still counts as on it, mm.
+
+    Returns:
+        (n,) bool.
+    """
     axis, bound = {"left": (0, 0.0), "right": (0, width), "bottom": (1, 0.0),
                    "top": (1, height)}[edge]
     return np.abs(points[:, axis] - bound) <= tol
@@ -82,19 +93,37 @@ class Assembly:
 class Discretization:
     """Precomputed RKPM discretisation of a rectangle with essential boundary conditions.
 
-    Parameters
-    ----------
-    particles : (N, 2) reference coordinates (mm).
-    width, height : the body [0, W] x [0, H] (mm).
-    dilation : kernel half-width a (mm), scalar or one per particle.
-    material : SaintVenantKirchhoff.
-    fixed_edges : {edge: g} where g maps reference points (n, 2) to the prescribed
-        displacement (n, 2) mm at full load (zero for a clamp).
-    stabilization : alpha of the sub-cell stabilisation (modified SCNI, Puso et al. 2008):
-        Pi_stab = alpha mu / 2 sum_k A_k |grad~_k u - grad~_c u|^2 over the sub-cells k
-        (triangles node - edge) of each cell c. It vanishes for linear fields (patch test
-        and rigid motions untouched) and suppresses the oscillating modes that nodal
-        integration alone leaves almost free. A constant matrix: computed once.
+    Coefficients are (N, 2) arrays (x, y per particle) in the full space and (n_free, 2)
+    for the free particles; the reduced tangent acts on the free ones flattened row by row,
+    (2 n_free,) interleaved x, y per free particle.
+
+    Args:
+        particles: (N, 2) float, reference coordinates, mm.
+        width: W of the body [0, W] x [0, H], mm.
+        height: H of the body, mm.
+        dilation: kernel half-width a, mm: a scalar or (N,) one per particle.
+        material: the tissue's SaintVenantKirchhoff.
+        fixed_edges: {edge: g} where g maps reference points (n, 2) mm to the prescribed
+            displacement (n, 2) mm at full load (zero for a clamp).
+        stabilization: alpha of the sub-cell stabilisation (modified SCNI, Puso et al.
+            2008), dimensionless:
+            Pi_stab = alpha mu / 2 sum_k A_k |grad~_k u - grad~_c u|^2 over the sub-cells k
+            (triangles node - edge) of each cell c. It vanishes for linear fields (patch
+            test and rigid motions untouched) and suppresses the oscillating modes that
+            nodal integration alone leaves almost free. A constant matrix: computed once.
+        foundations: {edge: k}, a frictionless elastic support on the displacement
+            component normal to the edge, spring stiffness k in N/mm per mm^2 of edge
+            (``_foundation_matrix``); None: none.
+
+    Attributes:
+        fixed: (B,) int, indices of the particles on fixed edges.
+        free: (n_free,) int, indices of the other particles.
+        n_free: number of free particles.
+        symmetric: whether K is symmetric (no fixed edge; see the module docstring).
+        has_prescribed_motion: whether some fixed edge prescribes a non-zero displacement.
+
+    Raises:
+        ValueError: fewer than 2 particles lie on a fixed edge.
     """
 
     def __init__(
@@ -262,7 +291,7 @@ class Discretization:
 
     def _test_product(self, P: np.ndarray) -> np.ndarray:
         """sum_c P_c g^test_cI (N, 2) for stresses P (cells, 2, 2) [c, a, K], one component
-        at a time (a CSR product with a contiguous vector: 2-5x faster than with (n, 2))."""
+        at a time (a CSR product with a contiguous vector is faster than with (n, 2))."""
         by_component = np.ascontiguousarray(P.transpose(1, 2, 0)).reshape(2, -1)  # a; K c
         f = np.empty((self._test_t.shape[0], 2))
         for a in range(2):
@@ -423,7 +452,18 @@ class Discretization:
             self._idx_z = locate(r2.ravel(), c2.ravel())
 
     def locate(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-        """Positions in the reduced stiffness's data array of dof entries (rows, cols)."""
+        """Positions in the reduced stiffness's data array of dof entries (rows, cols).
+
+        Args:
+            rows: (m,) int, reduced dof rows (2 p + a for free particle p, component a).
+            cols: (m,) int, reduced dof columns, likewise.
+
+        Returns:
+            (m,) int positions in ``K.data``.
+
+        Raises:
+            ValueError: an entry lies outside the sparsity pattern.
+        """
         n_dof = 2 * self.n_free
         # int64: with int32 index arrays row * n_dof overflows above 46 340 dofs
         keys = np.asarray(rows, dtype=np.int64) * n_dof + np.asarray(cols, dtype=np.int64)
@@ -435,7 +475,15 @@ class Discretization:
 
     # --------------------------------------------------------------- transforms
     def expand(self, d_free: NDArray[np.float64], load_factor: float = 1.0) -> np.ndarray:
-        """Full coefficients d (N, 2) from the free ones (n_free, 2): d = T d_F + d_g."""
+        """Full coefficients from the free ones: d = T d_F + d_g.
+
+        Args:
+            d_free: (n_free, 2) float, free coefficients d_F, mm.
+            load_factor: factor on the prescribed part d_g (dimensionless; 1: full load).
+
+        Returns:
+            (N, 2) float, all coefficients d, mm.
+        """
         d = np.zeros((len(self.particles), 2))
         d[self.free] = d_free
         if len(self.fixed):
@@ -443,14 +491,29 @@ class Discretization:
         return d
 
     def reduce(self, v_full: NDArray[np.float64]) -> np.ndarray:
-        """T^T v for a full-space nodal vector v (N, 2) -> (n_free, 2)."""
+        """T^T v for a full-space nodal vector.
+
+        Args:
+            v_full: (N, 2) float (e.g. forces, N per mm thickness).
+
+        Returns:
+            (n_free, 2) float, in the units of ``v_full``.
+        """
         out = v_full[self.free].copy()
         if len(self.fixed):
             out[self._near] += self._r.T @ v_full[self.fixed]
         return out
 
     def reduce_rows(self, values: sp.csr_matrix) -> sp.csr_matrix:
-        """Row functionals on d (m, N) re-expressed on the free unknowns: values @ T."""
+        """Row functionals on d re-expressed on the free unknowns: values @ T.
+
+        Args:
+            values: (m, N) sparse, functionals on the particles' coefficients (the same
+                for both components, e.g. shape function rows).
+
+        Returns:
+            (m, n_free) CSR.
+        """
         values = values.tocsr()
         out = values[:, self.free]
         if len(self.fixed):
@@ -466,13 +529,23 @@ class Discretization:
 
     def support_reactions(self, d_full: NDArray[np.float64], residual_full: NDArray[np.float64]
                           ) -> tuple[np.ndarray, np.ndarray]:
-        """Forces the fixed edges apply to the body: (points (p, 2) mm, forces (p, 2) N/mm).
+        """Forces the fixed edges apply to the body.
 
         Two parts: the boundary traction P N on Gamma_g at its SCNI Gauss points (the
         Petrov-Galerkin term), and point forces rho at the fixed particles from the
         collocation constraints: T^T r = 0 means r = f_int - f_ext = C^T rho for the
         collocation matrix C_iJ = N_J(X_Bi), so rho = C_BB^{-T} r_B. Their sum balances
         the applied loads exactly.
+
+        Args:
+            d_full: (N, 2) float, all coefficients d, mm.
+            residual_full: (N, 2) float, r = f_int - f_ext in the full space, N per mm
+                thickness.
+
+        Returns:
+            (points, forces): (p, 2) float reference points, mm (the Gauss points on
+            Gamma_g, then the fixed particles), and (p, 2) float forces there, N per mm
+            thickness.
         """
         _, _, P = self.material.stress(self.displacement_gradient(d_full))
         traction = np.einsum("gij,gj->gi", P[self._gamma_g_cell], self._gamma_g_weight_normal)
@@ -482,7 +555,14 @@ class Discretization:
 
     # ---------------------------------------------------------------- physics
     def displacement_gradient(self, d_full: NDArray[np.float64]) -> np.ndarray:
-        """Smoothed grad_X u at every cell (N, 2, 2): [c, i, J] = du_i/dX_J."""
+        """Smoothed grad_X u at every cell: [c, i, J] = du_i/dX_J.
+
+        Args:
+            d_full: (N, 2) float, all coefficients d, mm.
+
+        Returns:
+            (N, 2, 2) float, dimensionless (one cell per particle).
+        """
         grad_u = np.empty((len(self.particles), 2, 2))
         d_by_component = d_full.T.copy()  # contiguous vectors: see ``_test_product``
         for i in range(2):
@@ -491,9 +571,16 @@ class Discretization:
         return grad_u
 
     def smallest_jacobian(self, grad_u: NDArray[np.float64]) -> tuple[float, np.ndarray]:
-        """(min over the cells of det F, F = I + grad_u, and that cell's particle X (2,)
-        mm): an admissible state has it > 0. Cheaper than the material's evaluation, so a
-        line search can reject an inverted trial state first."""
+        """The smallest det F over the cells, F = I + grad_u: an admissible state has it
+        > 0. Cheaper than the material's evaluation, so a line search can reject an
+        inverted trial state first.
+
+        Args:
+            grad_u: (N, 2, 2) float, ``displacement_gradient``, dimensionless.
+
+        Returns:
+            (min det F, dimensionless; that cell's particle X, (2,) float, mm).
+        """
         jac = ((grad_u[:, 0, 0] + 1.0) * (grad_u[:, 1, 1] + 1.0)
                - grad_u[:, 0, 1] * grad_u[:, 1, 0])
         worst = int(np.argmin(jac))
@@ -501,12 +588,24 @@ class Discretization:
 
     def smallest_subcell_jacobian(self, d_columns: NDArray[np.float64]
                                   ) -> tuple[float, np.ndarray, int]:
-        """(min over the stabilisation's sub-cells k of det F_k, F_k = I + grad~_k u, that
-        sub-cell's cell particle X (2,) mm, and the state it is in) for states given side
-        by side as columns (N, 2 S): [u_x, u_y] of state 0, then state 1, ...
+        """The smallest det F_k over the stabilisation's sub-cells k, F_k = I + grad~_k u,
+        over several states.
 
         The nodal integration evaluates F only once per cell, so a state whose cells all
-        have det F > 0 may still fold inside a cell, where the sub-cells see it."""
+        have det F > 0 may still fold inside a cell, where the sub-cells see it.
+
+        Args:
+            d_columns: (N, 2 S) float, mm: the coefficients of S states side by side as
+                columns, [d_x, d_y] of state 0, then state 1, ...
+
+        Returns:
+            (min det F_k, dimensionless; that sub-cell's cell particle X, (2,) float, mm;
+            the index of the state it is in). Without sub-cells: (1.0, the first particle,
+            0).
+
+        Raises:
+            ValueError: ``d_columns`` is not (N, 2 S).
+        """
         ni = self.integration
         if d_columns.ndim != 2 or d_columns.shape[0] != len(self.particles) \
                 or d_columns.shape[1] % 2:
@@ -520,13 +619,27 @@ class Discretization:
         return float(jac[sub, state]), self.particles[ni.sub_cell[sub]], int(state)
 
     def strain_energy(self, d_full: NDArray[np.float64]) -> float:
-        """Total strain energy sum_c A_c W_c (N mm per mm thickness)."""
+        """Total strain energy sum_c A_c W_c (plus the constant terms' energy).
+
+        Args:
+            d_full: (N, 2) float, all coefficients d, mm.
+
+        Returns:
+            The energy, N mm per mm thickness.
+        """
         grad_u = self.displacement_gradient(d_full)
         energy = float(self.integration.areas @ self.material.energy_density(grad_u))
         return energy + self._constant_energy(d_full)
 
     def internal_force_full(self, d_full: NDArray[np.float64]) -> np.ndarray:
-        """f_int,I = sum_c A_c P_c g^test_cI in the full space (N, 2), N per mm thickness."""
+        """f_int,I = sum_c A_c P_c g^test_cI in the full space (plus the constant terms).
+
+        Args:
+            d_full: (N, 2) float, all coefficients d, mm.
+
+        Returns:
+            (N, 2) float, N per mm thickness.
+        """
         _, _, P = self.material.stress(self.displacement_gradient(d_full))
         P = P * self.integration.areas[:, None, None]
         f = self._test_product(P)
@@ -537,10 +650,19 @@ class Discretization:
                  lazy: bool = False, grad_u: NDArray[np.float64] | None = None) -> Assembly:
         """Reduced internal force T^T f_int and, optionally, the reduced tangent T^T K T.
 
-        ``lazy``: the tangent is returned as the cells' moduli A_c A (``Assembly.moduli``)
-        and not assembled: ``stiffness_from_moduli`` assembles it, ``tangent_product``
-        applies it to a vector without assembling (a Krylov solver needs only that).
-        ``grad_u``: ``displacement_gradient(d_full)`` where the caller has it already."""
+        Args:
+            d_full: (N, 2) float, all coefficients d, mm.
+            tangent: also the tangent (False: ``Assembly.stiffness`` and ``moduli`` None).
+            lazy: the tangent is returned as the cells' moduli A_c A (``Assembly.moduli``)
+                and not assembled: ``stiffness_from_moduli`` assembles it,
+                ``tangent_product`` applies it to a vector without assembling (a Krylov
+                solver needs only that).
+            grad_u: (N, 2, 2) float, ``displacement_gradient(d_full)`` where the caller has
+                it already; None: computed here.
+
+        Returns:
+            The ``Assembly`` (forces N per mm thickness, tangent N/mm per mm thickness).
+        """
         if grad_u is None:
             grad_u = self.displacement_gradient(d_full)
         F, S, P, W, A = self.material.evaluate(grad_u, tangent)
@@ -561,10 +683,18 @@ class Discretization:
                         moduli=A)
 
     def stiffness_from_moduli(self, A: NDArray[np.float64]) -> sp.csr_matrix:
-        """The reduced tangent T^T K T (2 n_free, 2 n_free; N/mm per mm thickness) from the
-        cells' moduli A_c A (``Assembly.moduli``), on the fixed sparsity pattern:
+        """The reduced tangent T^T K T from the cells' moduli, on the fixed sparsity pattern:
 
-            K_IaJb = sum_c g^test_cIK (A_c A_c,aKbL) g_cJL   (+ the constant terms)."""
+            K_IaJb = sum_c g^test_cIK (A_c A_c,aKbL) g_cJL   (+ the constant terms).
+
+        Args:
+            A: (N, 2, 2, 2, 2) float, the cells' moduli A_c A [c, a, K, b, L]
+                (``Assembly.moduli``: MPa times the cell area).
+
+        Returns:
+            (2 n_free, 2 n_free) CSR, N/mm per mm thickness, dofs interleaved x, y per free
+            particle.
+        """
         # T1[c, i, a, b, L] = sum_K Gtest[c,i,K] A[c,a,K,b,L]; K_c[c,i,a,b,j] = T1 . G[c,j,:]
         off_fb, off_bf, off_bb, dump = self._split
         data_all = np.zeros(dump + 1)
@@ -601,7 +731,15 @@ class Discretization:
             (K v)_I  = sum_c dP_c g^test_cI  (+ the constant terms),
 
         with v_full = T v (the prescribed part g does not enter an increment). Equals
-        ``stiffness_from_moduli(A) @ v`` to round-off at the cost of a residual."""
+        ``stiffness_from_moduli(A) @ v`` to round-off at the cost of a residual.
+
+        Args:
+            A: (N, 2, 2, 2, 2) float, the cells' moduli (``Assembly.moduli``).
+            v_free: (2 n_free,) float, mm, interleaved x, y per free particle.
+
+        Returns:
+            (2 n_free,) float, N per mm thickness, interleaved likewise.
+        """
         if self._product_operators is None:
             self._product_operators = self._build_product_operators()
         grad_op, test_op, constant = self._product_operators
@@ -637,7 +775,17 @@ class Discretization:
     # ------------------------------------------------------------- evaluation
     def evaluate(self, points: NDArray[np.float64], d_full: NDArray[np.float64],
                  gradients: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
-        """u (n, 2) mm at reference points and, optionally, F (n, 2, 2) there."""
+        """The displacement u at reference points and, optionally, F there.
+
+        Args:
+            points: (n, 2) float, reference points, mm.
+            d_full: (N, 2) float, all coefficients d, mm.
+            gradients: also F = I + grad_X u.
+
+        Returns:
+            (u, F): (n, 2) float, mm, and (n, 2, 2) float, dimensionless (None without
+            ``gradients``).
+        """
         u, grad_u = self.shape.interpolate(points, d_full, gradients=gradients)
         if grad_u is None:
             return u, None
@@ -645,7 +793,7 @@ class Discretization:
 
 
 def _sorted_unique(keys: np.ndarray) -> np.ndarray:
-    """``np.unique(keys)`` for integer keys by one sort (NumPy 2's hash-based unique took
-    8x the time on the pattern's 350 000 keys)."""
+    """``np.unique(keys)`` for integer keys by one sort (faster here than NumPy 2's
+    hash-based unique)."""
     keys = np.sort(keys)
     return keys[np.concatenate([[True], keys[1:] != keys[:-1]])] if len(keys) else keys

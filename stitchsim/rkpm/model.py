@@ -77,7 +77,17 @@ class _Traction:
 
 
 class RKPMSolution:
-    """A converged state: coefficients d (N, 2) of u(X) = sum_I N_I(X) d_I."""
+    """A converged state: coefficients d of u(X) = sum_I N_I(X) d_I.
+
+    Args:
+        discretization: the model's discretisation.
+        coefficients: (N, 2) float, all coefficients d (x, y per particle), mm.
+        residual_full: (N, 2) float, f_int - f_ext in the full space, N per mm thickness
+            (for ``support_reactions``).
+        newton_iterations: Newton iterations of the solve, over all increments.
+        residual_histories: ||R|| per iterate, one list per load increment.
+        load_increments: converged load increments.
+    """
 
     def __init__(self, discretization: Discretization, coefficients: np.ndarray,
                  residual_full: np.ndarray, newton_iterations: int,
@@ -90,12 +100,26 @@ class RKPMSolution:
         self._residual_full = residual_full
 
     def displacement(self, points: ArrayLike) -> np.ndarray:
-        """u (n, 2) mm at reference points (n, 2) mm (vectorised)."""
+        """The displacement at reference points (vectorised).
+
+        Args:
+            points: (n, 2) or (2,) float, reference points, mm.
+
+        Returns:
+            (n, 2) float u, mm.
+        """
         u, _ = self.discretization.evaluate(np.atleast_2d(points), self.coefficients)
         return u
 
     def deformation_gradient(self, points: ArrayLike) -> np.ndarray:
-        """F = I + grad_X u (n, 2, 2) at reference points (n, 2) mm."""
+        """F = I + grad_X u at reference points.
+
+        Args:
+            points: (n, 2) or (2,) float, reference points, mm.
+
+        Returns:
+            (n, 2, 2) float F, dimensionless.
+        """
         _, F = self.discretization.evaluate(np.atleast_2d(points), self.coefficients, True)
         return F
 
@@ -110,23 +134,41 @@ class RKPMSolution:
         return self.discretization.strain_energy(self.coefficients)
 
     def support_reactions(self) -> tuple[np.ndarray, np.ndarray]:
-        """(points (k, 2), forces (k, 2)) the fixed edges apply to the body, N per mm thickness."""
+        """The forces the fixed edges apply to the body (``Discretization.support_reactions``).
+
+        Returns:
+            (points, forces): (k, 2) float reference points, mm, and (k, 2) float forces
+            there, N per mm thickness.
+        """
         return self.discretization.support_reactions(self.coefficients, self._residual_full)
 
 
 class RKPMModel:
     """Hyperelastic (SVK or neo-Hookean, plane strain) RKPM tissue on [0, W] x [0, H] mm.
 
-    Parameters
-    ----------
-    width_mm, height_mm : body size (mm).
-    spacing_mm : particle spacing h (mm); the grid uses the nearest spacing that divides W, H.
-    lam, mu : Lamé parameters (MPa).
-    material : "svk" (Saint Venant-Kirchhoff, default) or "neo-hookean" (``material.py``).
-    dilation_factor : kernel half-width a = c * h (tensor-product cubic B-spline).
-    particles : optional (N, 2) custom layout (e.g. ``jittered_particles``) instead of the grid.
-    particle_spacing : optional (N,) local spacing of a custom layout (default ``spacing_mm``
-        everywhere); each particle's kernel half-width is ``dilation_factor`` times it.
+    Args:
+        width_mm: body width W, mm.
+        height_mm: body height H, mm.
+        spacing_mm: particle spacing h, mm; the grid uses the nearest spacing that divides
+            W, H.
+        lam: Lamé parameter lambda, MPa.
+        mu: Lamé parameter mu (shear modulus), MPa.
+        dilation_factor: c of the kernel half-width a = c * h (tensor-product cubic
+            B-spline), dimensionless; > 1.
+        particles: optional (N, 2) float custom layout, mm (e.g. ``jittered_particles``),
+            instead of the grid.
+        particle_spacing: optional (N,) float local spacing of a custom layout, mm
+            (default ``spacing_mm`` everywhere); each particle's kernel half-width is
+            ``dilation_factor`` times it.
+        stabilization: alpha of the sub-cell stabilisation (``Discretization``),
+            dimensionless, >= 0.
+        material: "svk" (Saint Venant-Kirchhoff, default) or "neo-hookean"
+            (``stitchsim.rkpm.material``).
+
+    Raises:
+        ValueError: a size, modulus or factor that is not finite and positive, a spacing
+            larger than the body, an unknown material, particles outside the body, or a
+            ``particle_spacing`` that is not one positive value per particle.
     """
 
     def __init__(self, width_mm: float, height_mm: float, spacing_mm: float, lam: float,
@@ -187,12 +229,27 @@ class RKPMModel:
         return edge
 
     def clamp_edge(self, edge: str) -> None:
-        """u = 0 on the whole edge (transformation method, exact at the edge's particles)."""
+        """u = 0 on the whole edge (transformation method, exact at the edge's particles).
+
+        Args:
+            edge: one of "left", "right", "bottom", "top".
+
+        Raises:
+            ValueError: an unknown edge.
+        """
         self.prescribe_edge_displacement(edge, lambda p: np.zeros_like(p))
 
     def prescribe_edge_displacement(self, edge: str,
                                     displacement: Callable[[np.ndarray], np.ndarray]) -> None:
-        """u = displacement(X) (mm, at full load; scaled by the load factor) on the edge."""
+        """u = displacement(X) on the edge (at full load; scaled by the load factor).
+
+        Args:
+            edge: one of "left", "right", "bottom", "top".
+            displacement: maps (n, 2) reference points, mm, to (n, 2) displacements, mm.
+
+        Raises:
+            ValueError: an unknown edge, or ``displacement`` is not callable.
+        """
         self._check_edge(edge)
         if not callable(displacement):
             raise ValueError("displacement must be a callable mapping (n, 2) points to (n, 2)")
@@ -201,8 +258,16 @@ class RKPMModel:
 
     def support_edge(self, edge: str, stiffness: float) -> None:
         """A frictionless elastic support under the edge (e.g. the table under the block):
-        springs of ``stiffness`` (MPa/mm: N per mm^2 of edge per mm of normal displacement)
-        on the displacement component normal to the edge; tangential motion is free."""
+        springs on the displacement component normal to the edge; tangential motion is free.
+
+        Args:
+            edge: one of "left", "right", "bottom", "top".
+            stiffness: spring stiffness, MPa/mm (N per mm^2 of edge per mm of normal
+                displacement).
+
+        Raises:
+            ValueError: an unknown edge, or a stiffness that is not finite and positive.
+        """
         self._check_edge(edge)
         self._foundations[edge] = _finite_positive("stiffness", stiffness)
         self._discretization = None
@@ -230,11 +295,21 @@ class RKPMModel:
         y_range: Sequence[float] | None = None,
         traction: Sequence[float] | Callable[[np.ndarray], np.ndarray] = (0.0, 0.0),
     ) -> None:
-        """Dead-load nominal traction (MPa) on part of an edge (the whole edge by default).
+        """Dead-load nominal traction on part of an edge (the whole edge by default).
 
-        ``traction`` is a constant 2-vector, or a function of the reference points
-        (n, 2) on the edge returning (n, 2) MPa. It is integrated with 3-point Gauss
-        rules on pieces of at most h/4, so a uniform traction's resultant is exact.
+        It is integrated with 3-point Gauss rules on pieces of at most h/4, so a uniform
+        traction's resultant is exact.
+
+        Args:
+            edge: one of "left", "right", "bottom", "top".
+            x_range: (start, end) along x, mm, for the top or bottom edge; None: all of it.
+            y_range: (start, end) along y, mm, for the left or right edge; None: all of it.
+            traction: a constant (2,) traction, MPa, or a function of the reference points
+                (n, 2) mm on the edge returning (n, 2) MPa.
+
+        Raises:
+            ValueError: an unknown edge, the range of the other axis, a range outside the
+                edge, or a traction that is not 2 finite numbers.
         """
         self._check_edge(edge)
         interval = self._edge_interval(edge, x_range, y_range)
@@ -242,19 +317,35 @@ class RKPMModel:
         self._tractions.append(_Traction(edge, interval, value))
 
     def add_point_force(self, point: Sequence[float], force: Sequence[float]) -> None:
-        """Dead-load force (N per mm thickness) at a material point, spread by N_I(point)."""
+        """Dead-load force at a material point, spread by N_I(point).
+
+        Args:
+            point: (2,) reference point, mm.
+            force: (2,) force, N per mm thickness.
+
+        Raises:
+            ValueError: the point lies outside the body, or a value is not 2 finite numbers.
+        """
         p = _finite_vector("point", point)
         if not (0 <= p[0] <= self.width and 0 <= p[1] <= self.height):
             raise ValueError(f"point {tuple(p)} lies outside the body")
         self._point_forces.append((p, _finite_vector("force", force)))
 
     def set_body_force(self, body_force: Sequence[float]) -> None:
-        """Dead-load body force per reference volume (N/mm^3)."""
+        """Dead-load body force per reference volume.
+
+        Args:
+            body_force: (2,) float, N/mm^3.
+
+        Raises:
+            ValueError: not 2 finite numbers.
+        """
         self._body_force = _finite_vector("body_force", body_force)
 
     # ---------------------------------------------------------------- build
     @property
     def discretization(self) -> Discretization:
+        """The discretisation, built on first use after a change of the supports."""
         if self._discretization is None:
             self._discretization = Discretization(
                 self.particles, self.width, self.height,
@@ -264,7 +355,7 @@ class RKPMModel:
         return self._discretization
 
     def external_force(self) -> np.ndarray:
-        """Nodal dead loads at full load, full space (N, 2), N per mm thickness."""
+        """Nodal dead loads at full load, full space: (N, 2) float, N per mm thickness."""
         disc = self.discretization
         f = np.zeros((len(self.particles), 2))
         t, w = gauss_1d(3)
@@ -297,7 +388,19 @@ class RKPMModel:
         """Static equilibrium by Newton-Raphson with ``load_steps`` load increments.
 
         Dead loads and prescribed displacements are scaled together by the load
-        factor. A failed increment is halved; ``ConvergenceError`` if that fails too.
+        factor. A failed increment is halved (``solver.continuation``).
+
+        Args:
+            load_steps: equal load increments to start with (>= 1).
+            settings: Newton's options; None: ``NewtonSettings()``.
+            solver_backend: "pardiso" or "superlu"; None: ``settings.backend``.
+
+        Returns:
+            The converged ``RKPMSolution`` at full load.
+
+        Raises:
+            ValueError: ``load_steps`` is not a positive integer.
+            ConvergenceError: an increment failed even after halving.
         """
         if not isinstance(load_steps, int | np.integer) or load_steps < 1:
             raise ValueError(f"load_steps must be a positive integer, got {load_steps!r}")
@@ -327,12 +430,27 @@ class RKPMModel:
 
 
 def inversion_message(asm) -> str:
-    """Non-empty when the state inverts the material somewhere (det F <= 0): not admissible."""
+    """Non-empty when the state inverts the material somewhere (det F <= 0): not admissible.
+
+    Args:
+        asm: an ``Assembly`` (its ``min_jacobian`` and ``min_jacobian_at``).
+
+    Returns:
+        "" for an admissible state, else a one-line message naming det F and X (mm).
+    """
     return jacobian_message(asm.min_jacobian, asm.min_jacobian_at)
 
 
 def jacobian_message(min_jacobian: float, at: np.ndarray) -> str:
-    """``inversion_message`` from the smallest det F and where it is (X, mm)."""
+    """``inversion_message`` from the smallest det F and where it is.
+
+    Args:
+        min_jacobian: the smallest det F, dimensionless.
+        at: (2,) float, the reference point X where it is, mm.
+
+    Returns:
+        "" when ``min_jacobian`` > 0, else the message.
+    """
     if min_jacobian > 0.0:
         return ""
     x, y = at
@@ -341,6 +459,14 @@ def jacobian_message(min_jacobian: float, at: np.ndarray) -> str:
 
 def solution_from_coefficients(discretization: Discretization,
                                coefficients: NDArray[np.float64]) -> RKPMSolution:
-    """Wrap given full coefficients (e.g. an imposed field, for tests) as a solution."""
+    """Wrap given full coefficients (e.g. an imposed field, for tests) as a solution.
+
+    Args:
+        discretization: the discretisation they belong to.
+        coefficients: (N, 2) float, all coefficients d, mm.
+
+    Returns:
+        An ``RKPMSolution`` with no Newton history; its residual is f_int (no loads).
+    """
     residual = discretization.internal_force_full(coefficients)
     return RKPMSolution(discretization, coefficients, residual, 0, [], 0)

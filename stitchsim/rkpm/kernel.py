@@ -21,7 +21,14 @@ from numpy.typing import NDArray
 
 
 def cubic_bspline(z: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Return (w(z), dw/dz) for normalised distances z >= 0 (any shape)."""
+    """The cubic B-spline and its derivative.
+
+    Args:
+        z: normalised distances |r| / a >= 0, dimensionless, any shape.
+
+    Returns:
+        (w(z), dw/dz), dimensionless, the shape of ``z``.
+    """
     z = np.asarray(z, dtype=float)
     w = np.zeros_like(z)
     dw = np.zeros_like(z)
@@ -41,8 +48,14 @@ def tensor_kernel(
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Tensor-product kernel phi_a(dx, dy) and its gradient w.r.t. the evaluation point.
 
-    dx, dy = X - X_I (mm), a = dilation (mm, scalar or per pair).
-    Returns (phi, dphi/dX, dphi/dY) with the derivatives in 1/mm.
+    Args:
+        dx: X - X_I along x, mm, (pairs,) float (any shape).
+        dy: X - X_I along y, mm, the shape of ``dx``.
+        a: dilation, mm: a scalar or one per pair.
+
+    Returns:
+        (phi, dphi/dX, dphi/dY), the shape of ``dx``: phi dimensionless, the derivatives
+        in 1/mm.
     """
     wx, dwx = cubic_bspline(np.abs(dx) / a)
     wy, dwy = cubic_bspline(np.abs(dy) / a)

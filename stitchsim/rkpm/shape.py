@@ -46,9 +46,12 @@ from stitchsim.rkpm.kernel import tensor_kernel
 class ShapeValues:
     """Shape functions at n evaluation points as CSR matrices of shape (n, n_particles).
 
-    ``values[p, I] = N_I(X_p)``; ``grad_x``/``grad_y`` hold dN_I/dX and dN_I/dY
-    (1/mm), or are None when gradients were not requested. All three share the
-    same sparsity pattern (the kernel supports).
+    All three share the same sparsity pattern (the kernel supports).
+
+    Attributes:
+        values: ``values[p, I] = N_I(X_p)``, dimensionless.
+        grad_x: dN_I/dX, 1/mm; None when gradients were not requested.
+        grad_y: dN_I/dY, 1/mm; None when gradients were not requested.
     """
 
     values: sp.csr_matrix
@@ -59,10 +62,10 @@ class ShapeValues:
 class RKShapeFunctions:
     """Linear-basis RK shape functions on a fixed set of particles.
 
-    Parameters
-    ----------
-    particles : (N, 2) reference coordinates of the particles (mm).
-    dilation : kernel support half-width a (mm): scalar, or one value per particle.
+    Args:
+        particles: (N, 2) float, reference coordinates of the particles, mm.
+        dilation: kernel support half-width a, mm: a scalar, or (N,) one value per
+            particle.
     """
 
     def __init__(self, particles: NDArray[np.float64], dilation: float | NDArray[np.float64]):
@@ -81,12 +84,19 @@ class RKShapeFunctions:
 
     @property
     def n_particles(self) -> int:
+        """N, the number of particles."""
         return len(self.particles)
 
     def neighbour_pairs(self, points: NDArray[np.float64]) -> tuple[np.ndarray, np.ndarray]:
         """(point index, particle index) pairs with the point inside the particle's support.
 
         Sorted by point then particle, so every result built from them is deterministic.
+
+        Args:
+            points: (n, 2) or (2,) float, reference points, mm.
+
+        Returns:
+            (point indices, particle indices): two (pairs,) int arrays.
         """
         points = np.atleast_2d(np.asarray(points, dtype=float))
         if self._dilation_groups:
@@ -130,9 +140,13 @@ class RKShapeFunctions:
 
     def overlapping_pairs(self) -> np.ndarray:
         """Particle pairs (I, J), I != J, whose open support squares overlap,
-        |X_I - X_J|_inf < a_I + a_J, in one order or both (k, 2). Per pair of dilation
-        groups at the sum of their dilations (one query at twice the largest returned 3x
-        the pairs on the refined models), else one query at twice the largest."""
+        |X_I - X_J|_inf < a_I + a_J. Per pair of dilation groups at the sum of their
+        dilations (one query at twice the largest returns many more pairs on the refined
+        models), else one query at twice the largest.
+
+        Returns:
+            (k, 2) int particle indices, each pair in one order or both.
+        """
         groups = self._dilation_groups
         if not groups:
             pairs = self._tree.query_pairs(2.0 * self._max_dilation, p=np.inf,
@@ -151,7 +165,19 @@ class RKShapeFunctions:
         return pairs[gap < (a[pairs[:, 0]] + a[pairs[:, 1]]) * (1 - 1e-12)]
 
     def evaluate(self, points: NDArray[np.float64], gradients: bool = False) -> ShapeValues:
-        """Shape functions (and optionally their gradients) at reference points (n, 2) mm."""
+        """Shape functions (and optionally their gradients) at reference points.
+
+        Args:
+            points: (n, 2) or (2,) float, reference points, mm.
+            gradients: also dN_I/dX and dN_I/dY.
+
+        Returns:
+            The ``ShapeValues``, (n, N) CSR matrices.
+
+        Raises:
+            ValueError: a point is covered by fewer than 3 supports, or its moment matrix
+                is singular (collinear particles in its support).
+        """
         points = np.atleast_2d(np.asarray(points, dtype=float))
         indptr, i_idx, values, grads = self._pair_values(points, gradients)
         shape = (len(points), self.n_particles)
@@ -162,10 +188,22 @@ class RKShapeFunctions:
 
     def interpolate(self, points: NDArray[np.float64], coefficients: NDArray[np.float64],
                     gradients: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
-        """u(X_p) = sum_I N_I(X_p) d_I (n, c) for coefficients d (N, c) and, optionally,
-        grad u (n, c, 2) [p, i, J] = du_i/dX_J: ``evaluate``'s products without its sparse
-        matrices (whose construction costs more than the sums for a few points, as in the
-        tip search)."""
+        """u(X_p) = sum_I N_I(X_p) d_I and, optionally, grad u [p, i, J] = du_i/dX_J:
+        ``evaluate``'s products without its sparse matrices (whose construction costs more
+        than the sums for a few points, as in the tip search).
+
+        Args:
+            points: (n, 2) or (2,) float, reference points, mm.
+            coefficients: (N, c) float coefficients d (displacements: mm).
+            gradients: also grad u.
+
+        Returns:
+            (u, grad u): (n, c) float, in the units of ``coefficients``, and (n, c, 2)
+            float, those units per mm (None without ``gradients``).
+
+        Raises:
+            ValueError: as ``evaluate``.
+        """
         points = np.atleast_2d(np.asarray(points, dtype=float))
         indptr, i_idx, values, grads = self._pair_values(points, gradients)
         d = np.asarray(coefficients, dtype=float)[i_idx]  # (pairs, c)
@@ -255,7 +293,7 @@ _UPPER = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))  # a symmetric 3x3's d
 def _condition_bound(moment: np.ndarray) -> np.ndarray:
     """An upper bound of the 2-norm condition numbers of (n, 3, 3) matrices without an SVD:
     the Frobenius one, ||M||_F ||M^-1||_F >= cond_2(M), with M^-1 = adj(M) / det(M) (inf
-    where det M = 0). A tenth of ``np.linalg.cond``'s time on the integration points."""
+    where det M = 0). Much cheaper than ``np.linalg.cond``."""
     a = moment
     adj = np.empty_like(a)  # adj[i, j] = cofactor C[j, i]
     for i in range(3):

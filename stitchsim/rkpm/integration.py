@@ -39,7 +39,14 @@ _GAUSS_1D = {
 
 
 def gauss_1d(order: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Gauss-Legendre abscissae on [0, 1] and weights summing to 1 (order 1-3)."""
+    """Gauss-Legendre abscissae on [0, 1] and weights summing to 1.
+
+    Args:
+        order: number of points, 1, 2 or 3.
+
+    Returns:
+        (abscissae, weights): two (order,) float arrays, dimensionless.
+    """
     return _GAUSS_1D[order]
 
 
@@ -47,17 +54,27 @@ def gauss_1d(order: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
 class NodalIntegration:
     """SCNI data: one integration point per particle (its Voronoi cell).
 
-    areas : (N,) cell areas A_I (mm^2), summing to W * H.
-    grad_x, grad_y : CSR (N, N) smoothed gradients, row I = cell I, column J = particle J (1/mm).
-    polygons : the clipped cells as (m_i, 2) vertex arrays, counter-clockwise (mm).
-    edge_weights_x, edge_weights_y : CSR (N, n_gp) cell-boundary quadrature weights w L n / A.
-    edge_values : CSR (n_gp, N) shape functions at the cell-boundary Gauss points.
-    gauss_edge : (n_gp,) which side of the body a Gauss point lies on (index into
-        ``discretization.EDGES``: left, right, bottom, top), -1 for interior cell edges.
-    gauss_points, gauss_cell, gauss_weight_normal : the cell-boundary Gauss points (n_gp, 2),
-        the cell each belongs to, and w L n (n_gp, 2) mm.
-    sub_areas, sub_cell, sub_grad_x, sub_grad_y : the sub-cells (triangles node - edge of each
-        cell), their cell, and their smoothed gradients (n_sub, N), for the stabilisation.
+    Attributes:
+        areas: (N,) float, cell areas A_I, mm^2, summing to W * H.
+        grad_x: (N, N) CSR smoothed gradients d/dX, row I = cell I, column J = particle J,
+            1/mm.
+        grad_y: (N, N) CSR smoothed gradients d/dY, likewise, 1/mm.
+        polygons: the clipped cells as (m_i, 2) float vertex arrays, counter-clockwise, mm.
+        edge_weights_x: (N, n_gp) CSR cell-boundary quadrature weights w L n_x / A, 1/mm.
+        edge_weights_y: (N, n_gp) CSR, likewise with n_y, 1/mm.
+        edge_values: (n_gp, N) CSR shape functions at the cell-boundary Gauss points,
+            dimensionless.
+        gauss_edge: (n_gp,) int, which side of the body a Gauss point lies on (index into
+            ``discretization.EDGES``: left, right, bottom, top), -1 for interior cell edges.
+        gauss_points: (n_gp, 2) float, the cell-boundary Gauss points, mm.
+        gauss_cell: (n_gp,) int, the cell each belongs to.
+        gauss_weight_normal: (n_gp, 2) float, w L n, mm.
+        sub_areas: (n_sub,) float, areas of the sub-cells (triangles node - edge of each
+            cell), mm^2; 0 for a degenerate one.
+        sub_cell: (n_sub,) int, the cell of each sub-cell.
+        sub_grad_x: (n_sub, N) CSR smoothed gradients d/dX over the sub-cells, 1/mm (for the
+            stabilisation).
+        sub_grad_y: (n_sub, N) CSR, likewise d/dY, 1/mm.
     """
 
     areas: NDArray[np.float64]
@@ -77,7 +94,14 @@ class NodalIntegration:
     sub_grad_y: sp.csr_matrix
 
     def boundary_part(self, sides: list[int]) -> tuple[sp.csr_matrix, sp.csr_matrix]:
-        """The contribution of the Gauss points on the given body sides to grad_x, grad_y."""
+        """The contribution of the Gauss points on the given body sides to grad_x, grad_y.
+
+        Args:
+            sides: indices into ``discretization.EDGES``.
+
+        Returns:
+            (d/dX part, d/dY part): two (N, N) CSR matrices, 1/mm.
+        """
         keep = np.isin(self.gauss_edge, sides).astype(float)
         mask = sp.diags(keep)
         return ((self.edge_weights_x @ mask @ self.edge_values).tocsr(),
@@ -116,6 +140,14 @@ def voronoi_cells(
     mirror point never takes territory inside the rectangle from its original; one
     farther off is no Voronoi neighbour of a cell that reaches the edge) and four far
     sentinels bound every region; cells that poke out are clipped exactly.
+
+    Args:
+        particles: (N, 2) float, mm.
+        width: W of the rectangle [0, W] x [0, H], mm.
+        height: H, mm.
+
+    Returns:
+        N arrays (m_i, 2) float, the cells' vertices, counter-clockwise, mm.
     """
     tol = 1e-9 * max(width, height)
     # only particles near an edge are mirrored across it: a cell is decided by its
@@ -160,7 +192,21 @@ def voronoi_cells(
 def nodal_integration(
     shape: RKShapeFunctions, width: float, height: float, gauss_order: int = 2
 ) -> NodalIntegration:
-    """Build SCNI smoothed gradients for the particles of ``shape`` on [0, W] x [0, H]."""
+    """Build SCNI smoothed gradients for the particles of ``shape`` on [0, W] x [0, H].
+
+    Args:
+        shape: the RK shape functions (their particles, mm).
+        width: W, mm.
+        height: H, mm.
+        gauss_order: Gauss points per cell edge and spoke (1-3).
+
+    Returns:
+        The ``NodalIntegration``.
+
+    Raises:
+        ValueError: a particle has an empty cell (duplicate particles or a particle outside
+            the body), or a cell has a non-positive area.
+    """
     polygons = voronoi_cells(shape.particles, width, height)
     n = len(polygons)
     counts = np.array([len(p) for p in polygons])
@@ -252,6 +298,16 @@ def values_on_pattern(matrix: sp.csr_matrix, pattern: sp.csr_matrix) -> sp.csr_m
     """``matrix`` re-expressed on ``pattern``'s sparsity structure (zeros where absent).
 
     ``pattern`` must contain every stored entry of ``matrix``; explicit zeros are kept.
+
+    Args:
+        matrix: (n, m) sparse.
+        pattern: (n, m) CSR with sorted indices, whose structure is used.
+
+    Returns:
+        (n, m) CSR with ``pattern``'s indices and ``matrix``'s values.
+
+    Raises:
+        ValueError: ``pattern`` does not contain the matrix's entries.
     """
     matrix = matrix.tocsr()
     matrix.sum_duplicates()

@@ -27,13 +27,26 @@ from numpy.typing import NDArray
 
 @dataclass(frozen=True)
 class SaintVenantKirchhoff:
-    """Lamé parameters lam, mu in MPa (N/mm^2)."""
+    """The Saint Venant-Kirchhoff law of the module docstring.
+
+    Attributes:
+        lam: Lamé parameter lambda, MPa (N/mm^2).
+        mu: Lamé parameter mu (shear modulus), MPa.
+    """
 
     lam: float
     mu: float
 
     def stress(self, grad_u: NDArray[np.float64]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(F, S, P) for displacement gradients grad_u (n, 2, 2), grad_u[n, i, J] = du_i/dX_J."""
+        """Deformation gradient and stresses.
+
+        Args:
+            grad_u: (n, 2, 2) float displacement gradients, grad_u[n, i, J] = du_i/dX_J,
+                dimensionless.
+
+        Returns:
+            (F, S, P): (n, 2, 2) float each; F dimensionless, S and P in MPa.
+        """
         F = grad_u + np.eye(2)
         E = 0.5 * (np.einsum("nki,nkj->nij", F, F) - np.eye(2))
         trE = E[:, 0, 0] + E[:, 1, 1]
@@ -44,7 +57,14 @@ class SaintVenantKirchhoff:
         return F, S, P
 
     def energy_density(self, grad_u: NDArray[np.float64]) -> NDArray[np.float64]:
-        """W per integration point (MPa = N mm / mm^3)."""
+        """W per integration point.
+
+        Args:
+            grad_u: (n, 2, 2) float displacement gradients, dimensionless.
+
+        Returns:
+            (n,) float, MPa = N mm / mm^3.
+        """
         F = grad_u + np.eye(2)
         E = 0.5 * (np.einsum("nki,nkj->nij", F, F) - np.eye(2))
         trE = E[:, 0, 0] + E[:, 1, 1]
@@ -52,10 +72,19 @@ class SaintVenantKirchhoff:
 
     def evaluate(self, grad_u: NDArray[np.float64], tangent: bool = True
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
-        """(F, S, P, W, A or None) at once: ``stress``, ``energy_density`` and ``tangent``
-        from the components of F (each (n,)), the same formulas written out entry by
-        entry. A third of the time of the three calls (no 5-index einsum; E computed
-        once); equal to them to round-off."""
+        """``stress``, ``energy_density`` and ``tangent`` at once, from the components of
+        F (each (n,)), the same formulas written out entry by entry. Faster than the three
+        calls (no 5-index einsum; E computed once); equal to them to round-off.
+
+        Args:
+            grad_u: (n, 2, 2) float displacement gradients, dimensionless.
+            tangent: also A.
+
+        Returns:
+            (F, S, P, W, A): F, S, P (n, 2, 2) float (F dimensionless, S and P MPa), W (n,)
+            float MPa, A (n, 2, 2, 2, 2) float MPa, A[n, i, J, k, L] (None without
+            ``tangent``).
+        """
         n = len(grad_u)
         f = [[grad_u[:, 0, 0] + 1.0, grad_u[:, 0, 1]], [grad_u[:, 1, 0], grad_u[:, 1, 1] + 1.0]]
         # E = (F^T F - I) / 2
@@ -92,7 +121,15 @@ class SaintVenantKirchhoff:
         return F, S, P, W, A
 
     def tangent(self, F: NDArray[np.float64], S: NDArray[np.float64]) -> NDArray[np.float64]:
-        """First elasticity tensor A[n, i, J, k, L] (MPa) from F and S of ``stress``."""
+        """First elasticity tensor from F and S of ``stress``.
+
+        Args:
+            F: (n, 2, 2) float, dimensionless.
+            S: (n, 2, 2) float, MPa.
+
+        Returns:
+            (n, 2, 2, 2, 2) float A[n, i, J, k, L], MPa.
+        """
         eye = np.eye(2)
         FFt = np.einsum("niM,nkM->nik", F, F)
         A = np.einsum("ik,nJL->niJkL", eye, S)
@@ -117,6 +154,10 @@ class NeoHookean:
     without bound as J -> 0: it stiffens under compression where SVK softens and loses
     ellipticity (SVK's uniaxial stress falls to zero at a stretch of 1/sqrt(3)).
     Admissible only for J > 0 (the solver's line search rejects inverted states).
+
+    Attributes:
+        lam: Lamé parameter lambda, MPa.
+        mu: Lamé parameter mu (shear modulus), MPa.
     """
 
     lam: float
@@ -138,7 +179,15 @@ class NeoHookean:
         return F, J, FinvT, logJ
 
     def stress(self, grad_u: NDArray[np.float64]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(F, S, P) for displacement gradients grad_u (n, 2, 2); NaN where det F <= 0."""
+        """Deformation gradient and stresses.
+
+        Args:
+            grad_u: (n, 2, 2) float displacement gradients, dimensionless.
+
+        Returns:
+            (F, S, P): (n, 2, 2) float each; F dimensionless, S and P in MPa (NaN where
+            det F <= 0).
+        """
         F, _, FinvT, logJ = self._invariants(grad_u)
         P = self.mu * (F - FinvT) + (self.lam * logJ)[:, None, None] * FinvT
         Finv = np.transpose(FinvT, (0, 2, 1))
@@ -146,14 +195,29 @@ class NeoHookean:
         return F, S, P
 
     def energy_density(self, grad_u: NDArray[np.float64]) -> NDArray[np.float64]:
-        """W per integration point (MPa); +inf where det F <= 0."""
+        """W per integration point.
+
+        Args:
+            grad_u: (n, 2, 2) float displacement gradients, dimensionless.
+
+        Returns:
+            (n,) float, MPa; +inf where det F <= 0.
+        """
         F, J, _, logJ = self._invariants(grad_u)
         trC = np.einsum("nij,nij->n", F, F) + 1.0
         W = 0.5 * self.mu * (trC - 3.0) - self.mu * logJ + 0.5 * self.lam * logJ**2
         return np.where(J > 0, W, np.inf)
 
     def tangent(self, F: NDArray[np.float64], S: NDArray[np.float64]) -> NDArray[np.float64]:
-        """First elasticity tensor A[n, i, J, k, L] (MPa) from F of ``stress`` (S unused)."""
+        """First elasticity tensor from F of ``stress``.
+
+        Args:
+            F: (n, 2, 2) float, dimensionless.
+            S: unused (the signature of ``SaintVenantKirchhoff.tangent``).
+
+        Returns:
+            (n, 2, 2, 2, 2) float A[n, i, J, k, L], MPa.
+        """
         _, _, FinvT, logJ = self._invariants(F - np.eye(2))
         eye = np.eye(2)
         A = self.lam * np.einsum("niJ,nkL->niJkL", FinvT, FinvT)
@@ -164,7 +228,16 @@ class NeoHookean:
 
     def evaluate(self, grad_u: NDArray[np.float64], tangent: bool = True
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
-        """(F, S, P, W, A or None): ``stress``, ``energy_density`` and ``tangent``."""
+        """``stress``, ``energy_density`` and ``tangent`` at once.
+
+        Args:
+            grad_u: (n, 2, 2) float displacement gradients, dimensionless.
+            tangent: also A.
+
+        Returns:
+            (F, S, P, W, A) as ``SaintVenantKirchhoff.evaluate`` (A None without
+            ``tangent``).
+        """
         F, S, P = self.stress(grad_u)
         W = self.energy_density(grad_u)
         return F, S, P, W, self.tangent(F, S) if tangent else None

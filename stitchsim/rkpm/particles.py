@@ -16,7 +16,16 @@ DEFAULT_DILATION_FACTOR = 1.5
 
 
 def grid_particles(width: float, height: float, spacing: float) -> np.ndarray:
-    """Regular particle grid over [0, W] x [0, H] with spacing as close to ``spacing`` as fits."""
+    """Regular particle grid over [0, W] x [0, H] with spacing as close to ``spacing`` as fits.
+
+    Args:
+        width: W, mm.
+        height: H, mm.
+        spacing: the wanted spacing, mm (each axis uses the nearest that divides it).
+
+    Returns:
+        (N, 2) float particles, mm, row by row from (0, 0).
+    """
     nx = max(1, round(width / spacing))
     ny = max(1, round(height / spacing))
     xs = np.linspace(0.0, width, nx + 1)
@@ -50,12 +59,25 @@ def graded_particles(
     width: float, height: float, spacing: float, zones: list[tuple[float, float, float, float]]
 ) -> tuple[np.ndarray, np.ndarray]:
     """Nested grid patches: the body at ``spacing`` and ``zones[k]`` = (x0, x1, y0, y1) at
-    spacing / 2^(k+1). Returns (particles (N, 2), local spacing (N,)).
+    spacing / 2^(k+1).
 
     Each zone is snapped outward to the grid lines of the level around it, so a patch's
     boundary particles are shared by both levels and the spacing jumps by 2 across it;
     the coarser particles inside a finer patch (boundary included) are dropped.
     ``graded_particle_count`` gives N without building them.
+
+    Args:
+        width: W, mm.
+        height: H, mm.
+        spacing: the body's spacing, mm.
+        zones: (x0, x1, y0, y1) rectangles, mm; zone k is filled at spacing / 2^(k+1).
+
+    Returns:
+        (particles, local spacing): (N, 2) float, mm, and (N,) float, mm (the larger of a
+        level's two grid spacings).
+
+    Raises:
+        ValueError: a zone is empty once snapped.
     """
     hx, hy, rects = _graded_grid(width, height, spacing, zones)
     tol = 1e-9 * max(width, height)
@@ -81,7 +103,17 @@ def graded_particle_count(width: float, height: float, spacing: float,
                           zones: list[tuple[float, float, float, float]]) -> float:
     """The number of particles ``graded_particles`` would make, by arithmetic only (cheap
     for any size: input checks use it before anything is allocated). Exact while the
-    count fits a float's integers; ``inf`` where it overflows."""
+    count fits a float's integers; ``inf`` where it overflows.
+
+    Args:
+        width: W, mm.
+        height: H, mm.
+        spacing: the body's spacing, mm.
+        zones: (x0, x1, y0, y1) rectangles, mm, as ``graded_particles``.
+
+    Returns:
+        N as a float; ``inf`` also where ``graded_particles`` would raise.
+    """
     with np.errstate(over="ignore", invalid="ignore"):
         if not (math.isfinite(width / spacing) and math.isfinite(height / spacing)):
             return math.inf
@@ -113,7 +145,18 @@ def graded_particle_count(width: float, height: float, spacing: float,
 def jittered_particles(width: float, height: float, spacing: float, amplitude: float = 0.3,
                        seed: int = 0) -> np.ndarray:
     """Grid particles moved randomly by up to ``amplitude * spacing`` (edge particles slide
-    along their edge only, corners stay), for tests on non-uniform layouts."""
+    along their edge only, corners stay), for tests on non-uniform layouts.
+
+    Args:
+        width: W, mm.
+        height: H, mm.
+        spacing: the grid's spacing, mm (``grid_particles``).
+        amplitude: the largest shift per axis as a fraction of ``spacing``, dimensionless.
+        seed: the NumPy random generator's seed.
+
+    Returns:
+        (N, 2) float particles, mm.
+    """
     pts = grid_particles(width, height, spacing)
     rng = np.random.default_rng(seed)
     tol = 1e-9 * max(width, height)

@@ -44,7 +44,14 @@ from stitchsim.scenario import Scenario, needle_zones
 
 def build_tissue(scenario: Scenario) -> RKPMModel:
     """The RKPM tissue of a scenario: graded particles (``spacing_mm`` far from the needle,
-    ``needle_spacing_mm`` around the bite), the clamp, and the optional table support."""
+    ``needle_spacing_mm`` around the bite), the clamp, and the optional table support.
+
+    Args:
+        scenario: the scenario (its ``[tissue]`` and the needle zones around the bite).
+
+    Returns:
+        The ``RKPMModel``, its discretisation not yet built.
+    """
     t = scenario.tissue
     particles, local = graded_particles(t.width_mm, t.height_mm, t.spacing_mm,
                                         needle_zones(scenario))
@@ -69,7 +76,14 @@ def tissue_model(scenario: Scenario) -> RKPMModel:
     ``MODEL_CACHE_SIZE`` most recent kept. The model is never changed after it is built
     (the discretisation's lazily built product operators are the same for every caller),
     so sharing it changes no result; ``clear_tissue_models`` empties the cache (a benchmark
-    of the set-up)."""
+    of the set-up).
+
+    Args:
+        scenario: the scenario whose ``[tissue]`` and needle zones key the cache.
+
+    Returns:
+        The shared ``RKPMModel`` (not to be changed by the caller).
+    """
     key = (scenario.tissue, tuple(needle_zones(scenario)))
     model = _MODELS.get(key)
     if model is None:
@@ -91,13 +105,26 @@ def clear_tissue_models() -> None:
 class Timer:
     """Wall time (s) accumulated per phase: setup (the tissue model), assembly (residuals,
     moduli and assembled tangents), factorization, solve (triangular solves), matvec (the
-    matrix-free tangent products of GMRES), lm (the tip search)."""
+    matrix-free tangent products of GMRES), lm (the tip search).
+
+    Attributes:
+        totals: seconds per phase name.
+    """
 
     def __init__(self) -> None:
         self.totals: dict[str, float] = {"setup": 0.0, "assembly": 0.0, "factorization": 0.0,
                                          "solve": 0.0, "matvec": 0.0, "lm": 0.0}
 
     def wrap(self, key: str, fn):
+        """``fn`` with its wall time added to ``totals[key]`` at every call.
+
+        Args:
+            key: the phase name (a key of ``totals``).
+            fn: any callable.
+
+        Returns:
+            The timed callable, same arguments and result as ``fn``.
+        """
         def timed(*args, **kwargs):
             t = time.perf_counter()
             try:
@@ -131,7 +158,14 @@ class _TimedSolver(SparseSolver):
 
 
 def newton_settings(scenario: Scenario) -> NewtonSettings:
-    """The scenario's ``[solver]`` as the one options object Newton takes."""
+    """The scenario's ``[solver]`` as the one options object Newton takes.
+
+    Args:
+        scenario: the scenario (its ``[solver]``; ``backend = "auto"`` becomes None).
+
+    Returns:
+        The ``NewtonSettings``.
+    """
     spec = scenario.solver
     return NewtonSettings(max_iterations=spec.max_newton_iterations,
                           constraint_tol=spec.constraint_tol_mm,
@@ -144,7 +178,34 @@ class NeedleTissue:
     """A scenario's tissue model and the needle's constants, built once per insertion.
 
     Forces are per mm of thickness: the paper's per-object friction (N/mm) and cutting
-    force (N) divided by ``tissue.thickness_mm``."""
+    force (N) divided by ``tissue.thickness_mm``.
+
+    Args:
+        scenario: the scenario to insert into.
+
+    Attributes:
+        scenario: that scenario.
+        timer: the wall time per phase of this insertion (``Timer``).
+        model: the shared RKPM tissue (``tissue_model``).
+        disc: its discretisation.
+        radius: needle radius R, mm.
+        step_angle: the needle's rotation per nominal step, rad.
+        segment: IS = R * step_angle, the nominal cut length per step, mm.
+        turn: the bite's turn sign (-1 clockwise, +1 counter-clockwise).
+        thickness: tissue thickness, mm.
+        friction: friction per mm of inserted needle, N/mm per mm thickness.
+        cutting: cutting force, N per mm thickness.
+        settings: Newton's options (``newton_settings``).
+        lazy: whether linearisations are lazy (the Krylov path).
+        solver: the sparse solver shared by every solve of the insertion.
+        centre0: (2,) float, the needle centre at step 0 (bite centre on the top surface),
+            mm.
+        theta0: the needle angle at step 0, rad (0 clockwise, pi counter-clockwise).
+        entry: (2,) float, the entry point (reference), mm.
+
+    Raises:
+        InputError: the scenario's ``solver.backend`` is not available on this machine.
+    """
 
     def __init__(self, scenario: Scenario):
         started = time.perf_counter()
@@ -182,7 +243,12 @@ class NeedleTissue:
         self.timer.totals["setup"] += time.perf_counter() - started
 
     def initial_state(self) -> InsertionState:
-        """Step 0: the undeformed tissue, the entry point as the only track point."""
+        """Step 0: the undeformed tissue, the entry point as the only track point.
+
+        Returns:
+            The ``InsertionState`` of step 0 (zero coefficients, needle at ``centre0`` and
+            ``theta0``).
+        """
         track = Track.empty(self.disc).with_point(self.disc, self.entry)
         zero = np.zeros((self.disc.n_free, 2))
         return InsertionState(track=track, d_free=zero, multipliers=np.zeros(1),
@@ -190,7 +256,14 @@ class NeedleTissue:
                               turn_rad=self.theta0, theta_rad=self.theta0, history=(zero,))
 
     def displacement_function(self, d_free: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
-        """u(points) (n, 2) mm for free coefficients ``d_free``."""
+        """The displacement field of free coefficients ``d_free``.
+
+        Args:
+            d_free: (n_free, 2) float, mm.
+
+        Returns:
+            u(points): (n, 2) reference points, mm -> (n, 2) float displacements, mm.
+        """
         d_full = self.disc.expand(d_free)
 
         def displacement(points: np.ndarray) -> np.ndarray:
@@ -200,7 +273,15 @@ class NeedleTissue:
 
     def tip_load(self, tip: np.ndarray, index: int) -> TipLoad:
         """The cutting force at track point ``index`` (the tip ``tip``), spread over
-        ``needle.cutting_radius_mm`` of material."""
+        ``needle.cutting_radius_mm`` of material.
+
+        Args:
+            tip: (2,) float, the tip's reference point, mm.
+            index: its index in the track.
+
+        Returns:
+            The ``TipLoad`` of magnitude ``cutting`` (N per mm thickness).
+        """
         t = self.scenario.tissue
         pts, weights = tip_load_points(tip, self.scenario.needle.cutting_radius_mm, t.width_mm,
                                        t.height_mm)
@@ -218,7 +299,8 @@ class ConstraintTerms:
     columns constant while the set is (a point's shape-function row on x and on y), so a
     solver can keep K^-1 E; likewise ``low_rank_basis`` for each P column.
     ``curvature`` (V, w): the set's stiffness term sum_i w_i v_i v_i^T, which a lazy
-    linearisation applies to vectors and ``add_curvature`` adds to an assembled K."""
+    linearisation applies to vectors and ``add_curvature`` adds to an assembled K. The
+    shape and unit of each field is in the comment next to it."""
 
     gradient: np.ndarray  # U (n, k)
     value: np.ndarray  # g (k,) mm
@@ -249,7 +331,16 @@ class NeedleTrack:
     g_i = |x_i - O| - R; the force of the needle on the tissue at q_i is F_i t_i - lam_i n_i
     (t_i = turn_sign tau_i), the cutting load magnitude * w t(x_tip). See ``needle`` for the
     linearisation: constraint curvature lam_i / rho_i v_i v_i^T, follower friction
-    turn F_i / rho_i u_i v_i^T (into C), follower cutting (low-rank P Q)."""
+    turn F_i / rho_i u_i v_i^T (into C), follower cutting (low-rank P Q).
+
+    Attributes:
+        track: the track points (``Track``).
+        centre: (2,) float, the needle centre O, mm.
+        radius: the needle radius R, mm.
+        turn: the turn sign (-1 clockwise, +1 counter-clockwise).
+        forces: (m,) float, friction F_i, N per mm thickness.
+        tip_loads: the cutting loads (``TipLoad``, N per mm thickness).
+    """
 
     track: Track
     centre: np.ndarray
@@ -260,19 +351,33 @@ class NeedleTrack:
 
     @property
     def size(self) -> int:
+        """Its number of constraints (multipliers): one per track point."""
         return len(self.track)
 
     @property
     def force_scale(self) -> float:
+        """The friction and cutting loads summed, N per mm thickness."""
         return float(self.forces.sum()) + sum(tl.magnitude for tl in self.tip_loads)
 
     def state(self, d_free: np.ndarray) -> TrackState:
+        """The track at free coefficients ``d_free`` ((n_free, 2) float, mm)."""
         return track_state(self.track.rows, self.track.points, d_free, self.centre,
                            self.track.coo)
 
     def add_terms(self, residual: np.ndarray, d_free: np.ndarray, lam: np.ndarray
                   ) -> tuple[np.ndarray, ConstraintTerms]:
-        """(residual + this set's forces, its terms)."""
+        """This set's forces added to the residual, and its linearisation terms.
+
+        Args:
+            residual: (2 n_free,) float, N per mm thickness.
+            d_free: (n_free, 2) float, mm.
+            lam: (m,) float, this set's multipliers (normal contact forces), N per mm
+                thickness.
+
+        Returns:
+            (the new residual, (2 n_free,) float, N per mm thickness; the
+            ``ConstraintTerms``).
+        """
         turn = self.turn
         ts = self.state(d_free)
         residual = residual - ts.V @ (turn * self.forces) + ts.U @ lam
@@ -296,8 +401,16 @@ class NeedleTrack:
 
     def needle_forces_on_tissue(self, d_free: np.ndarray, lam: np.ndarray
                                 ) -> tuple[np.ndarray, np.ndarray, TrackState]:
-        """(per track point (m, 2), cutting (2,)) forces of the needle on the tissue (N per
-        mm thickness), and the track state."""
+        """The forces of the needle on the tissue.
+
+        Args:
+            d_free: (n_free, 2) float, mm.
+            lam: (m,) float, the track's multipliers, N per mm thickness.
+
+        Returns:
+            (per track point, (m, 2) float, N per mm thickness; the cutting load, (2,)
+            float, N per mm thickness; the ``TrackState``).
+        """
         ts = self.state(d_free)
         on_track = (self.forces[:, None] * ts.tangent * self.turn - lam[:, None] * ts.normal)
         cutting = sum((tl.magnitude * self.turn * ts.tangent[tl.point] for tl in self.tip_loads),
@@ -310,7 +423,13 @@ class PointHold:
     """Material points X_j held at deformed positions y_j: g = X_j + u(X_j) - y_j (2 per
     point, x then y), e.g. tissue held by a grasper's jaws. Linear in the unknowns: no
     curvature, no coupling. Its multipliers are the holding forces on the tissue (N per mm
-    thickness, minus the multiplier per component); their sum is the grasp force."""
+    thickness, minus the multiplier per component); their sum is the grasp force.
+
+    Attributes:
+        points: (j, 2) float, the held material points (reference), mm.
+        rows: (j, n_free) CSR, their shape-function rows on the free unknowns.
+        targets: (j, 2) float, their deformed positions, mm.
+    """
 
     points: np.ndarray  # (j, 2) reference
     rows: sp.csr_matrix  # (j, n_free)
@@ -318,20 +437,35 @@ class PointHold:
 
     @classmethod
     def of(cls, disc: Discretization, points: np.ndarray, targets: np.ndarray) -> PointHold:
+        """The hold of ``points`` ((j, 2) reference, mm) at ``targets`` ((j, 2) deformed,
+        mm) on ``disc``."""
         points = np.atleast_2d(np.asarray(points, dtype=float))
         rows = disc.reduce_rows(disc.shape.evaluate(points).values).tocsr()
         return cls(points, rows, np.atleast_2d(np.asarray(targets, dtype=float)))
 
     @property
     def size(self) -> int:
+        """Its number of constraints: 2 per held point."""
         return 2 * len(self.points)
 
     @property
     def force_scale(self) -> float:
+        """0: a hold applies no load of its own."""
         return 0.0
 
     def add_terms(self, residual: np.ndarray, d_free: np.ndarray, lam: np.ndarray
                   ) -> tuple[np.ndarray, ConstraintTerms]:
+        """The holding forces added to the residual, and the hold's linearisation terms.
+
+        Args:
+            residual: (2 n_free,) float, N per mm thickness.
+            d_free: (n_free, 2) float, mm.
+            lam: (2 j,) float, the hold's multipliers (x then y per point), N per mm
+                thickness.
+
+        Returns:
+            (the new residual, (2 n_free,) float; the ``ConstraintTerms``, g in mm).
+        """
         n_dof = 2 * self.rows.shape[1]
         coo = self.rows.tocoo()
         U = np.zeros((n_dof, self.size))
@@ -343,7 +477,14 @@ class PointHold:
             basis_coefficients=sp.identity(self.size, format="csr"))
 
     def holding_forces(self, lam: np.ndarray) -> np.ndarray:
-        """(j, 2) forces of the holder on the tissue, N per mm thickness."""
+        """The forces of the holder on the tissue.
+
+        Args:
+            lam: (2 j,) float, the hold's multipliers, N per mm thickness.
+
+        Returns:
+            (j, 2) float, N per mm thickness.
+        """
         return -np.asarray(lam).reshape(-1, 2)
 
 
@@ -356,7 +497,17 @@ def equilibrium_problem(tissue: NeedleTissue, constraints: tuple[Constraint, ...
 
     With ``tissue.lazy`` the tangent is not assembled: the linearisation applies it
     matrix-free (``Discretization.tangent_product`` plus each set's curvature) and
-    assembles it only when a solver asks (``Linearization.assemble_stiffness``)."""
+    assembles it only when a solver asks (``Linearization.assemble_stiffness``).
+
+    Args:
+        tissue: the tissue and its solver settings.
+        constraints: the constraint sets (``NeedleTrack``, ``PointHold``).
+
+    Returns:
+        ``linearize(x, lam, tangent=True, screen=False) -> Linearization`` with x the free
+        coefficients (2 n_free,) mm, interleaved x, y per free particle, and lam the
+        stacked multipliers, N per mm thickness.
+    """
     disc = tissue.disc
     force_scale = sum(c.force_scale for c in constraints)
     lazy = tissue.lazy
@@ -435,7 +586,7 @@ def _column(b: np.ndarray) -> sp.csr_matrix:
 
 def _block_diagonal(blocks: list[sp.csr_matrix | np.ndarray]) -> sp.csr_matrix:
     """The block-diagonal CSR matrix of CSR or dense blocks, built from their CSR arrays
-    (``sp.block_diag`` converts each block through COO: 5x the time for a border's few)."""
+    (``sp.block_diag`` converts each block through COO, which is slower)."""
     indptr, indices, data = [np.zeros(1, dtype=np.int64)], [], []
     nnz = r0 = c0 = 0
     for block in blocks:
@@ -460,7 +611,14 @@ def _add_curvatures(K: sp.csr_matrix, terms: list[ConstraintTerms]) -> sp.csr_ma
 
 @dataclass(frozen=True)
 class Equilibrium:
-    """A solved equilibrium: free coefficients, multipliers, Newton iterations used."""
+    """A solved equilibrium.
+
+    Attributes:
+        d_free: (n_free, 2) float, free coefficients, mm.
+        multipliers: (m + 2 j,) float, the track's normal contact forces then the holds'
+            multipliers, N per mm thickness.
+        iterations: Newton iterations used (all tries).
+    """
 
     d_free: np.ndarray
     multipliers: np.ndarray
@@ -475,9 +633,26 @@ def solve_equilibrium(tissue: NeedleTissue, previous: InsertionState, track: Tra
     friction ``forces`` and cutting ``tip_load``, starting from ``guess`` (then, if Newton
     fails, load stepping from ``previous``: centre, friction and cutting ramped together).
 
-    ``trial``: a planner's trial centre: fewer Newton iterations and load-step halvings,
-    so a centre the tissue cannot take is rejected quickly. Raises ConvergenceError (from
-    ``continuation``) naming ``where``."""
+    Args:
+        tissue: the tissue, solver and needle constants.
+        previous: the last equilibrium (the start of the load stepping).
+        track: the track of this step.
+        centre: (2,) float, the needle centre O, mm.
+        forces: (m,) float, friction F_i per track point, N per mm thickness.
+        tip_load: the cutting load at the new tip.
+        guess: (n_free, 2) float, the first Newton start, mm; None: load stepping at once.
+        where: the error message's prefix (the scenario and the step).
+        trial: a planner's trial centre: fewer Newton iterations and load-step halvings,
+            so a centre the tissue cannot take is rejected quickly.
+        holds: material points held besides the track (a grasp).
+
+    Returns:
+        The ``Equilibrium``.
+
+    Raises:
+        ConvergenceError: the load stepping failed too (from ``continuation``, naming
+            ``where``).
+    """
     settings = tissue.settings if not trial else dataclasses.replace(
         tissue.settings, max_iterations=min(8, tissue.settings.max_iterations))
     min_increment = 1.0 / 8 if trial else 1.0 / 1024

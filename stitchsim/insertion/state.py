@@ -5,8 +5,7 @@ Nothing here is changed in place: a step makes a new ``InsertionState`` whose
 ``previous`` is the state it started from, so undoing a step is keeping the previous
 state. One step back is kept, not the chain (``InsertionState.without_previous``): each state
 holds its own track (its constraint index arrays grow with the track), so keeping every
-earlier state grew the memory quadratically with the step count (425 KiB a step on the
-10x10 object, against the 40 KiB of the stored displacement history).
+earlier state would grow the memory quadratically with the step count.
 """
 
 from __future__ import annotations
@@ -23,8 +22,14 @@ from stitchsim.rkpm.discretization import Discretization
 
 
 def component_basis(rows: sp.csr_matrix) -> sp.csc_matrix:
-    """E (2 n_free, 2 m) with column 2 i + a = row i of ``rows`` (m, n_free) on displacement
-    component a (dofs 2 J + a)."""
+    """E with column 2 i + a = row i of ``rows`` on displacement component a (dofs 2 J + a).
+
+    Args:
+        rows: (m, n_free) sparse shape-function rows.
+
+    Returns:
+        (2 n_free, 2 m) CSC E.
+    """
     rows = sp.csr_matrix(rows)
     if not rows.has_canonical_format:  # sorted, unique column indices (as COO -> CSC gave)
         rows = rows.copy()
@@ -44,7 +49,17 @@ def component_basis(rows: sp.csr_matrix) -> sp.csc_matrix:
 class Track:
     """Material points q_0 (entry) ... q_n (tip) of the needle track (reference, mm), their
     shape-function rows on the free unknowns (m, n_free), and where the entries of their
-    constraint-curvature terms v_i v_i^T fall in the stiffness's fixed pattern."""
+    constraint-curvature terms v_i v_i^T fall in the stiffness's fixed pattern.
+
+    Attributes:
+        points: (m, 2) float, q_i (reference), mm.
+        rows: (m, n_free) CSR, their shape-function rows on the free unknowns.
+        pair_pos: (e,) int, position in the reduced stiffness's data array of each
+            curvature entry (``Discretization.locate``).
+        pair_i: (e,) int, the track point of each entry.
+        pair_p: (e,) int, its dof row (2 J + a).
+        pair_q: (e,) int, its dof column.
+    """
 
     points: np.ndarray
     rows: sp.csr_matrix
@@ -55,6 +70,7 @@ class Track:
 
     @classmethod
     def empty(cls, disc: Discretization) -> Track:
+        """The track without points on ``disc``."""
         none = np.zeros(0, dtype=np.int64)
         return cls(np.zeros((0, 2)), sp.csr_matrix((0, disc.n_free)), none, none, none, none)
 
@@ -62,7 +78,15 @@ class Track:
         return len(self.points)
 
     def with_point(self, disc: Discretization, point: np.ndarray) -> Track:
-        """The track with ``point`` added as its new tip."""
+        """The track with ``point`` added as its new tip.
+
+        Args:
+            disc: the discretisation.
+            point: (2,) float, the new tip's reference point, mm.
+
+        Returns:
+            A new ``Track`` (this one is unchanged).
+        """
         row = disc.reduce_rows(disc.shape.evaluate(point[None, :]).values)
         dofs = (2 * row.indices[:, None] + np.arange(2)).ravel()
         p, q = np.meshgrid(dofs, dofs, indexing="ij")
@@ -94,8 +118,15 @@ class Track:
         return row, dofs, 2 * self.rows.indptr
 
     def dof_columns(self, direction: np.ndarray) -> sp.csc_matrix:
-        """(2 n_free, m) sparse, column i = Ntilde_i^T direction_i: point i's shape-function
-        row times its (m, 2) ``direction`` (the normal: U, the tangent: V), on E's pattern."""
+        """Column i = Ntilde_i^T direction_i: point i's shape-function row times its
+        direction (the normal: U, the tangent: V), on E's pattern.
+
+        Args:
+            direction: (m, 2) float unit vectors, one per track point.
+
+        Returns:
+            (2 n_free, m) CSC.
+        """
         row, dofs, indptr = self._dof_pattern
         data = (self.coo[2][:, None] * direction[row]).ravel()
         return sp.csc_matrix((data, dofs, indptr), shape=(2 * self.rows.shape[1], len(self)))
@@ -103,7 +134,14 @@ class Track:
     def add_curvature(self, K: sp.csr_matrix, V: np.ndarray, weights: np.ndarray) -> None:
         """K += sum_i weights_i v_i v_i^T in place on K's fixed pattern (v_i = V[:, i]).
 
-        (K is the Newton iteration's freshly assembled stiffness, not part of any state.)"""
+        (K is the Newton iteration's freshly assembled stiffness, not part of any state.)
+
+        Args:
+            K: (2 n_free, 2 n_free) CSR on the discretisation's pattern, N/mm per mm
+                thickness; changed in place.
+            V: (2 n_free, m) float, the columns v_i.
+            weights: (m,) float, e.g. lam_i / rho_i, N/mm per mm thickness.
+        """
         values = weights[self.pair_i] * V[self.pair_p, self.pair_i] * V[self.pair_q,
                                                                         self.pair_i]
         K.data += np.bincount(self.pair_pos, weights=values, minlength=K.nnz)
@@ -111,7 +149,9 @@ class Track:
 
 @dataclass(frozen=True)
 class TipLoad:
-    """The cutting force spread around a tip point: f = magnitude * w (x) t(x_tip)."""
+    """The cutting force spread around a tip point: f = magnitude * w (x) t(x_tip).
+
+    Each field's shape and unit is in the comment next to it."""
 
     spread: np.ndarray  # w on the free unknowns (n_free,)
     spread_full: np.ndarray  # w in the full space (N,), sums to 1
@@ -124,6 +164,7 @@ class TipLoad:
         return component_basis(sp.csr_matrix(self.spread[None, :]))
 
     def scaled(self, factor: float) -> TipLoad:
+        """The same load with its magnitude times ``factor`` (dimensionless)."""
         return TipLoad(self.spread, self.spread_full, self.point, self.magnitude * factor)
 
 
@@ -131,9 +172,16 @@ class TipLoad:
 class InsertionState:
     """One equilibrium of the insertion (step 0: the undeformed tissue, needle at the entry).
 
-    ``turn_rad``: the rotation count (sets the track growth, eq. 10); ``theta_rad``: the
-    needle pose angle recorded at this step (continuous, never turning back; at step 0 the
-    entry angle)."""
+    The fields with a comment next to them are documented there; the others:
+
+    Attributes:
+        track: the track points (``Track``).
+        tip_loads: the cutting loads of this equilibrium (``TipLoad``).
+        turn_rad: the rotation count, rad (sets the track growth, eq. 10).
+        theta_rad: the needle pose angle recorded at this step, rad (continuous, never
+            turning back; at step 0 the entry angle).
+        records: one ``StepRecord`` per step so far.
+    """
 
     track: Track
     d_free: np.ndarray  # (n_free, 2) mm
@@ -155,6 +203,7 @@ class InsertionState:
 
     @property
     def n_steps(self) -> int:
+        """Steps recorded so far (0 at step 0)."""
         return len(self.records)
 
     def without_previous(self) -> InsertionState:

@@ -63,10 +63,23 @@ Progress = Callable[[int, int, str], None]
 class PlannerContext:
     """What the insertion tells a planner after each new tip point (step ``step``).
 
-    ``kind``: "cut" (a cut step), "creep" (the tip creeping to the surface, replacing the
-    last step) or "exit" (the tip at the surface, no cutting force). ``turn_rad`` is the
-    step's rotation count; ``previous_theta_rad`` the needle angle at the last
-    equilibrium."""
+    Attributes:
+        step: the insertion step, 1, 2, ...
+        kind: "cut" (a cut step), "creep" (the tip creeping to the surface, replacing the
+            last step) or "exit" (the tip at the surface, no cutting force).
+        creep_index: creep steps: 1, 2, ... in the order the tip creeps; otherwise 0.
+        turn_rad: the step's rotation count, rad.
+        previous_theta_rad: the needle angle at the last equilibrium, rad.
+        initial_centre_mm: (2,) float, the needle centre at step 0, mm.
+        previous_centre_mm: (2,) float, the needle centre of the last equilibrium, mm.
+        desired_exit_mm: (2,) float, the desired exit point (reference), mm.
+        tip_reference_mm: (2,) float, the new tip's reference point, mm.
+        displacement: u(points), (n, 2) reference points mm -> (n, 2) mm, in the current
+            state (the last equilibrium).
+        solve_with_centre: solve this step's equilibrium with a trial centre ((2,) mm);
+            returns its u(points) function; raises ``ConvergenceError`` where the tissue
+            cannot take the centre.
+    """
 
     step: int
     kind: str
@@ -87,9 +100,13 @@ class PlannerContext:
 class PlanRun(Protocol):
     """One run of a planner: moves the needle centre; holds that run's state only."""
 
-    def next_centre(self, context: PlannerContext) -> np.ndarray: ...
+    def next_centre(self, context: PlannerContext) -> np.ndarray:
+        """The needle centre O for this step, (2,) float, mm."""
+        ...
 
-    def report(self) -> PlanReport: ...
+    def report(self) -> PlanReport:
+        """What the run did, for the result."""
+        ...
 
 
 class Planner(Protocol):
@@ -171,7 +188,16 @@ class PathFollower:
     needle angle); beyond the path the needle keeps turning by ``step_rad`` about the last
     cut pose's centre; the j-th creep step takes the j-th creep pose's centre (beyond
     them, the last one's, or the last cut pose's); the exit step the exit pose's. The
-    grasper (if the path has one) takes the same pose's jaw position."""
+    grasper (if the path has one) takes the same pose's jaw position.
+
+    Args:
+        path: the plan.
+        turn_sign: the bite's turn sign (-1 clockwise, +1 counter-clockwise).
+        name: the driver's name in the result.
+
+    Raises:
+        ValueError: the path has no cut pose.
+    """
 
     samples_current_centre = False
 
@@ -189,12 +215,14 @@ class PathFollower:
         return self.path.grasp.offsets_mm[self.path.pose_index(step, kind, creep_index)].copy()
 
     def target_theta_rad(self, step: int, turn_rad: float) -> float:
+        """The commanded needle angle of cut step ``step``, rad (``turn_rad`` unused)."""
         if step <= len(self.angles):
             return float(self.angles[step - 1])
         return float(self.angles[-1] + self.turn * self.path.step_rad
                      * (step - len(self.angles)))
 
     def next_centre(self, context: PlannerContext) -> np.ndarray:
+        """The centre of the step's pose (``NeedlePath.pose_index``), (2,) float, mm."""
         return self.path.centre_mm[self.path.pose_index(context.step, context.kind,
                                                         context.creep_index)].copy()
 
@@ -210,7 +238,24 @@ class _Step:
 
 
 class InsertionLoop:
-    """Runs one insertion on ``tissue`` driven by ``driver`` (see the module docstring)."""
+    """Runs one insertion on ``tissue`` driven by ``driver`` (see the module docstring).
+
+    Args:
+        tissue: the tissue and needle constants of the insertion.
+        driver: what sets the needle centre (and angle, and jaws' offset) each step: a
+            planner, a ``PathFollower`` or the fixed centre.
+        progress: called as ``progress(done, total, label)`` after each step; None: not.
+        started: ``time.perf_counter()`` at the start (for the result's wall time, s).
+        grasp: the held material of a counter-traction plan; None: the needle alone.
+
+    Attributes:
+        commands: every accepted step's (step, kind, centre (2,) mm, needle angle rad,
+            jaws' offset (2,) mm).
+        pose_miss_max_rad: the largest miss of a commanded needle angle so far, rad.
+        trial_tip: (2,) float, the tip of the step being tried (reference, mm), or None.
+        end_reason: what ended the insertion (``END_REASONS``).
+        end_message: why, in words.
+    """
 
     def __init__(self, tissue: NeedleTissue, driver: _Driver, progress: Progress | None,
                  started: float, grasp: Grasp | None = None):
@@ -234,7 +279,23 @@ class InsertionLoop:
                 kind: str = "cut", creep_index: int = 0) -> _Step:
         """Add the tip point, let the driver choose the centre, solve the equilibrium.
 
-        ``kind="exit"``: the tip has broken through the surface, no cutting force."""
+        Args:
+            state: the last equilibrium.
+            n: the step's number.
+            tip: (2,) float, the new tip's reference point, mm.
+            turn_new: the step's rotation count, rad.
+            kind: "cut", "creep" or "exit" (the tip has broken through the surface, no
+                cutting force).
+            creep_index: creep steps: 1, 2, ...; otherwise 0.
+
+        Returns:
+            The step: its new ``InsertionState`` and the needle angle before the
+            never-turn-back rule (rad).
+
+        Raises:
+            ConvergenceError: the equilibrium cannot be found, or the planner returned an
+                invalid centre.
+        """
         tissue, sc = self.tissue, self.tissue.scenario
         track = state.track.with_point(tissue.disc, tip)
         forces = friction_magnitudes(track.points, tissue.friction)
@@ -331,7 +392,18 @@ class InsertionLoop:
         (the tip breaks through before the needle gets to ``target``: the cut steps end).
         A target the secant cannot reach (the cut length bounded to [0.1, 4] IS, or a trial
         the tissue cannot take) keeps the closest trial; its miss is reported
-        (``pose_miss_max_rad``)."""
+        (``pose_miss_max_rad``).
+
+        Args:
+            state: the last equilibrium.
+            n: the step's number.
+            target: the commanded needle angle, rad.
+            surface: the y above which a tip breaks through (H - breakthrough), mm.
+
+        Raises:
+            InsertionEnded: a trial tip left the tissue through a side or the bottom.
+            ConvergenceError: the first trial's equilibrium cannot be found.
+        """
         tissue = self.tissue
         R, turn = tissue.radius, tissue.turn
         W = tissue.scenario.tissue.width_mm
@@ -378,7 +450,19 @@ class InsertionLoop:
 
     # ----------------------------------------------------------------- run
     def run(self, max_steps: int | None = None) -> InsertionResult:
-        """The insertion to the exit (OpenBLAS single-threaded: ``single_threaded_openblas``)."""
+        """The insertion to the exit (OpenBLAS single-threaded: ``single_threaded_openblas``).
+
+        Args:
+            max_steps: most insertion steps (None: twice the half-turn's steps,
+                pi / step_rad, plus 5).
+
+        Returns:
+            The ``InsertionResult``.
+
+        Raises:
+            InsertionEnded: the needle left the tissue or did not reach the exit.
+            ConvergenceError: a step failed away from the surface.
+        """
         with single_threaded_openblas():
             return self._run(max_steps)
 
@@ -398,7 +482,22 @@ class InsertionLoop:
         step, so a driver whose command is set between two ``next`` calls steers the
         needle step by step. ``run`` is this generator run to its end (under
         ``single_threaded_openblas``: a caller stepping it should hold that too, for the
-        same results bit for bit)."""
+        same results bit for bit).
+
+        Args:
+            max_steps: as ``run``.
+
+        Yields:
+            The ``InsertionState`` after each accepted cut and creep step.
+
+        Returns:
+            The ``InsertionResult`` (as ``StopIteration.value``).
+
+        Raises:
+            InsertionEnded: the needle left the tissue or did not reach the exit within
+                ``max_steps``.
+            ConvergenceError: a step failed away from the surface.
+        """
         tissue, sc = self.tissue, self.tissue.scenario
         W, H = sc.tissue.width_mm, sc.tissue.height_mm
         expected_steps = int(math.ceil(math.pi / tissue.step_angle))
@@ -557,7 +656,11 @@ class InsertionLoop:
     def path(self) -> NeedlePath:
         """The poses the needle went through, in order: every accepted cut and creep step
         (a creep replaces its step in the tissue, but the needle did move there), then the
-        exit pose; the grasper's jaws at each."""
+        exit pose; the grasper's jaws at each.
+
+        Returns:
+            The ``NeedlePath`` (centres mm, angles rad).
+        """
         grasp = None
         if self.grasp is not None:
             offsets = np.array([o for *_, o in self.commands]).reshape(-1, 2)
@@ -570,9 +673,18 @@ class InsertionLoop:
 
 
 def layer_above_mm(tissue: NeedleTissue, state: InsertionState, tip: np.ndarray) -> float:
-    """The material left over the reference point ``tip``: the deformed distance (mm, in
-    ``state``) between it and the top-surface point of its material column (X = tip_x,
-    Y = H)."""
+    """The material left over the reference point ``tip``: the deformed distance in
+    ``state`` between it and the top-surface point of its material column (X = tip_x,
+    Y = H).
+
+    Args:
+        tissue: the tissue.
+        state: the equilibrium to measure in.
+        tip: (2,) float, a reference point, mm.
+
+    Returns:
+        The distance, mm.
+    """
     H = tissue.scenario.tissue.height_mm
     top = np.array([tip[0], H], dtype=float)
     points = np.vstack([np.asarray(tip, dtype=float), top])
@@ -606,8 +718,11 @@ def simulate(scenario: Scenario, planner: Planner | None = None,
         robot executes), the tissue load and what ended the insertion (``end_reason``).
 
     Raises:
+        InsertionEnded: the needle left the tissue or did not reach the exit (a
+            ConvergenceError whose ``outcome`` names the physical end).
         ConvergenceError: an equilibrium or a new tip point cannot be found (naming the step
             and the residual).
+        InputError: the scenario's solver backend is not available here.
     """
     started = time.perf_counter()  # wall_time_s counts the model's set-up too
     tissue = NeedleTissue(scenario)
@@ -633,7 +748,13 @@ def execute(path: NeedlePath, scenario: Scenario, progress: Progress | None = No
         name: the plan's name in the result.
 
     Returns:
-        The ``InsertionResult`` of the executed path."""
+        The ``InsertionResult`` of the executed path.
+
+    Raises:
+        InsertionEnded: the needle left the tissue or did not reach the exit.
+        ConvergenceError: an equilibrium or a new tip point cannot be found.
+        InputError: the scenario's solver backend is not available here.
+    """
     started = time.perf_counter()
     tissue = NeedleTissue(scenario)
     driver = PathFollower(path, scenario.bite.turn_sign, name)

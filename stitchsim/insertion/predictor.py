@@ -34,11 +34,20 @@ TRANSPORT_RADIUS_MM = 5.0
 def step_guess(disc: Discretization, history: Sequence[np.ndarray],
                tip_previous: np.ndarray | None, tip_new: np.ndarray,
                radius_mm: float = TRANSPORT_RADIUS_MM) -> np.ndarray:
-    """The starting free coefficients (n_free, 2) of the next step (module docstring).
+    """The starting free coefficients of the next step (module docstring).
 
-    ``history``: the free coefficients of the steps so far (the last two are used);
-    ``tip_previous``: the last step's tip q_n (reference, mm), None where the last
-    increment did not move a tip (then linear extrapolation); ``tip_new``: q_{n+1}."""
+    Args:
+        disc: the discretisation.
+        history: the free coefficients (n_free, 2) float, mm, of the steps so far (the last
+            two are used; with one, it is returned).
+        tip_previous: (2,) float, the last step's tip q_n (reference, mm); None where the
+            last increment did not move a tip (then linear extrapolation).
+        tip_new: (2,) float, q_{n+1} (reference, mm).
+        radius_mm: r of the transport window, mm (<= 0: linear extrapolation).
+
+    Returns:
+        (n_free, 2) float, mm.
+    """
     if len(history) < 2:
         return np.array(history[-1], dtype=float)
     d_n, d_prev = history[-1], history[-2]

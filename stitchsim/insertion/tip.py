@@ -8,7 +8,7 @@ circle (centre O, radius R) of the current state. ``scipy.optimize.least_squares
 (``method="lm"``) with the exact Jacobian from the deformation gradient, started from
 eq. 11 (``needle.initial_tip_guess``). Where that start is close (the root within half a
 cut length), Newton's method on the same two equations and Jacobian finds the same root
-first (to 1e-14 mm on the paper's objects) in half LM's evaluations of u and F.
+first, in fewer evaluations of u and F.
 """
 
 from __future__ import annotations
@@ -37,9 +37,25 @@ def find_new_tip(tissue: NeedleTissue, state: InsertionState, turn_new: float,
 
     Where Levenberg-Marquardt steps outside every particle's support, eq. 10 is solved again
     with the trials kept in the block: its root, or the point just past the block's edge
-    where the root lies beyond it (the loop ends the step there). Raises ConvergenceError
-    if LM ends with a residual > 1e-8 mm or fails otherwise (e.g. non-finite residuals):
-    the starting guess is never returned as a root."""
+    where the root lies beyond it (the loop ends the step there). The starting guess is
+    never returned as a root.
+
+    Args:
+        tissue: the tissue (its discretisation and needle radius R).
+        state: the current equilibrium (its coefficients, centre O, track and turn).
+        turn_new: the new rotation count, rad: the cut length is R |turn_new - turn|.
+        base: (2,) float, the point to measure from (reference, mm); None: the last tip.
+        segment: the cut length, mm; None: R |turn_new - turn|.
+        guess: (2,) float, the start (reference, mm); None: eq. 11
+            (``needle.initial_tip_guess``).
+
+    Returns:
+        (2,) float, the new tip's reference point X, mm.
+
+    Raises:
+        ConvergenceError: LM ends with a residual > 1e-8 mm or fails otherwise (e.g.
+            non-finite residuals).
+    """
     disc = tissue.disc
     prev_tip = base if base is not None else state.track.points[-1]
     if guess is None:
@@ -170,7 +186,7 @@ def _newton_root(residual, jacobian, start: np.ndarray, segment: float) -> np.nd
     second intersection of the circles lies on the far side) or leaves the tissue.
 
     C(X) = 0 at the tip point, so this is the root LM converges to from the same start, in
-    4-5 evaluations of u and F instead of LM's 10-11 (its trial steps and finite stopping
+    fewer evaluations of u and F than LM (its trial steps and finite stopping
     tolerances); LM, with its restarts, remains for the rest."""
     x = np.array(start, dtype=float)
     try:

@@ -22,11 +22,21 @@ from stitchsim.scenario import Scenario, physics_digest
 class StepRecord:
     """One insertion step.
 
-    ``theta_rad`` is the needle's pose angle: the polar angle (rad, CCW from +x, about the
-    centre) of the deformed tip point, i.e. where the needle tip is, what a robot commands.
-    ``turn_rad`` is the rotation count theta_0 + turn_sign * (cut length so far) / R that
-    sets the track growth (eq. 10). They differ by how far the tissue has moved along the
-    needle (about 25 degrees on the sagging 3x10 object)."""
+    ``theta_rad`` and ``turn_rad`` differ by how far the tissue has moved along the needle.
+    The fields with a comment next to them are documented there; the others:
+
+    Attributes:
+        step: the step's number, 1, 2, ...
+        theta_rad: the needle's pose angle: the polar angle (rad, CCW from +x, about the
+            centre) of the deformed tip point, i.e. where the needle tip is, what a robot
+            commands.
+        turn_rad: the rotation count theta_0 + turn_sign * (cut length so far) / R that
+            sets the track growth (eq. 10), rad.
+        centre_mm: (2,) float, the needle centre O, mm.
+        tip_reference_mm: (2,) float, the tip's reference point, mm.
+        tip_deformed_mm: (2,) float, its deformed position, mm.
+        newton_iterations: Newton iterations of the step's equilibrium.
+    """
 
     step: int
     theta_rad: float
@@ -45,6 +55,7 @@ class StepRecord:
     grasp_centre_mm: np.ndarray | None = None
 
     def to_dict(self) -> dict[str, Any]:
+        """The record as JSON values (arrays as lists; no grasp centre without a grasp)."""
         return {
             "step": self.step,
             "theta_rad": self.theta_rad,
@@ -64,6 +75,7 @@ class StepRecord:
 
     @classmethod
     def from_dict(cls, s: dict[str, Any]) -> StepRecord:
+        """The record of ``to_dict``'s values (a missing grasp force: zero)."""
         return cls(step=int(s["step"]), theta_rad=float(s["theta_rad"]),
                    turn_rad=float(s["turn_rad"]), centre_mm=np.array(s["centre_mm"]),
                    tip_reference_mm=np.array(s["tip_reference_mm"]),
@@ -85,6 +97,15 @@ class DisplacementField:
     full coefficients d (step 0: the undeformed tissue). Evaluating it needs only the
     particles and their kernel dilations, not the tissue model (no quadrature, no
     stiffness), so a stored result loads without rebuilding the model.
+
+    Args:
+        particles: (N, 2) float, reference coordinates, mm.
+        dilation: (N,) float, kernel half-widths, mm.
+        coefficients: (steps + 1, N, 2) float full coefficients d per step, mm (or a list of
+            (N, 2) arrays).
+
+    Raises:
+        ValueError: the coefficients do not match the particles.
     """
 
     def __init__(self, particles: np.ndarray, dilation: np.ndarray,
@@ -98,21 +119,38 @@ class DisplacementField:
 
     @property
     def shape(self) -> RKShapeFunctions:
+        """The particles' RK shape functions, built on first use."""
         if self._shape is None:
             self._shape = RKShapeFunctions(self.particles, self.dilation)
         return self._shape
 
     @property
     def n_steps(self) -> int:
+        """Steps after step 0."""
         return len(self.coefficients) - 1
 
     def displacement(self, points: np.ndarray, step: int = -1) -> np.ndarray:
-        """u (n, 2) mm at reference points (n, 2) after ``step`` (default: the end)."""
+        """The displacement at reference points after a step.
+
+        Args:
+            points: (n, 2) or (2,) float, reference points, mm.
+            step: the step (0: undeformed; -1, the default: the end).
+
+        Returns:
+            (n, 2) float u, mm.
+        """
         values = self.shape.evaluate(np.atleast_2d(np.asarray(points, dtype=float))).values
         return values @ self.coefficients[step]
 
     def displacement_all_steps(self, points: np.ndarray) -> np.ndarray:
-        """u (steps + 1, n, 2) mm at reference points after every step, one evaluation."""
+        """The displacement at reference points after every step, in one evaluation.
+
+        Args:
+            points: (n, 2) or (2,) float, reference points, mm.
+
+        Returns:
+            (steps + 1, n, 2) float u, mm, step 0 first.
+        """
         values = self.shape.evaluate(np.atleast_2d(np.asarray(points, dtype=float))).values
         n_particles = len(self.particles)
         stacked = np.moveaxis(self.coefficients, 0, 1).reshape(n_particles, -1)
@@ -122,15 +160,21 @@ class DisplacementField:
 
 @dataclass(frozen=True)
 class TissueLoad:
-    """What an insertion does to the tissue, over all its steps: the largest displacement
-    (mm, at the particles), the largest principal stretch (sqrt of the largest eigenvalue
-    of C = F^T F over the integration cells), the smallest det F, and the peak needle and
-    grasp forces (magnitudes, whole object, N).
+    """What an insertion does to the tissue, over all its steps.
 
-    ``min_subcell_jacobian``: the smallest det F over the stabilisation's sub-cells (the
-    integration evaluates F once per cell, so a cell with det F > 0 may fold inside); where
-    it is (the cell's particle X, mm) and after which step. None: not evaluated (a result
-    stored before it was)."""
+    Attributes:
+        peak_displacement_mm: the largest displacement at the particles, mm.
+        max_principal_stretch: the largest principal stretch (sqrt of the largest
+            eigenvalue of C = F^T F over the integration cells), dimensionless.
+        min_jacobian: the smallest det F over the integration cells, dimensionless.
+        peak_needle_force_N: the peak needle force (magnitude, whole object), N.
+        peak_grasp_force_N: the peak grasp force (magnitude, whole object), N.
+        min_subcell_jacobian: the smallest det F over the stabilisation's sub-cells (the
+            integration evaluates F once per cell, so a cell with det F > 0 may fold
+            inside), dimensionless. None: not evaluated (a result stored before it was).
+        min_subcell_jacobian_at_mm: where it is: the cell's particle X, mm.
+        min_subcell_jacobian_step: after which step.
+    """
 
     peak_displacement_mm: float
     max_principal_stretch: float
@@ -157,6 +201,7 @@ class TissueLoad:
                 f"{'positive' if self.min_jacobian > 0 else 'not'}: the state is not physical")
 
     def to_dict(self) -> dict[str, Any]:
+        """The load as JSON values."""
         out = dataclasses.asdict(self)
         if self.min_subcell_jacobian_at_mm is not None:
             out["min_subcell_jacobian_at_mm"] = list(self.min_subcell_jacobian_at_mm)
@@ -164,6 +209,7 @@ class TissueLoad:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> TissueLoad:
+        """The load of ``to_dict``'s values (the sub-cell fields may be missing)."""
         at = data.get("min_subcell_jacobian_at_mm")
         step = data.get("min_subcell_jacobian_step")
         sub = data.get("min_subcell_jacobian")
@@ -178,8 +224,15 @@ class TissueLoad:
 class PlanReport:
     """What a planner did and whether its plan met its tolerance (``None`` fields: n/a).
 
-    ``error_mm`` is the exit error on the model the plan was computed (open-loop,
-    iterative) or servoed (closed-loop) on; ``converged`` compares it with ``tol_mm``."""
+    The fields with a comment next to them are documented there; the others:
+
+    Attributes:
+        plan: the planner's name.
+        converged: whether ``error_mm`` is within ``tol_mm``.
+        tol_mm: the plan's tolerance, mm.
+        error_mm: the exit error on the model the plan was computed (open-loop, iterative)
+            or servoed (closed-loop) on, mm.
+    """
 
     plan: str
     converged: bool | None = None
@@ -215,6 +268,8 @@ class PlanReport:
 
     @classmethod
     def from_dict(cls, plan: str, data: dict[str, Any]) -> PlanReport:
+        """The report of planner ``plan`` from a result's JSON keys (``to_dict``; other keys
+        are ignored)."""
         names = {f.name for f in dataclasses.fields(cls)}
         values = {}
         for key, value in data.items():
@@ -226,9 +281,16 @@ class PlanReport:
 
 
 def over_force_limit(grasp: Any, force_N: float | None) -> str | None:
-    """Why a plan with the grasp ``grasp`` (a ``GraspSpec`` or None) and peak grasp force
-    ``force_N`` is not acceptable: the line naming the force limit, or None (within
-    ``grasp.force_limit_N``, or no grasp)."""
+    """Why a plan with a grasp and its peak grasp force is not acceptable.
+
+    Args:
+        grasp: a ``GraspSpec`` (its ``force_limit_N``, N) or None.
+        force_N: the peak grasp force, whole object, N; None: not known.
+
+    Returns:
+        The line naming the force limit, or None (within ``grasp.force_limit_N``, or no
+        grasp or force).
+    """
     if grasp is None or force_N is None or force_N <= grasp.force_limit_N:
         return None
     return f"grasp force {force_N:.3f} N over the force limit {grasp.force_limit_N:g} N"
@@ -244,8 +306,18 @@ END_REASONS = ("exit", "tear", "left_tissue", "exit_not_reached", "numerical_fai
 
 
 def count_ends(reasons: Iterable[str | None]) -> dict[str, int]:
-    """How many runs ended each way: every one of ``END_REASONS`` a key (0 where none did);
-    None (a run that never started: not an insertion end) is not counted."""
+    """How many runs ended each way.
+
+    Args:
+        reasons: one end per run; None (a run that never started: not an insertion end)
+            is not counted.
+
+    Returns:
+        Every one of ``END_REASONS`` as a key, with its count (0 where none did).
+
+    Raises:
+        ValueError: a reason that is not one of ``END_REASONS``.
+    """
     reasons = [r for r in reasons if r is not None]
     unknown = sorted(set(reasons) - set(END_REASONS))
     if unknown:
@@ -255,6 +327,28 @@ def count_ends(reasons: Iterable[str | None]) -> dict[str, int]:
 
 @dataclass(frozen=True)
 class InsertionResult:
+    """The result of one insertion (``simulate``, ``execute``): exit, steps, forces, field.
+
+    Forces are whole-object (N). The fields with a comment next to them are documented
+    there; the others:
+
+    Attributes:
+        scenario: the scenario the insertion ran on.
+        plan: the driver's name ("none", a planner's, "path", ...).
+        steps: one ``StepRecord`` per accepted step, in order.
+        exit_point_deformed_mm: (2,) float, the exit point's deformed position, mm.
+        desired_exit_mm: (2,) float, the desired exit point (reference, on the top
+            surface), mm.
+        desired_exit_deformed_mm: (2,) float, its deformed position at the end, mm.
+        exit_error_deformed_mm: the distance between the deformed exit point and the
+            deformed desired exit, mm.
+        displacement_field: u(X, step) (``DisplacementField``).
+        wall_time_s: wall time of the insertion, the model's set-up included, s.
+        timing_s: seconds per phase (``Timer`` phases and "other"), s.
+        report: what the planner did (None: no planner report).
+        tissue_load: what the insertion did to the tissue (None: not evaluated).
+    """
+
     scenario: Scenario
     plan: str
     steps: list[StepRecord]
@@ -299,11 +393,20 @@ class InsertionResult:
                                 None if load is None else load.peak_grasp_force_N)
 
     def displacement(self, points: np.ndarray, step: int = -1) -> np.ndarray:
-        """u (n, 2) mm at reference points after ``step`` (default: the end)."""
+        """The displacement at reference points after a step.
+
+        Args:
+            points: (n, 2) or (2,) float, reference points, mm.
+            step: the step (0: undeformed; -1, the default: the end).
+
+        Returns:
+            (n, 2) float u, mm.
+        """
         return self.displacement_field.displacement(points, step)
 
     @property
     def centre_trajectory_mm(self) -> np.ndarray:
+        """(steps, 2) float, the needle centre at each step, mm."""
         return np.array([s.centre_mm for s in self.steps])
 
     @property
@@ -317,6 +420,8 @@ class InsertionResult:
         return float(np.max(height - self.track_reference_mm[:, 1], initial=0.0))
 
     def to_dict(self) -> dict[str, Any]:
+        """The result as JSON values (the displacement field is not among them), with the
+        plan report's keys."""
         out = {
             "scenario": self.scenario.name,
             "scenario_sha256": physics_digest(self.scenario),

@@ -18,7 +18,8 @@ from stitchsim.needle_path import NeedlePath
 
 
 def needle_track(tissue: NeedleTissue, state: InsertionState) -> NeedleTrack:
-    """The needle-track constraint set of ``state``."""
+    """The needle-track constraint set of ``state`` (its track, centre, friction and
+    cutting loads)."""
     return NeedleTrack(state.track, state.centre, tissue.radius, tissue.turn, state.forces,
                        state.tip_loads)
 
@@ -28,8 +29,20 @@ def exit_crossing(tissue: NeedleTissue, state: InsertionState, near: float | Non
     """Reference abscissa s* of a top-edge point where the needle circle crosses the
     deformed surface of ``state``, and its deformed position.
 
-    Without ``near``: the first crossing from the centre toward the exit side. With it:
-    the crossing closest to ``near`` within ``near +- window`` mm, or None if none.
+    Args:
+        tissue: the tissue and needle.
+        state: the equilibrium whose deformed surface is searched.
+        near: x to search around, mm; None: the first crossing from the centre toward the
+            exit side.
+        window: with ``near``, the half-width of the search interval, mm.
+
+    Returns:
+        (s*, mm; the crossing's deformed position, (2,) float, mm). With ``near``: the
+        crossing closest to ``near`` within ``near +- window`` mm, or None if none.
+
+    Raises:
+        ConvergenceError: without ``near``, the needle circle does not cross the deformed
+            top surface on the exit side.
     """
     sc = tissue.scenario
     H, W = sc.tissue.height_mm, sc.tissue.width_mm
@@ -64,7 +77,15 @@ def exit_crossing(tissue: NeedleTissue, state: InsertionState, near: float | Non
 
 
 def tissue_load(tissue: NeedleTissue, state: InsertionState) -> TissueLoad:
-    """What the insertion did to the tissue over all its steps (``TissueLoad``)."""
+    """What the insertion did to the tissue over all its steps.
+
+    Args:
+        tissue: the tissue.
+        state: the final state (its ``history`` of coefficients and its records).
+
+    Returns:
+        The ``TissueLoad`` (forces whole object, N).
+    """
     disc = tissue.disc
     values = disc.shape.evaluate(disc.particles).values
     # every step at once: d (N, 2 S), the steps' components side by side
@@ -93,9 +114,26 @@ def summarise(tissue: NeedleTissue, state: InsertionState, exit_point: np.ndarra
               grasp: Grasp | None = None, end_reason: str = "exit",
               end_message: str = "") -> InsertionResult:
     """The result of an insertion that ended in ``state`` with the tip leaving the surface at
-    the reference point ``exit_point``; ``constrained``: the final equilibrium holds it on
-    the arc. ``started``: perf_counter() when the tissue model's set-up began. ``grasp``:
-    the held material (counter-traction), whose multipliers follow the track's."""
+    the reference point ``exit_point``.
+
+    Args:
+        tissue: the tissue, needle constants and timer.
+        state: the final state.
+        exit_point: (2,) float, the exit point (reference, y = H), mm.
+        constrained: the final equilibrium holds it on the arc.
+        path: the poses the needle went through.
+        plan: the driver's name.
+        started: ``time.perf_counter()`` when the tissue model's set-up began, s.
+        report: the planner's report, or None.
+        pose_miss_max_rad: the largest miss of a commanded needle angle, rad.
+        grasp: the held material (counter-traction), whose multipliers follow the track's;
+            None: no grasp.
+        end_reason: what ended the insertion (``RESULT_END_REASONS``).
+        end_message: why, in words ("" for "exit").
+
+    Returns:
+        The ``InsertionResult`` (forces whole object, N).
+    """
     sc = tissue.scenario
     exit_ref = np.asarray(exit_point, dtype=float).copy()
     s_star = float(exit_ref[0])

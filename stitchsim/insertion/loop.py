@@ -210,6 +210,7 @@ class PathFollower:
             raise ValueError("the needle path has no cut pose")
 
     def grasp_offset(self, step, kind, creep_index, turn_rad):
+        """The jaws' offset of the step's pose, (2,) float, mm (zero without a grasp)."""
         if self.path.grasp is None:
             return np.zeros(2)
         return self.path.grasp.offsets_mm[self.path.pose_index(step, kind, creep_index)].copy()

@@ -41,16 +41,20 @@ class CommandedPose:
                                 else np.array(grasp_offset_mm, dtype=float).reshape(2))
 
     def target_theta_rad(self, step: int, turn_rad: float) -> None:
+        """None: no commanded angle."""
         return None  # every cut step turns the needle by the nominal step_rad
 
     def grasp_offset(self, step: int, kind: str, creep_index: int, turn_rad: float
                      ) -> np.ndarray:
+        """The commanded jaws' offset, (2,) float, mm, whatever the step."""
         return self.grasp_offset_mm.copy()
 
     def next_centre(self, context) -> np.ndarray:
+        """The commanded centre, (2,) float, mm, whatever the context."""
         return self.centre_mm.copy()
 
     def report(self) -> None:
+        """None: no plan report."""
         return None
 
 
@@ -81,14 +85,24 @@ class StepwiseInsertion:
 
     @property
     def done(self) -> bool:
+        """Whether the needle has exited (``result`` is set)."""
         return self.result is not None
 
     def advance(self) -> InsertionState | InsertionResult:
         """The next accepted cut or creep step's state, or the result after the exit step.
 
-        The driver is asked for the centre inside this call. Raises ``ConvergenceError``
-        (``InsertionEnded`` for a physical end such as the needle leaving the tissue) as
-        ``simulate`` does; after that, or after the exit, the insertion cannot go on."""
+        The driver is asked for the centre inside this call. After an error, or after the
+        exit, the insertion cannot go on.
+
+        Returns:
+            The ``InsertionState`` of the step, or the ``InsertionResult`` after the exit.
+
+        Raises:
+            InsertionEnded: a physical end, such as the needle leaving the tissue (as
+                ``simulate``).
+            ConvergenceError: a step failed (as ``simulate``).
+            RuntimeError: the insertion has already ended at the exit.
+        """
         if self.result is not None:
             raise RuntimeError("the insertion has already ended at the exit")
         with single_threaded_openblas():

@@ -46,28 +46,65 @@ _J = np.array([[0.0, -1.0], [1.0, 0.0]])  # rotation by +90 degrees
 
 
 def polar(angle: NDArray[np.float64] | float) -> np.ndarray:
-    """Unit vectors (cos a, sin a), shape (..., 2)."""
+    """Unit vectors (cos a, sin a).
+
+    Args:
+        angle: polar angles a, rad, a scalar or any shape.
+
+    Returns:
+        (..., 2) float, the shape of ``angle`` plus a last axis of 2.
+    """
     angle = np.asarray(angle, dtype=float)
     return np.stack([np.cos(angle), np.sin(angle)], axis=-1)
 
 
 def arc_point(centre: NDArray[np.float64], radius: float, angle: float) -> np.ndarray:
-    """Point of the needle circle at polar angle ``angle``."""
+    """Point of the needle circle at polar angle ``angle``.
+
+    Args:
+        centre: (2,) float, the needle centre O, mm.
+        radius: R, mm.
+        angle: polar angle about O, rad, CCW from +x.
+
+    Returns:
+        (2,) float, mm.
+    """
     return np.asarray(centre, dtype=float) + radius * polar(angle)
 
 
 def initial_tip_guess(previous_tip: NDArray[np.float64], theta_previous: float,
                       theta_new: float, radius: float) -> np.ndarray:
     """Starting point for the new tip (our reading of the paper's eq. 11): the previous tip
-    moved by IS = R |d theta| along the chord direction of the nominal circle."""
+    moved by IS = R |d theta| along the chord direction of the nominal circle.
+
+    Args:
+        previous_tip: (2,) float, the previous tip (reference), mm.
+        theta_previous: the previous angle, rad (the tip search passes the rotation
+            count).
+        theta_new: the new angle, rad (not equal to ``theta_previous``).
+        radius: R, mm.
+
+    Returns:
+        (2,) float, the guess (reference), mm.
+    """
     chord = polar(theta_new) - polar(theta_previous)
     step = radius * abs(theta_new - theta_previous)
     return np.asarray(previous_tip, dtype=float) + step * chord / np.linalg.norm(chord)
 
 
 def friction_magnitudes(track: NDArray[np.float64], friction_per_mm: float) -> np.ndarray:
-    """F_i (m,) along the track q_0 (entry) ... q_n (tip) (reference points, (m, 2) mm): the
-    trapezoidal rule for friction per mm of inserted length over the track's segments."""
+    """F_i along the track q_0 (entry) ... q_n (tip): the trapezoidal rule for friction per
+    mm of inserted length over the track's segments.
+
+    Args:
+        track: (m, 2) float, the track's reference points, mm.
+        friction_per_mm: friction per mm of inserted length, N/mm (the insertion passes it
+            per mm of thickness: N/mm per mm thickness).
+
+    Returns:
+        (m,) float F_i, N (per mm of thickness where ``friction_per_mm`` is); zeros for
+        fewer than 2 points.
+    """
     forces = np.zeros(len(track))
     if len(track) >= 2:
         half = 0.5 * friction_per_mm * np.linalg.norm(np.diff(track, axis=0), axis=1)
@@ -83,8 +120,19 @@ def tip_load_points(tip: NDArray[np.float64], radius_mm: float, width: float, he
     configuration, cut to the body. Radius 0 gives the point load at the tip itself.
 
     A point force in 2D has a singular (log) displacement field: resolved finely enough it
-    inverts the soft tissue next to the tip (seen here at h = 0.625 mm for 0.7 N over a
-    4 mm thick model). A bump of fixed physical size converges under refinement instead.
+    inverts the soft tissue next to the tip. A bump of fixed physical size converges under
+    refinement instead.
+
+    Args:
+        tip: (2,) float, the tip's reference point, mm.
+        radius_mm: the bump's radius, mm (<= 0: the point load at the tip).
+        width: W of the body, mm.
+        height: H of the body, mm.
+        per_radius: grid points per radius along each axis.
+
+    Returns:
+        (points, weights): (p, 2) float reference points, mm, and (p,) float weights,
+        dimensionless, summing to 1.
     """
     if radius_mm <= 0:
         return np.asarray(tip, dtype=float)[None, :], np.ones(1)
@@ -101,7 +149,11 @@ def tip_load_points(tip: NDArray[np.float64], radius_mm: float, width: float, he
 
 @dataclass
 class TrackState:
-    """The needle track at one state of the tissue (all arrays over the m track points)."""
+    """The needle track at one state of the tissue (all arrays over the m track points).
+
+    Each field's shape and unit is in the comment next to it (``normal``, ``tangent``, ``U``
+    and ``V`` are dimensionless; the dofs of ``U`` and ``V`` are 2 J + a, interleaved x, y
+    per free particle)."""
 
     deformed: np.ndarray  # x_i (m, 2) mm
     rho: np.ndarray  # |x_i - O| (m,) mm
@@ -114,10 +166,17 @@ class TrackState:
 def track_state(rows: sp.csr_matrix, reference: np.ndarray, d_free: np.ndarray,
                 centre: np.ndarray, coo: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
                 ) -> TrackState:
-    """Evaluate the track at free coefficients d_free (n_free, 2).
+    """Evaluate the track at free coefficients d_free.
 
-    rows : (m, n_free) shape-function rows of the track points on the free unknowns.
-    coo : rows' (row, col, data) triplets, if already at hand (``Track.coo``).
+    Args:
+        rows: (m, n_free) CSR shape-function rows of the track points on the free unknowns.
+        reference: (m, 2) float, the track points q_i (reference), mm.
+        d_free: (n_free, 2) float, free coefficients, mm.
+        centre: (2,) float, the needle centre O, mm.
+        coo: rows' (row, col, data) triplets, if already at hand (``Track.coo``).
+
+    Returns:
+        The ``TrackState``.
     """
     u = rows @ d_free
     x = reference + u

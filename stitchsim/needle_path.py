@@ -33,7 +33,16 @@ class GraspPath:
     of the needle path (same order as the needle poses). The jaws do not rotate.
 
     ``offsets_mm`` = centre_mm - reference_mm is the jaws' motion per pose; a grasp that
-    holds in place has zero offsets."""
+    holds in place has zero offsets.
+
+    Attributes:
+        reference_mm: (2,) float, the jaws' centre on the undeformed top surface, mm.
+        width_mm: the held stretch's width, mm.
+        centre_mm: (k, 2) float, the jaws' centre at each pose (deformed), mm.
+
+    Raises:
+        ValueError: a value that is not finite, or a width that is not positive.
+    """
 
     reference_mm: np.ndarray  # (2,) jaws' centre on the undeformed top surface
     width_mm: float
@@ -55,18 +64,34 @@ class GraspPath:
         return self.centre_mm - self.reference_mm
 
     def to_dict(self) -> dict[str, Any]:
+        """The grasp path as JSON values (arrays as lists)."""
         return {"reference_mm": self.reference_mm.tolist(), "width_mm": self.width_mm,
                 "centre_mm": self.centre_mm.tolist()}
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> GraspPath:
+        """The grasp path of ``to_dict``'s values."""
         return cls(np.array(data["reference_mm"], dtype=float), float(data["width_mm"]),
                    np.array(data["centre_mm"], dtype=float))
 
 
 @dataclass(frozen=True)
 class NeedlePath:
-    """Needle poses in execution order: ``centre_mm`` (k, 2), ``theta_rad`` (k,), ``kind``."""
+    """Needle poses in execution order.
+
+    Attributes:
+        centre_mm: (k, 2) float, the needle centre O per pose, mm.
+        theta_rad: (k,) float, the needle angle per pose (the tip's polar angle about O,
+            CCW from +x), rad.
+        kind: one of ``POSE_KINDS`` per pose.
+        step_rad: the rotation per cut step the plan was made with, rad, for steps beyond
+            the path.
+        grasp: the grasper's poses (counter-traction), one per needle pose; None: no grasp.
+
+    Raises:
+        ValueError: the arrays differ in length, a value is not finite, a kind is unknown,
+            or the grasp path has another number of poses.
+    """
 
     centre_mm: np.ndarray
     theta_rad: np.ndarray
@@ -94,7 +119,14 @@ class NeedlePath:
         return len(self.kind)
 
     def poses(self, kind: str) -> tuple[np.ndarray, np.ndarray]:
-        """(centres (c, 2), angles (c,)) of the poses of ``kind``, in order."""
+        """The poses of one kind, in order.
+
+        Args:
+            kind: one of ``POSE_KINDS``.
+
+        Returns:
+            (centres, (c, 2) float, mm; angles, (c,) float, rad).
+        """
         mask = np.array([k == kind for k in self.kind], dtype=bool).reshape(-1)
         return self.centre_mm[mask], self.theta_rad[mask]
 
@@ -102,7 +134,18 @@ class NeedlePath:
         """The pose (index into the path) for insertion step ``step`` of ``kind``: the exit
         pose; the ``creep_index``-th creep pose (beyond them the last); else cut pose
         ``step`` (beyond them the last). A path without creep or exit poses answers with
-        its cut poses."""
+        its cut poses.
+
+        Args:
+            step: the insertion step, 1, 2, ... (cut pose ``step`` is index step - 1 among
+                the cut poses).
+            kind: "cut", "creep" or "exit".
+            creep_index: creep steps: 1, 2, ... (index creep_index - 1 among the creep
+                poses, so 0 gives the last).
+
+        Returns:
+            The pose's index into the path.
+        """
         if kind == "exit" and self.exit_pose is not None:
             return len(self) - 1
         creep = np.flatnonzero([k == "creep" for k in self.kind])
@@ -113,18 +156,21 @@ class NeedlePath:
 
     @property
     def exit_pose(self) -> tuple[np.ndarray, float] | None:
-        """(centre, angle) of the exit pose, or None if the path has none."""
+        """(centre, (2,) float, mm; angle, rad) of the exit pose, or None if the path has
+        none."""
         if self.kind and self.kind[-1] == "exit":
             return self.centre_mm[-1], float(self.theta_rad[-1])
         return None
 
     def to_dict(self) -> dict[str, Any]:
+        """The path as JSON values (arrays as lists)."""
         return {"centre_mm": self.centre_mm.tolist(), "theta_rad": self.theta_rad.tolist(),
                 "kind": list(self.kind), "step_rad": self.step_rad,
                 "grasp": None if self.grasp is None else self.grasp.to_dict()}
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> NeedlePath:
+        """The path of ``to_dict``'s values."""
         return cls(np.array(data["centre_mm"], dtype=float),
                    np.array(data["theta_rad"], dtype=float), tuple(data["kind"]),
                    float(data["step_rad"]),

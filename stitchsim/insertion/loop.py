@@ -110,11 +110,17 @@ class PlanRun(Protocol):
 
 
 class Planner(Protocol):
-    """A reusable planner: ``start`` gives a fresh run, so two runs never differ."""
+    """A reusable planner: ``start`` gives a fresh run, so two runs never differ.
+
+    Attributes:
+        name: the planner's name in the result (``InsertionResult.plan``).
+    """
 
     name: str
 
-    def start(self, scenario: Scenario) -> PlanRun: ...
+    def start(self, scenario: Scenario) -> PlanRun:
+        """A fresh run of the planner on ``scenario``."""
+        ...
 
 
 class _Driver(Protocol):
@@ -228,6 +234,7 @@ class PathFollower:
                                                         context.creep_index)].copy()
 
     def report(self):
+        """None: no plan report."""
         return None
 
 

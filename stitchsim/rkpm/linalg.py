@@ -191,7 +191,8 @@ class PardisoCall:
             phase: 12 analyse and factor, 22 factor, 33 solve.
             values: (nnz,) the CSR values PARDISO reads (float64, or float32 in single
                 precision).
-            ia, ja: (n + 1,), (nnz,) int32 1-based CSR row pointers and column indices.
+            ia: (n + 1,) int32 1-based CSR row pointers.
+            ja: (nnz,) int32 1-based CSR column indices.
             b: (n, m) right-hand sides.
 
         Returns:

@@ -318,7 +318,7 @@ class SparseSolver:
             self._upper.data = matrix.data[self._upper_index]
         if not same or self._one_based is None:
             # PARDISO's 1-based index arrays, made once per pattern (pypardiso's own call
-            # makes them at every call: two 1 MB copies, 6 of the 9 ms of a solve here)
+            # makes them at every call, most of a small solve's time)
             self._one_based = (self._upper.indptr.astype(np.int32) + 1,
                                self._upper.indices.astype(np.int32) + 1)
         # the values PARDISO reads, in the factors' precision (converted once per factorisation)

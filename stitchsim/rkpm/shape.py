@@ -102,9 +102,7 @@ class RKShapeFunctions:
         if self._dilation_groups:
             # each dilation group's tree against a tree of the points at the group's
             # radius, as (i, j) arrays: no Python lists, and no pairs beyond a particle's
-            # own support radius. For 1 / 61 / 256 points 0.20 / 0.36 / 0.87 ms, against
-            # 0.25 / 1.15 / 3.5 ms for the particle trees' ball query per point; for the
-            # integration points 2x faster than each particle's ball query.
+            # own support radius (faster than a ball query per point)
             point_tree = cKDTree(points)
             point_parts, particle_parts = [], []
             for a, members, tree in self._dilation_groups:

@@ -18,6 +18,7 @@ from stitchsim.cli.common import (
     format_ends_header,
 )
 from stitchsim.errors import InputError
+from stitchsim.package_data import SCENARIOS_DIR
 
 
 # ------------------------------------------------------------------ calibrate
@@ -60,8 +61,9 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 def _setup_table1(p: argparse.ArgumentParser) -> None:
     from stitchsim.studies.convergence import REFINEMENTS
 
-    p.add_argument("--scenarios", default="scenarios", metavar="DIR",
-                   help="folder with block_10x10.toml ... block_3x10.toml (default scenarios)")
+    p.add_argument("--scenarios", default=str(SCENARIOS_DIR), metavar="DIR",
+                   help="folder with block_10x10.toml ... block_3x10.toml (default: the paper's, "
+                        "shipped with stitchsim)")
     p.add_argument("--json", metavar="OUT.json")
     p.add_argument("--markdown", metavar="OUT.md")
     p.add_argument("--verdicts", metavar="VERDICT.json", default=None,
@@ -179,8 +181,9 @@ def _stderr(bars: _Bars, line: str) -> None:
 
 # --------------------------------------------------------------------- table2
 def _setup_table2(p: argparse.ArgumentParser) -> None:
-    p.add_argument("scenario", nargs="?", default="scenarios/block_10x10.toml",
-                   help="nominal scenario (default scenarios/block_10x10.toml)")
+    p.add_argument("scenario", nargs="?", default=str(SCENARIOS_DIR / "block_10x10.toml"),
+                   help="nominal scenario (default: the paper's block_10x10.toml, shipped "
+                        "with stitchsim)")
     p.add_argument("--errors", default="0.3,0.45,0.6,0.8",
                    help="stiffness errors s of the true tissue, comma-separated (each > -1)")
     p.add_argument("--json", metavar="OUT.json")
@@ -282,8 +285,9 @@ def cmd_robustness(args: argparse.Namespace) -> int:
 def _setup_centre_verdict(p: argparse.ArgumentParser) -> None:
     from stitchsim.studies.verdict import VERDICT_FILE
 
-    p.add_argument("--scenarios", default="scenarios", metavar="DIR",
-                   help="folder with block_10x10.toml ... block_3x10.toml (default scenarios)")
+    p.add_argument("--scenarios", default=str(SCENARIOS_DIR), metavar="DIR",
+                   help="folder with block_10x10.toml ... block_3x10.toml (default: the paper's, "
+                        "shipped with stitchsim)")
     p.add_argument("--write", metavar="OUT.json", default=str(VERDICT_FILE),
                    help="where to store the verdicts (default docs/centre_only_verdict.json"
                         ", which Table 1 reads)")
@@ -394,7 +398,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 # ----------------------------------------------------------------------- demo
 def _setup_demo(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--scenarios", default="scenarios", metavar="DIR")
+    p.add_argument("--scenarios", default=str(SCENARIOS_DIR), metavar="DIR",
+                   help="folder with block_10x10.toml ... block_3x10.toml (default: the paper's, "
+                        "shipped with stitchsim)")
     p.add_argument("--out", default="renders", metavar="DIR",
                    help="folder for the videos and tables, created if missing "
                         "(default renders)")

@@ -21,6 +21,9 @@ Layout (defaults in brackets; ``width_mm`` and ``height_mm`` are required)::
     mu_MPa = 0.147688                    # [paper] Lamé mu
     spacing_mm = 2.5                     # [2.5] particle spacing h away from the needle
     needle_spacing_mm = 0.625            # [0.625] spacing around the bite (h / 2^k)
+    track_spacing_mm = 0.625             # [0.625] spacing along the needle's path, but
+                                         # within 3 mm of the entry (needle_spacing_mm /
+                                         # 2^k; at or above it: no finer zone)
     dilation_factor = 1.5                # [DEFAULT_DILATION_FACTOR] kernel a = c h
     material = "svk"                     # ["svk"] Saint Venant-Kirchhoff (the paper's) |
                                          # neo-hookean (same moduli, stable in compression)
@@ -154,6 +157,9 @@ class TissueSpec:
     mu_MPa: float = setting(PAPER_MU_MPA, ge=MIN_MODULUS_MPA, le=MAX_MODULUS_MPA)
     spacing_mm: float = setting(2.5, ge=MIN_LENGTH_MM, le=MAX_BLOCK_MM)
     needle_spacing_mm: float = setting(0.625, ge=MIN_LENGTH_MM, le=MAX_BLOCK_MM)
+    #: spacing along the needle's path but for the entry's neighbourhood (``track_zones``);
+    #: at or above needle_spacing_mm: no finer zone
+    track_spacing_mm: float = setting(0.625, ge=MIN_LENGTH_MM, le=MAX_BLOCK_MM)
     dilation_factor: float = setting(DEFAULT_DILATION_FACTOR, gt=1.0, le=4.0)
     material: str = setting("svk", choices=MATERIALS)
     clamped_edge: str = setting("right", choices=("left", "right", "bottom"))
@@ -309,6 +315,8 @@ PHYSICS_SECTIONS = ("tissue", "needle", "bite", "solver", "grasp")
 
 def _physics(s: Scenario) -> dict[str, Any]:
     data = s.to_dict()
+    if track_levels(s.tissue) == 0:  # no track zone: its spacing changes nothing
+        data["tissue"].pop("track_spacing_mm", None)
     return {k: data.get(k) for k in PHYSICS_SECTIONS}
 
 
@@ -394,6 +402,45 @@ def needle_zones(scenario: Scenario) -> list[tuple[float, float, float, float]]:
         grow = NEEDLE_ZONE_MARGIN_MM + sum(2 * t.spacing_mm / 2 ** (j - 1)
                                            for j in range(level + 1, levels + 1))
         zones.append((cx - r - grow, cx + r + grow, H - r - grow, H))
+    return zones + track_zones(scenario)
+
+
+#: The track zones stop this far (mm) short of the entry, on its side of the needle
+#: zone: refined there, the rigid needle's end pressed sideways into the free surface
+#: leaves SVK without an equilibrium at the first steps (docs/convergence.md).
+TRACK_ZONE_ENTRY_CLEARANCE_MM = 3.0
+
+
+def track_levels(tissue: TissueSpec) -> int:
+    """Refinement levels of the track zones: log2(needle_spacing_mm / track_spacing_mm),
+    0 where track_spacing_mm >= needle_spacing_mm."""
+    ratio = tissue.needle_spacing_mm / tissue.track_spacing_mm
+    return int(round(math.log2(ratio))) if ratio > 1 else 0
+
+
+def track_zones(scenario: Scenario) -> list[tuple[float, float, float, float]]:
+    """The refinement rectangles finer than the needle zone, coarse to fine (mm): level k,
+    at needle_spacing_mm / 2^k, lies inside the finest needle zone (the needle circle's
+    lower half plus ``NEEDLE_ZONE_MARGIN_MM``) two of its coarser neighbour's spacings in
+    from each side it shares, and stops ``TRACK_ZONE_ENTRY_CLEARANCE_MM`` short of the
+    entry (each finer level two spacings further), so the spacing halves at most once
+    across any edge. None where ``track_levels`` is 0."""
+    t, r = scenario.tissue, scenario.needle.radius_mm
+    cx, H = scenario.bite.centre_x_mm, t.height_mm
+    entry_x = scenario.entry_point_mm[0]
+    entry_side = 1.0 if entry_x > cx else -1.0
+    outer = cx - entry_side * (r + NEEDLE_ZONE_MARGIN_MM)  # the exit's side
+    inner = entry_x - entry_side * TRACK_ZONE_ENTRY_CLEARANCE_MM  # short of the entry
+    y0 = H - r - NEEDLE_ZONE_MARGIN_MM
+    zones = []
+    for level in range(1, track_levels(t) + 1):
+        coarser = t.needle_spacing_mm / 2 ** (level - 1)
+        outer += entry_side * 2 * coarser
+        y0 += 2 * coarser
+        if level > 1:
+            inner -= entry_side * 2 * coarser
+        x0, x1 = sorted((outer, inner))
+        zones.append((x0, x1, y0, H))
     return zones
 
 
@@ -449,6 +496,24 @@ def validate(s: Scenario, source: str) -> None:
         raise InputError(source, "tissue.needle_spacing_mm",
                          "must be tissue.spacing_mm divided by a power of 2 (1, 2, 4, ...), "
                          f"got {t.needle_spacing_mm} with spacing_mm = {t.spacing_mm}")
+    if t.track_spacing_mm < t.needle_spacing_mm:
+        track_ratio = t.needle_spacing_mm / t.track_spacing_mm
+        track = round(math.log2(track_ratio))
+        if abs(track_ratio - 2**track) > 1e-9 * track_ratio:
+            raise InputError(source, "tissue.track_spacing_mm",
+                             "must be tissue.needle_spacing_mm divided by a power of 2 "
+                             f"(1, 2, 4, ...), got {t.track_spacing_mm} with "
+                             f"needle_spacing_mm = {t.needle_spacing_mm}")
+        if levels + track > MAX_REFINEMENT_LEVELS:
+            raise InputError(source, "tissue.track_spacing_mm",
+                             f"must be at least tissue.spacing_mm / 2^{MAX_REFINEMENT_LEVELS}"
+                             f", got {t.track_spacing_mm} with spacing_mm = {t.spacing_mm}")
+        x0, x1, y0, _ = track_zones(s)[-1]
+        if x1 - x0 < 4 * t.track_spacing_mm or t.height_mm - y0 < 4 * t.track_spacing_mm:
+            raise InputError(source, "tissue.track_spacing_mm",
+                             f"leaves its finest zone narrower than 4 spacings "
+                             f"({t.track_spacing_mm} mm) around the needle of radius "
+                             f"{n.radius_mm} mm")
     segment = n.radius_mm * n.step_rad
     if t.needle_spacing_mm > 1.5 * segment:
         raise InputError(source, "tissue.needle_spacing_mm",

@@ -136,6 +136,12 @@ def test_refined_halves_exactly_the_named_lengths(block):
     zone = refined(block, 1, "needle-zone")
     assert zone.tissue.spacing_mm == block.tissue.spacing_mm
     assert zone.tissue.needle_spacing_mm == block.tissue.needle_spacing_mm / 2
+    track = refined(block, 2, "track")
+    assert track.tissue.track_spacing_mm == block.tissue.track_spacing_mm / 4
+    assert (track.tissue.spacing_mm, track.tissue.needle_spacing_mm, track.needle.step_rad
+            ) == (block.tissue.spacing_mm, block.tissue.needle_spacing_mm,
+                  block.needle.step_rad)
+    assert two.tissue.track_spacing_mm == block.tissue.track_spacing_mm / 4
     with pytest.raises(InputError, match="refine"):
         refined(block, 1, "everything")
 
@@ -196,6 +202,20 @@ def test_the_paper_objects_converge_under_background_refinement(name):
                               refine="background")
     assert study.converged, study.verdict()
     assert study.default_error_mm <= resolution_tolerance_mm(study.levels[1].exit_error_mm)
+
+
+@pytest.mark.slow
+def test_the_exit_converges_under_track_refinement():
+    """The needle zone but for 3 mm before the entry at 0.625 / 0.3125 / 0.15625 mm: the
+    differences shrink (monotone, order >= 1) and the last is within the tolerance."""
+    from stitchsim.studies.convergence import convergence_study
+
+    study = convergence_study(load_scenario("scenarios/block_10x10.toml"), 3, refine="track")
+    assert study.converged, study.verdict()
+    values = [lv.exit_error_mm for lv in study.levels]
+    assert [lv.track_spacing_mm for lv in study.levels] == [0.625, 0.3125, 0.15625]
+    assert study.order is not None and study.order >= 1.0, values
+    assert abs(values[2] - values[1]) <= resolution_tolerance_mm(values[2])
 
 
 @pytest.mark.slow

@@ -19,11 +19,14 @@ from .conftest import LAM, MU
 SCENARIOS = Path(__file__).parents[1] / "scenarios"
 
 
-def _graded_model(name: str, halved: bool = False) -> RKPMModel:
+def _graded_model(name: str, halved: bool = False, track_spacing_mm: float | None = None
+                  ) -> RKPMModel:
     s = load_scenario(SCENARIOS / f"{name}.toml")
     if halved:
         s = s.with_values(**{"tissue.spacing_mm": s.tissue.spacing_mm / 2,
                              "tissue.needle_spacing_mm": s.tissue.needle_spacing_mm / 2})
+    if track_spacing_mm is not None:  # the track zones of ``converge --refine track``
+        s = s.with_values(**{"tissue.track_spacing_mm": track_spacing_mm})
     return build_tissue(s)
 
 
@@ -44,10 +47,12 @@ def _points_at_transitions(model: RKPMModel, rng, n: int) -> np.ndarray:
     return chosen[:n]
 
 
-@pytest.mark.parametrize("name,halved", [("block_10x10", False), ("block_3x10", False),
-                                         ("block_5x10", True)])
-def test_linear_reproduction_on_graded_models(name, halved, rng):
-    model = _graded_model(name, halved)
+@pytest.mark.parametrize("name,halved,track", [("block_10x10", False, None),
+                                               ("block_3x10", False, None),
+                                               ("block_5x10", True, None),
+                                               ("block_10x10", False, 0.15625)])
+def test_linear_reproduction_on_graded_models(name, halved, track, rng):
+    model = _graded_model(name, halved, track)
     shape = model.discretization.shape
     assert len(np.unique(shape.dilation)) >= 2  # the model is graded (3x10: 1.25 -> 0.625)
     X = shape.particles

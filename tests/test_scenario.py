@@ -143,12 +143,71 @@ def test_particle_estimate_is_the_count_of_the_built_particles():
     cases += [base.with_values(**{"tissue.width_mm": 97.3, "tissue.height_mm": 41.9,
                                   "bite.centre_x_mm": 31.0}),
               base.with_values(**{"needle.preset": "CT-1", "tissue.spacing_mm": 5.0}),
-              base.with_values(**{"tissue.needle_spacing_mm": 0.3125})]
+              base.with_values(**{"tissue.needle_spacing_mm": 0.3125}),
+              base.with_values(**{"tissue.track_spacing_mm": 0.15625})]
     for s in cases:
         t = s.tissue
         particles, _ = graded_particles(t.width_mm, t.height_mm, t.spacing_mm, needle_zones(s))
         assert estimated_particle_count(s) == len(particles) <= MAX_PARTICLES
     assert graded_particle_count(1e300, 1.0, 1e-300, []) == float("inf")
+
+
+@pytest.mark.parametrize("direction", ["clockwise", "counterclockwise"])
+def test_track_zones_cover_the_path_but_the_entry(direction):
+    """The track zones (``tissue.track_spacing_mm`` below the needle zone's spacing) lie
+    inside the finest needle zone, each finer one inside the one before by two of that
+    one's spacings, cover the desired exit and the needle circle's lowest point, and stop
+    TRACK_ZONE_ENTRY_CLEARANCE_MM short of the entry."""
+    from stitchsim.scenario import (
+        TRACK_ZONE_ENTRY_CLEARANCE_MM,
+        needle_zones,
+        physics_digest,
+        track_levels,
+        track_zones,
+    )
+
+    base = load_scenario(ROOT / "scenarios" / "block_10x10.toml").with_values(
+        **{"bite.direction": direction})
+    assert track_zones(base) == [] and track_levels(base.tissue) == 0
+    s = base.with_values(**{"tissue.track_spacing_mm": 0.15625})
+    zones = track_zones(s)
+    assert len(zones) == track_levels(s.tissue) == 2
+    assert needle_zones(s) == needle_zones(base) + zones
+    entry_x, exit_x = s.entry_point_mm[0], s.desired_exit_mm[0]
+    bottom = s.tissue.height_mm - s.needle.radius_mm
+    outer = needle_zones(base)[-1]
+    clearance = TRACK_ZONE_ENTRY_CLEARANCE_MM
+    for (x0, x1, y0, y1), (u0, u1, v0, _), gap in zip(zones, [outer, zones[0]],
+                                                       [1.25, 0.625], strict=True):
+        assert y1 == s.tissue.height_mm and y0 == pytest.approx(v0 + gap) and y0 < bottom
+        assert x0 < exit_x < x1
+        if entry_x > exit_x:
+            assert x0 == pytest.approx(u0 + gap) and x1 <= entry_x - clearance + 1e-9
+        else:
+            assert x1 == pytest.approx(u1 - gap) and x0 >= entry_x + clearance - 1e-9
+    # without a track zone its spacing is not part of the physics (stored verdicts hold)
+    assert physics_digest(base) == physics_digest(
+        base.with_values(**{"tissue.track_spacing_mm": 1.25}))
+    assert physics_digest(s) != physics_digest(base)
+
+
+SMALL_NEEDLE = """
+[needle]
+radius_mm = 1.0
+step_rad = 0.5
+wire_diameter_mm = 0.2
+cutting_radius_mm = 0.2
+breakthrough_mm = 0.1
+"""
+
+
+@pytest.mark.parametrize("spacing,needle,problem", [
+    (0.2, "", "power of 2"),
+    (0.3125, SMALL_NEEDLE, "narrower than 4 spacings")])
+def test_a_track_spacing_that_grades_nothing_is_refused(tmp_path, spacing, needle, problem):
+    text = VALID.replace("[tissue]", f"[tissue]\ntrack_spacing_mm = {spacing!r}") + needle
+    message = one_line_error(write(tmp_path, text))
+    assert "tissue.track_spacing_mm" in message and problem in message, message
 
 
 # ------------------------------------------------------------------ files it names

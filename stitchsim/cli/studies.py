@@ -126,8 +126,9 @@ def _setup_converge(p: argparse.ArgumentParser) -> None:
                         "step halved again (default 3)")
     p.add_argument("--plan", default="none", choices=PLANS, help="path planner (default none)")
     p.add_argument("--refine", default="all", choices=REFINEMENTS,
-                   help="what each level halves: all (both spacings and the step, default), "
-                        "spacings, background or needle-zone")
+                   help="what each level halves: all (the spacings and the step, default), "
+                        "spacings, background, needle-zone or track (the needle zone but for "
+                        "3 mm before the entry)")
     p.add_argument("--json", metavar="OUT.json", help="write the study as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress")
 
@@ -150,14 +151,14 @@ def cmd_converge(args: argparse.Namespace) -> int:
     bars.close()
     print(f"{scenario.name} [{args.plan}]: exit error (mm) per resolution (halving: "
           f"{args.refine})")
-    print(f"  {'level':>5}  {'spacing':>8}  {'needle':>7}  {'step':>6}  {'particles':>9}  "
-          f"{'exit error':>10}  {'depth':>6}  {'time':>7}")
+    print(f"  {'level':>5}  {'spacing':>8}  {'needle':>7}  {'track':>7}  {'step':>6}  "
+          f"{'particles':>9}  {'exit error':>10}  {'depth':>6}  {'time':>7}")
     for lv in study.levels:
         value = "failed" if lv.exit_error_mm is None else f"{lv.exit_error_mm:.4f}"
         depth = "" if lv.track_depth_mm is None else f"{lv.track_depth_mm:.2f}"
         print(f"  {lv.level:>5}  {lv.spacing_mm:>8.4g}  {lv.needle_spacing_mm:>7.4g}  "
-              f"{lv.step_rad:>6.4g}  {lv.particles:>9}  {value:>10}  {depth:>6}  "
-              f"{lv.wall_time_s:>6.1f}s")
+              f"{lv.track_spacing_mm:>7.4g}  {lv.step_rad:>6.4g}  {lv.particles:>9}  "
+              f"{value:>10}  {depth:>6}  {lv.wall_time_s:>6.1f}s")
     if study.order is not None:
         print(f"  observed order {study.order:.2f}, Richardson estimate "
               f"{study.estimate_mm:.4f} mm")
@@ -166,7 +167,8 @@ def cmd_converge(args: argparse.Namespace) -> int:
     if study.plan_on_finer_mm is not None:
         finer = study.levels[1]
         print(f"  the level-0 plan executed on the model at spacing {finer.spacing_mm:g} / "
-              f"{finer.needle_spacing_mm:g} mm: {study.plan_on_finer_mm:.4f} mm")
+              f"{finer.needle_spacing_mm:g} / {finer.track_spacing_mm:g} mm: "
+              f"{study.plan_on_finer_mm:.4f} mm")
     print(study.verdict())
     if args.json:
         write_json(args.json, study.to_dict())

@@ -1,8 +1,9 @@
 """Discretisation error of the exit error: the same run at successively halved resolution.
 
 Level k of a scenario halves, k times, the background particle spacing h, the needle
-zone's spacing h_n and the insertion step theta (each insertion step IS = R theta is a
-track point, so the track's point spacing refines with the particles). With e_k the exit
+zone's spacing h_n (with the track zones' h_t) and the insertion step theta (each
+insertion step IS = R theta is a track point, so the track's point spacing refines with
+the particles). With e_k the exit
 error (mm) at level k and a refinement ratio of 2,
 
     observed order   p = log2(|e_{k-2} - e_{k-1}| / |e_{k-1} - e_k|)
@@ -57,11 +58,15 @@ def resolution_tolerance_mm(exit_error_mm: float) -> float:
 
 
 #: What a level halves (``refined``): the resolution's three lengths, or some of them.
+#: ``track``: the track zones (``scenario.track_zones``), the needle zone but for the
+#: entry's neighbourhood, which refined has no equilibrium (docs/convergence.md).
 REFINEMENTS: dict[str, tuple[str, ...]] = {
-    "all": ("tissue.spacing_mm", "tissue.needle_spacing_mm", "needle.step_rad"),
-    "spacings": ("tissue.spacing_mm", "tissue.needle_spacing_mm"),
+    "all": ("tissue.spacing_mm", "tissue.needle_spacing_mm", "tissue.track_spacing_mm",
+            "needle.step_rad"),
+    "spacings": ("tissue.spacing_mm", "tissue.needle_spacing_mm", "tissue.track_spacing_mm"),
     "background": ("tissue.spacing_mm",),
-    "needle-zone": ("tissue.needle_spacing_mm",),
+    "needle-zone": ("tissue.needle_spacing_mm", "tissue.track_spacing_mm"),
+    "track": ("tissue.track_spacing_mm",),
 }
 
 
@@ -97,6 +102,8 @@ class ConvergenceLevel:
     failure: str | None = None
     #: the smallest det F over the integration's sub-cells and steps (``TissueLoad``)
     min_subcell_jacobian: float | None = None
+    #: the track zones' spacing (mm; ``needle_spacing_mm`` where there are none)
+    track_spacing_mm: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -235,8 +242,9 @@ def convergence_study(scenario: Scenario, levels: int = 3, plan: str = "none",
     for level in range(levels):
         s = refined(scenario, level, refine)
         t = s.tissue
+        track = min(t.track_spacing_mm, t.needle_spacing_mm)
         label = (f"level {level} of 0-{levels - 1}: spacing {t.spacing_mm:g} / "
-                 f"{t.needle_spacing_mm:g} mm, step {s.needle.step_rad:g} rad")
+                 f"{t.needle_spacing_mm:g} / {track:g} mm, step {s.needle.step_rad:g} rad")
         started = time.perf_counter()
         particles = int(estimated_particle_count(s))
         try:
@@ -244,13 +252,15 @@ def convergence_study(scenario: Scenario, levels: int = 3, plan: str = "none",
         except ConvergenceError as exc:
             runs.append(ConvergenceLevel(level, t.spacing_mm, t.needle_spacing_mm,
                                          s.needle.step_rad, particles, None, None,
-                                         time.perf_counter() - started, str(exc)))
+                                         time.perf_counter() - started, str(exc),
+                                         track_spacing_mm=track))
         else:
             runs.append(ConvergenceLevel(level, t.spacing_mm, t.needle_spacing_mm,
                                          s.needle.step_rad, particles, result.exit_error_mm,
                                          result.track_depth_mm, result.wall_time_s,
                                          min_subcell_jacobian=None if result.tissue_load is None
-                                         else result.tissue_load.min_subcell_jacobian))
+                                         else result.tissue_load.min_subcell_jacobian,
+                                         track_spacing_mm=track))
         if log:
             lv = runs[-1]
             what = (f"exit error {lv.exit_error_mm:.4f} mm, track depth "
@@ -261,8 +271,10 @@ def convergence_study(scenario: Scenario, levels: int = 3, plan: str = "none",
     if plan in ("open-loop", "iterative") and runs[0].failure is None:
         # the plan's poses are per insertion step: the finer model keeps the step
         finer = refined(scenario, 1, "spacings" if refine == "all" else refine)
-        label = (f"the level-0 plan executed on the model at spacing "
-                 f"{finer.tissue.spacing_mm:g} / {finer.tissue.needle_spacing_mm:g} mm")
+        ft = finer.tissue
+        label = (f"the level-0 plan executed on the model at spacing {ft.spacing_mm:g} / "
+                 f"{ft.needle_spacing_mm:g} / {min(ft.track_spacing_mm, ft.needle_spacing_mm):g}"
+                 " mm")
         try:
             transfer = run_plan(scenario, plan, true_tissue=finer,
                                 progress=progress(label) if progress else None).exit_error_mm

@@ -87,11 +87,13 @@ TABLE_GEOMS = ("table", "table_leg_0", "table_leg_1", "table_leg_2", "table_leg_
 MAX_USER_GEOMS = 2000
 """Room in the scene for decorations beyond the model's own geoms."""
 
-MARKER_KEY = "green: entry  x: desired exit  red: exit  orange: track  line: undeformed"
-MEDIUM_KEY = "green entry  x desired exit  red exit  orange track"
+MARKER_KEY = "green: entry  x: desired exit  red: exit  line: undeformed"
+MEDIUM_KEY = "green entry  x desired exit  red exit"
 SHORT_KEY = "green entry  x desired  red exit"
 KEYS = (MARKER_KEY, MEDIUM_KEY, SHORT_KEY)
-"""The marker keys, longest first: the strip shows the longest that fits."""
+"""The marker keys, longest first: the strip shows the longest that fits. The track (orange)
+is not in them: it lies on the needle's arc, behind the wire, and shows only where the
+needle has left it."""
 
 
 @dataclass(frozen=True)

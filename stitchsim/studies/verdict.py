@@ -30,9 +30,10 @@ from stitchsim.scenario import Scenario, physics_digest
 VERDICT_FILE = Path(__file__).resolve().parents[2] / "docs" / "centre_only_verdict.json"
 #: Insertions the optimiser may use per object.
 VERDICT_INSERTIONS = 24
-#: Bumped whenever a change moves the model's numbers (a stored verdict of an older
-#: revision is refused): 2 = the consistent RK basis, thickness 4.5808 mm, eq. 10's root
-#: never the starting guess.
+#: Bumped whenever a change of the code moves the model's numbers (a stored verdict of an
+#: older revision is refused; a change of a scenario field, its default included, changes
+#: ``physics_digest`` instead): 2 = the consistent RK basis, eq. 10's root never the
+#: starting guess.
 MODEL_REVISION = 2
 
 

@@ -44,7 +44,23 @@ Log = Callable[[str], None]
 
 @dataclass
 class Outcome:
-    """One strategy tried: what it reached and at what cost."""
+    """One strategy tried: what it reached and at what cost.
+
+    Attributes:
+        strategy: the strategy's name in words ("centre only, aim rule", "grasp at ...").
+        exit_error_mm: the insertion's exit error, mm; None: the strategy failed
+            (``note`` says why).
+        insertions: insertions the strategy ran.
+        meets_tolerance: the exit error is within the tolerance (and, with a grasp, the
+            peak grasp force within its limit).
+        grasp: the counter-traction grasp; None: centre motion only.
+        grasp_force_N: the peak grasp force (magnitude, whole object), N; None without a
+            grasp.
+        note: why it failed, or what limits it (over the force limit, why the optimiser
+            stopped); "" if nothing.
+        result: the insertion; None if the strategy failed.
+        optimisation: the whole-stitch optimiser's result; None if it was not run.
+    """
 
     strategy: str
     exit_error_mm: float | None  # None: the strategy failed (``note`` says why)
@@ -67,6 +83,8 @@ class Outcome:
         return self.end_reason or None
 
     def to_dict(self) -> dict[str, Any]:
+        """The outcome as JSON-ready data (lengths mm, forces N), with its tissue load
+        and, if run, the optimiser's result."""
         out: dict[str, Any] = {
             "strategy": self.strategy, "exit_error_mm": self.exit_error_mm,
             "insertions": self.insertions, "meets_tolerance": self.meets_tolerance,
@@ -95,7 +113,14 @@ class Outcome:
 @dataclass
 class StitchPlan:
     """The chosen plan (``result``: its insertion, ``result.path`` the needle and grasp
-    poses) and every strategy tried."""
+    poses) and every strategy tried.
+
+    Attributes:
+        scenario: the stitch planned.
+        tol_mm: the exit error to reach, mm.
+        chosen: the chosen outcome (the first that met the tolerance, else the best).
+        tried: every outcome tried, in order.
+    """
 
     scenario: Scenario
     tol_mm: float
@@ -106,20 +131,24 @@ class StitchPlan:
 
     @property
     def met(self) -> bool:
+        """True if the chosen outcome meets the tolerance."""
         return self.chosen.meets_tolerance
 
     @property
     def insertions(self) -> int:
+        """Insertions run over all strategies tried."""
         return sum(o.insertions for o in self.tried)
 
     @property
     def centre_only_best_mm(self) -> float | None:
+        """The smallest exit error of the centre-only outcomes, mm (None: none ran)."""
         errors = [o.exit_error_mm for o in self.tried
                   if o.grasp is None and o.exit_error_mm is not None]
         return min(errors) if errors else None
 
     @property
     def reason(self) -> str:
+        """Why the chosen outcome was chosen, in words."""
         if self.met:
             return f"{self.chosen.strategy} meets {self.tol_mm} mm"
         c = self.chosen
@@ -160,7 +189,18 @@ class StitchPlan:
 def grasp_candidates(scenario: Scenario, width_mm: float = DEFAULT_JAW_WIDTH_MM,
                      gaps_mm: tuple[float, ...] = GRASP_CLEARANCES_MM) -> list[GraspSpec]:
     """Hold-in-place grasps just outside the desired exit point, ``gaps_mm`` from it,
-    nearest first (those whose jaws fit on the top edge)."""
+    nearest first (those whose jaws fit on the top edge).
+
+    Args:
+        scenario: the stitch; its desired exit point and turn sign place the candidates.
+        width_mm: the jaws' width, mm.
+        gaps_mm: the gaps between the desired exit point and the jaws' near edge, mm
+            (each at least ``GRASP_BITE_CLEARANCE_MM``).
+
+    Returns:
+        One ``GraspSpec`` per gap whose jaws lie within the top edge, in the order of
+        ``gaps_mm``; positions (the jaws' centre, x on the top edge) in mm.
+    """
     exit_x = scenario.desired_exit_mm[0]
     outward = scenario.bite.turn_sign  # the exit lies at centre + turn_sign * R
     out = []
@@ -228,7 +268,9 @@ def plan_stitch(scenario: Scenario, *, tol_mm: float = DEFAULT_TOL_MM, grasp: bo
 
     Returns:
         The ``StitchPlan``: every outcome tried and the chosen one (``chosen``) with its
-        needle and grasp poses per step."""
+        needle and grasp poses per step. A strategy whose insertion does not converge or
+        ends early is an outcome with no exit error, not an exception.
+    """
     say = log or (lambda _: None)
     tried: list[Outcome] = []
 
@@ -288,13 +330,29 @@ def plan_stitch(scenario: Scenario, *, tol_mm: float = DEFAULT_TOL_MM, grasp: bo
 
 def grasp_outcome(scenario: Scenario, spec: GraspSpec, tol_mm: float = DEFAULT_TOL_MM
                   ) -> Outcome:
-    """The aim rule with the grasp ``spec``: one counter-traction candidate."""
+    """The aim rule with the grasp ``spec``: one counter-traction candidate.
+
+    Args:
+        scenario: the stitch (its own ``grasp`` is replaced by ``spec``).
+        spec: the grasp to try.
+        tol_mm: the exit error to reach, mm.
+
+    Returns:
+        The candidate's ``Outcome`` (exit error None where the insertion failed).
+    """
     name = f"grasp at {spec.position_mm:.2f} mm, {_motion(spec)}, aim rule"
     return _aim(dataclasses.replace(scenario, grasp=spec), name, tol_mm, spec)
 
 
 def best_outcome(outcomes: list[Outcome]) -> Outcome:
-    """The outcome with the smallest exit error (the first if all failed)."""
+    """The outcome with the smallest exit error (the first if all failed).
+
+    Args:
+        outcomes: at least one outcome.
+
+    Returns:
+        The outcome of smallest ``exit_error_mm``, or ``outcomes[0]`` if none has one.
+    """
     valid = [o for o in outcomes if o.exit_error_mm is not None]
     return min(valid, key=lambda o: o.exit_error_mm) if valid else outcomes[0]
 
@@ -302,7 +360,14 @@ def best_outcome(outcomes: list[Outcome]) -> Outcome:
 def least_invasive(outcomes: list[Outcome]) -> Outcome | None:
     """Among the grasp outcomes that meet the tolerance within the force limit, the one
     with the smallest peak grasp force (ties within ``FORCE_TIE_N``: the smaller largest
-    principal stretch); None if none meets it."""
+    principal stretch); None if none meets it.
+
+    Args:
+        outcomes: grasp outcomes (``grasp_outcome``).
+
+    Returns:
+        The chosen outcome, or None.
+    """
     meeting = [o for o in outcomes if o.meets_tolerance]
     if not meeting:
         return None

@@ -57,7 +57,21 @@ class OpenLoopPlanner:
     """Algorithm 2 on the model the insertion runs on (see the module docstring).
 
     A planner is configuration only: ``start`` gives each insertion a fresh run, so the
-    same planner gives the same plan every time."""
+    same planner gives the same plan every time.
+
+    Attributes:
+        mode: ``"aim"`` or ``"literal"`` (``OPEN_LOOP_MODES``; the module docstring).
+        target_offset_mm: (x, y) shift of the aim target from the desired exit point
+            (reference), mm.
+        max_move_mm: the most the centre moves per step, mm ("aim": a rate limit; large
+            jumps tear the entry).
+        tol_mm: the aim rule's tolerance on how far the circle misses the target, mm.
+        max_iterations: equilibrium solves per step for the aim rule's secant.
+        name: the planner's name in the result (``InsertionResult.plan``).
+
+    Raises:
+        ValueError: ``mode`` is not one of ``OPEN_LOOP_MODES``.
+    """
 
     mode: str = "aim"
     target_offset_mm: tuple[float, float] = (0.0, 0.0)
@@ -71,6 +85,7 @@ class OpenLoopPlanner:
             raise ValueError(f"mode must be one of {OPEN_LOOP_MODES}, got {self.mode!r}")
 
     def start(self, scenario: Scenario | None = None) -> _AimRun:
+        """A fresh run of the planner (``scenario`` unused)."""
         return _AimRun(self)
 
 
@@ -125,13 +140,31 @@ def aim_centre(exit_position: Callable[[np.ndarray], np.ndarray], start: np.ndar
                counter: list[int] | None = None, max_move: float = np.inf,
                slope_memory: list[float] | None = None) -> tuple[np.ndarray, float]:
     """Solve |x_e(O) - O| = R for O on the line through ``start`` toward x_e (secant in the
-    signed distance t along it), moving at most ``max_move`` mm. ``exit_position(O)`` is
-    the deformed exit point with the needle centre at O. Returns the centre and its |gap|
-    (mm), how far its circle misses the exit point.
+    signed distance t along it), moving at most ``max_move`` mm.
 
     Where the exit point follows the centre almost exactly (the track already passes next
     to it, at the end of the stitch) the gap cannot be changed: the best centre found is
-    kept.
+    kept. A trial centre whose equilibrium raises ``ConvergenceError`` is backed off from.
+
+    Args:
+        exit_position: ``exit_position(O)`` is the deformed exit point x_e, (2,) float mm,
+            with the needle centre at O ((2,) float, mm).
+        start: (2,) float, the centre to start from, mm.
+        radius: the needle radius R, mm.
+        tol: the tolerance on |gap|, mm.
+        max_iterations: evaluations of ``exit_position`` at most (the start's included).
+        where: names the caller in the error message.
+        counter: if given, the evaluations used are appended to it.
+        max_move: the most the centre moves from ``start``, mm.
+        slope_memory: if given, holds d gap / d t (dimensionless) from one call to the
+            next (the last secant slope; 1 is the rigid-tissue value).
+
+    Returns:
+        The centre ((2,) float, mm) and its |gap| (mm), how far its circle misses the exit
+        point.
+
+    Raises:
+        ConvergenceError: no evaluated centre gave a finite gap.
     """
     o0 = np.asarray(start, dtype=float)
     x0 = exit_position(o0)
@@ -191,6 +224,16 @@ class ClosedLoopPlanner(OpenLoopPlanner):
     ``noise_mm`` per component (seeded: deterministic, the same for every run); with noise
     the servo stops at the noise level. With a perfect model and no noise this is the
     open-loop plan exactly.
+
+    Attributes:
+        noise_mm: the standard deviation of the measurement noise per component, mm.
+        seed: the noise generator's seed.
+        name: the planner's name in the result.
+
+    The other fields are ``OpenLoopPlanner``'s.
+
+    Raises:
+        ValueError: ``noise_mm`` is negative (or ``mode`` is not a mode).
     """
 
     noise_mm: float = 0.0
@@ -203,6 +246,7 @@ class ClosedLoopPlanner(OpenLoopPlanner):
             raise ValueError("noise_mm must be >= 0")
 
     def start(self, scenario: Scenario | None = None) -> _ServoRun:
+        """A fresh run of the servo, its noise reseeded (``scenario`` unused)."""
         return _ServoRun(self)
 
 
@@ -241,7 +285,12 @@ def make_plan(nominal: Scenario, planner: Planner | None = None,
         progress: called as ``progress(done, total, label)`` after each step.
 
     Returns:
-        The ``NeedlePath``: needle centre (mm) and angle (rad) per step."""
+        The ``NeedlePath``: needle centre (mm) and angle (rad) per step.
+
+    Raises:
+        InsertionEnded: the planning run's needle left the tissue or did not reach the exit.
+        ConvergenceError: the planning run's equilibrium did not converge.
+    """
     return simulate(nominal, planner or OpenLoopPlanner(), progress=progress).path
 
 
@@ -257,6 +306,23 @@ def iterative_plan(scenario: Scenario, tol_mm: float = 1e-3, max_runs: int = 4,
     the exit does not follow the target (|de/dp| < MIN_SHOOTING_SLOPE, where a secant step
     would throw the target far off) or when a re-simulation does not converge. The best
     run is returned; its report lists every run's error and offset.
+
+    Args:
+        scenario: the stitch.
+        tol_mm: stop once a run's exit error is at most this, mm.
+        max_runs: insertions at most (>= 1).
+        progress: called as ``progress(done, total, label)`` after each step of each run.
+        log: called with one line per run (target offset and exit error, mm).
+
+    Returns:
+        The best run's ``InsertionResult``, named "iterative", its report with
+        ``iterative_errors_mm`` and ``iterative_offsets_mm`` (p per run, mm) and
+        ``iterative_stopped``.
+
+    Raises:
+        ValueError: ``max_runs`` < 1.
+        ConvergenceError: the first run failed (``InsertionEnded`` where it ended
+            physically); a later failure stops the shooting instead.
     """
     if max_runs < 1:
         raise ValueError("max_runs must be >= 1")

@@ -40,7 +40,19 @@ PERTURBABLE = {
 
 
 def parse_perturbation(text: str) -> dict[str, float]:
-    """``"lam=+0.3,mu=-0.2"`` -> {"lam": 0.3, "mu": -0.2} (relative changes, > -1)."""
+    """``"lam=+0.3,mu=-0.2"`` -> {"lam": 0.3, "mu": -0.2} (relative changes, > -1).
+
+    Args:
+        text: comma-separated ``NAME=CHANGE`` items, NAME one of ``PERTURBABLE``, CHANGE a
+            relative change (dimensionless; +0.3 is 30 % more).
+
+    Returns:
+        The relative change by name, dimensionless.
+
+    Raises:
+        InputError: the text is empty or unreadable, a name is unknown or given twice, or
+            a change is <= -1 (it would make the parameter non-positive).
+    """
     out: dict[str, float] = {}
     if not text or not text.strip():
         raise InputError("parse_perturbation", "text", "empty (expected e.g. lam=+0.3,mu=-0.2)")
@@ -64,7 +76,17 @@ def parse_perturbation(text: str) -> dict[str, float]:
 
 def perturbed(scenario: Scenario, changes: dict[str, float], name: str | None = None
               ) -> Scenario:
-    """The true tissue: ``scenario`` with parameters scaled by (1 + change)."""
+    """The true tissue: ``scenario`` with parameters scaled by (1 + change).
+
+    Args:
+        scenario: the nominal model.
+        changes: relative change by ``PERTURBABLE`` name (``parse_perturbation``),
+            dimensionless.
+        name: the new scenario's name; None: the nominal name with the changes appended.
+
+    Returns:
+        The perturbed ``Scenario``.
+    """
     values = {}
     for key, change in changes.items():
         dotted = PERTURBABLE[key]
@@ -103,6 +125,7 @@ def run_plan(scenario: Scenario, plan: str = "none",
 
     Raises:
         InputError: an unknown plan or a bad number (naming the parameter).
+        InsertionEnded: the needle left the tissue or did not reach the exit.
         ConvergenceError: the insertion or the planner found no equilibrium.
     """
     check_choice(plan, "run_plan", "plan", PLANS)
@@ -149,7 +172,14 @@ def _mark_convergence(result: InsertionResult, tol_mm: float) -> InsertionResult
 
 def plan_failure_message(result: InsertionResult) -> str | None:
     """One line saying how a plan missed its tolerance or the grasp force limit (any run
-    with a grasp, planned or not), or None if it met them (or no plan)."""
+    with a grasp, planned or not), or None if it met them (or no plan).
+
+    Args:
+        result: a ``run_plan`` result.
+
+    Returns:
+        The line (errors in mm), or None.
+    """
     over = result.force_limit_exceeded
     if over is not None:
         return (f"{result.plan} run with the grasp at {result.scenario.grasp.position_mm:g} mm "

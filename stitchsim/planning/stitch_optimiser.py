@@ -67,7 +67,15 @@ MIN_SENSITIVITY = 1e-3
 class CentreSchedule:
     """A planner that puts the needle centre at the base path's centre of each pose plus
     ``delta(phi)`` (piecewise linear through ``(0, 0)`` and ``(knots[k], offsets_mm[k])``).
-    It solves nothing itself: each step is one equilibrium, like the unplanned insertion."""
+    It solves nothing itself: each step is one equilibrium, like the unplanned insertion.
+
+    Attributes:
+        base: the base path (the aim rule's plan) whose pose centres are corrected.
+        knots: phi_1 < ... < phi_K in (0, 1], the progress along the base path
+            (dimensionless).
+        offsets_mm: K (x, y) corrections delta(phi_k), mm.
+        name: the planner's name in the result.
+    """
 
     base: NeedlePath
     knots: tuple[float, ...]
@@ -76,11 +84,17 @@ class CentreSchedule:
     samples_current_centre = False
 
     def correction(self, phi: float) -> np.ndarray:
+        """delta(phi), (2,) float, mm: linear between the knots, zero at phi = 0.
+
+        Args:
+            phi: the progress along the base path, pose index / (poses - 1), in [0, 1].
+        """
         xs = np.concatenate([[0.0], self.knots])
         table = np.vstack([np.zeros(2), np.asarray(self.offsets_mm, dtype=float)])
         return np.array([np.interp(phi, xs, table[:, a]) for a in range(2)])
 
     def start(self, scenario: Scenario) -> _ScheduleRun:
+        """A run of the schedule (``scenario`` unused)."""
         return _ScheduleRun(self)
 
 
@@ -101,7 +115,15 @@ class _ScheduleRun:
 @dataclass(frozen=True)
 class Trial:
     """One insertion of the search: its parameters, signed exit error (mm; None: invalid)
-    and why it is invalid."""
+    and why it is invalid.
+
+    Attributes:
+        parameters: (2K,) or (2K + 2,) float, mm: the knots' centre corrections (x, y per
+            knot), then with a pull the change of the jaws' pull (x, y).
+        underbite_mm: the signed exit error e(p), mm; None: the trial is invalid.
+        invalid: why the trial is invalid; None if valid.
+        result: the insertion; None where it raised.
+    """
 
     parameters: np.ndarray
     underbite_mm: float | None
@@ -116,7 +138,22 @@ class OptimisationResult:
     ``sensitivity`` is d(signed exit error)/d(parameter) (mm/mm) at the start, in the
     order of ``parameter_names``: the evidence of what the centre (and pull) can do.
     ``improved``: the best is a trial of the search, not the start. ``invalid``: why the
-    best is not valid (only where the start is invalid and no trial was valid)."""
+    best is not valid (only where the start is invalid and no trial was valid).
+
+    Attributes:
+        best: the best valid insertion (the start if no trial was better), named
+            "optimised" where improved, its report marked converged or not.
+        parameters: (n,) float, mm, the best insertion's parameters (``Trial.parameters``).
+        parameter_names: n names, "centre_x_at_0.33", ..., then "pull_x", "pull_y".
+        insertions: insertions run by the search (the start not counted).
+        stopped: why the search stopped, in words.
+        start_error_mm: the start's exit error, mm.
+        sensitivity: n values of d(signed exit error)/d(parameter) at the start, mm/mm.
+        errors_mm: the exit errors of the valid insertions in order, the start's first if
+            valid, mm.
+        improved: see above.
+        invalid: see above.
+    """
 
     best: InsertionResult
     parameters: np.ndarray
@@ -131,9 +168,11 @@ class OptimisationResult:
 
     @property
     def exit_error_mm(self) -> float:
+        """The best insertion's exit error, mm."""
         return self.best.exit_error_mm
 
     def to_dict(self) -> dict:
+        """The result as JSON-ready data (parameters and sensitivities by name)."""
         names = self.parameter_names
         return {"exit_error_mm": self.exit_error_mm, "start_error_mm": self.start_error_mm,
                 "insertions": self.insertions, "stopped": self.stopped,
@@ -149,7 +188,24 @@ def optimise_stitch(scenario: Scenario, base: InsertionResult, *, tol_mm: float 
                     ) -> OptimisationResult:
     """Minimise |exit error| over the centre correction (and, with ``pull`` and a
     ``scenario.grasp``, its pull) from ``base`` (the aim rule's insertion on
-    ``scenario``: p = 0). See the module docstring. Deterministic."""
+    ``scenario``: p = 0). See the module docstring. Deterministic.
+
+    Args:
+        scenario: the stitch (with a ``[grasp]`` where ``pull``).
+        base: the aim rule's insertion on ``scenario``, the start.
+        tol_mm: stop once the best valid insertion's |exit error| is at most this, mm.
+        knots: phi_1 < ... < phi_K of the centre correction, in (0, 1].
+        pull: also optimise the jaws' pull (x and y).
+        max_insertions: the budget of insertions.
+        log: called with one line per insertion.
+
+    Returns:
+        The ``OptimisationResult``. Trials that raise ``ConvergenceError`` or
+        ``InputError`` count as invalid steps, not exceptions.
+
+    Raises:
+        ValueError: ``pull`` without a ``scenario.grasp``.
+    """
     if pull and scenario.grasp is None:
         raise ValueError("pull=True needs a scenario with a [grasp]")
     names = [f"centre_{a}_at_{phi:.2f}" for phi in knots for a in "xy"]

@@ -29,6 +29,16 @@ PAPER_UNPLANNED_10X10_MM = 1.89
 
 @dataclass
 class Calibration:
+    """What ``calibrate_thickness`` found.
+
+    Attributes:
+        thickness_mm: the calibrated out-of-plane thickness, mm.
+        exit_error_mm: the unplanned exit error at that thickness, mm.
+        target_mm: the exit error aimed at, mm.
+        evaluations: every simulation's (thickness mm, exit error mm), in order; inf where
+            the insertion did not converge.
+    """
+
     thickness_mm: float
     exit_error_mm: float
     target_mm: float
@@ -46,14 +56,21 @@ def calibrate_thickness(scenario: Scenario, target_mm: float = PAPER_UNPLANNED_1
     Args:
         scenario: the object calibrated on (the paper: 10x10).
         target_mm: the unplanned exit error to match (mm; the paper's 1.89).
-        rtol: relative tolerance on the error.
+        rtol: relative tolerance on the error (dimensionless: |error - target| <=
+            rtol * target).
         max_evaluations: most simulations.
         log: called with one line per simulation.
         progress: ``progress(label)`` may return a progress callback for each simulation.
 
     Returns:
         The ``Calibration``: the thickness (mm), the error reached and the target (mm), and
-        each evaluation (thickness, error)."""
+        each evaluation (thickness, error). A simulation that does not converge counts as
+        an infinite error (too soft), not an exception.
+
+    Raises:
+        InputError: ``target_mm`` is not > 0.
+        ConvergenceError: the tolerance was not reached in ``max_evaluations`` simulations.
+    """
     check_number(target_mm, "calibrate_thickness", "target_mm", gt=0)
     evaluations: list[tuple[float, float]] = []
 
@@ -108,7 +125,19 @@ _THICKNESS_LINE = re.compile(r"^(\s*thickness_mm\s*=\s*)([^#\n]*?)(\s*(#.*)?)$",
 
 
 def write_thickness(path: str | Path, thickness_mm: float, note: str) -> None:
-    """Set ``tissue.thickness_mm`` in a scenario file, keeping the rest of the text."""
+    """Set ``tissue.thickness_mm`` in a scenario file, keeping the rest of the text.
+
+    The file is rewritten atomically; the value gets 4 decimals and ``note`` as its
+    trailing comment.
+
+    Args:
+        path: the scenario TOML file.
+        thickness_mm: the thickness to write, mm.
+        note: the comment written after the value.
+
+    Raises:
+        InputError: the file has neither a ``thickness_mm`` line nor a ``[tissue]`` table.
+    """
     path = Path(path)
     text = path.read_text(encoding="utf-8")
     value = f"{thickness_mm:.4f}"

@@ -53,7 +53,14 @@ Progress = Callable[[int, int, str], None]
 
 
 def resolution_tolerance_mm(exit_error_mm: float) -> float:
-    """max(0.05 mm, 2 % of the figure): how far a converged figure may move under halving."""
+    """max(0.05 mm, 2 % of the figure): how far a converged figure may move under halving.
+
+    Args:
+        exit_error_mm: the figure, mm.
+
+    Returns:
+        The tolerance, mm.
+    """
     return max(RESOLUTION_TOL_MM, RESOLUTION_TOL_FRACTION * abs(exit_error_mm))
 
 
@@ -72,7 +79,21 @@ REFINEMENTS: dict[str, tuple[str, ...]] = {
 
 def refined(scenario: Scenario, level: int, refine: str = "all") -> Scenario:
     """``scenario`` with the fields ``REFINEMENTS[refine]`` divided by 2^level (``all``:
-    both particle spacings and the insertion step); level 0 is the scenario."""
+    the three particle spacings, background, needle zone and track zones, and the
+    insertion step); level 0 is the scenario.
+
+    Args:
+        scenario: level 0.
+        level: the number of halvings, >= 0.
+        refine: a ``REFINEMENTS`` name.
+
+    Returns:
+        The refined ``Scenario`` (``scenario`` itself at level 0).
+
+    Raises:
+        InputError: ``refine`` is not a ``REFINEMENTS`` name, or the refined scenario is
+            not valid (e.g. too many particles).
+    """
     if refine not in REFINEMENTS:
         raise InputError("convergence_study", "refine",
                          f"must be one of {', '.join(REFINEMENTS)}, got {refine!r}")
@@ -89,7 +110,20 @@ def refined(scenario: Scenario, level: int, refine: str = "all") -> Scenario:
 class ConvergenceLevel:
     """One resolution of a convergence study: its spacings (mm), step (rad), particle
     count, and the run's exit error (mm), track depth (mm) and wall time (s); a run that
-    failed has ``failure`` and no exit error."""
+    failed has ``failure`` and no exit error.
+
+    Attributes:
+        level: the refinement level, 0 = the scenario's own resolution.
+        spacing_mm: the background particle spacing h, mm.
+        needle_spacing_mm: the needle zone's spacing h_n, mm.
+        step_rad: the insertion step theta, rad.
+        particles: the estimated particle count.
+        exit_error_mm: the run's exit error, mm; None if it failed.
+        track_depth_mm: the run's track depth (``InsertionResult.track_depth_mm``), mm;
+            None if it failed.
+        wall_time_s: the run's wall time, s.
+        failure: why the run failed; None if it did not.
+    """
 
     level: int
     spacing_mm: float
@@ -106,6 +140,7 @@ class ConvergenceLevel:
     track_spacing_mm: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
+        """The level's fields as a dict."""
         return dataclasses.asdict(self)
 
 
@@ -114,7 +149,14 @@ class Richardson:
     """The extrapolated figure of three levels or more: observed order p (None: fewer than
     three levels, or differences that vanish, change sign or do not shrink at order
     ``MIN_ORDER``),
-    estimate e* (mm) and its error (mm)."""
+    estimate e* (mm) and its error (mm).
+
+    Attributes:
+        order: the observed order p (dimensionless), or None as above.
+        estimate_mm: e*, or the finest value where there is no order, mm.
+        error_mm: |e* - e_k|, or the last difference where there is no order (inf for a
+            single value), mm.
+    """
 
     order: float | None
     estimate_mm: float
@@ -124,7 +166,17 @@ class Richardson:
 def richardson(values_mm: list[float]) -> Richardson:
     """Observed order and extrapolation of values at refinement ratio 2 (module docstring);
     with fewer than three values, or no usable order, the finest value and the last
-    difference."""
+    difference.
+
+    Args:
+        values_mm: the figure at levels 0, 1, ..., coarsest first, mm (at least one).
+
+    Returns:
+        The ``Richardson`` fit of the last three values.
+
+    Raises:
+        ValueError: ``values_mm`` is empty.
+    """
     if not values_mm:
         raise ValueError("richardson needs at least one value")
     finest = values_mm[-1]
@@ -152,7 +204,23 @@ class ConvergenceStudy:
     error of a figure quoted at the scenario's own resolution); ``reason``: why not
     converged (empty when converged). ``plan_on_finer_mm``: a plan (``plan`` other than
     none and closed-loop) made at level 0 and executed on level 1's model (with ``all``:
-    both spacings halved, the same step, since the plan's poses are per step), or None."""
+    both spacings halved, the same step, since the plan's poses are per step), or None.
+
+    Attributes:
+        scenario: the scenario's name.
+        plan: the plan run at every level (``runner.PLANS``).
+        levels: the levels run, level 0 first.
+        converged: see above.
+        estimate_mm: see above, mm; None where a level failed.
+        error_mm: see above, mm; None where a level failed.
+        order: the observed order p (dimensionless), None where not usable.
+        range_mm: (min, max) exit error over the levels that ran, mm; None with fewer
+            than two.
+        default_error_mm: see above, mm; None where level 0 or 1 failed.
+        reason: see above.
+        plan_on_finer_mm: see above, mm.
+        refine: the ``REFINEMENTS`` name the levels halve.
+    """
 
     scenario: str
     plan: str
@@ -183,6 +251,7 @@ class ConvergenceStudy:
                 f"resolutions ({self.reason})")
 
     def to_dict(self) -> dict[str, Any]:
+        """The study as JSON-ready data, with its levels and ``verdict()``."""
         return {"scenario": self.scenario, "plan": self.plan, "refine": self.refine,
                 "levels": [lv.to_dict() for lv in self.levels],
                 "converged": self.converged, "estimate_mm": self.estimate_mm,
@@ -196,7 +265,17 @@ class ConvergenceStudy:
 def check_levels(scenario: Scenario, levels: int, refine: str = "all") -> None:
     """InputError unless 2 <= levels <= MAX_LEVELS and every level is a valid scenario
     (within ``MAX_PARTICLES``, needle zone within the track's segment; checked before any
-    work)."""
+    work).
+
+    Args:
+        scenario: level 0.
+        levels: how many levels, 0 .. levels - 1.
+        refine: a ``REFINEMENTS`` name.
+
+    Raises:
+        InputError: ``levels`` is not an integer in [2, ``MAX_LEVELS``], ``refine`` is
+            unknown, or a level is not a valid model.
+    """
     if not isinstance(levels, int) or not 2 <= levels <= MAX_LEVELS:
         raise InputError("convergence_study", "levels",
                          f"must be an integer in [2, {MAX_LEVELS}], got {levels!r}")
@@ -224,14 +303,20 @@ def convergence_study(scenario: Scenario, levels: int = 3, plan: str = "none",
         plan: one of ``runner.PLANS``; a planned level 0's plan is also executed on the
             finer levels.
         refine: what each level halves (``REFINEMENTS``: "all", "spacings", "background",
-            "needle-zone").
+            "needle-zone", "track").
         progress: ``progress(label)`` gives each run's progress callback.
         log: called with one line per finished level.
 
     Returns:
         The ``ConvergenceStudy``: per level the particles, exit error (mm), track depth
-        (mm) and time; the verdict, estimate and resolution error (mm), or the range and
-        the reason."""
+        (mm) and time (s); the verdict, estimate and resolution error (mm), or the range
+        and the reason. A level whose run does not converge is a failed level, not an
+        exception.
+
+    Raises:
+        InputError: an unknown plan or refinement, or levels out of range or not valid
+            models (``check_levels``).
+    """
     from stitchsim.planning.runner import PLANS, run_plan
 
     if plan not in PLANS:
@@ -289,7 +374,18 @@ def convergence_study(scenario: Scenario, levels: int = 3, plan: str = "none",
 
 def judge(scenario: Scenario, plan: str, runs: list[ConvergenceLevel],
           plan_on_finer_mm: float | None = None, refine: str = "all") -> ConvergenceStudy:
-    """The verdict of a study's levels (module docstring)."""
+    """The verdict of a study's levels (module docstring).
+
+    Args:
+        scenario: level 0 (its name and needle radius, mm, are used).
+        plan: the plan the levels ran.
+        runs: the levels, level 0 first, at least two.
+        plan_on_finer_mm: the level-0 plan's exit error on level 1's model, mm; None: none.
+        refine: the ``REFINEMENTS`` name the levels halve.
+
+    Returns:
+        The ``ConvergenceStudy``.
+    """
     failed = [lv for lv in runs if lv.failure is not None]
     values = [lv.exit_error_mm for lv in runs if lv.failure is None]
     span = (min(values), max(values)) if len(values) >= 2 else None

@@ -35,7 +35,20 @@ MAX_SAMPLES = 100_000
 
 
 def sample_perturbations(samples: int, spread: float, seed: int = 0) -> np.ndarray:
-    """(samples, 5) relative changes in [-spread, spread], Latin hypercube."""
+    """(samples, 5) relative changes in [-spread, spread], Latin hypercube.
+
+    Args:
+        samples: rows to draw, 1 .. ``MAX_SAMPLES``.
+        spread: the largest relative change, dimensionless, in [0, 1).
+        seed: the sampler's seed, >= 0.
+
+    Returns:
+        (samples, 5) float, dimensionless: relative changes, columns in the order of
+        ``PARAMETERS``.
+
+    Raises:
+        InputError: a bad ``samples``, ``spread`` or ``seed``.
+    """
     check_number(samples, "sample_perturbations", "samples", integer=True, ge=1,
                  le=MAX_SAMPLES)
     check_number(spread, "sample_perturbations", "spread", ge=0, lt=1)
@@ -54,7 +67,16 @@ class SampleResult:
     that did not end in an exit, why.
 
     ``fallbacks``: the strategies whose Saint Venant-Kirchhoff run had no equilibrium and
-    were run again with the neo-Hookean law (same Lame parameters), with SVK's failure."""
+    were run again with the neo-Hookean law (same Lame parameters), with SVK's failure.
+
+    Attributes:
+        index: the sample's row in the draw.
+        changes: relative change by ``PARAMETERS`` name, dimensionless.
+        errors_mm: exit error by strategy, mm (None: no result).
+        failures: by strategy, why a run did not end in an exit.
+        outcomes: by strategy, what ended the run (``END_REASONS``).
+        fallbacks: see above.
+    """
 
     index: int
     changes: dict[str, float]
@@ -114,6 +136,17 @@ def _run_sample(args) -> SampleResult:
 
 @dataclass
 class RobustnessStudy:
+    """What ``robustness`` found.
+
+    Attributes:
+        scenario: the nominal scenario's name.
+        spread: the largest relative change of each parameter, dimensionless.
+        seed: the draw's seed.
+        noise_mm: the closed loop's measurement noise (standard deviation), mm.
+        nominal_plan_error_mm: the open-loop plan's exit error on the nominal model, mm.
+        samples: one ``SampleResult`` per true tissue, in draw order.
+    """
+
     scenario: str
     spread: float
     seed: int
@@ -151,6 +184,7 @@ class RobustnessStudy:
         return out
 
     def to_dict(self) -> dict:
+        """The study as JSON-ready data: parameters, ``summary()`` and every sample."""
         return {
             "scenario": self.scenario, "spread": self.spread, "seed": self.seed,
             "noise_mm": self.noise_mm, "parameters": list(PARAMETERS),
@@ -189,7 +223,14 @@ def robustness(scenario: Scenario, samples: int = 16, spread: float = 0.3, seed:
 
     Returns:
         The ``RobustnessStudy``: per sample and strategy the exit error (mm) and how the
-        insertion ended (``summary()``: medians, 90th percentiles, worst cases, ends)."""
+        insertion ended (``summary()``: medians, 90th percentiles, worst cases, ends). A
+        sample's run that raises is recorded as its outcome, not raised.
+
+    Raises:
+        InputError: a bad ``samples``, ``spread`` or ``seed``.
+        ConvergenceError: the open-loop plan on the nominal model failed
+            (``InsertionEnded`` where it ended physically).
+    """
     changes = sample_perturbations(samples, spread, seed)
     grasp = grasp if grasp is not None else scenario.grasp
     nominal = dataclasses.replace(scenario, grasp=None)
@@ -203,7 +244,15 @@ def robustness(scenario: Scenario, samples: int = 16, spread: float = 0.3, seed:
 
 
 def plot_robustness(study: RobustnessStudy, path: str) -> None:
-    """Exit error against each parameter's error, one panel per parameter (matplotlib)."""
+    """Exit error against each parameter's error, one panel per parameter (matplotlib).
+
+    Args:
+        study: the study to plot.
+        path: the PNG file to write (atomically).
+
+    Raises:
+        InputError: matplotlib is not installed.
+    """
     try:
         import matplotlib
 

@@ -49,6 +49,19 @@ TABLE1_GRASP_GAPS_MM = GRASP_CLEARANCES_MM[:2]
 
 @dataclass
 class Table1Row:
+    """One object of Table 1: our exit errors beside the paper's, and the runs behind them.
+
+    Attributes:
+        object: the object's name ("10x10", ...).
+        unplanned_mm: the unplanned exit error, mm (None: the run failed).
+        planned_mm: the open-loop planned exit error, mm (None: the run failed).
+        paper_unplanned_mm: the paper's unplanned exit error, mm.
+        paper_planned_mm: the paper's planned exit error, mm.
+        failure: why the unplanned or planned run failed ("; "-joined); "" if neither did.
+        unplanned: the unplanned insertion (None: failed).
+        planned: the planned insertion (None: failed).
+    """
+
     object: str
     unplanned_mm: float | None
     planned_mm: float | None
@@ -103,20 +116,26 @@ class Table1Row:
 
     @property
     def centre_only_best_mm(self) -> float | None:
+        """The stored centre-only verdict's best exit error, mm (None: no verdict)."""
         return None if self.centre_only is None else self.centre_only.best_mm
 
     @property
     def countertraction_mm(self) -> float | None:
+        """The counter-traction plan's exit error, mm (None: no plan, or it failed)."""
         c = self.countertraction
         return None if c is None else c.exit_error_mm
 
     @property
     def reduction_pct(self) -> float | None:
+        """The planned reduction 1 - planned / unplanned, %; None without both."""
         if self.unplanned_mm is None or self.planned_mm is None or self.unplanned_mm == 0:
             return None
         return 100.0 * (1.0 - self.planned_mm / self.unplanned_mm)
 
     def to_dict(self) -> dict:
+        """The row as JSON-ready data (errors mm, grasp position mm and force N, the tissue
+        loads) and, with a refinement, the resolution errors and the plans on the finer
+        model."""
         out = {
             "object": self.object,
             "unplanned_mm": self.unplanned_mm,
@@ -161,6 +180,17 @@ COLUMNS = ("unplanned", "planned", "countertraction")
 
 
 def paper_scenarios(folder: str | Path = "scenarios") -> dict[str, Scenario]:
+    """The four objects of Table 1 by name, read from ``SCENARIO_FILES`` in ``folder``.
+
+    Args:
+        folder: the folder of the scenario files.
+
+    Returns:
+        "10x10", "5x10", "4x10", "3x10" -> its ``Scenario``.
+
+    Raises:
+        InputError: a scenario file is missing or not valid.
+    """
     folder = Path(folder)
     return {key: load_scenario(folder / name) for key, name in SCENARIO_FILES.items()}
 
@@ -280,7 +310,14 @@ def table1(scenarios: dict[str, Scenario], workers: int | None = None,
 def count_table_ends(rows: list[Table1Row]) -> dict[str, dict[str, int]]:
     """Per column (unplanned, planned, counter-traction), how the rows' insertions ended
     (``count_ends``: exits, tears, left-tissue ends, exits not reached and numerical
-    failures apart)."""
+    failures apart).
+
+    Args:
+        rows: the ``table1`` rows.
+
+    Returns:
+        Column -> end reason -> count.
+    """
     columns = ("unplanned", "planned", "countertraction")
     return {c: count_ends(r.ends()[c] for r in rows) for c in columns}
 

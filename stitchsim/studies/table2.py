@@ -35,6 +35,17 @@ PAPER_TABLE2_MM = {"10x10": (0.80, 0.35), "5x10": (1.47, 0.43), "4x10": (2.69, 1
 
 @dataclass(frozen=True)
 class MismatchRow:
+    """One stiffness error s of the scan: the three strategies on the true tissue.
+
+    Attributes:
+        unplanned_mm: the unplanned exit error, mm (None: the run did not reach the
+            surface).
+        open_loop_mm: the nominal plan's exit error on the true tissue, mm (None as above).
+        closed_loop_mm: the closed-loop servo's exit error, mm (None as above).
+        failure: the runs that did not end in an exit, and why ("; "-joined); None if all
+            did.
+    """
+
     stiffness_error: float  # s: true lambda, mu = (1 + s) x the model's
     unplanned_mm: float | None
     open_loop_mm: float | None
@@ -45,11 +56,13 @@ class MismatchRow:
 
     @property
     def reduction_pct(self) -> float | None:
+        """The open-loop reduction 1 - planned / unplanned, %; None without both."""
         if self.unplanned_mm is None or self.open_loop_mm is None:
             return None
         return 100.0 * (1.0 - self.open_loop_mm / self.unplanned_mm)
 
     def to_dict(self) -> dict:
+        """The row's fields and ``reduction_pct`` as a dict."""
         return asdict(self) | {"reduction_pct": self.reduction_pct}
 
 
@@ -100,7 +113,13 @@ def mismatch_scan(nominal: Scenario, errors: list[float], log=print,
         workers: processes (``stitchsim.pool``; None: the cores).
 
     Returns:
-        One ``MismatchRow`` per s: unplanned, open-loop and closed-loop exit errors (mm)."""
+        One ``MismatchRow`` per s: unplanned, open-loop and closed-loop exit errors (mm).
+        A row's run that raises is recorded in the row, not raised.
+
+    Raises:
+        ConvergenceError: the open-loop plan on the nominal model failed
+            (``InsertionEnded`` where it ended physically).
+    """
     plan = simulate(nominal, OpenLoopPlanner())
     log(f"{nominal.name}: nominal open-loop plan {plan.exit_error_mm:.4f} mm")
     rows = []
@@ -113,6 +132,8 @@ def mismatch_scan(nominal: Scenario, errors: list[float], log=print,
 
 
 def format_row(row: MismatchRow) -> str:
+    """One line: s, the three exit errors (mm), the reduction and any failure."""
+
     def mm(value: float | None, digits: int) -> str:
         return "-" if value is None else f"{value:.{digits}f} mm"
 
@@ -124,7 +145,17 @@ def format_row(row: MismatchRow) -> str:
 
 
 def parse_errors(text: str) -> list[float]:
-    """``"0.3,0.45"`` -> [0.3, 0.45]; InputError unless each is a finite number > -1."""
+    """``"0.3,0.45"`` -> [0.3, 0.45]; InputError unless each is a finite number > -1.
+
+    Args:
+        text: comma-separated stiffness errors s (dimensionless, relative).
+
+    Returns:
+        The stiffness errors, in order.
+
+    Raises:
+        InputError: an item is not a finite number > -1, or there is none.
+    """
     try:
         errors = [float(x) for x in text.split(",")]
         for e in errors:

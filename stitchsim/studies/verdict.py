@@ -5,11 +5,12 @@ whole-stitch optimiser (``stitch_optimiser``) from its plan; the best exit error
 insertions used, why the search stopped, and the sensitivity of the exit to the centre
 correction along the stitch (d exit / d offset at each knot, mm/mm).
 
-It takes several minutes per thin object, so ``stitchsim demo`` reads the stored verdict
-(``VERDICT_FILE``, committed); ``stitchsim centre-verdict --write docs/centre_only_verdict.json``
-regenerates it. Each stored verdict carries the key of what it was computed on
-(``verdict_key``: the scenario's content hash, its resolution and the model revision); a
-reader is given it only for a scenario with the same key, never by object name alone.
+It runs up to ``VERDICT_INSERTIONS`` insertions per object, so ``stitchsim demo`` reads the
+stored verdict (``VERDICT_FILE``, committed);
+``stitchsim centre-verdict --write docs/centre_only_verdict.json`` regenerates it. Each
+stored verdict carries the key of what it was computed on (``verdict_key``: the scenario's
+content hash, its resolution and the model revision); a reader is given it only for a
+scenario with the same key, never by object name alone.
 """
 
 from __future__ import annotations
@@ -41,7 +42,15 @@ def verdict_key(scenario: Scenario) -> dict[str, Any]:
     """What a verdict was computed on: the scenario's ``physics_digest`` (tissue, needle,
     bite, solver, grasp; not its name, description or robot), its
     resolution (particle spacing, needle-zone spacing, step angle) and the code version
-    with ``MODEL_REVISION``."""
+    with ``MODEL_REVISION``.
+
+    Args:
+        scenario: the object's scenario.
+
+    Returns:
+        {"scenario_sha256", "spacing_mm" (mm), "needle_spacing_mm" (mm), "step_rad" (rad),
+        "code_version"}.
+    """
     return {"scenario_sha256": physics_digest(scenario),
             "spacing_mm": scenario.tissue.spacing_mm,
             "needle_spacing_mm": scenario.tissue.needle_spacing_mm,
@@ -50,7 +59,15 @@ def verdict_key(scenario: Scenario) -> dict[str, Any]:
 
 
 def key_mismatch(stored: dict[str, Any] | None, wanted: dict[str, Any]) -> str | None:
-    """Why a verdict stored with key ``stored`` is not the one for ``wanted``, or None."""
+    """Why a verdict stored with key ``stored`` is not the one for ``wanted``, or None.
+
+    Args:
+        stored: the stored verdict's ``verdict_key`` (None: stored without one).
+        wanted: ``verdict_key`` of the scenario the verdict is wanted for.
+
+    Returns:
+        One phrase naming the first field that differs, or None if the keys match.
+    """
     if stored is None:
         return "stored without the key of its scenario (an older file)"
     for name in ("code_version", "spacing_mm", "needle_spacing_mm", "step_rad",
@@ -82,7 +99,20 @@ _VERDICT_TYPES: dict[str, Callable[[Any], bool]] = {
 
 @dataclass(frozen=True)
 class CentreVerdict:
-    """Centre-only planning on one object."""
+    """Centre-only planning on one object.
+
+    Attributes:
+        object: the object's name ("10x10", ...).
+        aim_rule_mm: the aim rule's exit error, mm (None: it failed).
+        best_mm: the best exit error of centre motion, mm (None: every strategy failed).
+        strategy: the strategy that gave ``best_mm``.
+        insertions: insertions used in all.
+        stopped: why the search stopped, in words.
+        sensitivity: d exit / d offset at each knot by parameter name, mm/mm (empty
+            without the optimiser).
+        reachable: ``best_mm`` meets ``tol_mm``.
+        tol_mm: the exit error that counts as reached, mm.
+    """
 
     object: str
     aim_rule_mm: float | None
@@ -97,12 +127,24 @@ class CentreVerdict:
     key: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
+        """The verdict's fields, key included, as a dict (``from_dict`` reads it)."""
         return dict(self.__dict__)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> CentreVerdict:
         """The verdict stored as ``data``; ValueError naming the field whose value is not of
-        its type (so a damaged file is refused when read, not when printed)."""
+        its type (so a damaged file is refused when read, not when printed).
+
+        Args:
+            data: one stored verdict (``to_dict``).
+
+        Returns:
+            The ``CentreVerdict``.
+
+        Raises:
+            KeyError: a field is missing.
+            ValueError: a field's value is not of its type.
+        """
         values = {k: data[k] for k in cls.__dataclass_fields__ if k != "key"}
         for name, value in values.items():
             if not _VERDICT_TYPES[name](value):
@@ -113,6 +155,7 @@ class CentreVerdict:
         return cls(**values, key=key)
 
     def text(self) -> str:
+        """One line: reachable or not by centre motion, with the best error (mm)."""
         if self.best_mm is None:
             return "centre only: failed"
         if self.reachable:
@@ -152,7 +195,8 @@ def centre_verdicts(scenarios: dict[str, Scenario], tol_mm: float = DEFAULT_TOL_
         progress: called as ``progress(done, total, message)`` after each object.
 
     Returns:
-        One ``CentreVerdict`` per object, keyed to its scenario (``verdict_key``)."""
+        One ``CentreVerdict`` per object, keyed to its scenario (``verdict_key``).
+    """
     jobs = [(key, s, tol_mm) for key, s in scenarios.items()]
     return list(map_ordered(_verdict_job, jobs, workers, progress))
 
@@ -161,8 +205,18 @@ def read_verdicts(path: str | Path, scenarios: dict[str, Scenario]
                   ) -> tuple[dict[str, CentreVerdict], list[str]]:
     """The stored verdicts of ``scenarios`` (object -> scenario) whose key is the
     scenario's (``verdict_key``), and one line for each stored verdict refused (another
-    scenario, resolution or model revision). ({}, []) if the file does not exist;
-    InputError naming the file if it is not a verdict file."""
+    scenario, resolution or model revision). ({}, []) if the file does not exist.
+
+    Args:
+        path: the verdict file (JSON, ``VERDICT_FILE``).
+        scenarios: object name -> its scenario.
+
+    Returns:
+        (the accepted verdicts by object, one line per refused verdict).
+
+    Raises:
+        InputError: the file is not a verdict file (naming it).
+    """
     path = Path(path)
     if not path.is_file():
         return {}, []

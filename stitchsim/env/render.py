@@ -23,7 +23,15 @@ REST_TURN_RAD = 1e-9
 
 def snapshot_result(insertion: StepwiseInsertion) -> InsertionResult:
     """The insertion so far as a result (its exit fields are placeholders: the desired
-    exit), or the insertion's own result once the needle has exited."""
+    exit), or the insertion's own result once the needle has exited.
+
+    Args:
+        insertion: the env's running insertion.
+
+    Returns:
+        An ``InsertionResult`` the renderer can draw (at reset: one step of no visible
+        motion, the needle turned by ``REST_TURN_RAD``).
+    """
     if insertion.result is not None:
         return insertion.result
     loop, state, tissue = insertion.loop, insertion.state, insertion.tissue
@@ -60,7 +68,7 @@ class EnvFrames:
         self.settings = RenderSettings(width=width, height=height)
 
     def frame(self, insertion: StepwiseInsertion) -> np.ndarray:
-        """The frame of the insertion's current state."""
+        """The frame of the insertion's current state, (height, width, 3) uint8."""
         from stitchsim.render.renderer import Panel
         from stitchsim.render.video import open_renderer, prepare_views
 

@@ -140,15 +140,16 @@ class StitchEnv(gym.Env):
     (``"numerical_failure"``) or when the insertion ends without an exit
     (``InsertionEnded``'s outcome: ``"left_tissue"``, ``"exit_not_reached"``);
     ``info["message"]`` says why. Every ``info`` has ``step``, ``aim_miss_mm`` and
-    ``steps_kind`` (``"cut"``, ``"creep"`` or ``"exit"``).
+    ``steps_kind`` (``"cut"``, ``"creep"`` or ``"exit"``; ``"start"`` at reset,
+    ``"failed"`` on a step whose solve failed or whose insertion ended without an exit).
 
     Args:
         scenario: a scenario file (str or Path) or a ``Scenario``; default the paper's
             10x10 object.
         render_mode: None or ``"rgb_array"`` (``render`` returns the renderer's frame,
             (render_height, render_width, 3) uint8).
-        max_steps: steps before the episode is truncated (default: 2 x the nominal half
-            turn pi / step_rad + 5, the insertion loop's own limit).
+        max_steps: steps before the episode is truncated, >= 1 (default:
+            2 ceil(pi / step_rad) + 5, the insertion loop's own limit).
         tissue_spread: relative spread s in [0, 1) of the tissue parameters (lambda, mu,
             friction, cutting force, thickness, each scaled by 1 + c, c in [-s, s]) drawn
             at every reset by the robustness study's sampler (``sample_perturbations``;
@@ -157,8 +158,13 @@ class StitchEnv(gym.Env):
         bite_spread_mm: half-width (mm) of the uniform draw of the bite centre's x about
             the scenario's at every reset; 0: the scenario's bite.
         aim_miss_weight: w >= 0, the per-step reward per mm of aim miss (1/mm).
-        render_width: frame width (px), even, in [64, 4096] (the renderer's sizes).
-        render_height: frame height (px), even, in [64, 4096].
+        render_width: frame width (px), an integer >= 16; with a ``render_mode`` also even
+            and in [64, 4096] (the renderer's sizes).
+        render_height: frame height (px), likewise.
+
+    Raises:
+        InputError: a scenario that is neither a file nor a ``Scenario`` (or a bad file),
+            an unknown ``render_mode``, or an argument out of its range (naming it).
 
     ``reset(options=...)`` accepts ``{"tissue_spread": s, "bite_spread_mm": b}`` for that
     episode, and ``{"tissue_changes": c}``: the relative changes themselves, a mapping
@@ -243,7 +249,18 @@ class StitchEnv(gym.Env):
         p (1 + c), by ``tissue_changes`` or else by a Latin-hypercube draw of c in
         [-tissue_spread, tissue_spread] (``robustness.sample_perturbations``), and the
         bite centre moved by a uniform draw in [-bite_spread_mm, bite_spread_mm] (mm);
-        the draws come from ``np_random``."""
+        the draws come from ``np_random``. Sets ``tissue_changes``.
+
+        Args:
+            tissue_spread: the largest relative change c, dimensionless, in [0, 1); 0: no
+                draw.
+            bite_spread_mm: half-width of the bite centre's draw, mm; 0: no draw.
+            tissue_changes: the relative changes by ``robustness.PARAMETERS`` name
+                (dimensionless); given, no tissue draw is made.
+
+        Returns:
+            The episode's ``Scenario``.
+        """
         scenario = self.nominal
         if tissue_changes is None and tissue_spread > 0:
             seed = int(self.np_random.integers(2**31 - 1))
@@ -260,6 +277,21 @@ class StitchEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode: a new scenario (``episode_scenario``), the needle at the entry.
+
+        Args:
+            seed: seeds ``np_random`` (Gymnasium's rule: None keeps the generator).
+            options: ``RESET_OPTIONS`` for this episode (class docstring).
+
+        Returns:
+            (observation, info): the observation of the undeformed tissue ((16,) or (20,)
+            float32, the class docstring's layout) and info with ``step`` 0,
+            ``aim_miss_mm`` (mm), ``steps_kind`` "start", ``scenario``,
+            ``bite_centre_x_mm`` (mm) and ``tissue_changes``.
+
+        Raises:
+            InputError: an unknown option or a bad value.
+        """
         super().reset(seed=seed)
         options = dict(options or {})
         unknown = set(options) - set(RESET_OPTIONS)
@@ -291,6 +323,19 @@ class StitchEnv(gym.Env):
     # ----------------------------------------------------------------- step
     def step(self, action: np.ndarray
              ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Move the needle centre (and jaws) by ``action`` and advance one accepted step.
+
+        Args:
+            action: (2,) or, with a grasp, (4,) float, mm: the needle-centre increment
+                (dx, dy), then the jaws' (dx_g, dy_g); clipped to the action box.
+
+        Returns:
+            (observation, reward, terminated, truncated, info) as in the class docstring;
+            a failed solve or a physical end truncates the episode, it does not raise.
+
+        Raises:
+            RuntimeError: no episode is running (before ``reset`` or after its end).
+        """
         if self.insertion is None or self._ended:
             raise RuntimeError("StitchEnv.step: call reset() first (the episode has ended)")
         a = np.clip(np.asarray(action, dtype=np.float64).reshape(self.action_space.shape),
@@ -377,7 +422,15 @@ class StitchEnv(gym.Env):
 
     # --------------------------------------------------------------- render
     def render(self) -> np.ndarray | None:
-        """The renderer's frame of the current state ((H, W, 3) uint8), or None."""
+        """The renderer's frame of the current state ((H, W, 3) uint8), or None.
+
+        Returns:
+            (render_height, render_width, 3) uint8, or None (with a warning) without a
+            ``render_mode``.
+
+        Raises:
+            RuntimeError: before the first ``reset``.
+        """
         if self.render_mode is None:
             gym.logger.warn("StitchEnv.render: render_mode is None (use 'rgb_array')")
             return None
@@ -390,6 +443,7 @@ class StitchEnv(gym.Env):
         return self._renderer.frame(self.insertion)
 
     def close(self) -> None:
+        """Release the renderer, if one was opened."""
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
@@ -398,7 +452,19 @@ class StitchEnv(gym.Env):
 
 def observation_field(observation: np.ndarray, name: str) -> np.ndarray:
     """The named part of an observation (``OBSERVATION_FIELDS``, ``GRASP_OBSERVATION_FIELDS``)
-    as a float64 array."""
+    as a float64 array.
+
+    Args:
+        observation: (..., 16) or (..., 20) a ``StitchEnv`` observation (or a batch).
+        name: the field's name, e.g. ``"centre_mm"``.
+
+    Returns:
+        (..., k) float64, the field's k components in its unit (the class docstring's
+        table).
+
+    Raises:
+        KeyError: an unknown field name.
+    """
     fields = {**OBSERVATION_FIELDS, **GRASP_OBSERVATION_FIELDS}
     if name not in fields:
         raise KeyError(f"unknown observation field {name!r} (choose from {', '.join(fields)})")

@@ -78,6 +78,7 @@ class Rule:
 
     @property
     def has_bounds(self) -> bool:
+        """True if any of gt, ge, lt, le is set."""
         return any(b is not None for b in (self.gt, self.ge, self.lt, self.le))
 
     def describe_range(self) -> str:
@@ -107,7 +108,21 @@ def setting(default: Any = dataclasses.MISSING, *, gt: float | None = None,
             choices: Iterable[Any] | None = None, nonempty: bool = False,
             range_text: str | None = None, what: str | None = None,
             default_factory: Callable[[], Any] | Any = dataclasses.MISSING) -> Any:
-    """A dataclass field with its checks (see ``Rule``); no default: a required field."""
+    """A dataclass field with its checks (see ``Rule``); no default: a required field.
+
+    Args:
+        default: the field's default; left out (and no ``default_factory``): required.
+        gt, ge, lt, le: bounds of a number (or of each component of a tuple), in the
+            field's unit; None: no bound.
+        choices: the accepted values; None: any.
+        nonempty: a string must not be empty or blank.
+        range_text: how the range is written in messages.
+        what: what a compound value must be, for type errors.
+        default_factory: makes the default (``dataclasses.field``'s).
+
+    Returns:
+        A ``dataclasses.field`` carrying the ``Rule`` in its metadata.
+    """
     rule = Rule(gt, ge, lt, le, None if choices is None else tuple(choices), nonempty,
                 range_text, what)
     return dataclasses.field(default=default, default_factory=default_factory,
@@ -135,7 +150,23 @@ def check_number(value: Any, source: str | None, field: str | None, *,
                  range_text: str | None = None) -> Any:
     """``value`` as a finite float (or int with ``integer``) within the bounds, else an
     InputError naming ``source`` and ``field`` (e.g. ``run_plan: noise_mm: must be >= 0,
-    got nan``)."""
+    got nan``).
+
+    Args:
+        value: the value to check (a bool is not a number).
+        source: where the value came from (file, function or option), named in messages.
+        field: the field or parameter name, named in messages.
+        gt, ge, lt, le: bounds (value > gt, >= ge, < lt, <= le), in the value's unit;
+            None: no bound.
+        integer: require an integer (returned as int).
+        range_text: how the range is written in the message.
+
+    Returns:
+        The value as float (int with ``integer``).
+
+    Raises:
+        InputError: not a number (an integer), not finite, or out of the bounds.
+    """
     return _check_number(value, source, field, Rule(gt, ge, lt, le, range_text=range_text),
                          integer)
 
@@ -159,7 +190,20 @@ def _check_number(value: Any, source: str | None, field: str | None, rule: Rule,
 
 def check_choice(value: Any, source: str | None, field: str | None,
                  choices: Sequence[Any]) -> Any:
-    """``value`` if it is one of ``choices``, else an InputError listing them."""
+    """``value`` if it is one of ``choices``, else an InputError listing them.
+
+    Args:
+        value: the value to check.
+        source: where the value came from (file, function or option), named in messages.
+        field: the field or parameter name, named in messages.
+        choices: the accepted values.
+
+    Returns:
+        ``value``, unchanged.
+
+    Raises:
+        InputError: ``value`` is not one of ``choices``.
+    """
     if value not in choices:
         raise InputError(source, field, f"must be one of {', '.join(map(str, choices))}, "
                          f"got {value!r}")
@@ -168,7 +212,20 @@ def check_choice(value: Any, source: str | None, field: str | None,
 
 def check_text(value: Any, source: str | None, field: str | None, *,
                nonempty: bool = True) -> str:
-    """``value`` if it is a string (non-blank with ``nonempty``), else an InputError."""
+    """``value`` if it is a string (non-blank with ``nonempty``), else an InputError.
+
+    Args:
+        value: the value to check.
+        source: where the value came from (file, function or option), named in messages.
+        field: the field or parameter name, named in messages.
+        nonempty: refuse an empty or blank string.
+
+    Returns:
+        ``value``, unchanged.
+
+    Raises:
+        InputError: not a string, or blank with ``nonempty``.
+    """
     if not isinstance(value, str):
         raise InputError(source, field, f"must be a string, got {value!r}")
     if nonempty and not value.strip():
@@ -178,7 +235,21 @@ def check_text(value: Any, source: str | None, field: str | None, *,
 
 def check_count(count: int, limit: int, source: str | None, field: str | None,
                 what: str) -> int:
-    """InputError if ``count`` (of variants, samples, particles, ...) exceeds ``limit``."""
+    """InputError if ``count`` (of variants, samples, particles, ...) exceeds ``limit``.
+
+    Args:
+        count: how many there are.
+        limit: how many are allowed.
+        source: where the value came from (file, function or option), named in messages.
+        field: the field or parameter name, named in messages.
+        what: what is counted, in the message ("variants", ...).
+
+    Returns:
+        ``count``, unchanged.
+
+    Raises:
+        InputError: ``count`` > ``limit``.
+    """
     if count > limit:
         raise InputError(source, field, f"{count:,} {what} exceeds the limit of {limit:,}")
     return count
@@ -186,7 +257,17 @@ def check_count(count: int, limit: int, source: str | None, field: str | None,
 
 def check_keys(table: Mapping[str, Any], known: Iterable[str], source: str | None,
                prefix: str | None = None) -> None:
-    """InputError for the first key of ``table`` not in ``known`` (listing the known ones)."""
+    """InputError for the first key of ``table`` not in ``known`` (listing the known ones).
+
+    Args:
+        table: the parsed table.
+        known: the accepted keys.
+        source: where the table came from, named in messages.
+        prefix: the table's dotted name, prefixed to the key in messages.
+
+    Raises:
+        InputError: a key of ``table`` is not in ``known``.
+    """
     known = list(known)
     for key in table:
         if key not in known:
@@ -195,7 +276,19 @@ def check_keys(table: Mapping[str, Any], known: Iterable[str], source: str | Non
 
 
 def check_table(table: Any, source: str | None, name: str) -> dict[str, Any]:
-    """``table`` if it is a TOML table (dict), else an InputError ``must be a table``."""
+    """``table`` if it is a TOML table (dict), else an InputError ``must be a table``.
+
+    Args:
+        table: the parsed value.
+        source: where it came from, named in messages.
+        name: the table's name, named in messages.
+
+    Returns:
+        ``table``, unchanged.
+
+    Raises:
+        InputError: ``table`` is not a dict.
+    """
     if not isinstance(table, dict):
         raise InputError(source, name, f"must be a table ([{name}]), got {table!r}")
     return table
@@ -241,7 +334,18 @@ def _coerce(value: Any, annotation: Any, rule: Rule, default: Any, source: str |
 
 
 def check_value(value: Any, rule: Rule, source: str | None, name: str) -> None:
-    """The declared checks of one field value (finite numbers, bounds, choices)."""
+    """The declared checks of one field value (finite numbers, bounds, choices).
+
+    Args:
+        value: the field's value; None passes (an optional field left at None).
+        rule: the field's ``Rule``; a tuple of numbers is checked component by component.
+        source: where the value came from, named in messages.
+        name: the field's dotted name, named in messages.
+
+    Raises:
+        InputError: a number not finite or out of range, a value not among the choices,
+            or a blank string where ``nonempty``.
+    """
     if value is None:
         return
     if isinstance(value, tuple) and all(_is_number(v) for v in value):
@@ -263,7 +367,16 @@ def check_value(value: Any, rule: Rule, source: str | None, name: str) -> None:
 
 
 def check_dataclass(obj: Any, source: str | None, prefix: str | None = None) -> None:
-    """Check every field of a dataclass instance against its declared ``setting`` rules."""
+    """Check every field of a dataclass instance against its declared ``setting`` rules.
+
+    Args:
+        obj: the dataclass instance.
+        source: where it came from, named in messages.
+        prefix: its dotted name (``"tissue"``), prefixed to field names in messages.
+
+    Raises:
+        InputError: the first field that breaks its rule (``check_value``).
+    """
     for f in dataclasses.fields(obj):
         check_value(getattr(obj, f.name), rule_of(f), source, _join(prefix, f.name))
 
@@ -288,6 +401,13 @@ def read_dataclass(cls: type[T], table: Any, source: str | None, prefix: str | N
             check for that field (e.g. a path resolved against the file's folder).
         fill: values for fields the table leaves out, instead of the defaults (e.g. a
             needle preset's radius).
+
+    Returns:
+        The checked ``cls`` instance.
+
+    Raises:
+        InputError: not a table, an unknown or missing field, a value of the wrong type
+            or out of its range (naming the dotted field).
     """
     table = check_table(table, source, prefix or "<top>")
     fields = {f.name: f for f in dataclasses.fields(cls)}

@@ -149,6 +149,24 @@ PRESET_FIELDS = ("radius_mm", "arc_rad", "wire_diameter_mm")
 
 @dataclass(frozen=True)
 class TissueSpec:
+    """The ``[tissue]`` table: the block, its material and its particle resolution.
+
+    Attributes:
+        width_mm: W, the reference body is [0, W] x [0, H], mm (required).
+        height_mm: H, mm (required).
+        thickness_mm: the out-of-plane thickness, mm: the paper's per-object forces are
+            divided by it (``DEFAULT_THICKNESS_MM``, calibrated).
+        lam_MPa: Lame lambda, MPa.
+        mu_MPa: Lame mu, MPa.
+        spacing_mm: the particle spacing h away from the needle, mm.
+        needle_spacing_mm: the spacing around the bite, h / 2^k, mm.
+        dilation_factor: c of the kernel support a = c h, dimensionless.
+        material: a ``MATERIALS`` name ("svk", "neo-hookean").
+        clamped_edge: "left", "right" or "bottom".
+        supported_edge: "none", or the edge on a frictionless elastic support.
+        support_stiffness_MPa_per_mm: the support's spring stiffness, MPa/mm.
+    """
+
     #: no upper bound of their own: MAX_PARTICLES bounds them (with spacing_mm's bound)
     width_mm: float = setting(ge=MIN_LENGTH_MM)
     height_mm: float = setting(ge=MIN_LENGTH_MM)
@@ -170,6 +188,20 @@ class TissueSpec:
 
 @dataclass(frozen=True)
 class NeedleSpec:
+    """The ``[needle]`` table: geometry, insertion step and the paper's forces.
+
+    Attributes:
+        radius_mm: the needle radius R, mm.
+        wire_diameter_mm: the wire's diameter, mm (below R / 4).
+        step_rad: the rotation per insertion step, rad.
+        friction_N_per_mm: friction per mm of inserted length, whole object, N/mm.
+        cutting_force_N: the cutting force at the tip, whole object, N.
+        cutting_radius_mm: the cutting force is spread over the material within this
+            radius of the tip, mm (0: a point load, spread by the shape functions).
+        breakthrough_mm: the tip tears through to the surface when less material than
+            this is left above it, mm.
+    """
+
     #: a name from ``stitchsim.needles.NEEDLE_PRESETS``; it sets radius_mm, arc_rad and
     #: wire_diameter_mm unless the file gives them
     preset: str = setting(DEFAULT_NEEDLE, choices=NEEDLE_PRESETS)
@@ -187,6 +219,14 @@ class NeedleSpec:
 
 @dataclass(frozen=True)
 class BiteSpec:
+    """The ``[bite]`` table.
+
+    Attributes:
+        centre_x_mm: the needle centre's x on the top edge, mm.
+        direction: "clockwise" (enter at centre + R, exit at centre - R) or
+            "counterclockwise" (the mirror).
+    """
+
     centre_x_mm: float = setting(25.0)
     direction: str = setting("clockwise", choices=("clockwise", "counterclockwise"))
 
@@ -198,6 +238,19 @@ class BiteSpec:
 
 @dataclass(frozen=True)
 class SolverSpec:
+    """The ``[solver]`` table (``rkpm.solver.NewtonSettings``).
+
+    Attributes:
+        max_newton_iterations: Newton iterations per attempt.
+        constraint_tol_mm: the tolerance on the track points' distance from the arc, mm.
+        linear_solver: "krylov" (GMRES on the exact tangent, a reused factorisation as
+            preconditioner) or "direct" (a factorisation every Newton iteration).
+        backend: "auto" (PARDISO where pypardiso loads, else SuperLU), "pardiso" or
+            "superlu".
+        single_precision_preconditioner: krylov: the preconditioner's factors in single
+            precision (PARDISO).
+    """
+
     max_newton_iterations: int = setting(30, ge=1, le=MAX_NEWTON_ITERATIONS)
     constraint_tol_mm: float = setting(1e-9, ge=1e-15, le=0.1)
     linear_solver: str = setting("krylov", choices=("krylov", "direct"))
@@ -222,7 +275,15 @@ GRASP_PULL_LIMIT_MM = 20.0
 @dataclass(frozen=True)
 class GraspSpec:
     """Counter-traction: forceps hold the top surface around ``position_mm`` over
-    ``width_mm`` and move it by ``pull_mm`` (ramped in with the needle's turn)."""
+    ``width_mm`` and move it by ``pull_mm`` (ramped in with the needle's turn).
+
+    Attributes:
+        position_mm: x of the jaws' centre on the top edge, mm (required).
+        width_mm: the jaws' width along the surface, mm.
+        pull_mm: the jaws' displacement (x, y) reached at the end of the stitch, mm
+            (zero: hold in place).
+        force_limit_N: the most grasp force the plan may use (whole object), N.
+    """
 
     position_mm: float = setting()
     width_mm: float = setting(DEFAULT_JAW_WIDTH_MM, ge=MIN_JAW_WIDTH_MM, le=MAX_BLOCK_MM)
@@ -233,17 +294,40 @@ class GraspSpec:
 
     @property
     def holds_in_place(self) -> bool:
+        """True if ``pull_mm`` is zero."""
         return not any(self.pull_mm)
 
 
 def preset_values(name: str) -> dict[str, float]:
-    """The needle fields a preset sets (``PRESET_FIELDS``): radius, arc, wire diameter."""
+    """The needle fields a preset sets (``PRESET_FIELDS``): radius, arc, wire diameter.
+
+    Args:
+        name: a ``NEEDLE_PRESETS`` name.
+
+    Returns:
+        {"radius_mm": mm, "arc_rad": rad, "wire_diameter_mm": mm}.
+    """
     preset = NEEDLE_PRESETS[name]
     return {f: getattr(preset, f) for f in PRESET_FIELDS}
 
 
 @dataclass(frozen=True)
 class Scenario:
+    """One stitch: the validated sections of a scenario file (module docstring).
+
+    Build one with ``load_scenario`` or ``scenario_from_dict``; change one with
+    ``with_values`` or ``replace`` (both validate).
+
+    Attributes:
+        name: the scenario's name (the file stem by default).
+        tissue: the ``[tissue]`` table.
+        needle: the ``[needle]`` table.
+        bite: the ``[bite]`` table.
+        solver: the ``[solver]`` table.
+        description: free text.
+        source: the file it was read from ("<memory>" if built in code).
+    """
+
     name: str
     tissue: TissueSpec
     needle: NeedleSpec = field(default_factory=NeedleSpec)
@@ -257,18 +341,29 @@ class Scenario:
     # -------------------------------------------------------------- geometry
     @property
     def entry_point_mm(self) -> tuple[float, float]:
-        """Reference entry point on the top edge (the tip starts here)."""
+        """Reference entry point on the top edge (the tip starts here), (x, y) mm."""
         c, r = self.bite.centre_x_mm, self.needle.radius_mm
         return (c - self.bite.turn_sign * r, self.tissue.height_mm)
 
     @property
     def desired_exit_mm(self) -> tuple[float, float]:
-        """Reference exit point the surgeon wants: 2R from the entry on the same circle."""
+        """Reference exit point the surgeon wants: 2R from the entry on the same circle,
+        (x, y) mm."""
         c, r = self.bite.centre_x_mm, self.needle.radius_mm
         return (c + self.bite.turn_sign * r, self.tissue.height_mm)
 
     def replace(self, **sections: Any) -> Scenario:
-        """A copy with whole sections replaced (validated like a file)."""
+        """A copy with whole sections replaced (validated like a file).
+
+        Args:
+            **sections: field name -> new value (``tissue=TissueSpec(...)``, ``grasp=``...).
+
+        Returns:
+            The new ``Scenario``.
+
+        Raises:
+            InputError: the copy is not a valid scenario (naming the field).
+        """
         new = dataclasses.replace(self, **sections)
         validate(new, new.source)
         return new
@@ -277,7 +372,18 @@ class Scenario:
         """A copy with fields changed by dotted name: with_values(**{"tissue.lam_MPa": 0.2}).
 
         Setting ``needle.preset`` also sets the preset's radius, arc and wire diameter,
-        unless the same call gives them."""
+        unless the same call gives them.
+
+        Args:
+            **dotted: "section.field" -> value, in the field's unit (its name says it).
+
+        Returns:
+            The new, validated ``Scenario``.
+
+        Raises:
+            InputError: the copy is not a valid scenario (e.g. a grasp without
+                ``grasp.position_mm``).
+        """
         preset = dotted.get("needle.preset")
         if isinstance(preset, str) and preset in NEEDLE_PRESETS:
             dotted = {**{f"needle.{k}": v for k, v in preset_values(preset).items()},
@@ -292,6 +398,7 @@ class Scenario:
         return self.replace(**sections)
 
     def to_dict(self) -> dict[str, Any]:
+        """The scenario as nested dicts, like the TOML file (without ``source``)."""
         out = {"name": self.name, "description": self.description}
         for section in ("tissue", "needle", "bite", "solver"):
             out[section] = dataclasses.asdict(getattr(self, section))
@@ -322,7 +429,15 @@ def _physics(s: Scenario) -> dict[str, Any]:
 
 def physics_digest(s: Scenario) -> str:
     """16 hex digits of SHA-256 of the scenario's physics (``PHYSICS_SECTIONS``, canonical
-    JSON): equal for two scenarios that give the same insertion."""
+    JSON): equal for two scenarios that give the same insertion. The track spacing is left
+    out where it refines nothing (``track_levels`` 0).
+
+    Args:
+        s: the scenario.
+
+    Returns:
+        16 lower-case hex digits.
+    """
     import hashlib
     import json
 
@@ -332,7 +447,15 @@ def physics_digest(s: Scenario) -> str:
 
 def physics_difference(a: Scenario, b: Scenario) -> str | None:
     """The first field (dotted) whose value differs between the physics of ``a`` and
-    ``b``, worded ``field: A, not B``; None if they give the same insertion."""
+    ``b``, worded ``field: A, not B``; None if they give the same insertion.
+
+    Args:
+        a: one scenario.
+        b: the other.
+
+    Returns:
+        The line, or None.
+    """
     pa, pb = _physics(a), _physics(b)
     for section in PHYSICS_SECTIONS:
         va, vb = pa[section], pb[section]
@@ -348,7 +471,20 @@ def physics_difference(a: Scenario, b: Scenario) -> str | None:
 
 def scenario_from_dict(data: dict[str, Any], source: str = "<memory>",
                        default_name: str = "scenario") -> Scenario:
-    """Build and validate a Scenario from parsed TOML (a nested dict)."""
+    """Build and validate a Scenario from parsed TOML (a nested dict).
+
+    Args:
+        data: the parsed file (``read_toml``).
+        source: the file named in messages (and kept as ``Scenario.source``).
+        default_name: the name where ``data`` has none.
+
+    Returns:
+        The validated ``Scenario``.
+
+    Raises:
+        InputError: an unknown table or field, a missing or wrong field, or an
+            inconsistency between fields (``validate``).
+    """
     check_table(data, source, "<top>")
     check_keys(data, _TOP_FIELDS, source)
     name = check_text(data.get("name", default_name), source, "name")
@@ -393,7 +529,15 @@ def needle_zones(scenario: Scenario) -> list[tuple[float, float, float, float]]:
     """Nested refinement rectangles around the bite, coarse to fine (for ``graded_particles``).
 
     The finest covers the lower half-disc of the needle circle plus a margin, where the
-    track can go; each coarser level extends two of its own spacings further."""
+    track can go; each coarser level extends two of its own spacings further. The track
+    zones (``track_zones``) follow, finer still.
+
+    Args:
+        scenario: the scenario.
+
+    Returns:
+        One (x0, x1, y0, y1) rectangle per level, mm.
+    """
     t, r = scenario.tissue, scenario.needle.radius_mm
     levels = int(round(math.log2(t.spacing_mm / t.needle_spacing_mm)))
     cx, H = scenario.bite.centre_x_mm, t.height_mm
@@ -413,7 +557,14 @@ TRACK_ZONE_ENTRY_CLEARANCE_MM = 3.0
 
 def track_levels(tissue: TissueSpec) -> int:
     """Refinement levels of the track zones: log2(needle_spacing_mm / track_spacing_mm),
-    0 where track_spacing_mm >= needle_spacing_mm."""
+    0 where track_spacing_mm >= needle_spacing_mm.
+
+    Args:
+        tissue: the ``[tissue]`` table.
+
+    Returns:
+        The number of levels, >= 0.
+    """
     ratio = tissue.needle_spacing_mm / tissue.track_spacing_mm
     return int(round(math.log2(ratio))) if ratio > 1 else 0
 
@@ -424,7 +575,14 @@ def track_zones(scenario: Scenario) -> list[tuple[float, float, float, float]]:
     lower half plus ``NEEDLE_ZONE_MARGIN_MM``) two of its coarser neighbour's spacings in
     from each side it shares, and stops ``TRACK_ZONE_ENTRY_CLEARANCE_MM`` short of the
     entry (each finer level two spacings further), so the spacing halves at most once
-    across any edge. None where ``track_levels`` is 0."""
+    across any edge. Empty where ``track_levels`` is 0.
+
+    Args:
+        scenario: the scenario.
+
+    Returns:
+        One (x0, x1, y0, y1) rectangle per track level, mm (y1 the top edge).
+    """
     t, r = scenario.tissue, scenario.needle.radius_mm
     cx, H = scenario.bite.centre_x_mm, t.height_mm
     entry_x = scenario.entry_point_mm[0]
@@ -447,14 +605,30 @@ def track_zones(scenario: Scenario) -> list[tuple[float, float, float, float]]:
 def estimated_particle_count(s: Scenario) -> float:
     """Particles of the scenario's tissue (``stitchsim.insertion.build_tissue``), counted
     from the block, the spacings and the refinement zones without building anything
-    (exact for valid scenarios; ``inf`` where the count overflows a float)."""
+    (exact for valid scenarios; ``inf`` where the count overflows a float).
+
+    Args:
+        s: the scenario.
+
+    Returns:
+        The particle count, as a float.
+    """
     t = s.tissue
     return graded_particle_count(t.width_mm, t.height_mm, t.spacing_mm, needle_zones(s))
 
 
 def validate(s: Scenario, source: str) -> None:
     """Field checks (types' ranges and choices, declared on the dataclasses) and the
-    physical-consistency checks between fields; InputError naming the field."""
+    physical-consistency checks between fields; InputError naming the field.
+
+    Args:
+        s: the scenario.
+        source: the file named in messages.
+
+    Raises:
+        InputError: the first field that breaks a check (including the robot's and the
+            grasp's, and the ``MAX_PARTICLES`` limit).
+    """
     t, n, b = s.tissue, s.needle, s.bite
     for section in ("tissue", "needle", "bite", "solver"):
         check_dataclass(getattr(s, section), source, section)
@@ -539,7 +713,17 @@ def validate(s: Scenario, source: str) -> None:
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
-    """The parsed TOML file ``path``; InputError naming the file if it cannot be read."""
+    """The parsed TOML file ``path``; InputError naming the file if it cannot be read.
+
+    Args:
+        path: the TOML file.
+
+    Returns:
+        The parsed tables (nested dicts).
+
+    Raises:
+        InputError: the file is missing, unreadable or not valid TOML.
+    """
     source = str(path)
     try:
         text = Path(path).read_text(encoding="utf-8")
@@ -572,7 +756,16 @@ def load_scenario(path: str | Path) -> Scenario:
 
 def check_grasp(s: Scenario, source: str) -> None:
     """The grasp's jaws on the top edge, outside the bite (with ``GRASP_BITE_CLEARANCE_MM``
-    to its entry and exit), the field checks of ``GraspSpec``."""
+    to its entry and exit), the field checks of ``GraspSpec``.
+
+    Args:
+        s: a scenario with a ``grasp``.
+        source: the file named in messages.
+
+    Raises:
+        InputError: a field out of range, no ``position_mm``, jaws off the top edge or
+            overlapping the bite.
+    """
     g, W = s.grasp, s.tissue.width_mm
     check_dataclass(g, source, "grasp")
     if not math.isfinite(g.position_mm):

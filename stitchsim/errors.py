@@ -15,6 +15,15 @@ class InputError(StitchsimError, ValueError):
     when there is no field), e.g. ``scenarios/x.toml: tissue.height_mm: must be > 0, got
     -3.0`` or ``run_plan: noise_mm: must be >= 0, got -1.0``.
 
+    Args:
+        source: as the attribute; given alone, ``InputError("one line")``, it is the
+            whole message (the problem, with no source or field).
+        field: as the attribute.
+        problem: as the attribute.
+
+    Raises:
+        TypeError: a field without a problem, or no problem at all.
+
     Attributes:
         source: the file path, or the library function / CLI option whose argument is bad
             (None for a message given whole, ``InputError("one line")``).
@@ -48,7 +57,16 @@ class InputError(StitchsimError, ValueError):
 
     def relocated(self, source: str | None = None, field: str | None = None,
                   problem: str | None = None) -> InputError:
-        """A copy with some of source, field and problem replaced."""
+        """A copy with some of source, field and problem replaced.
+
+        Args:
+            source: the new source (None: keep this one's).
+            field: the new field (None: keep).
+            problem: the new problem (None: keep).
+
+        Returns:
+            The new ``InputError``.
+        """
         return InputError(self.source if source is None else source,
                           self.field if field is None else field,
                           self.problem if problem is None else problem)
@@ -62,7 +80,15 @@ class InsertionEnded(ConvergenceError):
     """The insertion ended for a physical reason, not a numerical failure: the needle left
     the tissue (through a side, the bottom, or at the entry) or never reached the exit.
 
-    ``outcome`` names it (one of ``INSERTION_OUTCOMES``); the message says where."""
+    ``outcome`` names it (one of ``INSERTION_OUTCOMES``); the message says where.
+
+    Args:
+        outcome: one of ``INSERTION_OUTCOMES`` ("left_tissue", "exit_not_reached").
+        message: where and why, in words.
+
+    Raises:
+        ValueError: ``outcome`` is not one of ``INSERTION_OUTCOMES``.
+    """
 
     def __init__(self, outcome: str, message: str) -> None:
         if outcome not in INSERTION_OUTCOMES:
@@ -81,5 +107,12 @@ INSERTION_OUTCOMES = ("left_tissue", "exit_not_reached")
 def outcome_of(exc: BaseException) -> str:
     """A failed run's end for a study: the physical outcome of an ``InsertionEnded``, else
     ``"numerical_failure"`` (a solve that did not converge: a defect to fix, not a result).
-    Runs that give a result end as their ``InsertionResult.end_reason``."""
+    Runs that give a result end as their ``InsertionResult.end_reason``.
+
+    Args:
+        exc: the exception the run raised.
+
+    Returns:
+        ``exc.outcome`` for an ``InsertionEnded``, else "numerical_failure".
+    """
     return exc.outcome if isinstance(exc, InsertionEnded) else "numerical_failure"

@@ -29,7 +29,14 @@ def current_umask() -> int:
 
 @contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
-    """A temporary file next to ``path`` to write into; it becomes ``path`` on success."""
+    """A temporary file next to ``path`` to write into; it becomes ``path`` on success.
+
+    Args:
+        path: the file to write; its folder must exist.
+
+    Yields:
+        The temporary file's path (same folder, same final suffix).
+    """
     path = Path(path)
     handle, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=f".part{path.suffix}",
                                     dir=path.parent)
@@ -45,12 +52,29 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically (see ``atomic_path``); returns the path."""
+    """Write ``data`` to ``path`` atomically (see ``atomic_path``); returns the path.
+
+    Args:
+        path: the file to write.
+        data: its whole content.
+
+    Returns:
+        ``path`` as a ``Path``.
+    """
     with atomic_path(path) as temporary:
         temporary.write_bytes(data)
     return Path(path)
 
 
 def atomic_write_text(path: str | Path, text: str, encoding: str = "utf-8") -> Path:
-    """Write ``text`` to ``path`` atomically (see ``atomic_path``); returns the path."""
+    """Write ``text`` to ``path`` atomically (see ``atomic_path``); returns the path.
+
+    Args:
+        path: the file to write.
+        text: its whole content.
+        encoding: the text's encoding.
+
+    Returns:
+        ``path`` as a ``Path``.
+    """
     return atomic_write_bytes(path, text.encode(encoding))

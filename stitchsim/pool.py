@@ -13,10 +13,10 @@ may use, at most one per job)::
 
 ``progress(done, total, "")`` is called after each finished job. ``workers == 1`` runs the
 jobs in this process, one after the other (no pool). Which worker runs a job never changes
-its result, but the BLAS/PARDISO thread count can, at round-off: the 10 x 10 block's exit
-error is 1.8884878807155232 mm with one MKL thread, ...5019 with two (each reproducible).
-The map functions therefore run every job on one thread by default (``threads=1``): bitwise
-the same results for any ``workers``; ``threads=None`` gives each worker cores // workers.
+its result, but the BLAS/PARDISO thread count can, at round-off (each thread count is
+reproducible on its own). The map functions therefore run every job on one thread by
+default (``threads=1``): bitwise the same results for any ``workers``; ``threads=None``
+gives each worker cores // workers.
 Example::
 
     from stitchsim.pool import map_ordered
@@ -26,10 +26,10 @@ What every worker process does (the initializer, before its first job):
 
 * caps its threads at ``threads`` (default ``threads_per_worker(workers)`` =
   max(1, cores // workers)), so that two workers on two cores never run two MKL or
-  OpenBLAS threads each (on the shared 2-core machine at load 6, one 10 x 10 run took
-  14 s with one MKL thread, 41 s with two): it sets ``OMP_NUM_THREADS``,
-  ``MKL_NUM_THREADS`` and ``OPENBLAS_NUM_THREADS`` (read by the libraries it loads later,
-  e.g. pypardiso's MKL) and limits those already loaded with ``threadpoolctl``;
+  OpenBLAS threads each (oversubscribed cores slow every run down): it sets
+  ``OMP_NUM_THREADS``, ``MKL_NUM_THREADS`` and ``OPENBLAS_NUM_THREADS`` (read by the
+  libraries it loads later, e.g. pypardiso's MKL) and limits those already loaded with
+  ``threadpoolctl``;
 * dies with its parent: ``prctl(PR_SET_PDEATHSIG, SIGKILL)`` on Linux (the kernel kills it
   when the thread that started it ends, so use a pool from the thread that created it),
   a thread polling ``os.getppid()`` elsewhere. A parent killed with SIGKILL leaves no
@@ -82,7 +82,7 @@ _PR_SET_PDEATHSIG = 1
 
 
 def available_cores() -> int:
-    """The cores this process may use (its CPU affinity where the platform has one)."""
+    """The cores this process may use (its CPU affinity where the platform has one), >= 1."""
     if hasattr(os, "sched_getaffinity"):
         return max(1, len(os.sched_getaffinity(0)))
     return max(1, os.cpu_count() or 1)  # pragma: no cover
@@ -94,7 +94,18 @@ def threads_per_worker(workers: int) -> int:
 
 
 def pool_size(workers: int | None, jobs: int) -> int:
-    """Worker processes for ``jobs`` jobs: ``workers`` (default: the cores), at most ``jobs``."""
+    """Worker processes for ``jobs`` jobs: ``workers`` (default: the cores), at most ``jobs``.
+
+    Args:
+        workers: the processes asked for (None: the cores).
+        jobs: the number of jobs.
+
+    Returns:
+        The pool size, >= 1.
+
+    Raises:
+        ValueError: ``workers`` < 1.
+    """
     if workers is not None and workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     return max(1, min(workers or available_cores(), jobs))
@@ -142,7 +153,12 @@ def _init_worker(parent_pid: int, threads: int) -> None:
 # ---------------------------------------------------------------- the parent side
 class WorkerPool(ProcessPoolExecutor):
     """A ``ProcessPoolExecutor`` of ``workers`` processes initialised as described in the
-    module docstring (``threads`` each, default cores // workers), with ``kill_workers()``."""
+    module docstring (``threads`` each, default cores // workers), with ``kill_workers()``.
+
+    Args:
+        workers: the worker processes.
+        threads: BLAS/OpenMP threads per worker (None: ``threads_per_worker(workers)``).
+    """
 
     def __init__(self, workers: int, threads: int | None = None):
         self.workers = workers
@@ -171,7 +187,11 @@ class WorkerPool(ProcessPoolExecutor):
 
 class InlineExecutor(Executor):
     """An executor without processes: ``submit`` runs the job at once, in this process
-    (within ``threadpool_limits(threads)`` if ``threads`` is given)."""
+    (within ``threadpool_limits(threads)`` if ``threads`` is given).
+
+    Args:
+        threads: BLAS/OpenMP threads for the jobs (None: no limit).
+    """
 
     workers = 1
 
@@ -179,6 +199,7 @@ class InlineExecutor(Executor):
         self.threads = threads
 
     def submit(self, fn: Callable[..., R], /, *args: Any, **kwargs: Any) -> Future[R]:
+        """Run ``fn(*args, **kwargs)`` now; a done ``Future`` holds its result or exception."""
         future: Future[R] = Future()
         try:
             with _limited(self.threads):
@@ -223,7 +244,19 @@ def process_pool(workers: int | None = None, threads: int | None = None
                  ) -> Iterator[WorkerPool | InlineExecutor]:
     """A pool of ``workers`` processes (default: the cores) of ``threads`` threads each, or
     an ``InlineExecutor`` for one; an exception out of the block kills the workers at once
-    (see the module docstring)."""
+    (see the module docstring).
+
+    Args:
+        workers: the processes (None: the cores).
+        threads: BLAS/OpenMP threads per worker (None: cores // workers; with one worker
+            no limit).
+
+    Yields:
+        The ``WorkerPool`` or ``InlineExecutor``.
+
+    Raises:
+        ValueError: ``workers`` < 1.
+    """
     if workers is not None and workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     n = workers or available_cores()
@@ -244,7 +277,22 @@ def map_unordered(fn: Callable[[J], R], jobs: Iterable[J], workers: int | None =
     """``(index, fn(job))`` for every job, as they finish (in job order with one worker);
     ``threads`` per job: default one, whatever the workers and the jobs, so that a study's
     results are bitwise the same for any ``workers`` (MKL's PARDISO rounds differently on
-    one thread and on two); None: cores // workers (all cores, uncapped, with one worker)."""
+    one thread and on two); None: cores // workers (all cores, uncapped, with one worker).
+
+    Args:
+        fn: a module-level function of one job (pickled by name).
+        jobs: the jobs, picklable.
+        workers: the processes (None: the cores; at most one per job).
+        progress: called as ``progress(done, total, "")`` after each finished job.
+        threads: BLAS/OpenMP threads per job, as above.
+
+    Yields:
+        (job index, result), in completion order.
+
+    Raises:
+        ValueError: ``workers`` < 1.
+        Exception: a job's own exception, re-raised (the pool is then torn down).
+    """
     jobs = list(jobs)
     total = len(jobs)
     if not jobs:
@@ -271,7 +319,22 @@ def map_unordered(fn: Callable[[J], R], jobs: Iterable[J], workers: int | None =
 def map_ordered(fn: Callable[[J], R], jobs: Iterable[J], workers: int | None = None,
                 progress: Progress | None = None, threads: int | None = 1) -> Iterator[R]:
     """``fn(job)`` for every job, in job order (each as soon as it and those before it are
-    done); ``progress`` counts finished jobs."""
+    done); ``progress`` counts finished jobs.
+
+    Args:
+        fn: a module-level function of one job (pickled by name).
+        jobs: the jobs, picklable.
+        workers: the processes (None: the cores; at most one per job).
+        progress: called as ``progress(done, total, "")`` after each finished job.
+        threads: BLAS/OpenMP threads per job (``map_unordered``).
+
+    Yields:
+        The results, in job order.
+
+    Raises:
+        ValueError: ``workers`` < 1.
+        Exception: a job's own exception, re-raised (the pool is then torn down).
+    """
     ready: dict[int, R] = {}
     following = 0
     with closing(map_unordered(fn, jobs, workers, progress, threads)) as results:

@@ -55,6 +55,13 @@ class ProgressBar:
         self._pending: tuple[int, int, str] | None = None  # the last state not yet written
 
     def update(self, done: int, total: int, message: str = "") -> None:
+        """Show the state: redraw the bar, or write a line if one is due.
+
+        Args:
+            done: units finished.
+            total: units in all (at least ``done`` and 1 is used).
+            message: text after the count.
+        """
         if not self.enabled:
             return
         total = max(total, done, 1)
@@ -96,6 +103,7 @@ class ProgressBar:
             self._pending = None
 
     def __call__(self, done: int, total: int, message: str = "") -> None:
+        """``update(done, total, message)``: the bar is a progress callback."""
         self.update(done, total, message)
 
     def __enter__(self) -> ProgressBar:

@@ -49,14 +49,34 @@ def _json_default(obj: Any) -> Any:
 
 
 def write_json(path: str | Path, obj: Any) -> None:
-    """Atomic JSON writer that refuses NaN and infinities (ValueError naming the field)."""
+    """Atomic JSON writer that refuses NaN and infinities (ValueError naming the field).
+
+    Args:
+        path: the file to write (indented JSON, a final newline).
+        obj: JSON-able data; numpy arrays, integers, floats and bools are converted.
+
+    Raises:
+        ValueError: a non-finite number (naming its dotted path); nothing is written.
+        TypeError: a value JSON cannot hold.
+    """
     plain = json.loads(json.dumps(obj, default=_json_default))
     _check_finite(plain)
     atomic_write_bytes(path, (json.dumps(plain, indent=2, allow_nan=False) + "\n").encode())
 
 
 def check_writable(path: str | Path, what: str = "output") -> Path:
-    """InputError unless ``path``'s folder exists and is writable (checked before long work)."""
+    """InputError unless ``path``'s folder exists and is writable (checked before long work).
+
+    Args:
+        path: the output file.
+        what: what the file is, in the message ("output", "video", ...).
+
+    Returns:
+        ``path`` as a ``Path``.
+
+    Raises:
+        InputError: the folder is missing or not writable, or ``path`` is a directory.
+    """
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
@@ -72,7 +92,12 @@ def check_writable(path: str | Path, what: str = "output") -> Path:
 def save_result(result, path: str | Path) -> None:
     """Store an InsertionResult as a compressed .npz (atomically): the JSON result, the
     needle path, and the displacement field (particles, kernel dilations, coefficients per
-    step), so that loading it does not rebuild the tissue model."""
+    step), so that loading it does not rebuild the tissue model.
+
+    Args:
+        result: the ``InsertionResult`` to store.
+        path: the .npz file to write.
+    """
     import io
 
     meta = {
@@ -98,8 +123,17 @@ def save_result(result, path: str | Path) -> None:
 
 def load_result(path: str | Path):
     """Read a result stored by ``save_result``, or the chosen plan of a ``plan-stitch
-    --json`` file (its ``result_file``, next to it); InputError for a missing or foreign
-    file."""
+    --json`` file (its ``result_file``, next to it).
+
+    Args:
+        path: a .npz written by ``save_result``, or a ``plan-stitch --json`` file.
+
+    Returns:
+        The ``InsertionResult``, its scenario validated and its arrays checked.
+
+    Raises:
+        InputError: a missing, foreign, damaged or older-format file (naming it).
+    """
     import zipfile
 
     from stitchsim.insertion import DisplacementField
@@ -155,7 +189,17 @@ STORED_NUMBER_MAX = 1e6
 
 def check_stored_numbers(path: str | Path, value: Any, where: str) -> None:
     """InputError naming ``path`` and the field for a non-finite or huge number anywhere in
-    the stored JSON ``value``."""
+    the stored JSON ``value``.
+
+    Args:
+        path: the file, named in the message.
+        value: parsed JSON (dicts, lists, numbers, strings, None); bools pass.
+        where: the dotted path of ``value``, named in the message.
+
+    Raises:
+        InputError: a number that is not finite or exceeds ``STORED_NUMBER_MAX`` in
+            magnitude.
+    """
     if isinstance(value, bool) or value is None or isinstance(value, str):
         return
     if isinstance(value, (int, float)):

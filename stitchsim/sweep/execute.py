@@ -49,7 +49,15 @@ class SweepAborted(StitchsimError):
 
 
 def columns(spec: SweepSpec) -> tuple[str, ...]:
-    """The results file's header for ``spec``."""
+    """The results file's header for ``spec``.
+
+    Args:
+        spec: the sweep spec.
+
+    Returns:
+        "variant_id", the swept fields, "planner", ``RESULT_COLUMNS``, with feasibility
+        ``FEASIBILITY_COLUMNS``, then "error".
+    """
     extra = FEASIBILITY_COLUMNS if spec.feasibility else ()
     return ("variant_id", *spec.fields, "planner", *RESULT_COLUMNS, *extra, "error")
 
@@ -89,6 +97,7 @@ class SweepSummary:
 
     @property
     def ran(self) -> int:
+        """Variants run now (ok + failed)."""
         return self.ok + self.failed
 
     @property
@@ -235,9 +244,15 @@ def run_sweep(spec: SweepSpec, out: str | Path, workers: int | None = None,
         resume: continue ``out``: skip variants whose ``variant_id`` is in it.
         progress: ``progress(done, total, message)`` after each finished variant.
 
+    Returns:
+        The ``SweepSummary`` of this call (a failing variant is a failed row, not an
+        exception).
+
     Raises:
         InputError: bad arguments, an unusable ``out``, an unreachable scheduler.
         SweepAborted: the backend broke (the rows so far are kept).
+        KeyboardInterrupt: Ctrl-C or SIGTERM (pending variants cancelled, local workers
+            killed; the rows so far are kept).
     """
     if workers is not None and workers < 1:
         raise InputError("run_sweep", "workers", f"must be >= 1, got {workers}")

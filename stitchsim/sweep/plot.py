@@ -25,7 +25,11 @@ VERDICT_COLOURS = {"feasible": "tab:green", "infeasible": "tab:red", "failed": "
 
 
 def check_matplotlib() -> None:
-    """InputError unless matplotlib can be imported (checked before the sweep runs)."""
+    """InputError unless matplotlib can be imported (checked before the sweep runs).
+
+    Raises:
+        InputError: matplotlib is not installed.
+    """
     try:
         import matplotlib  # noqa: F401
     except ImportError:
@@ -59,7 +63,20 @@ def _filename(field: str) -> str:
 
 
 def plot_sweep(spec: SweepSpec, rows: list[dict[str, str]], folder: str | Path) -> list[Path]:
-    """Write the sweep's PNGs into ``folder`` (created); return their paths."""
+    """Write the sweep's PNGs into ``folder`` (created); return their paths.
+
+    Args:
+        spec: the sweep spec.
+        rows: the results CSV's rows (``table.read_rows``); rows of other variants are
+            ignored.
+        folder: where the PNGs go (module docstring).
+
+    Returns:
+        The PNG files written: one per swept field, then the feasibility map if drawn.
+
+    Raises:
+        InputError: matplotlib is not installed.
+    """
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     ids = {v.variant_id for v in spec.variants}

@@ -128,7 +128,21 @@ class Variant:
 
 @dataclass(frozen=True)
 class SweepSpec:
-    """A validated sweep spec and its expanded, validated variants (in sweep order)."""
+    """A validated sweep spec and its expanded, validated variants (in sweep order).
+
+    Attributes:
+        source: the spec file, as named in messages.
+        base_path: the base scenario file.
+        base: the base scenario.
+        axes: the swept fields, in spec order.
+        combine: "product" or "zip" (``COMBINE_MODES``).
+        planners: the plans each scenario runs under (``PLANS``).
+        feasibility: run the robot feasibility check per variant.
+        samples: Latin hypercube points; None without uniform axes.
+        seed: the Latin hypercube seed.
+        description: free text.
+        variants: every (scenario, planner) pair, in sweep order.
+    """
 
     source: str
     base_path: Path
@@ -163,6 +177,17 @@ def variant_id(scenario: dict[str, Any], planner: str) -> str:
     The ``[robot]`` arm file counts by its content (SHA-256 of its bytes, not of files it
     includes), not by its absolute path, so the same spec gives the same ids in any
     checkout on any machine, and an edited arm file gives new ones.
+
+    Args:
+        scenario: the variant's ``Scenario.to_dict()``; ``name`` and ``description`` are
+            left out of the hash.
+        planner: the plan name.
+
+    Returns:
+        16 lower-case hex digits.
+
+    Raises:
+        InputError: the ``[robot]`` arm file cannot be read.
     """
     physics = {k: v for k, v in scenario.items() if k not in ("name", "description")}
     robot = physics.get("robot")
@@ -181,7 +206,14 @@ def variant_id(scenario: dict[str, Any], planner: str) -> str:
 
 
 def sweepable_fields(base: Scenario) -> dict[str, Any]:
-    """Dotted scenario field -> its value in ``base`` (the robot's defaults if it has none)."""
+    """Dotted scenario field -> its value in ``base`` (the robot's defaults if it has none).
+
+    Args:
+        base: the base scenario.
+
+    Returns:
+        "section.field" -> value, over ``SECTIONS`` (the grasp is not sweepable).
+    """
     from stitchsim.robot.config import RobotConfig
 
     out: dict[str, Any] = {}
@@ -351,7 +383,20 @@ def _checked_values(factory: _ScenarioFactory, name: str, where: str, raw: list[
 
 # ----------------------------------------------------------------------- spec
 def sweep_spec_from_dict(data: dict[str, Any], source: str, base_dir: Path) -> SweepSpec:
-    """Validate a parsed spec (``base`` is relative to ``base_dir``) and expand its variants."""
+    """Validate a parsed spec (``base`` is relative to ``base_dir``) and expand its variants.
+
+    Args:
+        data: the parsed spec (``read_toml``).
+        source: the spec file, named in messages.
+        base_dir: the folder a relative ``base`` is resolved against.
+
+    Returns:
+        The ``SweepSpec`` with every variant's scenario built and validated.
+
+    Raises:
+        InputError: the first problem of the spec, its base scenario or a variant's
+            scenario (one line naming the file and the field).
+    """
     check_table(data, source, "<top>")
     check_keys(data, _TOP_FIELDS, source)
     # base scenario
@@ -496,6 +541,16 @@ def _combine(source: str, combine: str, axes: list[Axis]) -> list[dict[str, Any]
 
 
 def load_sweep_spec(path: str | Path) -> SweepSpec:
-    """Read and validate a sweep spec TOML file (InputError with a one-line message)."""
+    """Read and validate a sweep spec TOML file (InputError with a one-line message).
+
+    Args:
+        path: the spec file; its ``base`` is relative to its folder.
+
+    Returns:
+        The validated ``SweepSpec``.
+
+    Raises:
+        InputError: the file cannot be read or the spec is not valid.
+    """
     path = Path(path)
     return sweep_spec_from_dict(read_toml(path), str(path), path.parent)

@@ -34,14 +34,30 @@ except ImportError:  # pragma: no cover - Windows: no lock
 
 
 def check_new_output(path: str | Path, resume: bool) -> None:
-    """InputError if ``path`` exists and we are not resuming (checked before any work)."""
+    """InputError if ``path`` exists and we are not resuming (checked before any work).
+
+    Args:
+        path: the results CSV.
+        resume: the sweep resumes (an existing file is then expected).
+
+    Raises:
+        InputError: ``path`` exists and ``resume`` is False.
+    """
     if not resume and Path(path).exists():
         raise InputError(f"{path}: exists; pass --resume to continue that sweep, or remove "
                          "the file")
 
 
 def cell(value: Any) -> str:
-    """One CSV cell for a value."""
+    """One CSV cell for a value.
+
+    Args:
+        value: None, a bool, a float, a list/tuple/dict or anything with a ``str``.
+
+    Returns:
+        "" for None, true/false, ``repr`` of a float, JSON of a container, else the text
+        on one line (runs of whitespace joined by one space).
+    """
     if value is None:
         return ""
     if isinstance(value, bool):
@@ -54,7 +70,14 @@ def cell(value: Any) -> str:
 
 
 def format_row(values: list[Any]) -> bytes:
-    """One CSV line (with its newline) as bytes."""
+    """One CSV line (with its newline) as bytes.
+
+    Args:
+        values: the cells' values (``cell``), in column order.
+
+    Returns:
+        The UTF-8 line, ending in a newline.
+    """
     buffer = io.StringIO()
     csv.writer(buffer, lineterminator="\n").writerow([cell(v) for v in values])
     return buffer.getvalue().encode("utf-8")
@@ -87,6 +110,20 @@ class ResultsFile:
 
         An existing file is checked read-only first (this spec's header, whole rows of its
         width): a file that fails the check is left exactly as it was.
+
+        Args:
+            path: the results CSV.
+            columns: the header, in order.
+            resume: reopen an existing file (or create a missing one) and skip its rows.
+
+        Returns:
+            The open, locked ``ResultsFile`` (``finished`` set on resume).
+
+        Raises:
+            InputError: the file exists without ``resume``, is not this spec's results file,
+                cannot be read, or another sweep holds its lock.
+            FileExistsError: the file was created by someone else between the check and
+                the open.
         """
         path = Path(path)
         out = cls(path, tuple(columns))
@@ -168,7 +205,14 @@ class ResultsFile:
             raise OSError(f"{self.path}: short write ({written} of {len(data)} bytes)")
 
     def append(self, row: dict[str, Any]) -> None:
-        """Write one row (missing columns empty) with a single write call."""
+        """Write one row (missing columns empty) with a single write call.
+
+        Args:
+            row: column -> value (``cell``); keys not in ``columns`` are ignored.
+
+        Raises:
+            OSError: a short write (a full disk or a quota).
+        """
         self._write(format_row([row.get(c) for c in self.columns]))
         self.appended += 1
 
@@ -180,6 +224,7 @@ class ResultsFile:
             self.path.unlink(missing_ok=True)
 
     def close(self) -> None:
+        """Close the file (releasing its lock); closing twice does nothing."""
         if self._fd >= 0:
             os.close(self._fd)  # releases the lock
             self._fd = -1
@@ -201,6 +246,13 @@ def _read(path: Path) -> bytes:
 
 
 def read_rows(path: str | Path) -> list[dict[str, str]]:
-    """All rows of a results CSV as dicts of strings (empty cells are "")."""
+    """All rows of a results CSV as dicts of strings (empty cells are "").
+
+    Args:
+        path: the results CSV.
+
+    Returns:
+        One column -> text dict per row, in file order.
+    """
     with open(path, newline="", encoding="utf-8") as handle:
         return list(csv.DictReader(handle))

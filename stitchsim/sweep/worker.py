@@ -27,7 +27,18 @@ FEASIBILITY_COLUMNS = ("feasibility", "feasibility_reason", "first_failing_waypo
 
 def make_task(variant_id: str, scenario: dict[str, Any], planner: str, feasibility: bool,
               source: str) -> dict[str, Any]:
-    """The picklable argument of ``run_variant``."""
+    """The picklable argument of ``run_variant``.
+
+    Args:
+        variant_id: the variant's id (``spec.variant_id``).
+        scenario: the variant's scenario as a dict (``Scenario.to_dict()``).
+        planner: the plan name (``PLANS``).
+        feasibility: also run the robot feasibility check.
+        source: the spec file, named in the scenario's messages.
+
+    Returns:
+        A plain dict of those five entries.
+    """
     return {"variant_id": variant_id, "scenario": scenario, "planner": planner,
             "feasibility": feasibility, "source": source}
 
@@ -44,6 +55,15 @@ def run_variant(task: dict[str, Any]) -> dict[str, Any]:
     ``wall_time_s`` is the insertion's own time (``InsertionResult.wall_time_s``, s);
     ``task_time_s`` is this whole call: rebuilding the scenario, building the tissue model,
     the insertion(s) and the robot check (s).
+
+    Args:
+        task: a ``make_task`` dict.
+
+    Returns:
+        The row: ``variant_id``, ``status`` ("ok" or "failed"), ``error`` ("" or one line),
+        the ``RESULT_COLUMNS`` (errors mm, times s; None where not run) and with
+        feasibility the ``FEASIBILITY_COLUMNS``. A failing variant is a row, never an
+        exception.
     """
     start = time.perf_counter()
     row: dict[str, Any] = {key: None for key in RESULT_COLUMNS}

@@ -35,7 +35,14 @@ __all__ = ["COMMANDS", "build_parser", "check_paths", "error_line", "main", "num
 def build_parser(commands: list[str] | None = None) -> argparse.ArgumentParser:
     """The parser of every command, or (``commands``) with the options of those only: the
     others are listed with their help line, their options (and the modules their defaults
-    come from) are not built."""
+    come from) are not built.
+
+    Args:
+        commands: the command names whose options to build (None: all).
+
+    Returns:
+        The top-level parser; its ``commands`` maps each name to its subparser.
+    """
     parser = _Parser(
         prog="stitchsim",
         description="Robot-assisted suturing simulator (RKPM tissue, curved needle, MuJoCo robot).",
@@ -54,7 +61,15 @@ def build_parser(commands: list[str] | None = None) -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Run a subcommand; numpy floating-point warnings never reach the terminal (a run that
-    diverges says so in its one error line)."""
+    diverges says so in its one error line).
+
+    Args:
+        argv: the words after ``stitchsim`` (None: ``sys.argv[1:]``).
+
+    Returns:
+        The exit code: the command's own (0 success), 1 did not converge, 2 bad input,
+        130 Ctrl-C or SIGTERM.
+    """
     words = sys.argv[1:] if argv is None else argv
     # the command is the first word that is not an option (the top level has only --help
     # and --version): only its options are built

@@ -74,7 +74,15 @@ OPTION_OF_PARAMETER: dict[tuple[str, str | None], str] = {
 
 
 def error_line(exc: InputError) -> str:
-    """The one line printed for ``exc``: library parameters worded as their flags."""
+    """The one line printed for ``exc``: library parameters worded as their flags.
+
+    Args:
+        exc: the error.
+
+    Returns:
+        ``FLAG: PROBLEM`` where (source, field) is in ``OPTION_OF_PARAMETER``, else
+        ``str(exc)``.
+    """
     flag = OPTION_OF_PARAMETER.get((exc.source, exc.field)) if exc.source else None
     return f"{flag}: {exc.problem}" if flag else str(exc)
 
@@ -90,7 +98,14 @@ def format_ends_header() -> str:
 
 
 def format_ends(ends: dict[str, int]) -> str:
-    """A study's count of insertion ends (``count_ends``), each under its head."""
+    """A study's count of insertion ends (``count_ends``), each under its head.
+
+    Args:
+        ends: end reason -> count, with every key of ``END_LABELS``.
+
+    Returns:
+        The counts, each right-aligned to its head's width.
+    """
     return " ".join(f"{ends[key]:>{len(label)}}" for key, label in END_LABELS.items())
 
 
@@ -126,7 +141,15 @@ def _grasp_mm_rule() -> dict[str, Any]:
 def number_options(dests: set[str] | None = None) -> dict[str, dict[str, Any]]:
     """Option dest -> the checks of ``stitchsim.config.check_number`` (every int and float
     option of every subcommand has one; a test holds the parser to that). ``dests``: only
-    these (default all); a rule that reads another module's limit imports it only then."""
+    these (default all); a rule that reads another module's limit imports it only then.
+
+    Args:
+        dests: the option dests wanted (None: all).
+
+    Returns:
+        dest -> keyword arguments of ``check_number`` (gt, ge, lt, le, integer), bounds in
+        the option's unit (mm for ``*_mm``).
+    """
     rules = {
         "noise_mm": {"ge": 0.0, "le": MAX_LENGTH_OPTION_MM},
         "tol_mm": {"gt": 0.0, "le": MAX_LENGTH_OPTION_MM},
@@ -155,7 +178,17 @@ def _flag(action: argparse.Action) -> str:
 
 def check_options(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     """InputError (naming the flag) for a number option out of range or not finite, or an
-    empty string given to any option or argument; run before the command does anything."""
+    empty string given to any option or argument; run before the command does anything.
+
+    Args:
+        parser: the command's subparser.
+        args: its parsed arguments.
+
+    Raises:
+        InputError: a number out of range or not finite, or an empty string (naming the
+            flag).
+        RuntimeError: a number option without a rule in ``number_options`` (a defect).
+    """
     from stitchsim.config import check_number
 
     rules = number_options({a.dest for a in parser._actions if a.type in (int, float)})
@@ -195,7 +228,15 @@ def _is_stitchsim_result(path: Path) -> bool:
 
 def output_files(command_name: str, args: argparse.Namespace) -> list[tuple[str, Path]]:
     """(flag, path) of every file the command will write, the .npz that plan-stitch writes
-    beside its --json included."""
+    beside its --json included.
+
+    Args:
+        command_name: the command.
+        args: its parsed arguments.
+
+    Returns:
+        (flag as printed, path) pairs, in ``OUTPUT_FILE_OPTIONS`` order.
+    """
     outputs = []
     for dest in OUTPUT_FILE_OPTIONS:
         if command_name == "calibrate" and dest == "write":
@@ -214,7 +255,14 @@ def output_files(command_name: str, args: argparse.Namespace) -> list[tuple[str,
 
 def input_files(args: argparse.Namespace) -> list[tuple[str, Path]]:
     """(flag, path) of every file the command reads (a plan-stitch JSON's stored result
-    included)."""
+    included).
+
+    Args:
+        args: the command's parsed arguments.
+
+    Returns:
+        (flag as printed, path) pairs, in ``INPUT_FILE_OPTIONS`` order.
+    """
     import json
 
     inputs = []
@@ -238,7 +286,15 @@ def input_files(args: argparse.Namespace) -> list[tuple[str, Path]]:
 def check_paths(command_name: str, args: argparse.Namespace) -> None:
     """InputError, before any work, for an output that is a folder, is one of the command's
     inputs, is also another output, or (plan-stitch's .npz beside --json) would overwrite a
-    file that is not a stitchsim result: inputs the tool did not write are never changed."""
+    file that is not a stitchsim result: inputs the tool did not write are never changed.
+
+    Args:
+        command_name: the command.
+        args: its parsed arguments.
+
+    Raises:
+        InputError: the first such output (naming its flag and path).
+    """
     def key(path: Path) -> str:
         return os.path.realpath(path)
 
@@ -277,7 +333,17 @@ COMMANDS: dict[str, Command] = {}
 
 
 def command(name: str, help_text: str, setup: Callable[[argparse.ArgumentParser], None]):
-    """Register ``func`` as the subcommand ``name`` with arguments from ``setup``."""
+    """Register ``func`` as the subcommand ``name`` with arguments from ``setup``.
+
+    Args:
+        name: the subcommand's name.
+        help_text: its one-line help.
+        setup: adds its arguments to its subparser.
+
+    Returns:
+        A decorator that registers the command function (returning its exit code) and
+        returns it unchanged.
+    """
     def decorator(func: Callable[[argparse.Namespace], int]):
         COMMANDS[name] = (help_text, setup, func)
         return func

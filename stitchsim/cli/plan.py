@@ -34,6 +34,7 @@ def _setup_plan_stitch(p: argparse.ArgumentParser) -> None:
 @command("plan-stitch", "where must the needle go, and is a second instrument needed?",
          _setup_plan_stitch)
 def cmd_plan_stitch(args: argparse.Namespace) -> int:
+    """Plan the stitch (``plan_stitch``); exit 0 if the chosen plan meets --tol-mm, else 1."""
     from stitchsim.planning.plan_stitch import plan_stitch
     from stitchsim.results import check_writable, save_result, write_json
     from stitchsim.scenario import load_scenario

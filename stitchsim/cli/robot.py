@@ -42,6 +42,7 @@ _STORED_RESULT_FIXES = (("plan", "--plan"), ("true_tissue", "--true-tissue"),
 @command("feasibility", "can the robot arm execute the stitch? (mink IK + replay)",
          _setup_feasibility)
 def cmd_feasibility(args: argparse.Namespace) -> int:
+    """Check the stitch on the robot arm; exit 0 if feasible, 1 if not."""
     from stitchsim.results import check_writable, write_json
     from stitchsim.robot.check import check_plan, check_stored
     from stitchsim.robot.feasibility import feasibility_report_lines
@@ -100,6 +101,7 @@ def _setup_render(p: argparse.ArgumentParser) -> None:
 
 @command("render", "render a stitch off-screen: MP4 video or PNG frame (MuJoCo)", _setup_render)
 def cmd_render(args: argparse.Namespace) -> int:
+    """Render a stitch (``stitchsim.render.command.cmd_render``, whose exit code it returns)."""
     from stitchsim.render.command import cmd_render as render
 
     return render(args)

@@ -31,6 +31,8 @@ def _setup_run(p: argparse.ArgumentParser) -> None:
 @command("run", "simulate one needle insertion (paper Algorithm 1), optionally planned",
          _setup_run)
 def cmd_run(args: argparse.Namespace) -> int:
+    """Simulate one insertion; exit 0, or 1 if a plan missed its tolerance or the grasp
+    force limit (``plan_failure_message``)."""
     from stitchsim.planning.names import ITERATIVE_TOL_MM, PLAN_TOL_MM
     from stitchsim.results import check_writable, save_result, write_json
     from stitchsim.scenario import load_scenario

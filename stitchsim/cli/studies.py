@@ -37,6 +37,7 @@ def _setup_calibrate(p: argparse.ArgumentParser) -> None:
 @command("calibrate", "calibrate thickness_mm against the paper's unplanned 10x10 error",
          _setup_calibrate)
 def cmd_calibrate(args: argparse.Namespace) -> int:
+    """Calibrate thickness_mm and write it into the --write files; exit 0."""
     from stitchsim.scenario import load_scenario
     from stitchsim.studies.calibration import calibrate_thickness, write_thickness
 
@@ -77,6 +78,7 @@ def _setup_table1(p: argparse.ArgumentParser) -> None:
 
 
 def run_table1(args: argparse.Namespace):
+    """Compute and print Table 1, write --json and --markdown; returns the rows (``Table1Row``)."""
     from stitchsim.results import atomic_write_bytes, check_writable, write_json
     from stitchsim.studies.table1 import format_markdown, format_table, paper_scenarios, table1
     from stitchsim.studies.verdict import VERDICT_FILE, read_verdicts
@@ -111,6 +113,7 @@ def run_table1(args: argparse.Namespace):
 
 @command("table1", "the paper's Table 1: four objects, unplanned vs planned", _setup_table1)
 def cmd_table1(args: argparse.Namespace) -> int:
+    """Table 1; exit 0, or 1 if an unplanned or planned run failed."""
     rows = run_table1(args)
     return 1 if any(r.failure for r in rows) else 0
 
@@ -136,6 +139,7 @@ def _setup_converge(p: argparse.ArgumentParser) -> None:
 @command("converge", "is the exit error converged? the scenario at successively halved "
          "spacings and step", _setup_converge)
 def cmd_converge(args: argparse.Namespace) -> int:
+    """The convergence study; exit 0 if the exit error converged, else 1."""
     from stitchsim.results import check_writable, write_json
     from stitchsim.scenario import load_scenario
     from stitchsim.studies.convergence import check_levels, convergence_study
@@ -194,6 +198,7 @@ def _setup_table2(p: argparse.ArgumentParser) -> None:
 @command("table2", "the shape of the paper's Table 2: open-loop reduction vs model error",
          _setup_table2)
 def cmd_table2(args: argparse.Namespace) -> int:
+    """The mismatch scan of Table 2's shape; exit 0."""
     from stitchsim.results import check_writable, write_json
     from stitchsim.scenario import load_scenario
     from stitchsim.studies.table2 import (
@@ -237,6 +242,7 @@ def _setup_robustness(p: argparse.ArgumentParser) -> None:
 @command("robustness", "exit errors of none / open-loop / closed-loop on wrong tissue models",
          _setup_robustness)
 def cmd_robustness(args: argparse.Namespace) -> int:
+    """The robustness study, printed per strategy; exit 0."""
     from stitchsim.results import check_writable, write_json
     from stitchsim.scenario import load_scenario
     from stitchsim.studies.robustness import plot_robustness, robustness, sample_perturbations
@@ -301,6 +307,7 @@ def _setup_centre_verdict(p: argparse.ArgumentParser) -> None:
 @command("centre-verdict", "what centre motion alone reaches on the four paper objects "
          "(the whole-stitch optimiser; minutes)", _setup_centre_verdict)
 def cmd_centre_verdict(args: argparse.Namespace) -> int:
+    """Compute and write the centre-only verdicts; exit 0."""
     from stitchsim.results import check_writable, write_json
     from stitchsim.studies.table1 import paper_scenarios
     from stitchsim.studies.verdict import VERDICT_INSERTIONS, centre_verdicts
@@ -337,6 +344,7 @@ def _setup_sweep(p: argparse.ArgumentParser) -> None:
 @command("sweep", "run a parameter sweep (axes over a base scenario x planners) to a CSV",
          _setup_sweep)
 def cmd_sweep(args: argparse.Namespace) -> int:
+    """Run a sweep to its CSV (and plots); exit 0, or 1 if the backend broke."""
     from stitchsim.results import check_writable
     from stitchsim.sweep import SweepAborted, load_sweep_spec, run_sweep
     from stitchsim.sweep.table import check_new_output, read_rows
@@ -413,6 +421,7 @@ def _setup_demo(p: argparse.ArgumentParser) -> None:
 @command("demo", "the main job: Table 1 (four objects, planned vs unplanned) and videos",
          _setup_demo)
 def cmd_demo(args: argparse.Namespace) -> int:
+    """Table 1 and its videos in --out; exit 0, or 1 if a Table 1 run failed."""
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError(f"--out: {out} is not a folder")

@@ -114,10 +114,9 @@ PAPER_CUTTING_FORCE_N = 0.7
 DEFAULT_THICKNESS_MM = 4.5808
 
 #: Largest particle count a scenario may ask for, estimated from the block, the spacings and
-#: the refinement zones around the bite before anything is built. Measured: one assembly and
-#: factorisation of a 60 025-particle block peaks at 7.6 GiB (25 921: 0.84 GiB), so one run
-#: fits a 24 GiB machine (parallel workers each need their own). The paper scenarios have
-#: 1 400 - 2 550 particles.
+#: the refinement zones around the bite before anything is built: one run's assembly and
+#: factorisation then fits a 24 GiB machine (parallel workers each need their own; the
+#: peak memory is in docs/performance.md).
 MAX_PARTICLES = 60_000
 
 #: Most refinement levels between tissue.spacing_mm and tissue.needle_spacing_mm.

@@ -26,7 +26,7 @@ from stitchsim.errors import InputError
 MAX_ITERATIVE_RUNS = 100
 #: Most insertions of the whole-stitch optimiser per strategy (``--max-insertions``).
 MAX_OPTIMISER_INSERTIONS = 1000
-#: Video frames per insertion step in the main job (3: it stays within its 5 minutes).
+#: Video frames per insertion step in the main job (few: it stays within its time budget).
 DEMO_FRAMES_PER_STEP = 3
 #: The objects whose main-job video compares the needle-only and counter-traction plans.
 THIN_OBJECTS = ("3x10",)

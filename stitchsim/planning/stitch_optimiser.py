@@ -48,9 +48,8 @@ from stitchsim.needle_path import NeedlePath
 from stitchsim.scenario import Scenario
 
 #: det F below this anywhere in the tissue is taken as a fold: the trial is invalid (unless
-#: the base plan is already below it: then its own value is the floor). The paper's own
-#: unplanned 3x10 insertion reaches 0.096 (a 10x compression of one cell at the tip), the
-#: aim rule's plan there 0.016; 0.05 rejects what is close to inverting.
+#: the base plan is already below it: then its own value is the floor). It rejects what is
+#: close to inverting (a 20x compression of a cell).
 DET_F_FLOOR = 0.05
 #: Knots of the centre correction over the needle's progress phi (delta(0) = 0).
 DEFAULT_KNOTS = (1.0 / 3.0, 2.0 / 3.0, 1.0)

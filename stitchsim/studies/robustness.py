@@ -53,7 +53,7 @@ def sample_perturbations(samples: int, spread: float, seed: int = 0) -> np.ndarr
                  le=MAX_SAMPLES)
     check_number(spread, "sample_perturbations", "spread", ge=0, lt=1)
     check_number(seed, "sample_perturbations", "seed", integer=True, ge=0)
-    from scipy.stats import qmc  # SciPy's statistics: 0.2-0.6 s to import, only needed here
+    from scipy.stats import qmc  # SciPy's statistics: slow to import, only needed here
 
     unit = qmc.LatinHypercube(d=len(PARAMETERS), seed=seed).random(samples)
     return spread * (2.0 * unit - 1.0)

@@ -43,7 +43,7 @@ PAPER_TABLE1_MM = {
 }
 SCENARIO_FILES = {key: f"block_{key}.toml" for key in PAPER_TABLE1_MM}
 #: The counter-traction candidates of Table 1: the two nearest of ``plan-stitch``'s (1, 3
-#: and 6 mm outside the exit), so that the main job stays within its 5 minutes.
+#: and 6 mm outside the exit), so that the main job stays within its time budget.
 TABLE1_GRASP_GAPS_MM = GRASP_CLEARANCES_MM[:2]
 
 

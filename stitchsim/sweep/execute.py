@@ -265,7 +265,7 @@ def run_sweep(spec: SweepSpec, out: str | Path, workers: int | None = None,
         summary.foreign_rows = len(results.finished - ids)
         summary.dropped_partial = results.dropped_partial
         todo = [v for v in spec.variants if v.variant_id not in results.finished]
-        # Planned variants first (stable otherwise): they take 3-10x longer than unplanned
+        # Planned variants first (stable otherwise): they take several times longer than unplanned
         # ones, and starting the long tasks first keeps workers from idling at the end.
         todo.sort(key=lambda v: PLANNER_COST.get(v.planner, 1), reverse=True)
         summary.skipped = summary.total - len(todo)

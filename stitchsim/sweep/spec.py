@@ -86,7 +86,7 @@ _AXIS_KEYS = ("field", "values", "start", "stop", "count", "uniform")
 _RANGE_KEYS = ("start", "stop", "count")
 #: Most variants a spec may expand to (axis values combined x planners, and the number of
 #: values of one axis or Latin hypercube samples): every variant's scenario is built and
-#: validated up front (about 1 ms each), and the results file gets one row per variant.
+#: validated up front, and the results file gets one row per variant.
 MAX_VARIANTS = 100_000
 #: Significant digits kept of range values (so 0.1 .. 0.3 gives 0.2, not 0.19999999999999998).
 _RANGE_DIGITS = 12
@@ -454,7 +454,7 @@ def sweep_spec_from_dict(data: dict[str, Any], source: str, base_dir: Path) -> S
         check_count(samples, MAX_VARIANTS, source, "samples", "samples")
     design = None
     if uniform:
-        from scipy.stats import qmc  # 0.2-0.6 s to import: only for sampled axes
+        from scipy.stats import qmc  # slow to import: only for sampled axes
 
         design = qmc.LatinHypercube(d=len(uniform), seed=seed).random(samples)
 

@@ -16,7 +16,15 @@ def add_robot_argument(p: argparse.ArgumentParser) -> None:
 
 
 def apply_robot_argument(scenario, kind: str | None):
-    """The scenario with its [robot] kind set to ``kind`` (None: unchanged)."""
+    """The scenario with its ``[robot]`` kind set to ``kind``.
+
+    Args:
+        scenario: a ``Scenario``.
+        kind: "panda", "psm" or None (the scenario unchanged).
+
+    Returns:
+        The scenario, or a copy whose ``robot`` has arm kind ``kind``.
+    """
     if kind is None:
         return scenario
     from stitchsim.robot.config import with_arm_kind

@@ -74,8 +74,19 @@ def _check_result(result, config: RobotConfig) -> RobotCheck:
 
 def check_stored(scenario: Scenario, source: str | Path,
                  config: RobotConfig | None = None) -> RobotCheck:
-    """Check a stored result of ``scenario`` on the robot (``config``, default the
-    scenario's ``[robot]``).
+    """Check a stored result of ``scenario`` on the robot.
+
+    Args:
+        scenario: the scenario the result was made of (its needle, tissue block and
+            physics; the physics are compared with an archive's).
+        source: a ``run --json`` / ``plan-stitch --json`` file (the needle and grasp poses
+            per step) or a ``--save-result`` .npz archive (the whole insertion).
+        config: the robot to check on (None: the scenario's ``[robot]``, else the default
+            ``RobotConfig``).
+
+    Returns:
+        The ``RobotCheck``; its plan is the file's ``plan`` (``"stored"`` where a pose file
+        names none), its exit error the stored one (mm, None where not stored).
 
     Raises:
         InputError: the file is no stitchsim result, is damaged, or is another scenario's.
@@ -108,10 +119,28 @@ def check_stored(scenario: Scenario, source: str | Path,
 def check_plan(scenario: Scenario, plan: str = "none", config: RobotConfig | None = None,
                true_tissue: Scenario | None = None, noise_mm: float = 0.0,
                progress: Callable[..., None] | None = None) -> RobotCheck:
-    """Simulate ``scenario`` under ``plan`` (``stitchsim.planning.runner.run_plan``: on
-    ``true_tissue`` where given, with closed-loop marker noise ``noise_mm``, mm) and check
-    it on the robot. The arm placement and the arm file are checked before the insertion
-    (an ``InputError`` then, not after a simulation)."""
+    """Simulate ``scenario`` under ``plan`` and check it on the robot.
+
+    The simulation is ``stitchsim.planning.runner.run_plan``. The arm placement and the
+    arm file are checked before the insertion (an ``InputError`` then, not after a
+    simulation).
+
+    Args:
+        scenario: the nominal model (the plan is computed on it).
+        plan: a ``run_plan`` plan name: "none", "open-loop", "iterative", "closed-loop".
+        config: the robot to check on (None: the scenario's ``[robot]``, else the default
+            ``RobotConfig``).
+        true_tissue: the tissue the plan is executed on (None: ``scenario``).
+        noise_mm: closed loop: standard deviation of the exit-marker measurement, mm.
+        progress: passed to ``run_plan``, called as ``progress(done, total, label)``.
+
+    Returns:
+        The ``RobotCheck`` of the simulated insertion.
+
+    Raises:
+        InputError: a bad arm placement or arm file, an unknown plan or a bad number.
+        ConvergenceError: the insertion or the planner found no equilibrium.
+    """
     from stitchsim.planning.runner import run_plan
     from stitchsim.robot.scene import check_scenario_scene
 

@@ -81,7 +81,17 @@ DISTANCE_CUTOFF_M = 0.2
 
 @dataclass(frozen=True)
 class FeasibilityThresholds:
-    """Pass/fail thresholds (units in the names)."""
+    """Pass/fail thresholds (units in the names).
+
+    Attributes:
+        min_joint_margin_rad: a joint nearer than this to a limit fails, rad (m for the
+            PSM's outer_insertion: 0.01 is 10 mm).
+        min_clearance_m: a checked geom pair nearer than this fails, m.
+        min_singular_value_m: sigma_min(J) below this fails (``singular``), m/rad.
+        characteristic_length_m: l, the scale of J's angular rows, m.
+        max_velocity_ratio: max_j |dq_j/dt| / dq_max_j above this fails (``velocity``).
+        max_torque_ratio: max_j |tau_j| / tau_max_j above this fails (``force``).
+    """
 
     min_joint_margin_rad: float = 0.01
     min_clearance_m: float = 0.0
@@ -93,7 +103,32 @@ class FeasibilityThresholds:
 
 @dataclass(frozen=True)
 class WaypointCheck:
-    """Every check at one waypoint (lengths in the names' units)."""
+    """Every check at one waypoint (lengths in the names' units), for one arm.
+
+    Attributes:
+        index: the waypoint m (a row of the trajectory).
+        step: its fractional insertion step.
+        time_s: its planned time since the start of the stitch, s.
+        theta_rad: the needle tip angle (tissue plane), rad.
+        reachable: the arm's site (needle_centre or grasp_centre) within the IK tolerances.
+        position_error_m: |p - p*| of that site after the IK, world frame, m.
+        orientation_error_rad: rotation angle of R*^T R of that site after the IK, rad.
+        ik_iterations: IK iterations spent on the waypoint (one QP for both arms).
+        joint_margin_rad: the arm's smallest distance of a joint to its limit (negative
+            outside the range), rad (m for outer_insertion).
+        nearest_limit_joint: the joint of that margin.
+        velocity_ratio: max_j |dq_j/dt| / dq_max_j over the arm's joints.
+        fastest_joint: the joint of that ratio.
+        min_distance_m: the arm's smallest geom distance to the environment (negative:
+            penetration; DISTANCE_CUTOFF_M if none is nearer), m.
+        closest_pair: (arm geom, environment geom) names of that distance.
+        min_singular_value_m: sigma_min(J) of the arm's site (module docstring), m/rad.
+        manipulability: Yoshikawa's w = prod(sigma_i) of the same J.
+        tracking_error_mm: replay: |p_site(t_m) - p_planned_m| of the arm's site, mm.
+        torque_ratio: replay: max_j |tau_j| / tau_max_j over the arm's joints in the steps
+            up to the waypoint.
+        failures: the failed checks, in REASONS order.
+    """
 
     index: int
     step: float
@@ -133,13 +168,22 @@ class WaypointCheck:
 
 @dataclass(frozen=True)
 class ArmReport:
-    """The second arm's (the forceps') checks: its joints, per waypoint, extremes."""
+    """The second arm's (the forceps') checks: its joints, per waypoint, extremes.
+
+    Attributes:
+        joint_names: the arm's joints.
+        waypoints: one ``WaypointCheck`` per waypoint, of this arm.
+        summary: whole-stitch extremes of this arm (the per-arm keys of
+            ``FeasibilityReport.summary``, with ``max_torque_ratio_per_joint``;
+            ``port_to_grasp_mm`` with the PSM).
+    """
 
     joint_names: tuple[str, ...]
     waypoints: list[WaypointCheck]
     summary: dict[str, Any]
 
     def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dictionary."""
         return {"joint_names": list(self.joint_names), "summary": self.summary,
                 "waypoints": [w.to_dict() for w in self.waypoints]}
 
@@ -152,7 +196,29 @@ class FeasibilityReport:
     plan without a grasp). With two arms, ``grasper`` holds the forceps' arm's, ``arm``
     names the arm of the first failure ("needle", "grasper", or "both" for
     ``arm_collision``), ``arm_to_arm`` the closest approach of the arms, and
-    ``all_joint_names`` both arms' joints (the trajectory's columns)."""
+    ``all_joint_names`` both arms' joints (the trajectory's columns).
+
+    Attributes:
+        verdict: "feasible" or "infeasible".
+        first_failing_waypoint: the earliest failing waypoint over the arms; None if none.
+        reason: its failure reason (one of REASONS); None if none.
+        detail: one line on that failure ("all waypoints pass" if none).
+        waypoints: one ``WaypointCheck`` per waypoint, of the needle arm.
+        summary: the needle arm's whole-stitch extremes (``max_position_error_m``,
+            ``max_orientation_error_rad``, ``min_joint_margin_rad`` and
+            ``max_velocity_ratio`` per joint, ``min_distance_m``, ``min_singular_value_m``,
+            ``min_manipulability``, ``max_tracking_error_mm``, ``max_torque_ratio``, IK
+            iteration counts; ``min_arm_distance_m`` with two arms, ``port_to_needle_mm``
+            with the PSM).
+        joint_names: the needle arm's joints.
+        thresholds: the thresholds checked against.
+        replay: ``ReplayResult.to_dict()`` of the replay.
+        arm: two arms: "needle", "grasper" or "both" (the first failure's); else None.
+        grasper: two arms: the forceps arm's checks; else None.
+        arm_to_arm: two arms: the closest approach (``min_distance_m``, m, its
+            ``waypoint`` and ``closest_pair``); else empty.
+        all_joint_names: both arms' joints (the trajectory's columns).
+    """
 
     verdict: str
     first_failing_waypoint: int | None
@@ -199,14 +265,29 @@ class FeasibilityReport:
 def joint_margins(
     q: NDArray[np.float64], joint_range_rad: NDArray[np.float64]
 ) -> NDArray[np.float64]:
-    """(M, n) distance (rad) of each joint to its nearest limit; negative outside the range."""
+    """(M, n) distance (rad) of each joint to its nearest limit; negative outside the range.
+
+    Args:
+        q: (M, n) float, joint positions, rad (m for a prismatic joint).
+        joint_range_rad: (n, 2) float, [low, high] per joint, in the units of q.
+
+    Returns:
+        (M, n) float, in the units of q (m for a prismatic joint).
+    """
     return np.minimum(q - joint_range_rad[:, 0], joint_range_rad[:, 1] - q)
 
 
 def limit_reason(scene: RobotScene, joint: int) -> str:
-    """The reason for joint ``joint`` (a column of scene.joint_names) at its limit:
-    ``insertion_limit`` / ``wrist_limit`` for the PSM's insertion / wrist joints, else
-    ``joint_limit``."""
+    """The reason for joint ``joint`` (a column of scene.joint_names) at its limit.
+
+    Args:
+        scene: the compiled scene (its ``config.kind`` and joint names).
+        joint: a column of ``scene.joint_names``.
+
+    Returns:
+        ``insertion_limit`` / ``wrist_limit`` for the PSM's insertion / wrist joints, else
+        ``joint_limit``.
+    """
     if scene.config.kind != "psm":
         return "joint_limit"
     name = scene.joint_names[joint]
@@ -218,8 +299,16 @@ def limit_reason(scene: RobotScene, joint: int) -> str:
 
 
 def collision_reason(scene: RobotScene, pair: int) -> str:
-    """The reason for collision pair ``pair`` (a row of scene.collision_pairs) too close:
-    ``shaft_tissue_collision`` for a PSM shaft capsule and the tissue, else ``collision``."""
+    """The reason for collision pair ``pair`` (a row of scene.collision_pairs) too close.
+
+    Args:
+        scene: the compiled scene.
+        pair: a row of ``scene.collision_pairs``.
+
+    Returns:
+        ``shaft_tissue_collision`` for a PSM shaft capsule and the tissue, else
+        ``collision``.
+    """
     if scene.config.kind == "psm":
         geom, other = scene.collision_geom_names[pair]
         if other == "tissue" and "shaft_" in geom:
@@ -228,7 +317,15 @@ def collision_reason(scene: RobotScene, pair: int) -> str:
 
 
 def joint_velocities(q: NDArray[np.float64], time_s: NDArray[np.float64]) -> NDArray[np.float64]:
-    """(M, n) backward-difference joint velocity (rad/s); the first waypoint is at rest."""
+    """(M, n) backward-difference joint velocity (rad/s); the first waypoint is at rest.
+
+    Args:
+        q: (M, n) float, joint positions per waypoint, rad (m for a prismatic joint).
+        time_s: (M,) float, the waypoints' times, s.
+
+    Returns:
+        (M, n) float, rad/s (m/s for a prismatic joint); row 0 is zero.
+    """
     velocity = np.zeros_like(q)
     velocity[1:] = np.diff(q, axis=0) / np.diff(time_s)[:, None]
     return velocity
@@ -276,7 +373,18 @@ def _min_distances(
 
 
 def arm_site(scene: RobotScene, arm: str) -> int:
-    """The site an arm's IK task drives: needle_centre or grasp_centre."""
+    """The site an arm's IK task drives: needle_centre or grasp_centre.
+
+    Args:
+        scene: the compiled scene.
+        arm: "needle" or "grasper" (any other name: the needle arm).
+
+    Returns:
+        The site id in ``scene.model``.
+
+    Raises:
+        ValueError: "grasper" asked of a scene without the second arm.
+    """
     if arm == "grasper":
         if scene.grasper is None:
             raise ValueError("the scene has no second arm")
@@ -287,7 +395,16 @@ def arm_site(scene: RobotScene, arm: str) -> int:
 def kinematic_figures(
     scene: RobotScene, q_rows: NDArray[np.float64], thresholds: FeasibilityThresholds
 ) -> KinematicFigures:
-    """The distances and Jacobian figures of every arm at each row of q (actuated joints)."""
+    """The distances and Jacobian figures of every arm at each row of q (actuated joints).
+
+    Args:
+        scene: the compiled scene (the other joints stay at ``home_q``).
+        q_rows: (M, n) float, the actuated joints, rad (m for a prismatic joint).
+        thresholds: its ``characteristic_length_m`` scales the Jacobians' angular rows.
+
+    Returns:
+        The ``KinematicFigures``, (A, M) per arm and waypoint.
+    """
     model = scene.model
     data = mujoco.MjData(model)
     arms = scene.arms
@@ -532,7 +649,19 @@ def check_trajectory(
     thresholds: FeasibilityThresholds | None = None,
 ) -> FeasibilityReport:
     """Run the checks of the module docstring on an IK trajectory and its replay, for
-    every arm of the scene (and between the two arms)."""
+    every arm of the scene (and between the two arms).
+
+    Args:
+        scene: the scene the trajectory was solved on.
+        trajectory: the IK trajectory (``solve_stitch_ik``).
+        replay: its dynamic replay (``replay_trajectory``).
+        ik_settings: the settings of the diagnostic IK for an unreachable waypoint (None:
+            ``IkSettings()``).
+        thresholds: pass/fail thresholds (None: ``FeasibilityThresholds()``).
+
+    Returns:
+        The ``FeasibilityReport``.
+    """
     ik_settings = ik_settings or IkSettings()
     thresholds = thresholds or FeasibilityThresholds()
     names = scene.joint_names
@@ -705,7 +834,20 @@ def feasibility_scene(
 ) -> RobotScene:
     """The scene check_feasibility builds for a stitch: its direction, the close-up camera on
     its first centre, ``needle`` (default: the SH needle's arc and wire at the stitch's
-    radius), and the second arm with the forceps when the stitch has a grasp."""
+    radius), and the second arm with the forceps when the stitch has a grasp.
+
+    Args:
+        stitch: the needle poses (tissue plane, mm and rad).
+        block: the tissue block's size (mm).
+        config: the robot (None: ``RobotConfig()``).
+        needle: the needle the driver holds (None: see above).
+
+    Returns:
+        The compiled ``RobotScene``.
+
+    Raises:
+        InputError: a bad arm placement or arm file (``build_scene``).
+    """
     return build_scene(
         block,
         config or RobotConfig(),
@@ -728,9 +870,26 @@ def check_feasibility(
 ) -> tuple[FeasibilityReport, JointTrajectory]:
     """Build the scene, solve the IK, replay it and check every waypoint.
 
-    ``scene``: an already built scene to check on (e.g. from feasibility_scene or
-    build_scenario_scene, to write it out afterwards); then ``block``, ``config`` and
-    ``needle`` are not used. Its needle's radius must be the stitch's.
+    Args:
+        stitch: the needle poses per insertion step (tissue plane, mm and rad), with the
+            tissue loads for the replay where it has them.
+        block: the tissue block's size (mm).
+        config: the robot (None: ``RobotConfig()``).
+        ik_settings: IK tolerances and weights (None: ``IkSettings()``).
+        thresholds: pass/fail thresholds (None: ``FeasibilityThresholds()``).
+        replay_settings: the replay's settings (None: ``ReplaySettings()``).
+        needle: the needle the driver holds (None: the SH needle at the stitch's radius).
+        scene: an already built scene to check on (e.g. from feasibility_scene or
+            build_scenario_scene, to write it out afterwards); then ``block``, ``config``
+            and ``needle`` are not used. Its needle's radius must be the stitch's.
+
+    Returns:
+        (the ``FeasibilityReport``, the IK's ``JointTrajectory``).
+
+    Raises:
+        InputError: a bad arm placement or arm file (building the scene).
+        ValueError: the stitch's direction, needle radius or grasp does not match
+            ``scene``.
     """
     if scene is None:
         scene = feasibility_scene(stitch, block, config, needle)
@@ -743,7 +902,15 @@ def check_feasibility(
 def result_scene(result, config: RobotConfig | None = None) -> RobotScene:
     """The scene check_result_feasibility checks a result on: the result's scenario (block,
     needle, bite), the stitch's direction, ``config`` (None: the scenario's [robot]), and
-    the second arm when the result's plan has a grasp (``result.path.grasp``)."""
+    the second arm when the result's plan has a grasp (``result.path.grasp``).
+
+    Args:
+        result: an ``InsertionResult``.
+        config: the robot (None: the scenario's ``[robot]``, else ``RobotConfig()``).
+
+    Returns:
+        The compiled ``RobotScene``.
+    """
     from stitchsim.robot.stitch import stitch_from_result
 
     stitch = stitch_from_result(result)
@@ -762,7 +929,16 @@ def check_result_feasibility(
     """check_feasibility of an insertion result's executed path (every pose the needle
     went through, ``along_path``: the creep poses a later step replaced included; with the
     needle loads for the replay) on result_scene(result, config), or on ``scene`` if
-    given."""
+    given.
+
+    Args:
+        result: an ``InsertionResult``.
+        config: the robot where ``scene`` is None (None: the scenario's ``[robot]``).
+        scene: the scene to check on (None: ``result_scene(result, config)``).
+
+    Returns:
+        (the ``FeasibilityReport``, the IK's ``JointTrajectory``).
+    """
     from stitchsim.robot.stitch import along_path, stitch_from_result
 
     stitch = along_path(stitch_from_result(result, with_loads=True), result.path)
@@ -779,8 +955,25 @@ def feasibility_from_arrays(
     needle_moment_Nmm: ArrayLike | None = None,
     needle: NeedleGeometry | None = None,
 ) -> FeasibilityReport:
-    """check_feasibility from the insertion simulation's arrays and (W, H, thickness) in mm;
-    ``needle`` default: the SH needle."""
+    """check_feasibility from the insertion simulation's arrays and (W, H, thickness) in mm.
+
+    Args:
+        theta_rad: (N+1,) float, the needle tip angle per step, tissue plane, rad.
+        centre_mm: (N+1, 2) float, the needle centre per step, tissue plane, mm.
+        tissue_size_mm: (W, H, thickness) of the block, mm.
+        config: the robot (None: ``RobotConfig()``).
+        needle_force_N: (N+1, 2) float, force of the tissue on the needle, tissue plane, N;
+            None: no load in the replay.
+        needle_moment_Nmm: (N+1,) float, moment of the tissue on the needle about its
+            centre and n_t, N mm; None: no moment.
+        needle: the needle (None: the SH needle); its radius is the stitch's.
+
+    Returns:
+        The ``FeasibilityReport``.
+
+    Raises:
+        InputError: arrays of the wrong shape or not finite (``Stitch``).
+    """
     needle = needle or NeedleGeometry()
     stitch = Stitch(
         np.asarray(theta_rad, dtype=float),
@@ -825,7 +1018,14 @@ def _summary_lines(summary: dict[str, Any], thresholds: FeasibilityThresholds,
 
 
 def feasibility_report_lines(report: FeasibilityReport) -> list[str]:
-    """Human-readable summary, one line per item (two arms: each line says which arm)."""
+    """Human-readable summary, one line per item (two arms: each line says which arm).
+
+    Args:
+        report: a ``FeasibilityReport``.
+
+    Returns:
+        The lines, without line ends.
+    """
     summary = report.summary
     lines = [f"robot feasibility: {report.verdict.upper()}"]
     if report.first_failing_waypoint is not None:

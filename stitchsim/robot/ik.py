@@ -60,7 +60,27 @@ QP_SOLVER = "daqp"
 
 @dataclass(frozen=True)
 class IkSettings:
-    """IK tolerances, iteration caps and weights (units in the names)."""
+    """IK tolerances, iteration caps and weights (units in the names).
+
+    Attributes:
+        position_tolerance_m: a site has converged when |p - p*| <= this, m.
+        orientation_tolerance_rad: and the rotation angle of R*^T R <= this, rad.
+        max_iterations: iteration cap of every waypoint but the first.
+        max_initial_iterations: iteration cap of the first waypoint (from the home
+            posture), and of each of its retries.
+        solver_dt_s: the solver's step ``dt`` (not time: the velocity limit caps each
+            iteration's joint step at dq_max * dt; module docstring).
+        position_cost: the frame tasks' weight on the position error (in W_f).
+        orientation_cost: the frame tasks' weight on the orientation error (in W_f).
+        posture_cost: c_p, the posture task's weight on q - q_home (the redundant degree
+            of freedom).
+        lm_damping: the Levenberg-Marquardt factor: mu = lm_damping |W_f e_f|^2.
+        qp_damping: the constant damping of ``mink.solve_ik`` (on every dof).
+        collision_min_distance_m: d_min of the collision avoidance, m.
+        collision_detection_distance_m: geom pairs farther apart than this are not in the
+            collision constraint of an iteration, m.
+        waypoints_per_step: IK waypoints per insertion step (``interpolate_stitch``).
+    """
 
     position_tolerance_m: float = 1e-5
     orientation_tolerance_rad: float = 1e-4
@@ -79,7 +99,12 @@ class IkSettings:
 
 @dataclass(frozen=True)
 class GraspTarget:
-    """World pose of the grasp_centre site: position (3,) m and rotation (3, 3)."""
+    """World pose of the grasp_centre site.
+
+    Attributes:
+        position_m: (3,) float, world frame, m.
+        rotation: (3, 3) float, the site's axes as columns in world coordinates.
+    """
 
     position_m: NDArray[np.float64]
     rotation: NDArray[np.float64]
@@ -90,7 +115,21 @@ class WaypointSolution:
     """Result of the IK for one target pose (grasp errors: None without a grasp).
 
     ``converged``: every site within tolerance; ``needle_converged`` / ``grasp_converged``
-    per arm (grasp_converged is True without a grasp)."""
+    per arm (grasp_converged is True without a grasp).
+
+    Attributes:
+        q: (nq,) float, the model's whole qpos at the end (mink's configuration: rad, m for
+            slide joints); ``RobotScene.qpos_indices`` picks the actuated joints.
+        iterations: IK iterations spent.
+        position_error_m: |p - p*| of the needle_centre site, world frame, m.
+        orientation_error_rad: rotation angle of R*^T R of the needle_centre site, rad.
+        converged: every site within tolerance.
+        grasp_position_error_m: the same for the grasp_centre site, m; None without a grasp.
+        grasp_orientation_error_rad: the same for the grasp_centre site, rad; None without
+            a grasp.
+        needle_converged: the needle_centre site within tolerance.
+        grasp_converged: the grasp_centre site within tolerance (True without a grasp).
+    """
 
     q: NDArray[np.float64]
     iterations: int
@@ -106,7 +145,15 @@ class WaypointSolution:
 def rotation_error_rad(
     target_rotation: NDArray[np.float64], rotation: NDArray[np.float64]
 ) -> float:
-    """Angle (rad) of target_rotation^T @ rotation, accurate near 0 (atan2 of sin and cos)."""
+    """Angle (rad) of target_rotation^T @ rotation, accurate near 0 (atan2 of sin and cos).
+
+    Args:
+        target_rotation: (3, 3) float, rotation matrix R*.
+        rotation: (3, 3) float, rotation matrix R, in the same frame as R*.
+
+    Returns:
+        The rotation angle of R*^T R, in [0, pi], rad.
+    """
     relative = target_rotation.T @ rotation
     sin_part = 0.5 * np.linalg.norm(
         [
@@ -203,7 +250,16 @@ class NeedleIk:
         site: int | None = None,
     ) -> tuple[float, float]:
         """(|p - p*| in m, rotation angle of R*^T R in rad) of ``site`` (default
-        needle_centre) at the current configuration."""
+        needle_centre) at the current configuration.
+
+        Args:
+            target_position: p*, (3,) float, world frame, m.
+            target_rotation: R*, (3, 3) float, world frame.
+            site: a site id of the scene's model (None: ``needle_centre``).
+
+        Returns:
+            (position error in m, orientation error in rad).
+        """
         data = self.configuration.data
         site = self.scene.needle_centre_site if site is None else site
         position_error = float(np.linalg.norm(data.site_xpos[site] - target_position))
@@ -219,7 +275,26 @@ class NeedleIk:
         grasp: GraspTarget | None = None,
     ) -> WaypointSolution:
         """Iterate from q_start (default: the current configuration) toward the target pose
-        (and the grasp's, required when the scene has the second arm)."""
+        (and the grasp's, required when the scene has the second arm).
+
+        The iteration stops when every site is within tolerance, after ``max_iterations``,
+        or when the QP has no solution; the configuration is left at the last iterate.
+
+        Args:
+            target_position: the needle_centre site's target p*, (3,) float, world frame, m.
+            target_rotation: its target rotation R*, (3, 3) float, world frame.
+            max_iterations: iteration cap.
+            q_start: (nq,) float, the model's qpos to start from (None: the current
+                configuration).
+            grasp: the grasp_centre site's target (exactly when the scene has the forceps).
+
+        Returns:
+            The ``WaypointSolution`` at the last iterate.
+
+        Raises:
+            ValueError: a grasp target given without the forceps in the scene, or missing
+                with them.
+        """
         settings = self.settings
         if (grasp is None) != (self.grasp_task is None):
             raise ValueError("a grasp target is needed exactly when the scene has the forceps")
@@ -301,7 +376,20 @@ def solve_initial_waypoint(
 ) -> WaypointSolution:
     """First waypoint from the home posture; if that stalls (a joint limit or an obstacle
     in the way), retry from the solution of an IK that ignores joint ranges and collisions,
-    when that solution lies within the joint ranges."""
+    when that solution lies within the joint ranges.
+
+    Args:
+        scene: the compiled scene.
+        ik: the scene's ``NeedleIk`` (its configuration is left at the returned solution).
+        target_position: the needle_centre site's target, (3,) float, world frame, m.
+        target_rotation: its target rotation, (3, 3) float, world frame.
+        settings: ``max_initial_iterations`` caps each try.
+        grasp: the grasp_centre site's target (exactly when the scene has the forceps).
+
+    Returns:
+        The retry's solution where it converged (its iterations counting all three tries),
+        else the best effort from home.
+    """
     solution = ik.solve(
         target_position, target_rotation, settings.max_initial_iterations, q_start=scene.home_q,
         grasp=grasp,
@@ -332,7 +420,17 @@ def site_poses(
     scene: RobotScene, q_rows: NDArray[np.float64], site: int
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """mj_kinematics of each row of q (actuated joints): world position (M, 3) m and
-    quaternion (M, 4) (w, x, y, z), w >= 0, of ``site``."""
+    quaternion (M, 4) (w, x, y, z), w >= 0, of ``site``.
+
+    Args:
+        scene: the compiled scene (the other joints stay at ``home_q``).
+        q_rows: (M, n) float, the actuated joints (``scene.joint_names`` order), rad (m for
+            prismatic joints).
+        site: a site id of ``scene.model``.
+
+    Returns:
+        (positions (M, 3) float, world frame, m; quaternions (M, 4) w x y z, w >= 0).
+    """
     model = scene.model
     data = mujoco.MjData(model)
     positions = np.empty((len(q_rows), 3))
@@ -349,16 +447,31 @@ def site_poses(
 
 def grasp_targets(scene: RobotScene, grasp_centre_mm: NDArray[np.float64]
                   ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """World targets of the grasp_centre site for jaws' centres (M, 2) in the tissue plane
-    (mm, mid-depth): positions (M, 3) m through TissueFrame.points_to_world, and the one
-    constant rotation world_R_tissue (3, 3) (the jaws do not rotate)."""
+    """World targets of the grasp_centre site for jaws' centres in the tissue plane.
+
+    Args:
+        scene: the compiled scene (its tissue frame).
+        grasp_centre_mm: (M, 2) float, the jaws' centres, tissue plane (mid-depth), mm.
+
+    Returns:
+        (positions (M, 3) float, world frame, m, through TissueFrame.points_to_world; the
+        one constant rotation world_R_tissue (3, 3): the jaws do not rotate).
+    """
     return scene.frame.points_to_world(grasp_centre_mm), scene.frame.world_R_tissue.copy()
 
 
 def needle_site_poses(
     scene: RobotScene, q_rows: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """mj_kinematics of each row of q (actuated joints): needle_centre position and quat."""
+    """mj_kinematics of each row of q (actuated joints): needle_centre position and quat.
+
+    Args:
+        scene: the compiled scene (the other joints stay at ``home_q``).
+        q_rows: (M, n) float, the actuated joints, rad (m for prismatic joints).
+
+    Returns:
+        (positions (M, 3) float, world frame, m; quaternions (M, 4) w x y z, w >= 0).
+    """
     positions, quats, _ = needle_site_poses_and_tips(scene, q_rows)
     return positions, quats
 
@@ -366,7 +479,16 @@ def needle_site_poses(
 def needle_site_poses_and_tips(
     scene: RobotScene, q_rows: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """needle_site_poses and the (M, 3) world position (m) of the needle_tip site."""
+    """needle_site_poses and the (M, 3) world position (m) of the needle_tip site.
+
+    Args:
+        scene: the compiled scene (the other joints stay at ``home_q``).
+        q_rows: (M, n) float, the actuated joints, rad (m for prismatic joints).
+
+    Returns:
+        (needle_centre positions (M, 3) float, world frame, m; its quaternions (M, 4)
+        w x y z, w >= 0; needle_tip positions (M, 3) float, world frame, m).
+    """
     model = scene.model
     data = mujoco.MjData(model)
     positions = np.empty((len(q_rows), 3))
@@ -391,6 +513,18 @@ def solve_stitch_ik(
     The stitch's direction and needle radius must match the scene's needle
     (build_scene(direction=..., needle=...)). Waypoints that do not converge keep the best
     configuration found (flagged in ``converged``); the next waypoint warm-starts from it.
+
+    Args:
+        scene: the compiled scene (with the second arm exactly when the stitch has a grasp).
+        stitch: the needle poses per insertion step (tissue plane, mm and rad).
+        settings: tolerances, weights and waypoints per step (None: ``IkSettings()``).
+
+    Returns:
+        The ``JointTrajectory``, one row per waypoint (with ``grasp`` for two arms).
+
+    Raises:
+        ValueError: the stitch's direction, needle radius or grasp does not match the
+            scene.
     """
     settings = settings or IkSettings()
     if stitch.direction != scene.direction:

@@ -68,7 +68,19 @@ PORT_LIMIT_MM = 1000.0
 
 def check_direction(value: Any, source: str | None, dotted: str) -> tuple[float, float, float]:
     """``value`` as 3 finite numbers of non-zero length (a direction, any scale), else an
-    InputError naming ``dotted``."""
+    InputError naming ``dotted``.
+
+    Args:
+        value: the value read, 3 numbers [x_t, y_t, n_t] (tissue axes, any length).
+        source: the input's name for the message (None: none).
+        dotted: the field's dotted name for the message (``robot.shaft_direction``).
+
+    Returns:
+        The 3 components as floats, not normalised.
+
+    Raises:
+        InputError: not 3 numbers, a component not finite, or the zero vector.
+    """
     if (not isinstance(value, list | tuple) or len(value) != 3
             or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)):
         raise InputError(source, dotted, f"must be 3 numbers [x_t, y_t, n_t], got {value!r}")
@@ -198,7 +210,19 @@ class RobotConfig:
 
 
 def check_arm_file(path: str | Path, source: str | None, field: str = "robot.arm_file") -> Path:
-    """``path`` if it is a readable file, else an InputError naming ``field``."""
+    """``path`` if it is a readable file, else an InputError naming ``field``.
+
+    Args:
+        path: the arm file's path.
+        source: the input's name for the message.
+        field: the field's dotted name for the message.
+
+    Returns:
+        ``path`` as a ``Path`` (not resolved).
+
+    Raises:
+        InputError: no such file, or it cannot be read.
+    """
     path = Path(path)
     if not path.is_file():
         raise InputError(source, field, f"no such file: {path}")
@@ -212,7 +236,16 @@ def check_arm_file(path: str | Path, source: str | None, field: str = "robot.arm
 
 
 def check_robot_config(config: RobotConfig, source: str | None) -> None:
-    """The field checks of a RobotConfig made in code, and its arm file (exists, readable)."""
+    """The field checks of a RobotConfig made in code, and its arm file (exists, readable).
+
+    Args:
+        config: the configuration to check (and its ``grasper``).
+        source: the input's name for the messages.
+
+    Raises:
+        InputError: a field out of range or of the wrong type, a missing or unreadable arm
+            file, a zero shaft direction, arms of two kinds, or an arm file with the PSM.
+    """
     check_dataclass(config, source, "robot")
     check_dataclass(config.grasper, source, "robot.grasper")
     if config.arm_file is not None:
@@ -282,7 +315,18 @@ def robot_config_from_dict(
 def with_arm_kind(config: RobotConfig | None, kind: str) -> RobotConfig:
     """``config`` (None: RobotConfig()) with both arms of ``kind`` ("panda" or "psm"), as the
     command line's ``--robot`` asks: the grasper follows the needle arm, and a Panda arm file
-    is dropped for the PSM."""
+    is dropped for the PSM.
+
+    Args:
+        config: the configuration (None: ``RobotConfig()``).
+        kind: "panda" or "psm".
+
+    Returns:
+        A copy with ``kind`` set, ``grasper.kind`` unset and, for the PSM, no arm file.
+
+    Raises:
+        InputError: ``kind`` is not one of ARM_KINDS (naming ``--robot``).
+    """
     import dataclasses
 
     if kind not in ARM_KINDS:
@@ -297,7 +341,16 @@ def check_ports(config: RobotConfig, block_mm: tuple[float, float, float],
                 source: str | None) -> None:
     """A PSM's ports (the needle arm's and the forceps arm's) must lie above the table top
     (y_t > 0) and outside the tissue block [0, W] x [0, H] x [-t/2, t/2] (mm, tissue
-    coordinates); InputError naming the field otherwise. Nothing to check for the Panda."""
+    coordinates); InputError naming the field otherwise. Nothing to check for the Panda.
+
+    Args:
+        config: the robot configuration (its ``port_mm`` and ``grasper.port_mm``).
+        block_mm: (W, H, t) of the tissue block, mm.
+        source: the input's name for the messages.
+
+    Raises:
+        InputError: a port at or below the table top or inside the block.
+    """
     if config.kind != "psm":
         return
     width, height, thickness = block_mm

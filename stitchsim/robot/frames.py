@@ -67,7 +67,18 @@ class TissueFrame:
         height_mm: float,
         thickness_mm: float,
     ) -> TissueFrame:
-        """Read ``world_T_tissue`` from the ``tissue_origin`` site (kinematics must be current)."""
+        """Read ``world_T_tissue`` from the ``tissue_origin`` site (kinematics must be current).
+
+        Args:
+            model: the compiled model with a ``tissue_origin`` site.
+            data: its data, after ``mj_kinematics`` (or a forward pass).
+            width_mm: block width W along x_t, mm.
+            height_mm: block height H along y_t, mm.
+            thickness_mm: block depth along n_t, mm.
+
+        Returns:
+            The ``TissueFrame``.
+        """
         site_id = model.site(TISSUE_ORIGIN_SITE).id
         transform = np.eye(4)
         transform[:3, :3] = data.site_xmat[site_id].reshape(3, 3)
@@ -83,7 +94,19 @@ class TissueFrame:
         height_mm: float,
         thickness_mm: float,
     ) -> TissueFrame:
-        """Build from the tissue frame's world position (m) and quaternion (w, x, y, z)."""
+        """Build from the tissue frame's world position (m) and quaternion (w, x, y, z).
+
+        Args:
+            position_m: (3,) float, the tissue origin, world frame, m.
+            quat_wxyz: (4,) w x y z, the tissue frame's orientation in the world (normalised
+                here).
+            width_mm: block width W along x_t, mm.
+            height_mm: block height H along y_t, mm.
+            thickness_mm: block depth along n_t, mm.
+
+        Returns:
+            The ``TissueFrame``.
+        """
         rotation = np.empty(9)
         quat = np.asarray(quat_wxyz, dtype=float)
         mujoco.mju_quat2Mat(rotation, quat / np.linalg.norm(quat))
@@ -111,18 +134,40 @@ class TissueFrame:
         """Vectors (n, 3) in tissue axes (x_t, y_t, n_t), mm -> world vectors (n, 3), m.
 
         v_w = world_R_tissue @ v_t * 1e-3 (a free vector: no translation).
+
+        Args:
+            offsets_mm: (n, 3) or (3,) float, tissue axes (x_t, y_t, n_t), mm.
+
+        Returns:
+            (n, 3) float, world frame, m.
         """
         offsets = np.atleast_2d(np.asarray(offsets_mm, dtype=float))
         return offsets @ self.world_R_tissue.T * MM_TO_M
 
     def points3_to_world(self, points_mm: ArrayLike) -> NDArray[np.float64]:
-        """Points (n, 3) in tissue coordinates (x_t, y_t, n_t), mm -> world (n, 3), m."""
+        """Points (n, 3) in tissue coordinates (x_t, y_t, n_t), mm -> world (n, 3), m.
+
+        Args:
+            points_mm: (n, 3) or (3,) float, tissue coordinates (x_t, y_t, n_t), mm.
+
+        Returns:
+            (n, 3) float, world frame, m.
+        """
         return self.origin_world_m + self.offsets_to_world(points_mm)
 
     def points_to_world(self, points_mm: ArrayLike) -> NDArray[np.float64]:
         """Tissue-plane points (n, 2) mm -> world points (n, 3) m, on the mid-depth plane.
 
         p_w = o + world_R_tissue @ (x, y, 0) * 1e-3, with o the tissue origin in the world.
+
+        Args:
+            points_mm: (n, 2) or (2,) float, tissue plane, mm.
+
+        Returns:
+            (n, 3) float, world frame, m.
+
+        Raises:
+            ValueError: the points are not 2-D.
         """
         points = np.atleast_2d(np.asarray(points_mm, dtype=float))
         if points.shape[-1] != 2:
@@ -135,13 +180,26 @@ class TissueFrame:
 
         p_t = world_R_tissue^T (p_w - o) * 1e3; the out-of-plane (n_t) component is dropped,
         i.e. the point is projected orthogonally onto the tissue plane.
+
+        Args:
+            points_m: (n, 3) or (3,) float, world frame, m.
+
+        Returns:
+            (n, 2) float, tissue plane, mm.
         """
         points = np.atleast_2d(np.asarray(points_m, dtype=float))
         local = (points - self.origin_world_m) @ self.world_R_tissue / MM_TO_M
         return local[:, :2]
 
     def world_to_normal_offset_mm(self, points_m: ArrayLike) -> NDArray[np.float64]:
-        """World points (n, 3) m -> signed distance (n,) from the tissue plane along n_t, mm."""
+        """World points (n, 3) m -> signed distance (n,) from the tissue plane along n_t, mm.
+
+        Args:
+            points_m: (n, 3) or (3,) float, world frame, m.
+
+        Returns:
+            (n,) float, along n_t from the mid-depth plane, mm.
+        """
         points = np.atleast_2d(np.asarray(points_m, dtype=float))
         return (points - self.origin_world_m) @ self.normal_world / MM_TO_M
 
@@ -149,6 +207,12 @@ class TissueFrame:
         """Tip angles (n,) rad -> world rotation matrices (n, 3, 3) of the needle_centre frame.
 
         R = world_R_tissue @ Rot_z(theta): x axis toward the tip, z axis = n_t.
+
+        Args:
+            theta_rad: (n,) or scalar float, tip angle, CCW from +x_t about n_t, rad.
+
+        Returns:
+            (n, 3, 3) float, the needle_centre frame's axes as columns, world frame.
         """
         theta = np.atleast_1d(np.asarray(theta_rad, dtype=float))
         cos, sin = np.cos(theta), np.sin(theta)
@@ -165,8 +229,17 @@ class TissueFrame:
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Needle centre (2,) or (n, 2) mm and tip angle () or (n,) rad -> world pose.
 
-        Returns the position (3,) or (n, 3), metres, and the unit quaternion (4,) or (n, 4),
-        (w, x, y, z) in MuJoCo's convention with w >= 0, of the ``needle_centre`` site frame.
+        Args:
+            centre_mm: (2,) or (n, 2) float, the needle centre, tissue plane, mm.
+            theta_rad: () or (n,) float, the tip angle, CCW from +x_t about n_t, rad.
+
+        Returns:
+            The position (3,) or (n, 3), world frame, metres, and the unit quaternion (4,) or
+            (n, 4), (w, x, y, z) in MuJoCo's convention with w >= 0, of the
+            ``needle_centre`` site frame.
+
+        Raises:
+            ValueError: the numbers of centres and angles differ.
         """
         centre = np.asarray(centre_mm, dtype=float)
         single = centre.ndim == 1
@@ -184,15 +257,31 @@ class TissueFrame:
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Pose of a body given in tissue coordinates -> world position (3,) m, quat (4,).
 
-        position_mm: (3,) origin of the body in (x_t, y_t, n_t), mm; tissue_R_body: (3, 3)
-        its axes as columns in tissue axes. world_R_body = world_R_tissue @ tissue_R_body.
+        world_R_body = world_R_tissue @ tissue_R_body.
+
+        Args:
+            position_mm: (3,) float, origin of the body in (x_t, y_t, n_t), mm.
+            tissue_R_body: (3, 3) float, its axes as columns in tissue axes.
+
+        Returns:
+            (position (3,) float, world frame, m; quaternion (4,) w x y z, w >= 0).
         """
         position = self.points3_to_world(np.asarray(position_mm, dtype=float).reshape(1, 3))[0]
         rotation = self.world_R_tissue @ np.asarray(tissue_R_body, dtype=float)
         return position, rotations_to_quats(rotation[None])[0]
 
     def forces_to_world(self, forces_n: ArrayLike) -> NDArray[np.float64]:
-        """Tissue-plane forces (n, 2) N -> world forces (n, 3) N (no unit change)."""
+        """Tissue-plane forces (n, 2) N -> world forces (n, 3) N (no unit change).
+
+        Args:
+            forces_n: (n, 2) or (2,) float, tissue plane (x_t, y_t), N.
+
+        Returns:
+            (n, 3) float, world frame, N.
+
+        Raises:
+            ValueError: the forces are not 2-D.
+        """
         forces = np.atleast_2d(np.asarray(forces_n, dtype=float))
         if forces.shape[-1] != 2:
             raise ValueError(f"tissue-plane forces must have shape (n, 2), got {forces.shape}")
@@ -202,13 +291,26 @@ class TissueFrame:
         """In-plane moments (n,) N mm about n_t -> world moment vectors (n, 3) N m.
 
         M_w = M * 1e-3 * n_t: a planar moment is a vector along the plane normal.
+
+        Args:
+            moments_nmm: (n,) or scalar float, about n_t, N mm.
+
+        Returns:
+            (n, 3) float, world frame, N m.
         """
         moments = np.atleast_1d(np.asarray(moments_nmm, dtype=float))
         return moments[:, None] * MM_TO_M * self.normal_world
 
 
 def rotations_to_quats(rotations: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Rotation matrices (n, 3, 3) -> unit quaternions (n, 4), (w, x, y, z), w >= 0."""
+    """Rotation matrices (n, 3, 3) -> unit quaternions (n, 4), (w, x, y, z), w >= 0.
+
+    Args:
+        rotations: (n, 3, 3) float, rotation matrices.
+
+    Returns:
+        (n, 4) float, w x y z, w >= 0.
+    """
     quats = np.empty((rotations.shape[0], 4))
     for index, rotation in enumerate(rotations):
         mujoco.mju_mat2Quat(quats[index], np.ascontiguousarray(rotation).ravel())
@@ -216,7 +318,14 @@ def rotations_to_quats(rotations: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def canonical_quats(quats: ArrayLike) -> NDArray[np.float64]:
-    """Normalise quaternions (..., 4) and flip their sign so that w >= 0."""
+    """Normalise quaternions (..., 4) and flip their sign so that w >= 0.
+
+    Args:
+        quats: (..., 4) float, w x y z.
+
+    Returns:
+        (..., 4) float, unit, w x y z, w >= 0.
+    """
     q = np.asarray(quats, dtype=float)
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     return np.where(q[..., :1] < 0.0, -q, q)
@@ -227,6 +336,13 @@ def rotation_angle_between(quats_a: ArrayLike, quats_b: ArrayLike) -> NDArray[np
 
     angle = 2 acos(|<a, b>|), computed as 2 atan2(|a^-1 b|_vec, |<a, b>|) for accuracy
     near zero.
+
+    Args:
+        quats_a: (..., 4) float, unit, w x y z.
+        quats_b: (..., 4) float, unit, w x y z (broadcast against ``quats_a``).
+
+    Returns:
+        (...,) float, in [0, pi], rad.
     """
     a = np.asarray(quats_a, dtype=float)
     b = np.asarray(quats_b, dtype=float)

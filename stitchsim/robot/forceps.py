@@ -91,9 +91,10 @@ class Forceps:
     """The second arm's forceps in a compiled scene.
 
     Attributes:
-        grasp_centre_site: site at the jaws' centre (tissue axes, see the module docstring).
-        jaw_tip_sites: (near, far) jaw tip sites.
-        body: the forceps body (for the grasp's reaction, xfrc_applied).
+        grasp_centre_site: site id at the jaws' centre (tissue axes, see the module
+            docstring).
+        jaw_tip_sites: (near, far) jaw tip site ids.
+        body: the forceps body id (for the grasp's reaction, xfrc_applied).
         width_mm: jaw width along x_t (the grasp's width), mm.
         opening_mm: distance between the jaws' inner faces (the block thickness), mm.
     """

@@ -132,14 +132,16 @@ class RobotScene:
         joint_names: names of the actuated joints, in actuator order.
         qpos_indices: (n,) qpos address of each actuated joint.
         dof_indices: (n,) dof address of each actuated joint.
-        joint_range_rad: (n, 2) joint ranges.
-        velocity_limit_rad_s: (n,) joint speed limits (numeric "joint_velocity_limit").
-        torque_limit_nm: (n,) actuator force limits (forcerange upper bound).
-        home_q: (nq,) keyframe "home".
+        joint_range_rad: (n, 2) joint ranges, rad (m for a prismatic joint).
+        velocity_limit_rad_s: (n,) joint speed limits (numeric "joint_velocity_limit"),
+            rad/s (m/s for a prismatic joint).
+        torque_limit_nm: (n,) actuator force limits (forcerange upper bound), N m (N for a
+            prismatic joint).
+        home_q: (nq,) the model's whole qpos at keyframe "home".
         collision_pairs: (m, 2) geom ids (arm geom, environment geom) to keep apart.
         needle_centre_site: site id; also needle_tip_site, needle_grasp_site, flange_site.
         needle_body: body id of the needle (for xfrc_applied).
-        needle_radius_m: needle radius R (|needle_tip - needle_centre|).
+        needle_radius_m: needle radius R (|needle_tip - needle_centre|), m.
         needle: the needle the scene was built with.
         spec: the edited MjSpec that ``model`` was compiled from (for ``write_scene_xml``).
         arm_columns: arm name -> (k,) columns of that arm's joints in ``joint_names``
@@ -201,7 +203,17 @@ class RobotScene:
 
 
 def load_scene_spec(arm_file: str | None = None) -> mujoco.MjSpec:
-    """Parse models/scene_template.xml, including ``arm_file`` instead of panda.xml if given."""
+    """Parse models/scene_template.xml, including ``arm_file`` instead of panda.xml if given.
+
+    Args:
+        arm_file: an MJCF arm file keeping panda.xml's contract (None: panda.xml).
+
+    Returns:
+        The uncompiled spec.
+
+    Raises:
+        InputError: the arm file does not exist, is no MJCF, or has no body ``base``.
+    """
     if arm_file is None:
         return mujoco.MjSpec.from_file(str(SCENE_TEMPLATE_FILE))
     arm_path = Path(arm_file).resolve()
@@ -332,7 +344,15 @@ def aim_closeup(model: mujoco.MjModel, block: TissueBlock, low_mm: NDArray[np.fl
     The camera is on the bench body, whose frame is the tissue frame (metres): it goes to
     (centre_x, centre_y, D) with D = max(h, w / aspect) / tan(fovy / 2), h and w the box's
     half height and half width times the margin; never nearer than the block's face plus
-    5 mm."""
+    5 mm.
+
+    Args:
+        model: the compiled model; its ``cam_pos`` of ``closeup`` is changed in place.
+        block: the tissue block (its thickness bounds the distance).
+        low_mm: (2,) float, the box's lower corner, tissue plane, mm.
+        high_mm: (2,) float, the box's upper corner, tissue plane, mm.
+        aspect: the image's width / height.
+    """
     camera = model.camera("closeup").id
     low, high = np.asarray(low_mm, dtype=float), np.asarray(high_mm, dtype=float)
     centre = 0.5 * (low + high)
@@ -462,6 +482,15 @@ def build_scene(
 
     ``config.kind == "psm"``: the dVRK PSM(s) through their ports instead of the Panda(s)
     (stitchsim.robot.psm_scene), with the same RobotScene contract.
+
+    Returns:
+        The compiled ``RobotScene``.
+
+    Raises:
+        InputError: a bad arm file, an arm base below the floor, a grasper base inside the
+            table, a grasp width not > 0, or joint speed limits that do not match the
+            actuated joints.
+        ValueError: ``direction`` is not -1 or +1.
     """
     block = block or TissueBlock()
     config = config or RobotConfig()
@@ -582,6 +611,12 @@ def build_scenario_scene(
             (bite.centre_x_mm, H), as the feasibility check uses).
         edit_spec: see build_scene.
         grasp_width_mm: see build_scene (the plan's ``path.grasp.width_mm``; None: one arm).
+
+    Returns:
+        The compiled ``RobotScene``.
+
+    Raises:
+        InputError: as build_scene.
     """
     tissue = scenario.tissue
     return build_scene(
@@ -599,8 +634,17 @@ def check_scenario_scene(scenario: Any, config: RobotConfig | None = None,
                          with_grasper: bool = False) -> None:
     """Build (and drop) the scenario's robot scene, so that a bad placement (an arm base
     below the floor, a grasper base inside the table) or an arm file that is no MJCF arm is
-    an InputError before any simulation, not after it. ``with_grasper``: the second arm too
-    (a plan with a grasp), with the default jaws."""
+    an InputError before any simulation, not after it.
+
+    Args:
+        scenario: a stitchsim.scenario.Scenario.
+        config: the robot (None: the scenario's ``[robot]``, else ``RobotConfig()``).
+        with_grasper: the second arm too (a plan with a grasp), with the scenario's grasp
+            width, else the default jaws (DEFAULT_JAW_WIDTH_MM).
+
+    Raises:
+        InputError: as build_scene.
+    """
     from stitchsim.scenario import DEFAULT_JAW_WIDTH_MM
 
     width = None
@@ -673,9 +717,16 @@ def _restore_precision(xml: str, model: mujoco.MjModel) -> str:
 def scene_xml(scene: RobotScene, header: str | None = None) -> str:
     """The scene as one self-contained MJCF document (the arm included, full precision).
 
-    ``header`` (if given) goes first, as an XML comment. Loading the text with
-    ``mujoco.MjModel.from_xml_string`` / ``from_xml_path`` gives the scene's model: the same
-    bodies, sites and geoms at the same places (to round-off).
+    Loading the text with ``mujoco.MjModel.from_xml_string`` / ``from_xml_path`` gives the
+    scene's model: the same bodies, sites and geoms at the same places (to round-off).
+
+    Args:
+        scene: the compiled scene (its ``spec`` and ``model``).
+        header: if given, goes first, as an XML comment (a double hyphen is written
+            ``- -``).
+
+    Returns:
+        The MJCF text.
     """
     text = _restore_precision(scene.spec.to_xml(), scene.model)
     if header:
@@ -685,7 +736,16 @@ def scene_xml(scene: RobotScene, header: str | None = None) -> str:
 
 
 def write_scene_xml(scene: RobotScene, path: str | Path, header: str | None = None) -> Path:
-    """Write scene_xml(scene, header) to ``path`` atomically (temporary file + rename)."""
+    """Write scene_xml(scene, header) to ``path`` atomically (temporary file + rename).
+
+    Args:
+        scene: the compiled scene.
+        path: the output file.
+        header: the XML comment written first (None: none).
+
+    Returns:
+        ``path`` as a ``Path``.
+    """
     from stitchsim.results import atomic_write_bytes
 
     path = Path(path)
@@ -708,7 +768,14 @@ def default_scene_header(scenario_file: str | Path) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m stitchsim.robot.scene --write FILE.xml [--scenario S.toml]``."""
+    """``python -m stitchsim.robot.scene --write FILE.xml [--scenario S.toml]``.
+
+    Args:
+        argv: the arguments (None: ``sys.argv[1:]``).
+
+    Returns:
+        The exit status: 0, or 2 for an InputError (printed on stderr).
+    """
     from stitchsim.scenario import load_scenario
 
     parser = argparse.ArgumentParser(

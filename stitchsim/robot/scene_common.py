@@ -35,7 +35,16 @@ PEDESTAL_HALF_WIDTH_M = 0.12
 
 @dataclass(frozen=True)
 class TissueBlock:
-    """Tissue block size, mm: cross-section width W (x_t), height H (y_t), depth (n_t)."""
+    """Tissue block size, mm: cross-section width W (x_t), height H (y_t), depth (n_t).
+
+    Attributes:
+        width_mm: W, along x_t, mm.
+        height_mm: H, along y_t, mm.
+        thickness_mm: the depth along n_t, mm (the tissue plane is its mid-plane).
+
+    Raises:
+        InputError: a size not finite and > 0.
+    """
 
     width_mm: float = 100.0
     height_mm: float = 100.0
@@ -54,7 +63,14 @@ class TissueBlock:
 
 
 def base_rotation_in_tissue(yaw_deg: float) -> NDArray[np.float64]:
-    """(3, 3) axes of the arm base in tissue axes: x = (sin yaw, 0, cos yaw), z = y_t."""
+    """(3, 3) axes of the arm base in tissue axes: x = (sin yaw, 0, cos yaw), z = y_t.
+
+    Args:
+        yaw_deg: the base's rotation about y_t, degrees (0: x along +n_t).
+
+    Returns:
+        (3, 3) float, the base's x, y, z axes as columns, tissue axes (x_t, y_t, n_t).
+    """
     yaw = math.radians(yaw_deg)
     x_axis = np.array([math.sin(yaw), 0.0, math.cos(yaw)])
     z_axis = np.array([0.0, 1.0, 0.0])

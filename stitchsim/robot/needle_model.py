@@ -49,6 +49,10 @@ class NeedleGeometry:
         radius_mm: radius R of the needle's circle (wire centre line), mm.
         arc_rad: angle the needle spans about its centre, rad (pi: a 1/2 circle).
         wire_diameter_mm: diameter of the wire (the capsules), mm.
+
+    Raises:
+        InputError: a size not finite and > 0, an arc over 2 pi, or a wire not thinner than
+            the radius.
     """
 
     radius_mm: float = _SH.radius_mm
@@ -70,7 +74,15 @@ class NeedleGeometry:
 
     @classmethod
     def of(cls, needle: Any) -> NeedleGeometry:
-        """The needle of a scenario's ``needle`` section (radius, arc, wire diameter)."""
+        """The needle of a scenario's ``needle`` section (radius, arc, wire diameter).
+
+        Args:
+            needle: an object with ``radius_mm`` (mm) and, optionally, ``arc_rad`` (rad)
+                and ``wire_diameter_mm`` (mm); the SH needle's where they are missing.
+
+        Returns:
+            The ``NeedleGeometry``.
+        """
         return cls(
             float(needle.radius_mm),
             float(getattr(needle, "arc_rad", _SH.arc_rad)),

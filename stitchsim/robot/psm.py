@@ -185,9 +185,14 @@ def _mat_quat(rotation: ArrayLike) -> NDArray[np.float64]:
 def dh_body_pose(row: DhRow) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """The fixed part of a modified DH row as a MuJoCo body pose in its parent.
 
-    Returns pos (3,) m = (a, -sin(alpha) d0, cos(alpha) d0) and quat (4,) = Rot_x(alpha)
-    Rot_z(theta0), with (theta0, d0) = (theta + offset, d) for a revolute joint and
-    (theta, d + offset) for a prismatic one (see the module docstring).
+    Args:
+        row: the DH row (lengths m, angles rad).
+
+    Returns:
+        pos (3,) m = (a, -sin(alpha) d0, cos(alpha) d0) and quat (4,) w x y z =
+        Rot_x(alpha) Rot_z(theta0), with (theta0, d0) = (theta + offset, d) for a revolute
+        joint and (theta, d + offset) for a prismatic one (see the module docstring); both
+        in the parent body's frame.
     """
     theta0 = row.theta_rad + (0.0 if row.prismatic else row.offset)
     d0 = row.d_m + (row.offset if row.prismatic else 0.0)
@@ -207,6 +212,15 @@ def jaws_rotation_in_tooltip(tool: str) -> NDArray[np.float64]:
     along d = (sin b, -cos b, 0) (down, tilted b = FORCEPS_JAW_TILT_DEG toward +x_t) and open
     along n_t: z_tip = d, y_tip = n_t, x_tip = y_tip x z_tip; tooltip_R_jaws is the
     transpose of [x_tip y_tip z_tip].
+
+    Args:
+        tool: TOOL_NEEDLE_DRIVER or TOOL_FORCEPS.
+
+    Returns:
+        (3, 3) float, the grasp frame's axes as columns in the tool tip frame.
+
+    Raises:
+        ValueError: an unknown tool.
     """
     if tool == TOOL_NEEDLE_DRIVER:
         return np.array([[0.0, -1.0, 0.0],
@@ -224,7 +238,20 @@ def jaws_rotation_in_tooltip(tool: str) -> NDArray[np.float64]:
 def build_psm_spec(tool: str = TOOL_NEEDLE_DRIVER, home_insertion_m: float = 0.1,
                    forceps_opening_m: float = 0.005, prefix: str = "") -> mujoco.MjSpec:
     """The PSM (add_psm) at the world origin, as a stand-alone MjSpec with keyframe ``home``
-    (home_q(home_insertion_m)): the RCM frame is the world frame."""
+    (home_q(home_insertion_m)): the RCM frame is the world frame.
+
+    Args:
+        tool: TOOL_NEEDLE_DRIVER or TOOL_FORCEPS.
+        home_insertion_m: outer_insertion at ``home``, m (clipped to its range).
+        forceps_opening_m: distance between the forceps blades' inner faces, m.
+        prefix: prepended to the arm's own names (see add_psm).
+
+    Returns:
+        The uncompiled spec (angles in radians).
+
+    Raises:
+        ValueError: an unknown tool.
+    """
     spec = mujoco.MjSpec()
     spec.compiler.degree = False
     spec.modelname = "stitchsim_psm"
@@ -258,9 +285,16 @@ def add_psm(spec: mujoco.MjSpec, prefix: str = "", tool: str = TOOL_NEEDLE_DRIVE
             sites keep their fixed names.
         tool: TOOL_NEEDLE_DRIVER or TOOL_FORCEPS.
         position_m: (3,) the RCM in the world, m.
-        world_R_rcm: (3, 3) the RCM frame's axes as columns in world axes.
+        world_R_rcm: (3, 3) the RCM frame's axes as columns in world axes (None:
+            identity).
         forceps_opening_m: distance between the forceps blades' inner faces, m.
         forceps_width_m: the forceps blades' width, m (None: 2 JAW_HALF_SIZE_M[1]).
+
+    Returns:
+        The base body ``{prefix}base``.
+
+    Raises:
+        ValueError: an unknown tool.
     """
     rotation = np.eye(3) if world_R_rcm is None else np.asarray(world_R_rcm, dtype=float)
     base = spec.worldbody.add_body(name=f"{prefix}base", pos=np.asarray(position_m, float),
@@ -321,7 +355,14 @@ def add_psm(spec: mujoco.MjSpec, prefix: str = "", tool: str = TOOL_NEEDLE_DRIVE
 
 def home_q(insertion_m: float) -> NDArray[np.float64]:
     """(7,) the start posture: the shaft along its nominal direction, the wrist straight,
-    the jaws closed, outer_insertion = insertion_m clipped to its range."""
+    the jaws closed, outer_insertion = insertion_m clipped to its range.
+
+    Args:
+        insertion_m: the wanted outer_insertion, m.
+
+    Returns:
+        (7,) float, in JOINT_NAMES order: rad, m for outer_insertion.
+    """
     q = np.zeros(len(JOINT_NAMES))
     low, high = JOINT_RANGE[2]
     q[2] = min(max(insertion_m, low), high)
@@ -412,6 +453,13 @@ def rcm_rotation_in_tissue(shaft_direction: ArrayLike) -> NDArray[np.float64]:
     At q = 0 the shaft points along -z_0 and the outer yaw axis is -y_0 (the DH table). With
     d the unit nominal shaft direction (tissue axes): z_0 = -d; the yaw axis u is y_t (up)
     made orthogonal to d (x_t if d is vertical), y_0 = -u, x_0 = y_0 x z_0.
+
+    Args:
+        shaft_direction: (3,) float, the nominal shaft direction d, tissue axes (x_t, y_t,
+            n_t), any length (normalised here).
+
+    Returns:
+        (3, 3) float, x_0, y_0, z_0 as columns in tissue axes.
     """
     d = np.asarray(shaft_direction, dtype=float)
     d = d / np.linalg.norm(d)
@@ -427,7 +475,15 @@ def rcm_rotation_in_tissue(shaft_direction: ArrayLike) -> NDArray[np.float64]:
 def add_port_marker(spec: mujoco.MjSpec, name: str, position_m: ArrayLike,
                     world_R_rcm: NDArray[np.float64]) -> None:
     """A fixed translucent cannula ring at the port (the RCM), across the nominal shaft
-    direction: visual only (contype = conaffinity = 0, geom group 1)."""
+    direction: visual only (contype = conaffinity = 0, geom group 1).
+
+    Args:
+        spec: the spec to add the body and geom ``name`` to (on its world body).
+        name: the body's and geom's name.
+        position_m: (3,) float, the port, world frame, m.
+        world_R_rcm: (3, 3) float, the RCM frame's axes as columns in world axes (the
+            cylinder's axis is z_0, the shaft direction).
+    """
     body = spec.worldbody.add_body(name=name, pos=np.asarray(position_m, dtype=float),
                                    quat=_mat_quat(world_R_rcm))
     body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_CYLINDER,

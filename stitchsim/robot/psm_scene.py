@@ -72,7 +72,20 @@ def shaft_direction_of(port_mm: tuple[float, float, float],
                        direction: tuple[float, float, float] | None,
                        aim_mm: tuple[float, float, float]) -> NDArray[np.float64]:
     """(3,) unit nominal shaft direction in tissue axes: ``direction`` normalised, or from
-    the port toward ``aim_mm`` (tissue coordinates, mm)."""
+    the port toward ``aim_mm`` (tissue coordinates, mm).
+
+    Args:
+        port_mm: (x_t, y_t, n_t) of the port, tissue coordinates, mm.
+        direction: the configured shaft direction, tissue axes, any length; None: toward
+            ``aim_mm``.
+        aim_mm: (x_t, y_t, n_t) of the shaft's aim point, tissue coordinates, mm.
+
+    Returns:
+        (3,) float, unit, tissue axes.
+
+    Raises:
+        InputError: the direction has zero length (the port on the aim point).
+    """
     d = np.asarray(direction if direction is not None else np.subtract(aim_mm, port_mm),
                    dtype=float)
     length = float(np.linalg.norm(d))
@@ -132,7 +145,25 @@ def build_psm_scene(block, config: RobotConfig, direction: int,
                     edit_spec: Callable[[mujoco.MjSpec], None] | None, needle,
                     grasp_width_mm: float | None):
     """stitchsim.robot.scene.build_scene for ``config.kind == "psm"`` (same arguments, same
-    RobotScene contract; see the module docstring)."""
+    RobotScene contract; see the module docstring).
+
+    Args:
+        block: the ``TissueBlock`` (mm).
+        config: the robot: its ports, shaft directions and grasp angle.
+        direction: -1 for a clockwise stitch (theta decreasing), +1 counter-clockwise.
+        bite_point_mm: (x_t, y_t) on the top surface, tissue plane, mm: the close-up
+            camera's aim and the needle arm's default shaft aim.
+        edit_spec: called with the spec just before it is compiled (None: nothing).
+        needle: the ``NeedleGeometry`` the driver holds.
+        grasp_width_mm: the forceps' jaw width, mm, for a second PSM; None: one arm.
+
+    Returns:
+        The compiled ``RobotScene``.
+
+    Raises:
+        InputError: a port on its shaft's aim point, a grasp width not > 0, or a grasp
+            angle off the needle.
+    """
     from stitchsim.robot.scene import (
         ENVIRONMENT_GEOMS,
         RobotScene,
@@ -233,7 +264,14 @@ def build_psm_scene(block, config: RobotConfig, direction: int,
 
 
 def port_sites(scene) -> dict[str, int]:
-    """arm name -> the rcm site id of its PSM, for a PSM scene."""
+    """arm name -> the rcm site id of its PSM, for a PSM scene.
+
+    Args:
+        scene: a ``RobotScene`` built for ``kind = "psm"``.
+
+    Returns:
+        {"needle": id} or, with two arms, {"needle": id, "grasper": id}.
+    """
     model = scene.model
     two = "grasper" in scene.arm_columns
     out = {"needle": model.site(f"{NEEDLE_PREFIX_TWO_ARMS if two else ''}rcm").id}

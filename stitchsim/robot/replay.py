@@ -96,7 +96,18 @@ PANDA_JERK_LIMIT_RAD_S3 = (7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 1000
 
 @dataclass(frozen=True)
 class ReplaySettings:
-    """Integration settings and the reference's blend (module docstring)."""
+    """Integration settings and the reference's blend (module docstring).
+
+    Attributes:
+        timestep_s: the replay's mj_step timestep, s.
+        velocity_feedforward: command u = q_ref + (kv / kp) qdot_ref (False: u = q_ref).
+        blend_time_s: half-width h of the triangle blend, s; None: blend_time() of the
+            trajectory.
+        acceleration_limit: per joint of one arm, rad/s^2 (repeated for each arm); None:
+            the robot's (robot_rate_limits).
+        jerk_limit: per joint of one arm, rad/s^3; None: the robot's.
+        min_blend_time_s: smallest h, s; None: half an insertion step.
+    """
 
     timestep_s: float = 0.001
     velocity_feedforward: bool = True
@@ -117,15 +128,16 @@ class ReplayResult:
 
     Attributes:
         tracking_error_mm: (M,) |p_needle_centre(t_m) - p_planned_m| at each waypoint time, mm.
-        orientation_error_rad: (M,) rotation angle between simulated and planned needle frame.
+        orientation_error_rad: (M,) rotation angle between simulated and planned needle
+            frame, rad.
         torque_nm: (M, n) largest |tau_j| demanded in the steps up to waypoint m (since m-1;
             the last waypoint's through the final stop), before clamping: servo torque plus
-            gravity compensation, N m.
+            gravity compensation, N m (N for a prismatic joint).
         torque_ratio: (M,) max_j |tau_j| / tau_max_j over the same steps.
         torque_at_waypoint_nm: (M, n) signed torque demand in the step that reaches
-            waypoint m, N m.
-        max_torque_nm: (n,) largest |tau_j| over the whole replay, N m.
-        torque_limit_nm: (n,) the limits tau_max_j, N m.
+            waypoint m, N m (N for a prismatic joint).
+        max_torque_nm: (n,) largest |tau_j| over the whole replay, N m (N if prismatic).
+        torque_limit_nm: (n,) the limits tau_max_j, N m (N if prismatic).
         joint_names: names of the n joints.
         waypoint_time_s: (M,) t_m = tau_m + h, when waypoint m is due (waypoint 0: 0), s.
         duration_s: simulated time, T + 2 h, s.
@@ -154,7 +166,14 @@ class ReplayResult:
     max_reference_jerk: NDArray[np.float64] | None = None
 
     def torque_ratio_of(self, columns: NDArray[np.int64]) -> NDArray[np.float64]:
-        """(M,) max over the joints ``columns`` (one arm) of |tau_j| / tau_max_j."""
+        """(M,) max over the joints ``columns`` (one arm) of |tau_j| / tau_max_j.
+
+        Args:
+            columns: (k,) int, columns of ``joint_names`` (``RobotScene.arm_columns``).
+
+        Returns:
+            (M,) float, per waypoint.
+        """
         return np.max(self.torque_nm[:, columns] / self.torque_limit_nm[columns], axis=1)
 
     @property
@@ -219,8 +238,14 @@ def blend_weights(
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """The triangle kernel K_h of half-width h and its integrals at x (module docstring).
 
-    Returns (R, C, K, K'): R(x) = (K_h * max(., 0))(x), C = R' = int K_h, K = K_h, K' its
-    slope; R = max(x, 0) and C = [x > 0] for |x| >= h.
+    Args:
+        x_s: float array of any shape, the time offsets x, s.
+        blend_time_s: the half-width h, s.
+
+    Returns:
+        (R, C, K, K'), each of the shape of ``x_s``: R(x) = (K_h * max(., 0))(x) (s),
+        C = R' = int K_h (dimensionless), K = K_h (1/s), K' its slope (1/s^2);
+        R = max(x, 0) and C = [x > 0] for |x| >= h.
     """
     h = float(blend_time_s)
     x = np.asarray(x_s, dtype=float)
@@ -240,10 +265,11 @@ class BlendedReference:
 
     Attributes:
         q: (S, n) position, rad (m for a prismatic joint).
-        qdot: (S, n) velocity.
-        qddot: (S, n) acceleration.
-        jerk: (S, n) jerk (piecewise constant between the breakpoints tau_m, tau_m +- h).
-        path_time_s: (S,) tau = t - h, the planned (path) time the sample stands for.
+        qdot: (S, n) velocity, rad/s (m/s).
+        qddot: (S, n) acceleration, rad/s^2 (m/s^2).
+        jerk: (S, n) jerk (piecewise constant between the breakpoints tau_m, tau_m +- h),
+            rad/s^3 (m/s^3).
+        path_time_s: (S,) tau = t - h, the planned (path) time the sample stands for, s.
         blend_time_s: h, s.
     """
 
@@ -260,7 +286,15 @@ def segment_velocities(
 ) -> NDArray[np.float64]:
     """(M + 1, n) the waypoint-to-waypoint velocities v_{-1} = 0, v_0 .. v_{M-2}, v_{M-1} = 0
     of the linear interpolant: v_m = (q_{m+1} - q_m) / (tau_{m+1} - tau_m), the velocity
-    check's backward differences, and at rest before the first and after the last waypoint."""
+    check's backward differences, and at rest before the first and after the last waypoint.
+
+    Args:
+        path_times_s: (M,) float, the waypoints' planned times tau_m, s.
+        q: (M, n) float, the waypoints, rad (m for a prismatic joint).
+
+    Returns:
+        (M + 1, n) float, rad/s (m/s for a prismatic joint).
+    """
     inner = np.diff(q, axis=0) / np.diff(path_times_s)[:, None]
     rest = np.zeros((1, q.shape[1]))
     return np.vstack([rest, inner, rest])
@@ -273,7 +307,20 @@ def blended_reference(
     times_s: NDArray[np.float64],
 ) -> BlendedReference:
     """q_ref(t) of the module docstring: the waypoints' linear interpolant, at rest before
-    and after, convolved with the triangle kernel of half-width h, at real times t."""
+    and after, convolved with the triangle kernel of half-width h, at real times t.
+
+    Args:
+        path_times_s: (M,) float, the waypoints' planned times tau_m, s.
+        q: (M, n) float, the waypoints, rad (m for a prismatic joint).
+        blend_time_s: h, s.
+        times_s: (S,) float, the real times t, s (waypoint m is due at tau_m + h).
+
+    Returns:
+        The ``BlendedReference`` at ``times_s``.
+
+    Raises:
+        ValueError: ``blend_time_s`` is not > 0.
+    """
     if not blend_time_s > 0.0:
         raise ValueError(f"blend_time_s must be > 0, got {blend_time_s}")
     path_times = np.asarray(path_times_s, dtype=float)
@@ -301,6 +348,20 @@ def replay_trajectory(
 
     The arm starts at rest at the first waypoint; the simulation runs for T + 2 h (at least
     one step), until the reference has stopped at rest on the last waypoint.
+
+    Args:
+        scene: the scene the trajectory was solved on (copied: contacts off, the replay's
+            timestep).
+        trajectory: the IK trajectory (rad, m for prismatic joints; times in s).
+        stitch: the needle loads (tissue plane, N and N mm) and grasp forces (N) per
+            insertion step; None: no tissue load.
+        settings: timestep, feed-forward and blend (None: ``ReplaySettings()``).
+
+    Returns:
+        The ``ReplayResult``, sampled at the waypoints.
+
+    Raises:
+        ValueError: a per-arm acceleration or jerk limit that does not fit the joints.
     """
     settings = settings or ReplaySettings()
     model = copy.copy(scene.model)  # own options: contacts off, replay timestep
@@ -314,7 +375,16 @@ def reference_peaks(
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """(n,) max |qddot_ref| and (n,) max |jerk| of the blended reference, exactly: the
     acceleration is piecewise linear and the jerk piecewise constant between the
-    breakpoints tau_m - h, tau_m, tau_m + h."""
+    breakpoints tau_m - h, tau_m, tau_m + h.
+
+    Args:
+        path_times_s: (M,) float, the waypoints' planned times tau_m, s.
+        q: (M, n) float, the waypoints, rad (m for a prismatic joint).
+        blend_time_s: h, s.
+
+    Returns:
+        ((n,) float, rad/s^2; (n,) float, rad/s^3), m/s^2 and m/s^3 for a prismatic joint.
+    """
     h = float(blend_time_s)
     tau = np.asarray(path_times_s, dtype=float)
     breaks = np.unique(np.concatenate([tau - h, tau, tau + h]))
@@ -332,7 +402,15 @@ def robot_rate_limits(
 ) -> tuple[tuple[float, ...] | None, tuple[float, ...] | None]:
     """The acceleration and jerk limits per joint of one arm: the Panda's (libfranka's) when
     every arm of the scene is a Panda (joints joint1..joint7, the second arm's with the
-    grasper_ prefix); otherwise (None, None): no published figures, the minimum blend."""
+    grasper_ prefix); otherwise (None, None): no published figures, the minimum blend.
+
+    Args:
+        scene: the compiled scene (its arms' joint names).
+
+    Returns:
+        (acceleration limits, rad/s^2; jerk limits, rad/s^3), 7 values each for one arm,
+        or (None, None).
+    """
     for arm, columns in scene.arm_columns.items():
         prefix = GRASPER_PREFIX if arm == "grasper" else ""
         names = tuple(scene.joint_names[c] for c in columns)
@@ -360,8 +438,22 @@ def blend_time(
 
     Starts from h = max(h_min, max_{m,j} |dv_mj| / a_max_j, max_{m,j} sqrt(|dv_mj| /
     j_max_j)) (one velocity change alone asks |dv| / h and |dv| / h^2) and widens it while
-    nearby changes add up to more. Limits: per joint of one arm, repeated for each arm;
-    None: not checked."""
+    nearby changes add up to more.
+
+    Args:
+        trajectory: the IK trajectory (its ``time_s`` are the tau_m, s).
+        acceleration_limit: a_max per joint of one arm, repeated for each arm, rad/s^2;
+            None: not checked.
+        min_blend_time_s: h_min, s (None: half of ``trajectory.step_time_s``).
+        jerk_limit: j_max per joint of one arm, repeated for each arm, rad/s^3; None: not
+            checked.
+
+    Returns:
+        h, s.
+
+    Raises:
+        ValueError: a limit whose length does not divide the number of joints.
+    """
     floor = 0.5 * trajectory.step_time_s if min_blend_time_s is None else min_blend_time_s
     n_joints = trajectory.q.shape[1]
     jumps = np.abs(np.diff(segment_velocities(trajectory.time_s, trajectory.q), axis=0))

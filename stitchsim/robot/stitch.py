@@ -51,6 +51,11 @@ class Stitch:
             without a grasp.
         grasp_force_N: (N+1, 2) force of the jaws on the tissue (tissue plane, N); or None.
         grasp_width_mm: the jaws' width along the surface, mm (with a grasp).
+
+    Raises:
+        InputError: fewer than 2 poses, arrays of the wrong shape or not finite, a needle
+            that does not turn, a step or radius not > 0, a grasp force without grasp
+            centres, or a grasp without a width > 0.
     """
 
     theta_rad: NDArray[np.float64]
@@ -150,6 +155,18 @@ def synthetic_stitch(
     ``with_loads`` a smooth synthetic tissue load is attached: 0.5 N sin(pi s) against the
     tip's direction of motion and a moment of -direction * 2 N mm sin(pi s), s in [0, 1]
     the stitch progress. ``radius_mm`` is the needle's radius R (the Stitch's radius_mm).
+
+    Args:
+        height_mm: the block's height H (the top surface), mm.
+        centre_x_mm: the centre's start x_t, tissue plane, mm.
+        step_rad: the nominal turn per step, rad.
+        centre_shift_mm: (2,) the centre's motion over the stitch, tissue plane, mm.
+        direction: -1 clockwise (0 to -pi), +1 counter-clockwise (pi to 2 pi).
+        with_loads: attach the synthetic tissue load.
+        radius_mm: the needle's radius R, mm.
+
+    Returns:
+        The ``Stitch`` (N + 1 poses).
     """
     start = 0.0 if direction == -1 else np.pi
     n_steps = max(1, round(np.pi / step_rad))
@@ -172,12 +189,15 @@ class StitchWaypoints:
     Attributes:
         step: (M,) fractional insertion step index n + k/K.
         time_s: (M,) time since the start of the stitch, s.
-        theta_rad: (M,) tip angle (linear in time within each step: the angle on the circle).
-        centre_mm: (M, 2) needle centre (linear in time within each step).
-        needle_force_N: (M, 2) or None, linearly interpolated.
-        needle_moment_Nmm: (M,) or None, linearly interpolated.
-        grasp_centre_mm: (M, 2) or None: the jaws' centre, linearly interpolated.
-        grasp_force_N: (M, 2) or None: the jaws' force on the tissue, linearly interpolated.
+        theta_rad: (M,) tip angle (linear in time within each step: the angle on the
+            circle), rad.
+        centre_mm: (M, 2) needle centre (linear in time within each step), tissue plane, mm.
+        needle_force_N: (M, 2) or None, linearly interpolated; tissue plane, N.
+        needle_moment_Nmm: (M,) or None, linearly interpolated; about n_t, N mm.
+        grasp_centre_mm: (M, 2) or None: the jaws' centre, linearly interpolated; tissue
+            plane, mm.
+        grasp_force_N: (M, 2) or None: the jaws' force on the tissue, linearly interpolated;
+            tissue plane, N.
     """
 
     step: NDArray[np.float64]
@@ -206,6 +226,17 @@ def interpolate_stitch(
     step_time_s times the larger of its turn / step_rad and its centre motion / (R step_rad),
     at least a tenth of step_time_s. So a step in which the tip runs ahead on a sagging tissue
     takes longer, and the short last step to the exit point is short in time (no sudden stop).
+
+    Args:
+        stitch: the poses per insertion step.
+        step_time_s: the time of one nominal step, s.
+        waypoints_per_step: K, at least 1.
+
+    Returns:
+        The ``StitchWaypoints`` (M = N K + 1 rows).
+
+    Raises:
+        ValueError: ``waypoints_per_step`` < 1.
     """
     if waypoints_per_step < 1:
         raise ValueError(f"waypoints_per_step must be >= 1, got {waypoints_per_step}")
@@ -247,7 +278,19 @@ def stitch_from_result(result, with_loads: bool = False) -> Stitch:
     grasp's reference point at step 0, then each step record's ``grasp_centre_mm`` (the
     records, like the needle poses here, are the steps the tissue kept: a creep step
     replaces the one before, so record k is not path pose k), and with the loads the
-    jaws' force on the tissue (``grasp_force_N`` of each step, zero before the first)."""
+    jaws' force on the tissue (``grasp_force_N`` of each step, zero before the first).
+
+    Args:
+        result: an ``InsertionResult``.
+        with_loads: also the needle's force (N) and moment (N mm) and the grasp's force (N)
+            per step.
+
+    Returns:
+        The ``Stitch``: N + 1 poses for N step records.
+
+    Raises:
+        InputError: a plan with a grasp whose steps lack ``grasp_centre_mm``.
+    """
     sc = result.scenario
     centre0 = np.array([sc.bite.centre_x_mm, sc.tissue.height_mm])
     entry = np.asarray(result.track_reference_mm[0], dtype=float)
@@ -289,7 +332,16 @@ def along_path(stitch: Stitch, path) -> Stitch:
     exit point can lie a little behind the last tip where the surface tents over it) is held
     at that one. Loads and grasp forces: a pose the records hold takes its record's; one
     that a later step replaced takes that step's (the next record's), and the exit pose the
-    last record's."""
+    last record's.
+
+    Args:
+        stitch: the entry pose and the step records' poses (``stitch_from_result``).
+        path: the executed ``NeedlePath`` (tissue plane, mm and rad), with its grasp path
+            where the plan has one.
+
+    Returns:
+        A ``Stitch`` of 1 + len(path) poses.
+    """
     theta, centre = stitch.theta_rad[1:], stitch.centre_mm[1:]
     turn = np.sign(stitch.theta_rad[-1] - stitch.theta_rad[0])
     path_theta = np.array(path.theta_rad, dtype=float)
@@ -333,8 +385,22 @@ def stitch_from_result_dict(data: Any, scenario, source: str, with_loads: bool =
     ``stitchsim run --json``; extra top-level keys are ignored) of ``scenario``: the needle
     poses of its ``steps``, the loads, and the grasp of ``path.grasp`` if any. The entry
     point is the scenario's (the JSON has no track). ``executed``: on the executed path
-    (``along_path``) where the JSON has one. InputError (one line naming ``source``) for a
-    file that is not such a result or is of another scenario."""
+    (``along_path``) where the JSON has one.
+
+    Args:
+        data: the parsed JSON.
+        scenario: the scenario the result must be of (name and physics digest).
+        source: the file's name, for the messages.
+        with_loads: also the needle's and the grasp's loads.
+        executed: on the executed path where the JSON has one.
+
+    Returns:
+        The ``Stitch``.
+
+    Raises:
+        InputError: one line naming ``source``, for a file that is not such a result or is
+            of another scenario.
+    """
     from stitchsim.needle_path import GraspPath, NeedlePath
 
     if not isinstance(data, dict):

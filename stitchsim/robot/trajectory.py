@@ -49,14 +49,16 @@ class JointTrajectory:
         time_s: (M,) time since the stitch start, s.
         theta_rad: (M,) needle tip angle (tissue plane, rad).
         centre_mm: (M, 2) needle centre (tissue plane, mm).
-        q: (M, n) joint positions, rad.
+        q: (M, n) joint positions, rad (m for a prismatic joint: the PSM's
+            outer_insertion).
         needle_centre_world_m: (M, 3) position of site needle_centre given by mj_kinematics
             for q on the compiled scene, m.
         needle_quat_world: (M, 4) its orientation, quaternion (w, x, y, z), w >= 0.
         ik_iterations: (M,) IK iterations spent on the waypoint.
         position_error_m: (M,) |p_site - p_target| after the IK, m.
         orientation_error_rad: (M,) angle of R_target^T R_site after the IK, rad.
-        converged: (M,) both errors within the IK tolerances.
+        converged: (M,) both errors within the IK tolerances (with two arms: those of
+            every site, the needle's and the grasp's).
         needle_tip_world_m: (M, 3) position of site needle_tip for q, m; or None.
         grasp: the forceps' poses (two arms: q holds both arms' joints), or None.
     """
@@ -113,7 +115,7 @@ class JointTrajectory:
         return rows
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dictionary: joint_names, step_time_s, waypoints."""
+        """JSON-ready dictionary: joint_names, step_time_s, quat_convention, waypoints."""
         return {
             "joint_names": list(self.joint_names),
             "step_time_s": self.step_time_s,
@@ -122,7 +124,14 @@ class JointTrajectory:
         }
 
     def write_json(self, path: str | Path) -> Path:
-        """Write to_dict() as JSON, atomically (temporary file + os.replace)."""
+        """Write to_dict() as JSON, atomically (temporary file + os.replace).
+
+        Args:
+            path: the output file (its folder is created).
+
+        Returns:
+            ``path`` as a ``Path``.
+        """
         return _write_atomic(Path(path), json.dumps(self.to_dict(), indent=1) + "\n")
 
     def csv_header(self) -> list[str]:
@@ -153,7 +162,17 @@ class JointTrajectory:
         ]
 
     def write_csv(self, path: str | Path) -> Path:
-        """Write one row per waypoint as CSV, atomically (temporary file + os.replace)."""
+        """Write one row per waypoint as CSV, atomically (temporary file + os.replace).
+
+        The columns are ``csv_header()``: lengths mm or m, angles rad, as the column names
+        say; the q columns rad (m for a prismatic joint).
+
+        Args:
+            path: the output file (its folder is created).
+
+        Returns:
+            ``path`` as a ``Path``.
+        """
         table = np.column_stack(
             [
                 self.step,
@@ -189,7 +208,14 @@ class JointTrajectory:
 
 
 def read_csv_rows(path: str | Path) -> list[dict[str, str]]:
-    """Read a trajectory CSV back as a list of {column: text} rows (for checks and tools)."""
+    """Read a trajectory CSV back as a list of {column: text} rows (for checks and tools).
+
+    Args:
+        path: a file written by ``JointTrajectory.write_csv``.
+
+    Returns:
+        One dict per waypoint row, the values as written (text).
+    """
     with Path(path).open(newline="") as handle:
         return list(csv.DictReader(handle))
 

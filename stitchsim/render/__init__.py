@@ -55,11 +55,18 @@ def active_gl_backend() -> str:
 
 
 def select_gl_backend(name: str | None) -> str:
-    """Make ``name`` (egl | osmesa; None: keep MUJOCO_GL) MuJoCo's OpenGL backend; returns
-    the backend in use.
+    """Make ``name`` MuJoCo's OpenGL backend.
 
-    Raises InputError for an unknown backend, or when MuJoCo was already imported with
-    another one (MuJoCo reads MUJOCO_GL once, at import)."""
+    Args:
+        name: "egl" or "osmesa"; None: keep MUJOCO_GL.
+
+    Returns:
+        The backend in use (``active_gl_backend``).
+
+    Raises:
+        InputError: an unknown backend, MuJoCo already imported with another one (MuJoCo
+            reads MUJOCO_GL once, at import), or osmesa without the OSMesa library.
+    """
     if name is None:
         return active_gl_backend()
     if name not in GL_BACKENDS:
@@ -80,8 +87,15 @@ def select_gl_backend(name: str | None) -> str:
 
 
 def import_mujoco():
-    """Import MuJoCo with the selected backend; InputError (one line) if that fails (a
-    backend whose OpenGL library cannot be loaded fails inside ``import mujoco``)."""
+    """Import MuJoCo with the selected backend.
+
+    Returns:
+        The ``mujoco`` module.
+
+    Raises:
+        InputError: one line, if the import fails (a backend whose OpenGL library cannot be
+            loaded fails inside ``import mujoco``).
+    """
     try:
         import mujoco
     except Exception as exc:

@@ -28,7 +28,14 @@ CLOSEUP_DEPTH_FRACTION = 0.4
 
 
 def grasp_width_mm(results) -> float | None:
-    """The jaw width of the first of ``results`` whose plan has a grasp (None: none has)."""
+    """The jaw width of the first of ``results`` whose plan has a grasp (None: none has).
+
+    Args:
+        results: ``InsertionResult`` objects (one per panel).
+
+    Returns:
+        The grasp's ``width_mm``, mm, or None.
+    """
     for result in results:
         grasp = getattr(getattr(result, "path", None), "grasp", None)
         if grasp is not None:
@@ -39,9 +46,19 @@ def grasp_width_mm(results) -> float | None:
 def build_render_scene(result, edit_spec: Callable[[mujoco.MjSpec], None] | None = None,
                        grasp_width: float | None = None) -> RobotScene:
     """The robot scene of a result's scenario (block, placement, direction, needle), with
-    the close-up camera aimed at the bite; ``edit_spec`` adds the renderer's elements;
-    ``grasp_width`` (mm) adds the second arm with the forceps (a panel of a plan without
-    a grasp hides it)."""
+    the close-up camera aimed at the bite.
+
+    The close-up aims at (bite centre x, H - CLOSEUP_DEPTH_FRACTION R), tissue plane, mm.
+
+    Args:
+        result: an ``InsertionResult``.
+        edit_spec: adds the renderer's elements to the spec before it is compiled.
+        grasp_width: jaw width, mm: adds the second arm with the forceps (a panel of a plan
+            without a grasp hides it); None: one arm.
+
+    Returns:
+        The compiled ``RobotScene``.
+    """
     sc = result.scenario
     direction = stitch_from_result(result).direction
     bite = (sc.bite.centre_x_mm,
@@ -52,7 +69,14 @@ def build_render_scene(result, edit_spec: Callable[[mujoco.MjSpec], None] | None
 
 @dataclass(frozen=True)
 class ArmMotion:
-    """Joint trajectory of one result and the full qpos at any fractional step."""
+    """Joint trajectory of one result and the full qpos at any fractional step.
+
+    Attributes:
+        trajectory: the IK trajectory (its q: rad, m for a prismatic joint).
+        home_qpos: (nq,) the scene's whole qpos at keyframe "home" (the joints not in the
+            trajectory keep it).
+        qpos_indices: (n,) the qpos address of each of the trajectory's joints.
+    """
 
     trajectory: JointTrajectory
     home_qpos: NDArray[np.float64]
@@ -63,7 +87,14 @@ class ArmMotion:
         return int(round(self.trajectory.step[-1]))
 
     def qpos(self, step: float) -> NDArray[np.float64]:
-        """Full qpos (nq,) at fractional step ``step`` (clipped to [0, N]), joints linear in s."""
+        """Full qpos (nq,) at fractional step ``step`` (clipped to [0, N]), joints linear in s.
+
+        Args:
+            step: the fractional insertion step s.
+
+        Returns:
+            (nq,) float, the model's qpos (rad, m for slide joints).
+        """
         q = self.home_qpos.copy()
         s = float(np.clip(step, 0.0, self.trajectory.step[-1]))
         waypoints = self.trajectory.step
@@ -77,7 +108,15 @@ def solve_arm_motion(scene: RobotScene, result) -> ArmMotion:
     """IK of the result's stitch on ``scene`` (which must be built for its scenario). A
     plan without a grasp on a two-arm scene (side by side with a counter-traction plan)
     is solved on its own one-arm scene, the same for the needle arm; the second arm then
-    stays at home (hidden in that panel)."""
+    stays at home (hidden in that panel).
+
+    Args:
+        scene: the render scene (``build_render_scene``).
+        result: an ``InsertionResult`` of the scene's scenario.
+
+    Returns:
+        The ``ArmMotion`` on ``scene``'s joints.
+    """
     stitch = stitch_from_result(result)
     if scene.grasper is not None and not stitch.has_grasp:
         one = build_render_scene(result)

@@ -26,10 +26,11 @@ class CameraView:
     """Pose (world, m) and field of view of a camera for an image of width x height px.
 
     Attributes:
-        position_m: (3,) camera position.
+        position_m: (3,) camera position, world frame, m.
         rotation: (3, 3) columns = camera x (right), y (up), z (backward) in world axes.
         fovy_deg: vertical field of view, degrees.
-        width, height: image size, pixels.
+        width: image width, pixels.
+        height: image height, pixels.
     """
 
     position_m: NDArray[np.float64]
@@ -41,7 +42,18 @@ class CameraView:
     @classmethod
     def from_model(cls, model: mujoco.MjModel, data: mujoco.MjData, camera: str | int,
                    width: int, height: int) -> CameraView:
-        """Read a fixed camera from a model and its (current) kinematics."""
+        """Read a fixed camera from a model and its (current) kinematics.
+
+        Args:
+            model: the compiled model.
+            data: its data, with current kinematics (``cam_xpos``, ``cam_xmat``).
+            camera: the camera's name or id.
+            width: image width, pixels.
+            height: image height, pixels.
+
+        Returns:
+            The ``CameraView``.
+        """
         cam_id = model.camera(camera).id
         return cls(data.cam_xpos[cam_id].copy(), data.cam_xmat[cam_id].reshape(3, 3).copy(),
                    float(model.cam_fovy[cam_id]), int(width), int(height))
@@ -59,7 +71,15 @@ class CameraView:
         return view
 
     def projection_matrix(self, znear_m: float, zfar_m: float) -> NDArray[np.float64]:
-        """(4, 4) OpenGL perspective projection (eye -> clip coordinates)."""
+        """(4, 4) OpenGL perspective projection (eye -> clip coordinates).
+
+        Args:
+            znear_m: the near clipping distance, m.
+            zfar_m: the far clipping distance, m.
+
+        Returns:
+            (4, 4) float.
+        """
         top = znear_m * math.tan(math.radians(self.fovy_deg) / 2.0)
         right = top * self.width / self.height
         proj = np.zeros((4, 4))
@@ -73,7 +93,15 @@ class CameraView:
     def project(self, points_m: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """World points (n, 3) m -> (pixels (n, 2) as (column, row), depth (n,) m in front).
 
-        Uses view_matrix and projection_matrix (any near/far: they cancel in x and y)."""
+        Uses view_matrix and projection_matrix (any near/far: they cancel in x and y).
+
+        Args:
+            points_m: (n, 3) or (3,) float, world frame, m.
+
+        Returns:
+            (pixels (n, 2) float, (column, row) from the image's top-left corner; depth (n,)
+            float, m, positive in front of the camera).
+        """
         points = np.atleast_2d(np.asarray(points_m, dtype=float))
         homogeneous = np.column_stack([points, np.ones(len(points))])
         eye = homogeneous @ self.view_matrix().T

@@ -31,7 +31,14 @@ TEXTURE_WIDTH = 256
 
 
 def colours(values: ArrayLike) -> NDArray[np.float64]:
-    """Colours (n, 3) in [0, 1] of normalised values (n,) (clipped to [0, 1])."""
+    """Colours (n, 3) in [0, 1] of normalised values (n,) (clipped to [0, 1]).
+
+    Args:
+        values: (n,) float, normalised magnitudes (0: the map's start, 1: its end).
+
+    Returns:
+        (n, 3) float, RGB in [0, 1].
+    """
     v = np.clip(np.asarray(values, dtype=float), 0.0, 1.0)
     return np.column_stack([np.interp(v, _ANCHOR_POSITIONS, _ANCHORS[:, c]) for c in range(3)])
 
@@ -46,7 +53,14 @@ LINE_SHADE = 0.25
 def texture_rgb(width: int = TEXTURE_WIDTH) -> bytes:
     """The colour-scale texture, width x TEXTURE_ROWS RGB uint8 bytes (row-major): texel
     (row, i) holds the map at value i / (width - 1), darkened by LINE_SHADE in the upper
-    half of the rows (texture v > 1/2)."""
+    half of the rows (texture v > 1/2).
+
+    Args:
+        width: texels per row.
+
+    Returns:
+        width * TEXTURE_ROWS * 3 bytes.
+    """
     rgb = colours(np.linspace(0.0, 1.0, width))
     rows = np.repeat(rgb[None], TEXTURE_ROWS, axis=0)
     rows[TEXTURE_ROWS // 2:] *= LINE_SHADE
@@ -57,7 +71,15 @@ def texture_coordinate(values: ArrayLike, width: int = TEXTURE_WIDTH) -> NDArray
     """Texture u coordinate (n,) of normalised values: the centre of their texel.
 
     Texel centres lie at (i + 0.5) / width; value 0 maps to the first centre and 1 to the
-    last, so linear texture filtering never reaches past the map's ends."""
+    last, so linear texture filtering never reaches past the map's ends.
+
+    Args:
+        values: (n,) float, normalised magnitudes (clipped to [0, 1]).
+        width: the texture's width in texels.
+
+    Returns:
+        (n,) float, texture u in (0, 1).
+    """
     v = np.clip(np.asarray(values, dtype=float), 0.0, 1.0)
     return (0.5 + v * (width - 1)) / width
 
@@ -72,7 +94,14 @@ NICE_MANTISSAS = (1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0)
 
 
 def nice_upper_bound(value: float) -> float:
-    """Smallest m x 10^k >= value (> 0) with m one of NICE_MANTISSAS; 1 for value <= 0."""
+    """Smallest m x 10^k >= value (> 0) with m one of NICE_MANTISSAS; 1 for value <= 0.
+
+    Args:
+        value: the largest value the scale must show (any unit; 1 also for NaN or inf).
+
+    Returns:
+        The bound, in the unit of ``value``.
+    """
     if not value > 0.0 or not math.isfinite(value):
         return 1.0
     exponent = math.floor(math.log10(value))

@@ -6,7 +6,7 @@ centre on the entry side) toward the exit side: a shallow track (a sagging strip
 the surface between the entry and the bite centre. Here u is
 the frame's (interpolated) field sampled at fixed top-edge points and the crossing is
 interpolated linearly between samples, so after the last step the estimate is the
-result's exit point to within the sampling error (~1e-4 mm for 561 samples).
+result's exit point to within the sampling error.
 """
 
 from __future__ import annotations
@@ -23,7 +23,19 @@ def exit_side_samples(centre_x_mm: float, radius_mm: float, turn_sign: int, widt
     """Reference top-edge points (count, 2) mm from the entry (R from the bite centre on the
     entry side) toward the exit side, to 2.5 R beyond the centre.
 
-    turn_sign: -1 clockwise (exit at smaller x), +1 counter-clockwise."""
+    Both ends are clipped to the block's width [0, W].
+
+    Args:
+        centre_x_mm: the bite centre's x_t, tissue plane, mm.
+        radius_mm: the needle radius R, mm.
+        turn_sign: -1 clockwise (exit at smaller x), +1 counter-clockwise.
+        width_mm: the block's width W, mm.
+        height_mm: the block's height H (the top edge y_t = H), mm.
+        count: the number of samples.
+
+    Returns:
+        (count, 2) float, reference points, tissue plane, mm.
+    """
     start = float(np.clip(centre_x_mm - turn_sign * radius_mm, 0.0, width_mm))
     end = float(np.clip(centre_x_mm + turn_sign * 2.5 * radius_mm, 0.0, width_mm))
     s = np.linspace(start, end, count)
@@ -33,7 +45,18 @@ def exit_side_samples(centre_x_mm: float, radius_mm: float, turn_sign: int, widt
 def exit_crossing_mm(samples_mm: NDArray[np.float64], displacement_mm: NDArray[np.float64],
                      centre_mm: NDArray[np.float64], radius_mm: float) -> float | None:
     """Reference abscissa s* (mm) where the needle circle crosses the deformed top surface,
-    from samples ordered from the entry toward the exit side; None if it does not cross there."""
+    from samples ordered from the entry toward the exit side; None if it does not cross there.
+
+    Args:
+        samples_mm: (n, 2) float, reference top-edge points (``exit_side_samples``), mm.
+        displacement_mm: (n, 2) float, u at those points, mm.
+        centre_mm: (2,) float, the needle centre O, tissue plane, mm.
+        radius_mm: the needle radius R, mm.
+
+    Returns:
+        The reference x_t of the first crossing from inside to outside the circle, mm, or
+        None.
+    """
     rel = samples_mm + displacement_mm - np.asarray(centre_mm, dtype=float)
     gap = np.linalg.norm(rel, axis=1) - radius_mm
     crossings = np.flatnonzero((gap[:-1] < 0.0) & (gap[1:] >= 0.0))

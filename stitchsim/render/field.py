@@ -18,7 +18,15 @@ def displacement_history(result, points_mm: ArrayLike) -> NDArray[np.float64]:
     """u (N+1, n, 2) mm at reference points (n, 2) mm after each step 0..N of ``result``.
 
     Equal to ``result.displacement(points_mm, step=k)`` for every k, from one evaluation of
-    the shape functions."""
+    the shape functions.
+
+    Args:
+        result: an ``InsertionResult`` (its displacement field).
+        points_mm: (n, 2) float, reference points, tissue plane, mm.
+
+    Returns:
+        (N+1, n, 2) float, u, tissue plane, mm.
+    """
     return result.displacement_field.displacement_all_steps(points_mm)
 
 
@@ -40,7 +48,14 @@ class FieldHistory:
         return self.history_mm.shape[0] - 1
 
     def at(self, step: float) -> NDArray[np.float64]:
-        """u (n, 2) mm at fractional step ``step`` (clipped to [0, N])."""
+        """u (n, 2) mm at fractional step ``step`` (clipped to [0, N]).
+
+        Args:
+            step: the fractional step s.
+
+        Returns:
+            (n, 2) float, u(s) = (1 - w) u_k + w u_{k+1}, tissue plane, mm.
+        """
         s = float(np.clip(step, 0.0, self.n_steps))
         k = min(int(np.floor(s)), self.n_steps - 1) if self.n_steps > 0 else 0
         w = s - k

@@ -24,7 +24,14 @@ def _next_geom(scene: mujoco.MjvScene) -> mujoco.MjvGeom | None:
 
 def add_sphere(scene: mujoco.MjvScene, position_m: ArrayLike, radius_m: float,
                rgba: ArrayLike) -> None:
-    """A sphere of radius_m at position_m (3,)."""
+    """A sphere of radius_m at position_m (3,).
+
+    Args:
+        scene: the MjvScene (nothing is added when its geom buffer is full).
+        position_m: (3,) float, world frame, m.
+        radius_m: m.
+        rgba: (4,) float, RGBA in [0, 1].
+    """
     geom = _next_geom(scene)
     if geom is None:
         return
@@ -35,7 +42,15 @@ def add_sphere(scene: mujoco.MjvScene, position_m: ArrayLike, radius_m: float,
 
 def add_segment(scene: mujoco.MjvScene, start_m: ArrayLike, end_m: ArrayLike, radius_m: float,
                 rgba: ArrayLike) -> None:
-    """A capsule of radius_m from start_m to end_m (3,)."""
+    """A capsule of radius_m from start_m to end_m (3,).
+
+    Args:
+        scene: the MjvScene (nothing is added when its geom buffer is full).
+        start_m: (3,) float, world frame, m.
+        end_m: (3,) float, world frame, m.
+        radius_m: m.
+        rgba: (4,) float, RGBA in [0, 1].
+    """
     geom = _next_geom(scene)
     if geom is None:
         return
@@ -47,7 +62,16 @@ def add_segment(scene: mujoco.MjvScene, start_m: ArrayLike, end_m: ArrayLike, ra
 
 def add_polyline(scene: mujoco.MjvScene, points_m: NDArray[np.float64], radius_m: float,
                  rgba: ArrayLike) -> None:
-    """Capsules between consecutive points (n, 3); nothing for fewer than 2 points."""
+    """Capsules between consecutive points (n, 3); nothing for fewer than 2 points.
+
+    Points closer than 1e-9 m to the one before get no capsule.
+
+    Args:
+        scene: the MjvScene.
+        points_m: (n, 3) float, world frame, m.
+        radius_m: m.
+        rgba: (4,) float, RGBA in [0, 1].
+    """
     for start, end in zip(points_m[:-1], points_m[1:], strict=True):
         if np.linalg.norm(end - start) > 1e-9:
             add_segment(scene, start, end, radius_m, rgba)
@@ -55,7 +79,17 @@ def add_polyline(scene: mujoco.MjvScene, points_m: NDArray[np.float64], radius_m
 
 def add_cross(scene: mujoco.MjvScene, centre_m: ArrayLike, axis_a: ArrayLike, axis_b: ArrayLike,
               half_length_m: float, radius_m: float, rgba: ArrayLike) -> None:
-    """An 'x' of two capsules through centre_m along the diagonals of the unit axes a, b."""
+    """An 'x' of two capsules through centre_m along the diagonals of the unit axes a, b.
+
+    Args:
+        scene: the MjvScene.
+        centre_m: (3,) float, world frame, m.
+        axis_a: (3,) float, unit vector a, world axes.
+        axis_b: (3,) float, unit vector b, world axes (orthogonal to a).
+        half_length_m: half the length of each capsule, m.
+        radius_m: m.
+        rgba: (4,) float, RGBA in [0, 1].
+    """
     centre = np.asarray(centre_m, dtype=float)
     a, b = np.asarray(axis_a, dtype=float), np.asarray(axis_b, dtype=float)
     for direction in ((a + b) / np.sqrt(2.0), (a - b) / np.sqrt(2.0)):

@@ -26,7 +26,17 @@ _SIZE = re.compile(r"^\s*(\d+)\s*[xX]\s*(\d+)\s*$")
 
 
 def parse_size(text: str) -> tuple[int, int]:
-    """'WxH' (pixels) -> (W, H); InputError unless both are even and in [64, 4096]."""
+    """'WxH' (pixels) -> (W, H); InputError unless both are even and in [64, 4096].
+
+    Args:
+        text: e.g. "640x480" (x or X, spaces allowed).
+
+    Returns:
+        (width, height), pixels.
+
+    Raises:
+        InputError: not WIDTHxHEIGHT, or a size odd or out of range.
+    """
     match = _SIZE.match(text or "")
     if not match:
         raise InputError("parse_size", "text", "expected WIDTHxHEIGHT in pixels (e.g. "
@@ -38,7 +48,15 @@ def parse_size(text: str) -> tuple[int, int]:
 
 def check_size(width: int, height: int) -> None:
     """InputError unless width and height are even pixel counts in [64, 4096] (H.264 4:2:0
-    chroma needs even sizes)."""
+    chroma needs even sizes).
+
+    Args:
+        width: pixels.
+        height: pixels.
+
+    Raises:
+        InputError: a size not an integer, out of range or odd.
+    """
     for name, value in (("width", width), ("height", height)):
         check_number(value, "check_size", name, integer=True, ge=MIN_SIZE_PX, le=MAX_SIZE_PX)
         if value % 2:
@@ -50,15 +68,19 @@ class RenderSettings:
     """Image size (px), camera, video timing and deformation magnification.
 
     Attributes:
-        width, height: size of the whole frame in pixels (side by side: both panels).
+        width: width of the whole frame in pixels (side by side: both panels).
+        height: height of the whole frame in pixels.
         camera: one of CAMERAS.
         fps: video frames per second.
         frames_per_step: video frames per insertion step (see ``timeline``).
         magnify: the tissue is drawn at X + magnify * u(X); 1 is true scale.
-        shadows: shadows and floor reflections (off by default: with a software renderer
-            such as llvmpipe they cost about 3x the frame time).
-        antialias: 4x multisampling (about 2x the frame time with llvmpipe).
+        shadows: shadows and floor reflections (off by default: they are costly with a
+            software renderer such as llvmpipe).
+        antialias: 4x multisampling (also costly with llvmpipe).
         inset: with the overview camera, the close-up in a picture-in-picture inset.
+
+    Raises:
+        InputError: a value out of range (naming ``RenderSettings`` and the field).
     """
 
     width: int = 640

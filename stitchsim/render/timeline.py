@@ -22,7 +22,15 @@ from numpy.typing import NDArray
 
 @dataclass(frozen=True)
 class Timeline:
-    """Frames of a video: ``n_steps`` insertion steps at ``frames_per_step`` frames each."""
+    """Frames of a video: ``n_steps`` insertion steps at ``frames_per_step`` frames each.
+
+    Attributes:
+        n_steps: N, at least 1.
+        frames_per_step: F, at least 1.
+
+    Raises:
+        ValueError: N or F below 1.
+    """
 
     n_steps: int
     frames_per_step: int

@@ -49,13 +49,29 @@ class PanelLayout:
 
 
 def row_height(char_height: int) -> int:
-    """Height of one text row of the strip (and of the title bar's text), pixels."""
+    """Height of one text row of the strip (and of the title bar's text), pixels.
+
+    Args:
+        char_height: the font's character height (``MjrContext.charHeight``), pixels.
+
+    Returns:
+        Pixels.
+    """
     return int(char_height) + ROW_GAP_PX
 
 
 def panel_layout(viewport: mujoco.MjrRect, char_height: int, titled: bool) -> PanelLayout:
     """Split a panel into title bar (if ``titled``), 3D view and info strip; the title uses
-    the normal font, so every panel's title has one size."""
+    the normal font, so every panel's title has one size.
+
+    Args:
+        viewport: the panel (pixels, origin bottom-left).
+        char_height: the normal font's character height, pixels.
+        titled: give the panel a title bar.
+
+    Returns:
+        The ``PanelLayout`` (the 3D view at least 1 px high).
+    """
     strip_h = STRIP_ROWS * row_height(char_height) + 2 * STRIP_PAD_PX
     title_h = int(char_height) + TITLE_PAD_PX if titled else 0
     top = viewport.bottom + viewport.height
@@ -68,7 +84,16 @@ def panel_layout(viewport: mujoco.MjrRect, char_height: int, titled: bool) -> Pa
 
 
 def text_width(con: mujoco.MjrContext, text: str, big: bool = False) -> int:
-    """Width in pixels of one line of text in the normal (or big) font."""
+    """Width in pixels of one line of text in the normal (or big) font.
+
+    Args:
+        con: the MuJoCo render context (its character widths).
+        text: one line (characters past 126 count as 126's width).
+        big: the big font instead of the normal one.
+
+    Returns:
+        Pixels.
+    """
     widths = con.charWidthBig if big else con.charWidth
     return int(sum(widths[min(ord(c), 126)] for c in text))
 
@@ -84,24 +109,47 @@ def _text(con: mujoco.MjrContext, left: int, bottom: int, height: int, text: str
 
 
 def draw_title(con: mujoco.MjrContext, rect: mujoco.MjrRect, text: str) -> None:
-    """The title bar (normal font, centred)."""
+    """The title bar (normal font, centred).
+
+    Args:
+        con: the MuJoCo render context.
+        rect: the title bar (``PanelLayout.title``), pixels.
+        text: the title.
+    """
     mujoco.mjr_label(rect, mujoco.mjtFont.mjFONT_NORMAL, text, *TITLE_BACKGROUND_RGBA,
                      *TEXT_RGB, con)
 
 
 def draw_separator(viewport: mujoco.MjrRect, width_px: int = 2) -> None:
-    """A vertical line on the panel's left edge (between side-by-side panels)."""
+    """A vertical line on the panel's left edge (between side-by-side panels).
+
+    Args:
+        viewport: the panel, pixels.
+        width_px: the line's width, pixels.
+    """
     mujoco.mjr_rectangle(mujoco.MjrRect(viewport.left, viewport.bottom, width_px,
                                         viewport.height), 0.9, 0.9, 0.9, 1.0)
 
 
 def colour_bar_width(viewport_width: int) -> int:
-    """Length in pixels of the strip's colour bar for a panel this wide."""
+    """Length in pixels of the strip's colour bar for a panel this wide.
+
+    Args:
+        viewport_width: the panel's width, pixels.
+
+    Returns:
+        COLOUR_BAR_FRACTION of it, at least 60, pixels.
+    """
     return max(60, int(COLOUR_BAR_FRACTION * viewport_width))
 
 
 def fill(rect: mujoco.MjrRect, rgba: tuple[float, float, float, float]) -> None:
-    """An opaque rectangle (e.g. the strip's background)."""
+    """An opaque rectangle (e.g. the strip's background).
+
+    Args:
+        rect: the rectangle, pixels.
+        rgba: its colour, RGBA in [0, 1].
+    """
     mujoco.mjr_rectangle(rect, *rgba)
 
 
@@ -149,7 +197,15 @@ def draw_strip(con: mujoco.MjrContext, rect: mujoco.MjrRect, lines: list[str], k
 
 
 def strip_text_width(con: mujoco.MjrContext, viewport_width: int) -> int:
-    """Room in pixels for the strip's text rows left of the colour bar."""
+    """Room in pixels for the strip's text rows left of the colour bar.
+
+    Args:
+        con: the MuJoCo render context (its character widths).
+        viewport_width: the panel's width, pixels.
+
+    Returns:
+        Pixels.
+    """
     digit = int(con.charWidth[ord("0")])
     return (viewport_width - 2 * TEXT_LEFT_PX - 2 * digit - colour_bar_width(viewport_width)
             - 3 * digit)

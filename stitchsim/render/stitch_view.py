@@ -49,7 +49,14 @@ OUTLINE_RADIUS_MM = 0.07
 
 
 def decoration_front_mm(wire_diameter_mm: float) -> float:
-    """n_t (mm) of the decorations' front for a needle wire of this diameter (mm)."""
+    """n_t (mm) of the decorations' front for a needle wire of this diameter (mm).
+
+    Args:
+        wire_diameter_mm: the needle wire's diameter, mm.
+
+    Returns:
+        min(DECORATION_FRONT_MM, WIRE_FRONT_FRACTION * wire radius), mm along n_t.
+    """
     return min(DECORATION_FRONT_MM, WIRE_FRONT_FRACTION * 0.5 * wire_diameter_mm)
 
 
@@ -59,15 +66,18 @@ class FrameState:
 
     Attributes:
         step: fractional insertion step s.
-        theta_rad, centre_mm: needle tip angle and centre at s.
-        qpos: the arm's full qpos.
+        theta_rad: needle tip angle at s, rad.
+        centre_mm: (2,) needle centre at s, mm.
+        qpos: (nq,) the arm's full qpos (rad, m for slide joints).
         grid_mm: (ng, 2) drawn positions of the mesh grid, X + K u.
         colour_values: (ng,) |u| / colour_max in [0, 1].
         track_mm: (k, 2) drawn track so far (material points the tip has passed).
-        entry_mm, desired_exit_mm: drawn entry and desired exit points.
-        exit_mm: drawn actual exit point, or None before the last step.
-        exit_estimate_mm: reference abscissa where the needle would leave now, or None.
-        exit_error_estimate_mm: |exit estimate - desired exit| (reference), or None.
+        entry_mm: (2,) drawn entry point.
+        desired_exit_mm: (2,) drawn desired exit point.
+        exit_mm: (2,) drawn actual exit point, or None before the last step.
+        exit_estimate_mm: reference abscissa (x_t) where the needle would leave now, or
+            None.
+        exit_error_estimate_mm: |exit estimate - desired exit| (reference x_t), or None.
         final: s is the last step.
         grasp_force_N: (2,) force of the forceps' jaws on the tissue at s (tissue plane, N),
             or None for a plan without a grasp.
@@ -99,7 +109,7 @@ class StitchView:
         mesh: the bound TissueMesh.
         arm: the result's arm motion on that scene.
         magnify: K, the deformation drawn at K times its size.
-        colour_max_mm: |u| shown at the top of the colour scale.
+        colour_max_mm: |u| shown at the top of the colour scale, mm.
     """
 
     def __init__(self, result, model: mujoco.MjModel, frame: TissueFrame, mesh: TissueMesh,
@@ -142,7 +152,14 @@ class StitchView:
     def framing_points_mm(self, points_per_step: int = 1) -> NDArray[np.float64]:
         """Tissue-plane points (mm, drawn positions) the close-up must show in every frame:
         the deformed tissue around the bite (reference |X - c| <= 2.5 R, Y >= H - 3 R),
-        the needle's circle (centre +- R) and the forceps' jaws, at every step."""
+        the needle's circle (centre +- R) and the forceps' jaws, at every step.
+
+        Args:
+            points_per_step: samples of the fractional step per insertion step.
+
+        Returns:
+            (k, 2) float, tissue plane, mm.
+        """
         sc = self.result.scenario
         c, H, R = sc.bite.centre_x_mm, sc.tissue.height_mm, self.radius_mm
         grid = self.mesh.grid.points_mm
@@ -166,7 +183,14 @@ class StitchView:
 
     # ---------------------------------------------------------------- state
     def state_at(self, step: float) -> FrameState:
-        """The panel's state at fractional step ``step`` (clipped to [0, N])."""
+        """The panel's state at fractional step ``step`` (clipped to [0, N]).
+
+        Args:
+            step: the fractional insertion step s.
+
+        Returns:
+            The ``FrameState`` at s.
+        """
         s = float(np.clip(step, 0.0, self.n_steps))
         knots = np.arange(self.n_steps + 1, dtype=float)
         theta = float(np.interp(s, knots, self.theta_rad))
@@ -199,7 +223,14 @@ class StitchView:
 
     # ------------------------------------------------------------- drawing
     def apply(self, state: FrameState) -> mujoco.MjData:
-        """Pose the arm (kinematics) and write the deformed mesh into the model."""
+        """Pose the arm (kinematics) and write the deformed mesh into the model.
+
+        Args:
+            state: the frame's state (``state_at``).
+
+        Returns:
+            The view's MjData, with the kinematics and cameras and lights of ``state``.
+        """
         self.data.qpos[:] = state.qpos
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_camlight(self.model, self.data)
@@ -217,7 +248,12 @@ class StitchView:
 
     def decorate(self, state: FrameState, scene: mujoco.MjvScene) -> None:
         """Add the undeformed outline, the track and the markers to a scene (after
-        mjv_updateScene)."""
+        mjv_updateScene).
+
+        Args:
+            state: the frame's state (tissue plane, mm, drawn positions).
+            scene: the MjvScene to add user geoms to (world frame, m).
+        """
         _depth = self._depth
         mm = self.frame.offsets_to_world(np.eye(3))  # world vector of 1 mm along each axis
         mm_to_m = float(np.linalg.norm(mm[0]))
@@ -240,7 +276,15 @@ class StitchView:
 
     def text(self, state: FrameState, short: bool = False) -> list[str]:
         """The info strip's two state rows: step, tip angle (and the drawing scale, IK
-        misses); exit error (and grasp force). ``short``: terser words for a narrow panel."""
+        misses); exit error (and grasp force).
+
+        Args:
+            state: the frame's state.
+            short: terser words for a narrow panel.
+
+        Returns:
+            The two rows (angles in deg, lengths in mm, the grasp force in N).
+        """
         r = self.result
         if state.final:
             error = f"{r.exit_error_mm:.2f} mm" + ("" if short else " (final)")

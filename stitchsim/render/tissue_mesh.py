@@ -91,7 +91,16 @@ def _axis(length: float, origin: float, reach: float, fine: float, coarse: float
 class TissueGrid:
     """Reference grid of the cross-section: vertex (i, j) = (x_mm[i], y_mm[j]), index
     i * ny + j; ``x_line``/``y_line`` mark coordinates that carry a material grid line,
-    ``x_fine``/``y_fine`` the fine ranges (mm) that the lines span."""
+    ``x_fine``/``y_fine`` the fine ranges (mm) that the lines span.
+
+    Attributes:
+        x_mm: (nx,) float, increasing reference x_t, mm.
+        y_mm: (ny,) float, increasing reference y_t, mm.
+        x_line: (nx,) bool, the x_mm that carry a vertical grid line.
+        y_line: (ny,) bool, the y_mm that carry a horizontal grid line.
+        x_fine: (low, high) of the fine range along x_t, mm.
+        y_fine: (low, high) of the fine range along y_t, mm.
+    """
 
     x_mm: NDArray[np.float64]
     y_mm: NDArray[np.float64]
@@ -112,7 +121,11 @@ class TissueGrid:
 
     def lines(self) -> list[NDArray[np.int64]]:
         """Grid indices along each material grid line (vertical lines, then horizontal),
-        within the fine region."""
+        within the fine region.
+
+        Returns:
+            One (k,) int array of grid indices (i * ny + j) per line, k >= 2.
+        """
         nx, ny = self.shape
         idx = np.arange(nx * ny).reshape(nx, ny)
         x_in = np.flatnonzero((self.x_mm >= self.x_fine[0] - 1e-9)
@@ -126,7 +139,18 @@ class TissueGrid:
 
 def tissue_grid(scenario, fine_mm: float = FINE_SPACING_MM, coarse_mm: float = COARSE_SPACING_MM,
                 line_mm: float = GRID_LINE_SPACING_MM) -> TissueGrid:
-    """The render grid of a scenario's cross-section (refined around the bite)."""
+    """The render grid of a scenario's cross-section (refined around the bite).
+
+    Args:
+        scenario: the scenario (its tissue size, needle radius R and bite centre).
+        fine_mm: the spacing within R + FINE_MARGIN_MM of the bite centre and of the top
+            surface, mm.
+        coarse_mm: the spacing elsewhere, mm.
+        line_mm: the spacing of the material grid lines, mm.
+
+    Returns:
+        The ``TissueGrid``.
+    """
     t, r, cx = scenario.tissue, scenario.needle.radius_mm, scenario.bite.centre_x_mm
     reach = r + FINE_MARGIN_MM
     x, x_line, x_fine = _axis(t.width_mm, cx, reach, fine_mm, coarse_mm, line_mm)
@@ -211,7 +235,14 @@ class TissueMesh:
 
     # ------------------------------------------------------------ geometry
     def vertices_mm(self, deformed_mm: NDArray[np.float64]) -> NDArray[np.float64]:
-        """(n_vertices, 3) tissue coordinates (x_t, y_t, n_t) mm for the deformed grid."""
+        """(n_vertices, 3) tissue coordinates (x_t, y_t, n_t) mm for the deformed grid.
+
+        Args:
+            deformed_mm: (ng, 2) float, the grid's points at X + K u(X), tissue plane, mm.
+
+        Returns:
+            (n_vertices, 3) float, tissue coordinates, mm.
+        """
         ng = self.n_grid
         out = np.empty((self.n_vertices, 3))
         out[:ng, :2] = deformed_mm
@@ -230,7 +261,14 @@ class TissueMesh:
 
     def normals_tissue(self, deformed_mm: NDArray[np.float64]) -> NDArray[np.float64]:
         """(n_normals, 3) unit normals in tissue axes: the faces', then each side's
-        outward in-plane normals at its vertices (from the deformed boundary)."""
+        outward in-plane normals at its vertices (from the deformed boundary).
+
+        Args:
+            deformed_mm: (ng, 2) float, the deformed grid, tissue plane, mm.
+
+        Returns:
+            (n_normals, 3) float, tissue axes (x_t, y_t, n_t).
+        """
         normals = [np.array([[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]])]
         for side in self.sides:
             normals.append(np.column_stack([_polyline_normals(deformed_mm[side]),
@@ -239,7 +277,14 @@ class TissueMesh:
 
     def texcoords(self, colour_values: NDArray[np.float64]) -> NDArray[np.float64]:
         """(n_vertices, 2) texture coordinates from the grid's colour values (ng,) in [0, 1]:
-        the surface rows of the texture for the block, the grid-line rows for the lines."""
+        the surface rows of the texture for the block, the grid-line rows for the lines.
+
+        Args:
+            colour_values: (ng,) float, |u| / u_max at the grid's points, in [0, 1].
+
+        Returns:
+            (n_vertices, 2) float, texture (u, v).
+        """
         ng = self.n_grid
         u = texture_coordinate(colour_values)
         out = np.empty((self.n_vertices, 2))
@@ -253,7 +298,12 @@ class TissueMesh:
     # ------------------------------------------------------------- the spec
     def add_to_spec(self, spec: mujoco.MjSpec, frame: TissueFrame) -> None:
         """Add the texture, material, mesh and geom (in the world body, undeformed) and
-        hide the static tissue box."""
+        hide the static tissue box.
+
+        Args:
+            spec: the scene's spec before it is compiled.
+            frame: the tissue frame (mm -> world m).
+        """
         texture = spec.add_texture(name=TEXTURE_NAME, type=mujoco.mjtTexture.mjTEXTURE_2D,
                                    width=TEXTURE_WIDTH, height=TEXTURE_ROWS, nchannel=3)
         texture.data = texture_rgb()
@@ -278,7 +328,15 @@ class TissueMesh:
 
     def bind(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """Find the mesh in the compiled model and check that the compiler kept its layout;
-        ``data`` must have current kinematics (the geom is static)."""
+        ``data`` must have current kinematics (the geom is static).
+
+        Args:
+            model: the compiled model with the mesh of ``add_to_spec``.
+            data: its data, with current kinematics.
+
+        Raises:
+            RuntimeError: the compiler changed the mesh's counts or reordered its faces.
+        """
         mesh_id = model.mesh(MESH_NAME).id
         geom_id = model.geom(MESH_NAME).id
         counts = (int(model.mesh_vertnum[mesh_id]), int(model.mesh_normalnum[mesh_id]),
@@ -299,7 +357,17 @@ class TissueMesh:
     def update(self, model: mujoco.MjModel, frame: TissueFrame, deformed_mm: NDArray[np.float64],
                colour_values: NDArray[np.float64]) -> None:
         """Write the deformed grid (ng, 2) mm and its colour values (ng,) in [0, 1] into the
-        model's mesh arrays (call ``mjr_uploadMesh`` afterwards)."""
+        model's mesh arrays (call ``mjr_uploadMesh`` afterwards).
+
+        Args:
+            model: the bound model; its mesh vertex, normal and texture arrays change.
+            frame: the tissue frame (mm -> world m).
+            deformed_mm: (ng, 2) float, the deformed grid, tissue plane, mm.
+            colour_values: (ng,) float, in [0, 1].
+
+        Raises:
+            RuntimeError: ``bind`` was not called first.
+        """
         if self._model_slots is None or self._geom_pose is None:
             raise RuntimeError("TissueMesh.bind must be called first")
         vert_adr, normal_adr, tex_adr, _ = self._model_slots

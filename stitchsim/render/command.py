@@ -33,7 +33,11 @@ SIDE_BY_SIDE_SIZE = "1280x480"
 
 
 def setup_render(p: argparse.ArgumentParser) -> None:
-    """Arguments of ``stitchsim render``."""
+    """Arguments of ``stitchsim render``.
+
+    Args:
+        p: the subcommand's parser, to add the arguments to.
+    """
     from stitchsim.planning.names import PLANS
     from stitchsim.render import GL_BACKENDS
     from stitchsim.render.settings import CAMERAS, RenderSettings
@@ -103,7 +107,19 @@ def _label(panel: tuple[str, bool]) -> str:
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    """Check everything cheap, load or simulate the results, render, report."""
+    """Check everything cheap, load or simulate the results, render, report.
+
+    Args:
+        args: the parsed arguments of ``setup_render``.
+
+    Returns:
+        The exit status, 0.
+
+    Raises:
+        InputError: a bad argument, a stored result of another scenario or plan, a bad arm
+            placement, or no off-screen OpenGL context (before any simulation).
+        ConvergenceError: a simulation found no equilibrium.
+    """
     from stitchsim.render import import_mujoco, select_gl_backend
 
     select_gl_backend(args.gl)

@@ -98,7 +98,13 @@ needle has left it."""
 
 @dataclass(frozen=True)
 class Panel:
-    """One result's view at one state; ``title`` is drawn at the top (side by side)."""
+    """One result's view at one state; ``title`` is drawn at the top (side by side).
+
+    Attributes:
+        view: the result's ``StitchView``.
+        state: its state in this frame (``StitchView.state_at``).
+        title: the title bar's text, or None for no title bar.
+    """
 
     view: StitchView
     state: FrameState
@@ -111,7 +117,11 @@ BACKDROP_BOTTOM_RGB = (0.1, 0.11, 0.13)
 
 
 def group_table(spec: mujoco.MjSpec) -> None:
-    """Put the table geoms in TABLE_GEOM_GROUP (before compiling)."""
+    """Put the table geoms in TABLE_GEOM_GROUP (before compiling).
+
+    Args:
+        spec: the render scene's spec (geoms that it lacks are skipped).
+    """
     for name in TABLE_GEOMS:
         geom = spec.geom(name)
         if geom is not None:
@@ -122,7 +132,11 @@ def group_arm_links(model: mujoco.MjModel) -> None:
     """Move the arms' link geoms (the bodies from each arm's base to its flange, and the
     second arm's pedestal) to ARM_LINK_GEOM_GROUP / GRASPER_LINK_GEOM_GROUP of the compiled
     render model; the instruments on the flanges keep their groups. An arm without a
-    FLANGE_BODY is left as it is."""
+    FLANGE_BODY is left as it is.
+
+    Args:
+        model: the compiled render model; its ``geom_group`` is changed in place.
+    """
     for prefix, group in (("", ARM_LINK_GEOM_GROUP), (GRASPER_PREFIX, GRASPER_LINK_GEOM_GROUP)):
         try:
             flange = model.body(prefix + FLANGE_BODY).id
@@ -157,7 +171,11 @@ def add_forceps_blades(spec: mujoco.MjSpec) -> None:
     compiling; render scene only): each box jaw ``grasp_jaw_near`` / ``grasp_jaw_far`` goes
     to HIDDEN_GEOM_GROUP and a tapered mesh of its size and place, without contacts, is
     drawn instead; the hinge gets the blades' colour. Nothing without forceps. (The render
-    scene is only posed, never stepped: the meshes' mass changes nothing.)"""
+    scene is only posed, never stepped: the meshes' mass changes nothing.)
+
+    Args:
+        spec: the render scene's spec (in metres).
+    """
     body = spec.body("forceps")
     if body is None:
         return
@@ -182,7 +200,11 @@ def add_forceps_blades(spec: mujoco.MjSpec) -> None:
 
 
 def add_backdrop(spec: mujoco.MjSpec) -> None:
-    """A gradient skybox behind the scene (before compiling; the default is black)."""
+    """A gradient skybox behind the scene (before compiling; the default is black).
+
+    Args:
+        spec: the render scene's spec.
+    """
     spec.add_texture(name=BACKDROP_TEXTURE, type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
                      builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, rgb1=list(BACKDROP_TOP_RGB),
                      rgb2=list(BACKDROP_BOTTOM_RGB), width=256, height=1536)
@@ -196,7 +218,12 @@ def _context_error(backend: str, exc: BaseException) -> InputError:
 
 def check_gl_context() -> None:
     """InputError (one line) unless an off-screen OpenGL context can be made (quick: run it
-    before long work)."""
+    before long work).
+
+    Raises:
+        InputError: no off-screen context with the active backend (no driver, no display,
+            a missing library).
+    """
     backend = active_gl_backend()
     try:
         context = mujoco.GLContext(64, 64)
@@ -219,11 +246,16 @@ class StitchRenderer:
     Args:
         model: the compiled render scene (shared by all panels).
         mesh_id: id of the tissue mesh to re-upload each panel.
-        width, height: frame size in pixels (all panels together).
+        width: frame width in pixels (all panels together).
+        height: frame height in pixels.
         camera: name of a fixed camera of the model.
-        shadows: draw shadows and floor reflections (about 3x slower with llvmpipe).
+        shadows: draw shadows and floor reflections (costly with a software renderer such
+            as llvmpipe).
         antialias: 4x multisampling of the off-screen buffer (else none).
         inset: with any camera but the close-up, show the close-up in an inset.
+
+    Raises:
+        InputError: no off-screen OpenGL context (or MjrContext) can be made.
     """
 
     def __init__(self, model: mujoco.MjModel, mesh_id: int, width: int, height: int,
@@ -272,7 +304,14 @@ class StitchRenderer:
         return self._con
 
     def viewports(self, count: int) -> list[mujoco.MjrRect]:
-        """``count`` panels side by side (equal widths, the last takes the remainder)."""
+        """``count`` panels side by side (equal widths, the last takes the remainder).
+
+        Args:
+            count: the number of panels, at least 1.
+
+        Returns:
+            One rectangle per panel, pixels, origin bottom-left.
+        """
         width = self.width // count
         return [mujoco.MjrRect(k * width, 0, width if k < count - 1
                                else self.width - k * width, self.height)
@@ -281,8 +320,15 @@ class StitchRenderer:
     def render(self, panels: Sequence[Panel], segmentation: bool = False) -> NDArray:
         """The frame as (height, width, 3) uint8 RGB, rows top to bottom.
 
-        With ``segmentation`` the result is (height, width, 2) int32 (object id, object
-        type) per pixel, -1 for the background and for decorations (no 2D overlay)."""
+        Args:
+            panels: one ``Panel`` per result, left to right.
+            segmentation: render segmentation instead of colour.
+
+        Returns:
+            (height, width, 3) uint8 RGB, rows top to bottom; with ``segmentation``
+            (height, width, 2) int32 (object id, object type) per pixel, -1 for the
+            background and for decorations (no 2D overlay).
+        """
         con = self.context
         self._gl.make_current()
         self.scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = segmentation
@@ -326,17 +372,40 @@ class StitchRenderer:
         return out
 
     def layout(self, viewport: mujoco.MjrRect, titled: bool) -> PanelLayout:
-        """The panel's title bar, 3D view and info strip (``overlay.panel_layout``)."""
+        """The panel's title bar, 3D view and info strip (``overlay.panel_layout``).
+
+        Args:
+            viewport: the panel, pixels.
+            titled: with a title bar.
+
+        Returns:
+            The ``PanelLayout``.
+        """
         return panel_layout(viewport, int(self.context.charHeight), titled)
 
     def scene_aspect(self, count: int, titled: bool) -> float:
-        """Width / height of the 3D view of each of ``count`` panels side by side."""
+        """Width / height of the 3D view of each of ``count`` panels side by side.
+
+        Args:
+            count: the number of panels.
+            titled: the panels have title bars.
+
+        Returns:
+            The aspect ratio of the first panel's 3D view.
+        """
         scene = self.layout(self.viewports(count)[0], titled).scene
         return scene.width / scene.height
 
     def inset_viewport(self, viewport: mujoco.MjrRect) -> mujoco.MjrRect:
         """The picture-in-picture rectangle: bottom left of the 3D view, INSET_FRACTION of
-        the panel width, 4:3."""
+        the panel width, 4:3.
+
+        Args:
+            viewport: the panel, pixels.
+
+        Returns:
+            The inset's rectangle, pixels, origin bottom-left.
+        """
         width = int(INSET_FRACTION * viewport.width)
         height = int(0.75 * width)
         bottom = self.layout(viewport, False).scene.bottom + 8
@@ -369,7 +438,12 @@ class StitchRenderer:
 
     def annotate(self, panel: Panel, viewport: mujoco.MjrRect) -> None:
         """The panel's 2D overlay: title bar, info strip (state, marker key, colour scale)
-        and the separator from the panel on its left."""
+        and the separator from the panel on its left.
+
+        Args:
+            panel: the panel's view, state and title.
+            viewport: the panel, pixels.
+        """
         con = self.context
         layout = self.layout(viewport, panel.title is not None)
         if layout.title is not None:

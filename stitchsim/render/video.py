@@ -50,7 +50,14 @@ VIDEO_PRESET = "veryfast"
 @dataclass
 class PreparedViews:
     """The render scene, its tissue mesh and one StitchView per result; ``framing_mm``
-    is the tissue-plane box (low, high) (mm) that the close-up keeps in view."""
+    is the tissue-plane box (low, high) (mm) that the close-up keeps in view.
+
+    Attributes:
+        scene: the compiled render scene (shared by every panel).
+        mesh: the bound tissue mesh.
+        views: one ``StitchView`` per result, left to right.
+        framing_mm: ((2,) low, (2,) high) corners, tissue plane, mm; None: not aimed.
+    """
 
     scene: RobotScene
     mesh: TissueMesh
@@ -70,7 +77,14 @@ def _without_grasp(scenario) -> dict:
 
 def check_same_scenario(results: Sequence) -> None:
     """InputError unless all results are of one scenario (they share one scene); a plan
-    with a grasp may sit beside the same scenario without it."""
+    with a grasp may sit beside the same scenario without it.
+
+    Args:
+        results: ``InsertionResult`` objects, at least one.
+
+    Raises:
+        InputError: two results whose scenarios differ in more than the grasp.
+    """
     first = _without_grasp(results[0].scenario)
     for other in results[1:]:
         if _without_grasp(other.scenario) != first:
@@ -79,7 +93,22 @@ def check_same_scenario(results: Sequence) -> None:
 
 
 def prepare_views(results: Sequence, settings: RenderSettings) -> PreparedViews:
-    """Build the scene with the tissue mesh, solve the IK of every result, precompute."""
+    """Build the scene with the tissue mesh, solve the IK of every result, precompute.
+
+    The close-up is aimed so that every panel's tissue, needle and forceps stay in view;
+    the colour scale's top is ``nice_upper_bound`` of the largest |u| (mm).
+
+    Args:
+        results: ``InsertionResult`` objects of one scenario, left to right.
+        settings: the render settings (size, magnification).
+
+    Returns:
+        The ``PreparedViews``.
+
+    Raises:
+        ValueError: no results.
+        InputError: results of different scenarios, or a bad arm placement or arm file.
+    """
     if not results:
         raise ValueError("nothing to render")
     check_same_scenario(results)
@@ -117,8 +146,15 @@ def prepare_views(results: Sequence, settings: RenderSettings) -> PreparedViews:
 
 
 def panel_title(result, with_scenario: bool = False) -> str:
-    """A panel's title: plan name (and the grasp's x), final exit error; ``with_scenario``:
-    the scenario's name first (a single panel)."""
+    """A panel's title: plan name (and the grasp's x), final exit error.
+
+    Args:
+        result: an ``InsertionResult``.
+        with_scenario: the scenario's name first (a single panel).
+
+    Returns:
+        The title (the grasp's reference x and the exit error in mm).
+    """
     grasp = getattr(getattr(result, "path", None), "grasp", None)
     name = result.plan if grasp is None else (
         f"{result.plan} + grasp at {grasp.reference_mm[0]:.1f} mm")
@@ -128,7 +164,15 @@ def panel_title(result, with_scenario: bool = False) -> str:
 
 def panels_at(prepared: PreparedViews, step: float) -> list[Panel]:
     """The panels of the frame at fractional step ``step`` (each titled; a single panel's
-    title names the scenario too)."""
+    title names the scenario too).
+
+    Args:
+        prepared: the prepared views.
+        step: the fractional insertion step s (each view clips it to its [0, N]).
+
+    Returns:
+        One ``Panel`` per view, left to right.
+    """
     single = len(prepared.views) == 1
     return [Panel(view, view.state_at(step), panel_title(view.result, with_scenario=single))
             for view in prepared.views]
@@ -137,7 +181,19 @@ def panels_at(prepared: PreparedViews, step: float) -> list[Panel]:
 def open_renderer(prepared: PreparedViews, settings: RenderSettings,
                   titled: bool = True) -> StitchRenderer:
     """A renderer for the prepared views; the close-up is aimed for its 3D view (the
-    panel less title bar, if ``titled``, and info strip)."""
+    panel less title bar, if ``titled``, and info strip).
+
+    Args:
+        prepared: the prepared views.
+        settings: size, camera, shadows, antialiasing, inset.
+        titled: the panels have title bars.
+
+    Returns:
+        The ``StitchRenderer`` (close it, or use it as a context manager).
+
+    Raises:
+        InputError: no off-screen OpenGL context can be made.
+    """
     renderer = StitchRenderer(prepared.scene.model, prepared.mesh.mesh_id, settings.width,
                               settings.height, settings.camera, shadows=settings.shadows,
                               antialias=settings.antialias, inset=settings.inset)
@@ -149,12 +205,29 @@ def open_renderer(prepared: PreparedViews, settings: RenderSettings,
 
 def render_frame(prepared: PreparedViews, renderer: StitchRenderer, step: float
                  ) -> NDArray[np.uint8]:
-    """One frame (height, width, 3) uint8 at fractional step ``step``."""
+    """One frame (height, width, 3) uint8 at fractional step ``step``.
+
+    Args:
+        prepared: the prepared views.
+        renderer: an open renderer for them.
+        step: the fractional insertion step s.
+
+    Returns:
+        (height, width, 3) uint8 RGB, rows top to bottom.
+    """
     return renderer.render(panels_at(prepared, step))
 
 
 def check_step(prepared: PreparedViews, step: int) -> None:
-    """InputError unless 0 <= step <= N (the results' largest step count)."""
+    """InputError unless 0 <= step <= N (the results' largest step count).
+
+    Args:
+        prepared: the prepared views.
+        step: the insertion step asked for.
+
+    Raises:
+        InputError: ``step`` out of [0, N].
+    """
     if not 0 <= step <= prepared.n_steps:
         raise InputError("check_step", "step", f"must be in [0, {prepared.n_steps}] (the "
                          f"stitch has {prepared.n_steps} steps), got {step}")
@@ -163,7 +236,22 @@ def check_step(prepared: PreparedViews, step: int) -> None:
 def render_png(results: Sequence, path: str | Path, settings: RenderSettings,
                step: int | None = None, prepared: PreparedViews | None = None
                ) -> NDArray[np.uint8]:
-    """Write the frame at insertion step ``step`` (default: the last) as a PNG; returns it."""
+    """Write the frame at insertion step ``step`` (default: the last) as a PNG; returns it.
+
+    Args:
+        results: ``InsertionResult`` objects of one scenario, left to right.
+        path: the PNG file (written atomically).
+        settings: the render settings.
+        step: the insertion step, 0..N (None: N).
+        prepared: the views if already prepared (None: ``prepare_views``).
+
+    Returns:
+        (height, width, 3) uint8 RGB, the frame written.
+
+    Raises:
+        InputError: ``step`` out of range, results of different scenarios, or no
+            off-screen OpenGL context.
+    """
     prepared = prepared or prepare_views(results, settings)
     step = prepared.n_steps if step is None else step
     check_step(prepared, step)
@@ -176,8 +264,22 @@ def render_png(results: Sequence, path: str | Path, settings: RenderSettings,
 def render_video(results: Sequence, path: str | Path, settings: RenderSettings,
                  progress: Progress | None = None,
                  prepared: PreparedViews | None = None) -> int:
-    """Write an H.264 MP4 of the results (side by side when several); returns the number
-    of frames, max(N) * frames_per_step. The file appears only when complete."""
+    """Write an H.264 MP4 of the results (side by side when several). The file appears
+    only when complete.
+
+    Args:
+        results: ``InsertionResult`` objects of one scenario, left to right.
+        path: the MP4 file.
+        settings: size, camera, fps, frames per step, magnification.
+        progress: called as ``progress(done, total, label)`` after each frame.
+        prepared: the views if already prepared (None: ``prepare_views``).
+
+    Returns:
+        The number of frames, max(N) * frames_per_step.
+
+    Raises:
+        InputError: results of different scenarios, or no off-screen OpenGL context.
+    """
     path = Path(path)
     prepared = prepared or prepare_views(results, settings)
     timeline = Timeline(prepared.n_steps, settings.frames_per_step)

@@ -9,7 +9,11 @@ ARM_KINDS = ("panda", "psm")
 
 
 def add_robot_argument(p: argparse.ArgumentParser) -> None:
-    """Add ``--robot panda|psm`` to ``p`` (default None: the scenario's kind)."""
+    """Add ``--robot panda|psm`` to ``p`` (default None: the scenario's kind).
+
+    Args:
+        p: the subcommand's parser.
+    """
     p.add_argument("--robot", choices=ARM_KINDS, default=None,
                    help="the arm(s): the Franka Panda or the dVRK PSM through a port "
                         "(default: the scenario's [robot] kind, else panda)")

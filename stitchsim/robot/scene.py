@@ -755,7 +755,14 @@ def write_scene_xml(scene: RobotScene, path: str | Path, header: str | None = No
 
 def default_scene_header(scenario_file: str | Path) -> str:
     """The header comment of the shipped models/scene.xml (XML comments cannot hold a
-    double hyphen, so the options are named without theirs)."""
+    double hyphen, so the options are named without theirs).
+
+    Args:
+        scenario_file: the scenario the scene is built for (its file name is named).
+
+    Returns:
+        The header text, several lines.
+    """
     return (
         f"stitchsim scene as built for {Path(scenario_file).name} (generated: do not edit).\n"
         "Regenerate it with python -m stitchsim.robot.scene, option write models/scene.xml,\n"

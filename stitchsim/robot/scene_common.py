@@ -58,7 +58,14 @@ class TissueBlock:
 
     @classmethod
     def of(cls, tissue) -> TissueBlock:
-        """The block of a scenario's ``tissue`` section (width, height, thickness)."""
+        """The block of a scenario's ``tissue`` section (width, height, thickness).
+
+        Args:
+            tissue: an object with ``width_mm``, ``height_mm`` and ``thickness_mm`` (mm).
+
+        Returns:
+            The ``TissueBlock``.
+        """
         return cls(tissue.width_mm, tissue.height_mm, tissue.thickness_mm)
 
 

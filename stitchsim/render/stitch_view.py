@@ -229,7 +229,8 @@ class StitchView:
             state: the frame's state (``state_at``).
 
         Returns:
-            The view's MjData, with the kinematics and cameras and lights of ``state``.
+            The view's MjData, with the kinematics (and the camera and light poses) of
+            ``state``.
         """
         self.data.qpos[:] = state.qpos
         mujoco.mj_kinematics(self.model, self.data)

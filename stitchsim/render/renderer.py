@@ -51,9 +51,9 @@ INSET_FRACTION = 0.36
 
 PRIMITIVE_SLICES = 20
 PRIMITIVE_STACKS = 10
-"""Tessellation of capsules, cylinders and spheres (MuJoCo's default 28 x 16 costs a
-third more frame time with llvmpipe for no visible difference but on the largest
-cylinders in the close-up)."""
+"""Tessellation of capsules, cylinders and spheres (MuJoCo's default 28 x 16 costs frame
+time with a software renderer for no visible difference but on the largest cylinders in
+the close-up)."""
 
 TABLE_GEOM_GROUP = 3
 """Geom group the renderer gives the table and its legs (prepare_views): hidden in the

@@ -44,7 +44,7 @@ VIDEO_PIXEL_FORMAT = "yuv420p"
 VIDEO_QUALITY = 8
 """imageio-ffmpeg quality (0-10, 10 best; 8 keeps text and the thin needle crisp)."""
 VIDEO_PRESET = "veryfast"
-"""x264 preset: half the encoding time of 'medium' at the same size for these frames."""
+"""x264 preset: faster encoding than 'medium' at about the same size for these frames."""
 
 
 @dataclass

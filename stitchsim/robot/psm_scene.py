@@ -43,7 +43,8 @@ NEEDLE_PREFIX_TWO_ARMS = "psm1_"
 GRASPER_PREFIX = "psm2_"
 
 HOME_STANDOFF_MM = 20.0
-"""At home the tool tip stops this far short of the shaft's aim point."""
+"""At home the wrist pitch axis stops this far short of the shaft's aim point (mm; the
+tool tip is 9.1 mm further on)."""
 
 TOOL_TIP_BEHIND_RCM_M = -(psm.PSM_DH[2].offset + psm.PSM_DH[3].d_m)
 """The wrist pitch axis (DH frame 4; the tool_tip site is 9.1 mm beyond it at frame 6) is

@@ -28,7 +28,7 @@ NOMINAL_STEP_RAD = 0.08
 """Nominal needle rotation per insertion step (rad)."""
 
 DEFAULT_WAYPOINTS_PER_STEP = 5
-"""IK sub-waypoints per insertion step (the brief asks for at least 5)."""
+"""IK sub-waypoints per insertion step (at least 5, so each IK target moves little)."""
 
 DEFAULT_RADIUS_MM = NEEDLE_PRESETS[DEFAULT_NEEDLE].radius_mm
 """Needle radius (mm) of a Stitch that does not give one: the SH needle's 8.88 mm."""

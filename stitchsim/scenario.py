@@ -687,12 +687,17 @@ def validate(s: Scenario, source: str) -> None:
                              f"leaves its finest zone narrower than 4 spacings "
                              f"({t.track_spacing_mm} mm) around the needle of radius "
                              f"{n.radius_mm} mm")
+    # the particles along the needle's path: the track zones' where there are any (the
+    # entry's 3 mm keep the needle zone's spacing, which holds there: docs/convergence.md)
     segment = n.radius_mm * n.step_rad
-    if t.needle_spacing_mm > 1.5 * segment:
-        raise InputError(source, "tissue.needle_spacing_mm",
+    field, path_spacing = (("tissue.track_spacing_mm", t.track_spacing_mm)
+                           if t.track_spacing_mm < t.needle_spacing_mm
+                           else ("tissue.needle_spacing_mm", t.needle_spacing_mm))
+    if path_spacing > 1.5 * segment:
+        raise InputError(source, field,
                          f"must be at most 1.5 x the track segment R * step_rad = "
                          f"{segment:.3g} mm, or the pointwise track constraints lock the "
-                         f"tissue; got {t.needle_spacing_mm}")
+                         f"tissue; got {path_spacing}")
     if t.spacing_mm > min(t.width_mm, t.height_mm) / 4:
         raise InputError(source, "tissue.spacing_mm", "must give at least 4 particle spacings "
                          "across the block")

@@ -142,6 +142,10 @@ def test_refined_halves_exactly_the_named_lengths(block):
             ) == (block.tissue.spacing_mm, block.tissue.needle_spacing_mm,
                   block.needle.step_rad)
     assert two.tissue.track_spacing_mm == block.tissue.track_spacing_mm / 4
+    path = refined(block, 1, "path")
+    assert (path.tissue.track_spacing_mm, path.needle.step_rad) == (
+        block.tissue.track_spacing_mm / 2, block.needle.step_rad / 2)
+    assert path.tissue.needle_spacing_mm == block.tissue.needle_spacing_mm
     with pytest.raises(InputError, match="refine"):
         refined(block, 1, "everything")
 

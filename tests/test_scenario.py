@@ -201,6 +201,17 @@ breakthrough_mm = 0.1
 """
 
 
+def test_the_step_may_halve_where_the_track_zones_keep_pace():
+    """The lock rule (the path's particles at most 1.5 track segments apart) reads the track
+    zones' spacing where there are any."""
+    base = load_scenario(ROOT / "scenarios" / "block_10x10.toml")
+    with pytest.raises(InputError, match="needle_spacing_mm.*lock"):
+        base.with_values(**{"needle.step_rad": 0.04})
+    base.with_values(**{"needle.step_rad": 0.04, "tissue.track_spacing_mm": 0.3125})
+    with pytest.raises(InputError, match="track_spacing_mm.*lock"):
+        base.with_values(**{"needle.step_rad": 0.02, "tissue.track_spacing_mm": 0.3125})
+
+
 @pytest.mark.parametrize("spacing,needle,problem", [
     (0.2, "", "power of 2"),
     (0.3125, SMALL_NEEDLE, "narrower than 4 spacings")])

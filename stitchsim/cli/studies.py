@@ -130,8 +130,8 @@ def _setup_converge(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plan", default="none", choices=PLANS, help="path planner (default none)")
     p.add_argument("--refine", default="all", choices=REFINEMENTS,
                    help="what each level halves: all (the spacings and the step, default), "
-                        "spacings, background, needle-zone or track (the needle zone but for "
-                        "3 mm before the entry)")
+                        "spacings, background, needle-zone, track (the needle zone but for "
+                        "3 mm before the entry) or path (track and the step)")
     p.add_argument("--json", metavar="OUT.json", help="write the study as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress")
 

@@ -66,7 +66,8 @@ def resolution_tolerance_mm(exit_error_mm: float) -> float:
 
 #: What a level halves (``refined``): the resolution's three lengths, or some of them.
 #: ``track``: the track zones (``scenario.track_zones``), the needle zone but for the
-#: entry's neighbourhood, which refined has no equilibrium (docs/convergence.md).
+#: entry's neighbourhood, which refined has no equilibrium (docs/convergence.md); ``path``:
+#: the track zones and the insertion step together.
 REFINEMENTS: dict[str, tuple[str, ...]] = {
     "all": ("tissue.spacing_mm", "tissue.needle_spacing_mm", "tissue.track_spacing_mm",
             "needle.step_rad"),
@@ -74,7 +75,11 @@ REFINEMENTS: dict[str, tuple[str, ...]] = {
     "background": ("tissue.spacing_mm",),
     "needle-zone": ("tissue.needle_spacing_mm", "tissue.track_spacing_mm"),
     "track": ("tissue.track_spacing_mm",),
+    "path": ("tissue.track_spacing_mm", "needle.step_rad"),
 }
+#: The refinement a plan made at level 0 is executed on: the same one without the step
+#: (a plan's poses are per insertion step, so the finer model keeps the step).
+SAME_STEP = {"all": "spacings", "path": "track"}
 
 
 def refined(scenario: Scenario, level: int, refine: str = "all") -> Scenario:
@@ -355,7 +360,7 @@ def convergence_study(scenario: Scenario, levels: int = 3, plan: str = "none",
     transfer = None
     if plan in ("open-loop", "iterative") and runs[0].failure is None:
         # the plan's poses are per insertion step: the finer model keeps the step
-        finer = refined(scenario, 1, "spacings" if refine == "all" else refine)
+        finer = refined(scenario, 1, SAME_STEP.get(refine, refine))
         ft = finer.tissue
         label = (f"the level-0 plan executed on the model at spacing {ft.spacing_mm:g} / "
                  f"{ft.needle_spacing_mm:g} / {min(ft.track_spacing_mm, ft.needle_spacing_mm):g}"

@@ -31,7 +31,7 @@ from stitchsim.planning.plan_stitch import (
 from stitchsim.planning.runner import run_plan
 from stitchsim.pool import map_ordered
 from stitchsim.scenario import GraspSpec, Scenario, load_scenario
-from stitchsim.studies.convergence import refined, resolution_tolerance_mm
+from stitchsim.studies.convergence import SAME_STEP, refined, resolution_tolerance_mm
 from stitchsim.studies.verdict import CentreVerdict
 
 #: Table 1 of Heydari Khabbaz & Patriciu (2011): (unplanned, planned) exit error, mm.
@@ -245,6 +245,9 @@ def table1(scenarios: dict[str, Scenario], workers: int | None = None,
         ``refine`` the resolution errors and the plans on the finer model.
     """
     finer = {key: refined(s, 1, refine) for key, s in scenarios.items()} if refine else {}
+    # the model the level-0 plans are executed on: the finer one, at the plan's own step
+    same_step = ({key: refined(s, 1, SAME_STEP.get(refine, refine))
+                  for key, s in scenarios.items()} if refine else {})
     # the longest first, so that no worker idles at the end: the finer models' plans, the
     # open-loop plans, the grasp candidates, the unplanned runs
     jobs: list[Job] = []
@@ -252,7 +255,7 @@ def table1(scenarios: dict[str, Scenario], workers: int | None = None,
         if key in finer:
             jobs += [Job(key, finer[key], "open-loop", "finer:planned"),
                      Job(key, scenario, "open-loop", "on-finer:planned",
-                         true_tissue=finer[key])]
+                         true_tissue=same_step[key])]
     jobs += [Job(key, scenario, "open-loop", "open-loop") for key, scenario in scenarios.items()]
     if countertraction:
         jobs += [Job(key, scenario, "grasp", "grasp", grasp=spec)
@@ -274,9 +277,10 @@ def table1(scenarios: dict[str, Scenario], workers: int | None = None,
         if key in finer and outcome is not None and outcome.exit_error_mm is not None:
             held = dataclasses.replace(scenarios[key], grasp=outcome.grasp)
             held_finer = dataclasses.replace(finer[key], grasp=outcome.grasp)
+            held_same_step = dataclasses.replace(same_step[key], grasp=outcome.grasp)
             second += [Job(key, held_finer, "open-loop", "finer:countertraction"),
                        Job(key, held, "open-loop", "on-finer:countertraction",
-                           true_tissue=held_finer)]
+                           true_tissue=held_same_step)]
     if second:
         for job, outcome in zip(second, map_ordered(_run_job, second, workers, progress),
                                 strict=True):

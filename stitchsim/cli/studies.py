@@ -58,13 +58,19 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _scenarios_argument(p: argparse.ArgumentParser) -> None:
+    """``--scenarios DIR``: the paper's four objects, by default those shipped with the
+    package (so the studies run from any folder)."""
+    p.add_argument("--scenarios", default=str(SCENARIOS_DIR), metavar="DIR",
+                   help="folder with block_10x10.toml ... block_3x10.toml (default: the paper's, "
+                        "shipped with stitchsim)")
+
+
 # --------------------------------------------------------------------- table1
 def _setup_table1(p: argparse.ArgumentParser) -> None:
     from stitchsim.studies.convergence import REFINEMENTS
 
-    p.add_argument("--scenarios", default=str(SCENARIOS_DIR), metavar="DIR",
-                   help="folder with block_10x10.toml ... block_3x10.toml (default: the paper's, "
-                        "shipped with stitchsim)")
+    _scenarios_argument(p)
     p.add_argument("--json", metavar="OUT.json")
     p.add_argument("--markdown", metavar="OUT.md")
     p.add_argument("--verdicts", metavar="VERDICT.json", default=None,
@@ -293,9 +299,7 @@ def cmd_robustness(args: argparse.Namespace) -> int:
 def _setup_centre_verdict(p: argparse.ArgumentParser) -> None:
     from stitchsim.studies.verdict import VERDICT_FILE
 
-    p.add_argument("--scenarios", default=str(SCENARIOS_DIR), metavar="DIR",
-                   help="folder with block_10x10.toml ... block_3x10.toml (default: the paper's, "
-                        "shipped with stitchsim)")
+    _scenarios_argument(p)
     p.add_argument("--write", metavar="OUT.json", default=str(VERDICT_FILE),
                    help="where to store the verdicts (default docs/centre_only_verdict.json"
                         ", which Table 1 reads)")
@@ -408,9 +412,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 # ----------------------------------------------------------------------- demo
 def _setup_demo(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--scenarios", default=str(SCENARIOS_DIR), metavar="DIR",
-                   help="folder with block_10x10.toml ... block_3x10.toml (default: the paper's, "
-                        "shipped with stitchsim)")
+    _scenarios_argument(p)
     p.add_argument("--out", default="renders", metavar="DIR",
                    help="folder for the videos and tables, created if missing "
                         "(default renders)")

@@ -246,8 +246,8 @@ def table1(scenarios: dict[str, Scenario], workers: int | None = None,
     """
     finer = {key: refined(s, 1, refine) for key, s in scenarios.items()} if refine else {}
     # the model the level-0 plans are executed on: the finer one, at the plan's own step
-    same_step = ({key: refined(s, 1, SAME_STEP.get(refine, refine))
-                  for key, s in scenarios.items()} if refine else {})
+    same_step = ({key: refined(s, 1, SAME_STEP[refine]) for key, s in scenarios.items()}
+                 if refine in SAME_STEP else finer)
     # the longest first, so that no worker idles at the end: the finer models' plans, the
     # open-loop plans, the grasp candidates, the unplanned runs
     jobs: list[Job] = []

@@ -24,6 +24,11 @@ def _setup_plan_stitch(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-insertions", type=int, default=20,
                    help="insertions the whole-stitch optimiser may use per strategy "
                         "(default 20; 0: aim rule only)")
+    p.add_argument("--check", default="track", metavar="REFINEMENT",
+                   help="execute a plan that meets --tol-mm on the next finer model too, "
+                        "at its own step, and count it as met only if it meets the "
+                        "tolerance there: a refinement of 'converge --refine' (default "
+                        "track: the needle's path; none: no check)")
     p.add_argument("--json", metavar="OUT.json",
                    help="the chosen plan (strategy, exit_error_mm, grasp, needle and grasp "
                         "poses, every strategy tried); its insertion is stored beside it "
@@ -36,9 +41,13 @@ def _setup_plan_stitch(p: argparse.ArgumentParser) -> None:
 def cmd_plan_stitch(args: argparse.Namespace) -> int:
     """Plan the stitch (``plan_stitch``); exit 0 if the chosen plan meets --tol-mm, else 1."""
     from stitchsim.planning.plan_stitch import plan_stitch
+    from stitchsim.resolution import REFINEMENTS
     from stitchsim.results import check_writable, save_result, write_json
     from stitchsim.scenario import load_scenario
 
+    if args.check != "none" and args.check not in REFINEMENTS:
+        raise InputError(f"--check: must be none or one of {', '.join(REFINEMENTS)}, "
+                         f"got {args.check!r}")
     scenario = load_scenario(args.scenario)
     if args.json:
         check_writable(args.json)
@@ -52,7 +61,8 @@ def cmd_plan_stitch(args: argparse.Namespace) -> int:
 
     plan = plan_stitch(scenario, tol_mm=args.tol_mm, grasp=not args.no_grasp,
                        centre_insertions=args.max_insertions,
-                       grasp_insertions=args.max_insertions, log=log)
+                       grasp_insertions=args.max_insertions,
+                       check=None if args.check == "none" else args.check, log=log)
     print(f"{scenario.name}: strategies tried")
     for outcome in plan.tried:
         print(f"  {outcome.line()}")
@@ -63,6 +73,8 @@ def cmd_plan_stitch(args: argparse.Namespace) -> int:
         print(f"chosen: none (every strategy failed), {count}")
     else:
         print(f"chosen: {c.strategy}: exit error {c.exit_error_mm:.4f} mm"
+              + ("" if c.on_finer_mm is None
+                 else f" ({c.on_finer_mm:.4f} mm on the finer model)")
               + ("" if c.grasp_force_N is None else f", grasp force {c.grasp_force_N:.3f} N")
               + f", {count}")
     if load is not None:

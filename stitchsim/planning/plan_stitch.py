@@ -15,6 +15,13 @@ tolerance is chosen:
    smaller largest principal stretch), i.e. the plan that loads the tissue least. If
    none meets it, the optimiser corrects the best candidate's centre path and pull.
 
+A plan that meets the tolerance is then executed on the next finer model
+(``RESOLUTION_CHECK``: the needle's path refined, at the plan's own step) and counts as met
+only if it meets the tolerance there too: a plan must not depend on the resolution it was
+made at. Among the grasp candidates the least invasive one that holds on the finer model is
+chosen; if none holds, the least invasive at the scenario's resolution, and the plan says
+it is not met.
+
 Every outcome says what it does to the tissue (``TissueLoad``: peak displacement,
 largest principal stretch, smallest det F, peak needle and grasp forces).
 """
@@ -26,18 +33,22 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from stitchsim.errors import ConvergenceError, InsertionEnded, outcome_of
-from stitchsim.insertion import InsertionResult, simulate
+from stitchsim.errors import ConvergenceError, InputError, InsertionEnded, outcome_of
+from stitchsim.insertion import InsertionResult, execute, simulate
 from stitchsim.insertion.result import over_force_limit
 from stitchsim.planning.names import STITCH_TOL_MM as DEFAULT_TOL_MM  # exit-error tolerance, mm
 from stitchsim.planning.planners import OpenLoopPlanner
 from stitchsim.planning.stitch_optimiser import OptimisationResult, optimise_stitch
+from stitchsim.resolution import SAME_STEP, refined
 from stitchsim.scenario import DEFAULT_JAW_WIDTH_MM, GRASP_BITE_CLEARANCE_MM, GraspSpec, Scenario
 
 #: Gaps (mm) between the desired exit point and the jaws' near edge, candidates in order.
 GRASP_CLEARANCES_MM = (1.0, 3.0, 6.0)
 #: Two grasp forces closer than this (N) count as equal (the tissue load decides).
 FORCE_TIE_N = 0.05
+#: The refinement (``resolution.REFINEMENTS``) of the model a plan is checked on: the
+#: track zones, whose halving moves the paper scenarios' exits most (docs/convergence.md).
+RESOLUTION_CHECK = "track"
 
 Log = Callable[[str], None]
 
@@ -74,6 +85,18 @@ class Outcome:
     #: what ended the insertion (one of ``END_REASONS``; a failed strategy: the physical end
     #: or numerical failure that raised; "" where no insertion was run)
     end_reason: str = ""
+    #: the plan executed on the finer model (``check_on_finer``), mm; None: not executed
+    #: there (not checked, or the run failed: ``finer_note``)
+    on_finer_mm: float | None = None
+    #: whether it meets the tolerance on the finer model too; None: not checked
+    holds_on_finer: bool | None = None
+    #: why the check on the finer model has no exit error ("" if it has one or was not run)
+    finer_note: str = ""
+
+    @property
+    def acceptable(self) -> bool:
+        """It meets the tolerance, and on the finer model too where that was checked."""
+        return self.meets_tolerance and self.holds_on_finer is not False
 
     @property
     def end(self) -> str | None:
@@ -90,7 +113,8 @@ class Outcome:
             "insertions": self.insertions, "meets_tolerance": self.meets_tolerance,
             "grasp_position_mm": None if self.grasp is None else self.grasp.position_mm,
             "grasp_force_N": self.grasp_force_N, "note": self.note,
-            "end_reason": self.end,
+            "end_reason": self.end, "on_finer_mm": self.on_finer_mm,
+            "holds_on_finer": self.holds_on_finer, "finer_note": self.finer_note,
             "tissue_load": None if self.result is None or self.result.tissue_load is None
             else self.result.tissue_load.to_dict()}
         if self.optimisation is not None:
@@ -105,6 +129,10 @@ class Outcome:
         if self.grasp_force_N is not None:
             text += f", grasp force {self.grasp_force_N:.3f} N"
         text += f", {self.insertions} insertion{'s' if self.insertions != 1 else ''}"
+        if self.on_finer_mm is not None:
+            text += f"; on the finer model {self.on_finer_mm:.4f} mm"
+        elif self.finer_note:
+            text += f"; on the finer model: {self.finer_note}"
         if self.note:
             text += f" ({self.note})"
         return text
@@ -128,11 +156,14 @@ class StitchPlan:
     tried: list[Outcome] = field(default_factory=list)
     #: why the search stopped short of the grasp strategies ("" if it did not)
     remark: str = ""
+    #: the refinement the plans were checked on (``RESOLUTION_CHECK``); None: not checked
+    check: str | None = None
 
     @property
     def met(self) -> bool:
-        """True if the chosen outcome meets the tolerance."""
-        return self.chosen.meets_tolerance
+        """True if the chosen outcome meets the tolerance (on the finer model too, where
+        checked)."""
+        return self.chosen.acceptable
 
     @property
     def insertions(self) -> int:
@@ -153,6 +184,12 @@ class StitchPlan:
             return f"{self.chosen.strategy} meets {self.tol_mm} mm"
         c = self.chosen
         remark = f"; {self.remark}" if self.remark else ""
+        if c.meets_tolerance:  # but not on the finer model
+            there = (f"{c.on_finer_mm:.4f} mm" if c.on_finer_mm is not None
+                     else f"failed: {c.finer_note}")
+            return (f"{c.strategy} meets {self.tol_mm} mm ({c.exit_error_mm:.4f} mm) at the "
+                    f"scenario's resolution but not on the finer model ({self.check} "
+                    f"refined): {there}; no strategy tried holds there{remark}")
         if c.exit_error_mm is None:
             return f"no strategy tried meets {self.tol_mm} mm; all failed ({c.note}){remark}"
         limit = over_force_limit(c.grasp, c.grasp_force_N)
@@ -179,6 +216,8 @@ class StitchPlan:
         return {"scenario": self.scenario.name, "scenario_file": self.scenario.source,
                 "strategy": c.strategy, "exit_error_mm": c.exit_error_mm,
                 "tol_mm": self.tol_mm, "met": self.met, "reason": self.reason,
+                "check": self.check, "on_finer_mm": c.on_finer_mm,
+                "holds_on_finer": c.holds_on_finer,
                 "insertions": self.insertions,
                 "centre_only_best_mm": self.centre_only_best_mm, "grasp": grasp,
                 "plan": r.path.to_dict(),
@@ -253,9 +292,9 @@ def _optimised(scenario: Scenario, base: Outcome, strategy: str, tol_mm: float,
 
 def plan_stitch(scenario: Scenario, *, tol_mm: float = DEFAULT_TOL_MM, grasp: bool = True,
                 centre_insertions: int = 20, grasp_insertions: int = 16,
-                log: Log | None = None) -> StitchPlan:
+                check: str | None = RESOLUTION_CHECK, log: Log | None = None) -> StitchPlan:
     """Try the strategies of the module docstring in order; the first that meets
-    ``tol_mm`` is chosen, else the best one.
+    ``tol_mm``, on the finer model too, is chosen, else the best one.
 
     Args:
         scenario: the stitch to plan. With its own ``[grasp]`` it is planned with that
@@ -264,34 +303,48 @@ def plan_stitch(scenario: Scenario, *, tol_mm: float = DEFAULT_TOL_MM, grasp: bo
         grasp: False: centre motion only, no second instrument.
         centre_insertions: the whole-stitch optimiser's budget of insertions.
         grasp_insertions: the budget per grasp candidate.
+        check: the refinement (``resolution.REFINEMENTS``) of the finer model a plan that
+            meets ``tol_mm`` is executed on (``check_on_finer``); None: no check.
         log: called with one line per strategy tried.
 
     Returns:
         The ``StitchPlan``: every outcome tried and the chosen one (``chosen``) with its
         needle and grasp poses per step. A strategy whose insertion does not converge or
         ends early is an outcome with no exit error, not an exception.
+
+    Raises:
+        InputError: ``check`` is not a refinement name.
     """
     say = log or (lambda _: None)
     tried: list[Outcome] = []
+    if check is not None:
+        refined(scenario, 0, check)  # an unknown name is refused before any work
 
     def done(chosen: Outcome) -> StitchPlan:
-        return StitchPlan(scenario, tol_mm, chosen, tried)
+        return StitchPlan(scenario, tol_mm, chosen, tried, check=check)
+
+    def checked(outcome: Outcome) -> Outcome:
+        """The outcome, executed on the finer model if it meets the tolerance here."""
+        if check is None or not outcome.meets_tolerance:
+            return outcome
+        say(f"  checking it on the finer model ({check} refined) ...")
+        return check_on_finer(scenario, outcome, tol_mm, check)
 
     centre_scenario = dataclasses.replace(scenario, grasp=None)
     if scenario.grasp is None or not grasp:
         say("centre only, aim rule ...")
-        aim = _aim(centre_scenario, "centre only, aim rule", tol_mm, None)
+        aim = checked(_aim(centre_scenario, "centre only, aim rule", tol_mm, None))
         tried.append(aim)
         say("  " + aim.line())
-        if aim.meets_tolerance:
+        if aim.acceptable:
             return done(aim)
         if aim.result is not None and centre_insertions > 0:
             say("centre only, whole-stitch optimiser ...")
-            opt = _optimised(centre_scenario, aim, "centre only, optimised", tol_mm,
-                             centre_insertions, False, log)
+            opt = checked(_optimised(centre_scenario, aim, "centre only, optimised", tol_mm,
+                                     centre_insertions, False, log))
             tried.append(opt)
             say("  " + opt.line())
-            if opt.meets_tolerance:
+            if opt.acceptable:
                 return done(opt)
         if not grasp:
             return done(best_outcome(tried))
@@ -301,7 +354,7 @@ def plan_stitch(scenario: Scenario, *, tol_mm: float = DEFAULT_TOL_MM, grasp: bo
                   f"{', '.join(f'{g:g}' for g in GRASP_CLEARANCES_MM)} mm beside the exit "
                   f"point (x = {scenario.desired_exit_mm[0]:.2f} mm) lie off the top edge")
         say(remark)
-        return StitchPlan(scenario, tol_mm, best_outcome(tried), tried, remark)
+        return StitchPlan(scenario, tol_mm, best_outcome(tried), tried, remark, check=check)
     grasped: list[Outcome] = []
     for spec in candidates:
         say(f"grasp at {spec.position_mm:.2f} mm, {_motion(spec)}, aim rule ...")
@@ -309,23 +362,64 @@ def plan_stitch(scenario: Scenario, *, tol_mm: float = DEFAULT_TOL_MM, grasp: bo
         tried.append(o)
         grasped.append(o)
         say("  " + o.line())
-    chosen = least_invasive(grasped)
-    if chosen is not None:
-        return done(chosen)
+    meeting = by_invasiveness(grasped)
+    for rank, o in enumerate(meeting):  # the least invasive first, until one holds there
+        c = checked(o)
+        meeting[rank] = tried[next(i for i, t in enumerate(tried) if t is o)] = c
+        say("  " + c.line())
+        if c.acceptable:
+            return done(c)
+    if meeting:  # each meets the tolerance here, none on the finer model
+        return done(meeting[0])
     start = best_outcome(grasped)
     if start.result is not None and grasp_insertions > 0:
         spec = start.grasp
         assert spec is not None
         say(f"grasp at {spec.position_mm:.2f} mm, whole-stitch optimiser (centre and pull)"
             " ...")
-        opt = _optimised(dataclasses.replace(scenario, grasp=spec), start,
-                         f"grasp at {spec.position_mm:.2f} mm, optimised centre and pull",
-                         tol_mm, grasp_insertions, True, log)
+        opt = checked(_optimised(dataclasses.replace(scenario, grasp=spec), start,
+                                 f"grasp at {spec.position_mm:.2f} mm, optimised centre and "
+                                 "pull", tol_mm, grasp_insertions, True, log))
         tried.append(opt)
         say("  " + opt.line())
-        if opt.meets_tolerance:
+        if opt.acceptable:
             return done(opt)
     return done(best_outcome(tried))
+
+
+def check_on_finer(scenario: Scenario, outcome: Outcome, tol_mm: float = DEFAULT_TOL_MM,
+                   refine: str = RESOLUTION_CHECK) -> Outcome:
+    """The outcome with its plan (needle and grasp poses per step) executed on the next
+    finer model: ``scenario`` (with the outcome's grasp) refined once by ``refine``, at the
+    plan's own insertion step (``resolution.SAME_STEP``).
+
+    Args:
+        scenario: the stitch the plan was made on.
+        outcome: an outcome with an insertion (``outcome.result``).
+        tol_mm: the exit error to reach on the finer model, mm.
+        refine: a ``resolution.REFINEMENTS`` name.
+
+    Returns:
+        A copy with ``on_finer_mm`` (the exit error there, mm), ``holds_on_finer`` and one
+        insertion more; where the finer run fails, ``finer_note`` says why and it does not
+        hold; where the finer model is not a valid scenario, it is not checked
+        (``holds_on_finer`` None, ``finer_note`` why).
+    """
+    assert outcome.result is not None
+    held = dataclasses.replace(scenario, grasp=outcome.grasp)
+    try:
+        finer = refined(held, 1, SAME_STEP.get(refine, refine))
+    except InputError as exc:
+        return dataclasses.replace(outcome, finer_note=f"not checked: {exc}")
+    try:
+        r = execute(outcome.result.path, finer, name=outcome.result.plan)
+    except (ConvergenceError, InsertionEnded) as exc:
+        return dataclasses.replace(outcome, insertions=outcome.insertions + 1,
+                                   holds_on_finer=False,
+                                   finer_note=str(exc).splitlines()[0])
+    return dataclasses.replace(outcome, insertions=outcome.insertions + 1,
+                               on_finer_mm=r.exit_error_mm,
+                               holds_on_finer=bool(r.exit_error_mm <= tol_mm))
 
 
 def grasp_outcome(scenario: Scenario, spec: GraspSpec, tol_mm: float = DEFAULT_TOL_MM
@@ -374,6 +468,25 @@ def least_invasive(outcomes: list[Outcome]) -> Outcome | None:
     least = min(o.grasp_force_N for o in meeting)
     ties = [o for o in meeting if o.grasp_force_N <= least + FORCE_TIE_N]
     return min(ties, key=lambda o: o.result.tissue_load.max_principal_stretch)
+
+
+def by_invasiveness(outcomes: list[Outcome]) -> list[Outcome]:
+    """The grasp outcomes that meet the tolerance within the force limit, the least
+    invasive first (``least_invasive`` applied to what is left, in turn).
+
+    Args:
+        outcomes: grasp outcomes (``grasp_outcome``).
+
+    Returns:
+        Those outcomes, ordered; empty if none meets the tolerance.
+    """
+    left = [o for o in outcomes if o.meets_tolerance]
+    ordered = []
+    while left:
+        chosen = least_invasive(left)
+        ordered.append(chosen)
+        left.remove(chosen)
+    return ordered
 
 
 def _motion(spec: GraspSpec) -> str:

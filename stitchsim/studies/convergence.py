@@ -36,6 +36,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from stitchsim.errors import ConvergenceError, InputError
+from stitchsim.resolution import REFINEMENTS, SAME_STEP, refined
 from stitchsim.scenario import Scenario, estimated_particle_count
 
 #: A figure converges when its change under halving is at most max(this, ...) mm ...
@@ -62,53 +63,6 @@ def resolution_tolerance_mm(exit_error_mm: float) -> float:
         The tolerance, mm.
     """
     return max(RESOLUTION_TOL_MM, RESOLUTION_TOL_FRACTION * abs(exit_error_mm))
-
-
-#: What a level halves (``refined``): the resolution's three lengths, or some of them.
-#: ``track``: the track zones (``scenario.track_zones``), the needle zone but for the
-#: entry's neighbourhood, which refined has no equilibrium (docs/convergence.md); ``path``:
-#: the track zones and the insertion step together.
-REFINEMENTS: dict[str, tuple[str, ...]] = {
-    "all": ("tissue.spacing_mm", "tissue.needle_spacing_mm", "tissue.track_spacing_mm",
-            "needle.step_rad"),
-    "spacings": ("tissue.spacing_mm", "tissue.needle_spacing_mm", "tissue.track_spacing_mm"),
-    "background": ("tissue.spacing_mm",),
-    "needle-zone": ("tissue.needle_spacing_mm", "tissue.track_spacing_mm"),
-    "track": ("tissue.track_spacing_mm",),
-    "path": ("tissue.track_spacing_mm", "needle.step_rad"),
-}
-#: The refinement a plan made at level 0 is executed on: the same one without the step
-#: (a plan's poses are per insertion step, so the finer model keeps the step).
-SAME_STEP = {"all": "spacings", "path": "track"}
-
-
-def refined(scenario: Scenario, level: int, refine: str = "all") -> Scenario:
-    """``scenario`` with the fields ``REFINEMENTS[refine]`` divided by 2^level (``all``:
-    the three particle spacings, background, needle zone and track zones, and the
-    insertion step); level 0 is the scenario.
-
-    Args:
-        scenario: level 0.
-        level: the number of halvings, >= 0.
-        refine: a ``REFINEMENTS`` name.
-
-    Returns:
-        The refined ``Scenario`` (``scenario`` itself at level 0).
-
-    Raises:
-        InputError: ``refine`` is not a ``REFINEMENTS`` name, or the refined scenario is
-            not valid (e.g. too many particles).
-    """
-    if refine not in REFINEMENTS:
-        raise InputError("convergence_study", "refine",
-                         f"must be one of {', '.join(REFINEMENTS)}, got {refine!r}")
-    if level == 0:
-        return scenario
-    values: dict[str, float] = {}
-    for dotted in REFINEMENTS[refine]:
-        section, name = dotted.split(".")
-        values[dotted] = getattr(getattr(scenario, section), name) * 2.0**-level
-    return scenario.with_values(**values)
 
 
 @dataclass(frozen=True)

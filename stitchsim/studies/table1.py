@@ -8,7 +8,11 @@ With a refinement (``table1(..., refine="background")``) every column is also co
 the next finer level (``convergence.refined``, level 1): its resolution error is the
 difference to that level, and where that exceeds ``resolution_tolerance_mm`` the column
 gets its range [min, max] over the two levels; the planned and counter-traction plans made
-at the scenario's resolution are also executed on the finer model (``*_on_finer_mm``)."""
+at the scenario's resolution are also executed on the finer model (``*_on_finer_mm``).
+
+The counter-traction plan is ``plan-stitch``'s: the least invasive grasp candidate that
+meets the tolerance, at the scenario's resolution and on the finer model of its check
+(``plan_stitch.RESOLUTION_CHECK``, whatever the table's refinement)."""
 
 from __future__ import annotations
 
@@ -21,17 +25,19 @@ from stitchsim.errors import ConvergenceError, outcome_of
 from stitchsim.insertion import InsertionResult
 from stitchsim.insertion.result import count_ends, over_force_limit
 from stitchsim.planning.plan_stitch import (
-    GRASP_CLEARANCES_MM,
+    RESOLUTION_CHECK,
     Outcome,
     best_outcome,
+    by_invasiveness,
+    check_on_finer,
     grasp_candidates,
     grasp_outcome,
-    least_invasive,
 )
 from stitchsim.planning.runner import run_plan
 from stitchsim.pool import map_ordered
+from stitchsim.resolution import SAME_STEP, refined
 from stitchsim.scenario import GraspSpec, Scenario, load_scenario
-from stitchsim.studies.convergence import SAME_STEP, refined, resolution_tolerance_mm
+from stitchsim.studies.convergence import resolution_tolerance_mm
 from stitchsim.studies.verdict import CentreVerdict
 
 #: Table 1 of Heydari Khabbaz & Patriciu (2011): (unplanned, planned) exit error, mm.
@@ -42,9 +48,6 @@ PAPER_TABLE1_MM = {
     "3x10": (4.35, 0.01),
 }
 SCENARIO_FILES = {key: f"block_{key}.toml" for key in PAPER_TABLE1_MM}
-#: The counter-traction candidates of Table 1: the two nearest of ``plan-stitch``'s (1, 3
-#: and 6 mm outside the exit), so that the main job stays within its time budget.
-TABLE1_GRASP_GAPS_MM = GRASP_CLEARANCES_MM[:2]
 
 
 @dataclass
@@ -200,7 +203,9 @@ class Job:
     """One Table 1 insertion: ``plan`` on ``scenario`` (with ``grasp``: a counter-traction
     candidate, ``grasp_outcome``), executed on ``true_tissue`` if given; ``column`` names
     what it fills ("none"/"open-loop"/"grasp" at the scenario's resolution, "finer:..." at
-    the next finer level, "on-finer:..." a plan executed on the finer model)."""
+    the next finer level, "on-finer:..." a plan executed on the finer model); with
+    ``candidate``, that counter-traction outcome's plan executed on the finer model of the
+    refinement ``check`` (``check_on_finer``)."""
 
     key: str
     scenario: Scenario
@@ -208,11 +213,15 @@ class Job:
     column: str
     grasp: GraspSpec | None = None
     true_tissue: Scenario | None = None
+    candidate: Outcome | None = None
+    check: str | None = None
 
 
 def _run_job(job: Job) -> tuple[InsertionResult | Outcome | None, str, str | None]:
     """One Table 1 insertion (a pool worker): (result, "", None) or (None, why it failed,
     what ended it); a counter-traction candidate gives its ``Outcome``."""
+    if job.candidate is not None:
+        return check_on_finer(job.scenario, job.candidate, refine=job.check), "", None
     if job.grasp is not None:
         return grasp_outcome(job.scenario, job.grasp), "", None
     try:
@@ -224,10 +233,13 @@ def _run_job(job: Job) -> tuple[InsertionResult | Outcome | None, str, str | Non
 def table1(scenarios: dict[str, Scenario], workers: int | None = None,
            progress: Callable[[int, int, str], None] | None = None,
            verdicts: dict[str, CentreVerdict] | None = None,
-           countertraction: bool = True, refine: str | None = None) -> list[Table1Row]:
+           countertraction: bool = True, refine: str | None = None,
+           check: str | None = RESOLUTION_CHECK) -> list[Table1Row]:
     """Table 1: unplanned and open-loop planned insertions of each object and, with
     counter-traction, each grasp candidate of ``plan_stitch.grasp_candidates``, the
-    longest runs first. A run that does not converge becomes a row with ``failure`` set
+    longest runs first; the candidates that meet the tolerance are then executed on the
+    finer model of ``check``, the least invasive first, until one holds there. A run
+    that does not converge becomes a row with ``failure`` set
     (and None for its error), not an exception.
 
     Args:
@@ -237,8 +249,11 @@ def table1(scenarios: dict[str, Scenario], workers: int | None = None,
         verdicts: the stored centre-only verdicts by object (``verdict.read_verdicts``).
         countertraction: also plan each object with forceps.
         refine: a ``convergence.REFINEMENTS`` name: also each column at the next finer
-            level and the plans executed on the finer model (module docstring); then a
-            second pass runs the chosen counter-traction plan there.
+            level and the plans executed on the finer model (module docstring); then the
+            chosen counter-traction plan is planned at the finer level too.
+        check: the refinement (``resolution.REFINEMENTS``) the counter-traction
+            candidates are checked on (``plan_stitch.check_on_finer``); None: no check,
+            the least invasive at the scenario's resolution.
 
     Returns:
         One ``Table1Row`` per object: exit errors (mm), ends, tissue loads, and with
@@ -260,7 +275,7 @@ def table1(scenarios: dict[str, Scenario], workers: int | None = None,
     if countertraction:
         jobs += [Job(key, scenario, "grasp", "grasp", grasp=spec)
                  for key, scenario in scenarios.items()
-                 for spec in grasp_candidates(scenario, gaps_mm=TABLE1_GRASP_GAPS_MM)]
+                 for spec in grasp_candidates(scenario)]
     jobs += [Job(key, finer[key], "none", "finer:unplanned") for key in finer]
     jobs += [Job(key, scenario, "none", "none") for key, scenario in scenarios.items()]
     results: dict[tuple[str, str], tuple[InsertionResult | None, str, str | None]] = {}
@@ -270,17 +285,33 @@ def table1(scenarios: dict[str, Scenario], workers: int | None = None,
             grasped[job.key].append(outcome[0])
         else:
             results[job.key, job.column] = outcome
-    chosen = {key: (least_invasive(grasped[key]) or best_outcome(grasped[key]))
-              if grasped[key] else None for key in scenarios}
+    ranked = {key: by_invasiveness(grasped[key]) for key in scenarios}
+    if check:  # the least invasive candidate that holds on the finer model is chosen
+        pending = {key: 0 for key in scenarios if ranked[key]}  # the rank to check next
+        while pending:
+            checks = [Job(key, scenarios[key], "grasp", "check", candidate=ranked[key][rank],
+                          check=check) for key, rank in pending.items()]
+            for job, (checked, _, _) in zip(checks, map_ordered(_run_job, checks, workers,
+                                                                progress), strict=True):
+                key, rank = job.key, pending.pop(job.key)
+                ranked[key][rank] = checked
+                if checked.acceptable:
+                    ranked[key].insert(0, ranked[key].pop(rank))
+                elif rank + 1 < len(ranked[key]):
+                    pending[key] = rank + 1
+    chosen = {key: ranked[key][0] if ranked[key] else
+              (best_outcome(grasped[key]) if grasped[key] else None) for key in scenarios}
+    # the check's finer model is the table's (at the plan's step): its runs are the plans'
+    checked_there = check is not None and refine is not None and (
+        SAME_STEP.get(check, check) == SAME_STEP.get(refine, refine))
     second: list[Job] = []
     for key, outcome in chosen.items():
         if key in finer and outcome is not None and outcome.exit_error_mm is not None:
-            held = dataclasses.replace(scenarios[key], grasp=outcome.grasp)
             held_finer = dataclasses.replace(finer[key], grasp=outcome.grasp)
-            held_same_step = dataclasses.replace(same_step[key], grasp=outcome.grasp)
-            second += [Job(key, held_finer, "open-loop", "finer:countertraction"),
-                       Job(key, held, "open-loop", "on-finer:countertraction",
-                           true_tissue=held_same_step)]
+            second.append(Job(key, held_finer, "open-loop", "finer:countertraction"))
+            if not checked_there:
+                second.append(Job(key, scenarios[key], "grasp", "on-finer:countertraction",
+                                  candidate=outcome, check=refine))
     if second:
         for job, outcome in zip(second, map_ordered(_run_job, second, workers, progress),
                                 strict=True):
@@ -293,17 +324,25 @@ def table1(scenarios: dict[str, Scenario], workers: int | None = None,
         failure = "; ".join(f for f in (fail_u, fail_p) if f)
         finer_mm: dict[str, float | None] = {}
         on_finer_mm: dict[str, float | None] = {}
+        whys = []
         if key in finer:
             for column in COLUMNS:
                 got = results.get((key, f"finer:{column}"))
                 finer_mm[column] = None if got is None or got[0] is None \
                     else got[0].exit_error_mm
-            for column in ("planned", "countertraction"):
-                got = results.get((key, f"on-finer:{column}"))
-                on_finer_mm[column] = None if got is None or got[0] is None \
-                    else got[0].exit_error_mm
-        finer_failure = "; ".join(why for (k, c), (_, why, _) in results.items()
-                                  if k == key and why and c.startswith(("finer:", "on-finer:")))
+            got = results.get((key, "on-finer:planned"))
+            on_finer_mm["planned"] = None if got is None or got[0] is None \
+                else got[0].exit_error_mm
+            c = chosen[key]
+            if not checked_there:
+                got = results.get((key, "on-finer:countertraction"))
+                c = None if got is None else got[0]
+            on_finer_mm["countertraction"] = None if c is None else c.on_finer_mm
+            if c is not None and c.on_finer_mm is None and c.finer_note:
+                whys.append(f"on-finer:countertraction: {c.finer_note}")
+        finer_failure = "; ".join([why for (k, col), (_, why, _) in results.items()
+                                   if k == key and why and col.startswith(("finer:", "on-finer:"))]
+                                  + whys)
         rows.append(Table1Row(key, u.exit_error_mm if u else None,
                               p.exit_error_mm if p else None, paper_u, paper_p, failure, u, p,
                               (verdicts or {}).get(key), chosen[key], finer_mm, on_finer_mm,

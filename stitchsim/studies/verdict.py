@@ -167,7 +167,8 @@ class CentreVerdict:
 
 def _verdict_job(job: tuple[str, Scenario, float]) -> CentreVerdict:
     key, scenario, tol = job
-    plan = plan_stitch(scenario, tol_mm=tol, grasp=False,
+    # at the scenario's resolution: Table 1 --refine gives the plans' resolution errors
+    plan = plan_stitch(scenario, tol_mm=tol, grasp=False, check=None,
                        centre_insertions=VERDICT_INSERTIONS)
     aim = plan.tried[0]
     opt = next((o for o in plan.tried if o.optimisation is not None), None)

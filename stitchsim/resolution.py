@@ -1,0 +1,60 @@
+"""What a finer model is: the scenario with some of its resolution's lengths halved.
+
+The resolution of a scenario is four lengths: the background particle spacing
+(``tissue.spacing_mm``), the needle zone's (``tissue.needle_spacing_mm``), the track zones'
+(``tissue.track_spacing_mm``, along the needle's path) and the insertion step
+(``needle.step_rad``, one track point per step). A refinement names the ones a level
+halves; ``stitchsim converge`` and ``table1 --refine`` measure the exit error's change
+under it, and ``plan-stitch`` executes its chosen plan on the next finer model.
+"""
+
+from __future__ import annotations
+
+from stitchsim.errors import InputError
+from stitchsim.scenario import Scenario
+
+#: What a level halves (``refined``): the resolution's lengths, all or some of them.
+#: ``track``: the track zones (``scenario.track_zones``), the needle zone but for the
+#: entry's neighbourhood, which refined has no equilibrium (docs/convergence.md); ``path``:
+#: the track zones and the insertion step together.
+REFINEMENTS: dict[str, tuple[str, ...]] = {
+    "all": ("tissue.spacing_mm", "tissue.needle_spacing_mm", "tissue.track_spacing_mm",
+            "needle.step_rad"),
+    "spacings": ("tissue.spacing_mm", "tissue.needle_spacing_mm", "tissue.track_spacing_mm"),
+    "background": ("tissue.spacing_mm",),
+    "needle-zone": ("tissue.needle_spacing_mm", "tissue.track_spacing_mm"),
+    "track": ("tissue.track_spacing_mm",),
+    "path": ("tissue.track_spacing_mm", "needle.step_rad"),
+}
+#: The refinement a plan made at level 0 is executed on: the same one without the step
+#: (a plan's poses are per insertion step, so the finer model keeps the step).
+SAME_STEP = {"all": "spacings", "path": "track"}
+
+
+def refined(scenario: Scenario, level: int, refine: str = "all") -> Scenario:
+    """``scenario`` with the fields ``REFINEMENTS[refine]`` divided by 2^level (``all``:
+    the three particle spacings, background, needle zone and track zones, and the
+    insertion step); level 0 is the scenario.
+
+    Args:
+        scenario: level 0.
+        level: the number of halvings, >= 0.
+        refine: a ``REFINEMENTS`` name.
+
+    Returns:
+        The refined ``Scenario`` (``scenario`` itself at level 0).
+
+    Raises:
+        InputError: ``refine`` is not a ``REFINEMENTS`` name, or the refined scenario is
+            not valid (e.g. too many particles).
+    """
+    if refine not in REFINEMENTS:
+        raise InputError("refined", "refine",
+                         f"must be one of {', '.join(REFINEMENTS)}, got {refine!r}")
+    if level == 0:
+        return scenario
+    values: dict[str, float] = {}
+    for dotted in REFINEMENTS[refine]:
+        section, name = dotted.split(".")
+        values[dotted] = getattr(getattr(scenario, section), name) * 2.0**-level
+    return scenario.with_values(**values)

@@ -128,7 +128,7 @@ def test_table1_takes_the_counter_traction_plan_plan_stitch_would(monkeypatch):
     assert row.countertraction.grasp.position_mm == positions[0] and checked == []
 
 
-@pytest.mark.slow  # 100 s
+@pytest.mark.slow  # 130 s
 def test_the_4x10_counter_traction_plan_holds_on_the_track_refined_model():
     """The plan the product gives for 4x10 (plan-stitch's and Table 1's: the least invasive
     grasp that holds), made at the default resolution and executed on the track zones

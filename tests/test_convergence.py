@@ -13,6 +13,7 @@ import stitchsim.cli as cli
 from stitchsim.errors import InputError
 from stitchsim.scenario import load_scenario
 from stitchsim.studies.convergence import (
+    NEEDLE_ZONE_FAILURE,
     ConvergenceLevel,
     check_levels,
     judge,
@@ -121,6 +122,17 @@ def test_a_failed_level_is_not_converged_and_gives_no_estimate(block):
     assert study.reason == "level 1 failed: material inverted near X=(34,100)"
     assert study.default_error_mm is None and study.range_mm is None
     assert study.verdict() == "not converged: level 1 failed: material inverted near X=(34,100)"
+
+
+def test_a_finer_needle_zone_failing_at_the_first_step_says_what_to_refine_instead(block):
+    why = "scenarios/block_10x10.toml: insertion step 1: load step 9: material inverted"
+    study = judge(block, "none", [level(0, 1.8886), level(1, None, None, why)],
+                  refine="needle-zone")
+    assert study.reason == f"level 1 failed: {why}; {NEEDLE_ZONE_FAILURE}"
+    assert "--refine track" in study.reason
+    later = judge(block, "none", [level(0, 1.8886), level(1, None, None, why.replace(
+        "step 1:", "step 7:"))])
+    assert NEEDLE_ZONE_FAILURE not in later.reason
 
 
 def test_refined_halves_exactly_the_named_lengths(block):

@@ -49,6 +49,11 @@ MIN_ORDER = 0.5
 GRAZING_DEPTH_FRACTION = 0.25
 #: Most refinement levels ``convergence_study`` runs (level 0 included).
 MAX_LEVELS = 5
+#: What a needle zone finer than the scenario's that fails at the first step means.
+NEEDLE_ZONE_FAILURE = ("a needle zone finer than the default has no equilibrium at the "
+                       "entry in this model (point-wise track constraints, SVK; "
+                       "docs/convergence.md): refine the track zones instead (--refine "
+                       "track)")
 
 Progress = Callable[[int, int, str], None]
 
@@ -364,8 +369,12 @@ def judge(scenario: Scenario, plan: str, runs: list[ConvergenceLevel],
                   refine=refine, warning=fold)
     if failed:
         first = failed[0]
+        reason = f"level {first.level} failed: {first.failure}"
+        if (first.needle_spacing_mm < runs[0].needle_spacing_mm
+                and "insertion step 1:" in first.failure):
+            reason += f"; {NEEDLE_ZONE_FAILURE}"
         return ConvergenceStudy(converged=False, estimate_mm=None, error_mm=None, order=None,
-                                reason=f"level {first.level} failed: {first.failure}", **common)
+                                reason=reason, **common)
     fit = richardson(values)
     last_change = abs(values[-1] - values[-2])
     converged = last_change <= resolution_tolerance_mm(values[-1])

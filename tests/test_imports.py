@@ -61,6 +61,7 @@ def test_render_help_imports_no_heavy_module():
     ["run", "scenarios/block_10x10.toml", "--plan", "fast"],
     ["feasibility", "scenarios/block_10x10.toml", "--noise-mm", "nan"],
     ["plan-stitch", "scenarios/block_10x10.toml", "--tol-mm", "-1"],
+    ["plan-stitch", "scenarios/block_10x10.toml", "--check", "finest"],
     ["frobnicate"],
 ])
 def test_a_bad_option_is_refused_without_heavy_modules(argv):

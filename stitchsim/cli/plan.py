@@ -40,14 +40,15 @@ def _setup_plan_stitch(p: argparse.ArgumentParser) -> None:
          _setup_plan_stitch)
 def cmd_plan_stitch(args: argparse.Namespace) -> int:
     """Plan the stitch (``plan_stitch``); exit 0 if the chosen plan meets --tol-mm, else 1."""
-    from stitchsim.planning.plan_stitch import plan_stitch
     from stitchsim.resolution import REFINEMENTS
-    from stitchsim.results import check_writable, save_result, write_json
-    from stitchsim.scenario import load_scenario
 
     if args.check != "none" and args.check not in REFINEMENTS:
         raise InputError(f"--check: must be none or one of {', '.join(REFINEMENTS)}, "
                          f"got {args.check!r}")
+    from stitchsim.planning.plan_stitch import plan_stitch
+    from stitchsim.results import check_writable, save_result, write_json
+    from stitchsim.scenario import load_scenario
+
     scenario = load_scenario(args.scenario)
     if args.json:
         check_writable(args.json)

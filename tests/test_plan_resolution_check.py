@@ -126,6 +126,17 @@ def test_table1_takes_the_counter_traction_plan_plan_stitch_would(monkeypatch):
     checked.clear()
     (row,) = table1({"3x10": scenario}, workers=1, check=None)
     assert row.countertraction.grasp.position_mm == positions[0] and checked == []
+    # a refinement other than the check's: the chosen plan is also run on the table's own
+    # finer model, and that is its on-finer figure
+    checked.clear()
+    (row,) = table1({"3x10": scenario}, workers=1, refine="background")
+    assert row.countertraction.grasp.position_mm == positions[1]
+    assert checked == [(positions[0], "track"), (positions[1], "track"),
+                       (positions[1], "background")]
+    assert row.on_finer_mm["countertraction"] == 0.01
+    checked.clear()
+    (row,) = table1({"3x10": scenario}, workers=1, refine="track")
+    assert checked == [(positions[0], "track"), (positions[1], "track")]
 
 
 @pytest.mark.slow  # 130 s

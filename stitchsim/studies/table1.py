@@ -309,7 +309,7 @@ def table1(scenarios: dict[str, Scenario], workers: int | None = None,
         if key in finer and outcome is not None and outcome.exit_error_mm is not None:
             held_finer = dataclasses.replace(finer[key], grasp=outcome.grasp)
             second.append(Job(key, held_finer, "open-loop", "finer:countertraction"))
-            if not checked_there:
+            if not (checked_there and outcome.holds_on_finer is not None):
                 second.append(Job(key, scenarios[key], "grasp", "on-finer:countertraction",
                                   candidate=outcome, check=refine))
     if second:
@@ -334,9 +334,9 @@ def table1(scenarios: dict[str, Scenario], workers: int | None = None,
             on_finer_mm["planned"] = None if got is None or got[0] is None \
                 else got[0].exit_error_mm
             c = chosen[key]
-            if not checked_there:
-                got = results.get((key, "on-finer:countertraction"))
-                c = None if got is None else got[0]
+            got = results.get((key, "on-finer:countertraction"))
+            if got is not None:  # run apart: not checked on this finer model
+                c = got[0]
             on_finer_mm["countertraction"] = None if c is None else c.on_finer_mm
             if c is not None and c.on_finer_mm is None and c.finer_note:
                 whys.append(f"on-finer:countertraction: {c.finer_note}")

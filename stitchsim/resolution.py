@@ -10,8 +10,12 @@ under it, and ``plan-stitch`` executes its chosen plan on the next finer model.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from stitchsim.errors import InputError
-from stitchsim.scenario import Scenario
+
+if TYPE_CHECKING:  # the command line reads REFINEMENTS without loading the model
+    from stitchsim.scenario import Scenario
 
 #: What a level halves (``refined``): the resolution's lengths, all or some of them.
 #: ``track``: the track zones (``scenario.track_zones``), the needle zone but for the
@@ -26,9 +30,36 @@ REFINEMENTS: dict[str, tuple[str, ...]] = {
     "track": ("tissue.track_spacing_mm",),
     "path": ("tissue.track_spacing_mm", "needle.step_rad"),
 }
-#: The refinement a plan made at level 0 is executed on: the same one without the step
-#: (a plan's poses are per insertion step, so the finer model keeps the step).
-SAME_STEP = {"all": "spacings", "path": "track"}
+#: The refinements that halve the step, and the same ones without it (``same_step``).
+_WITHOUT_STEP = {"all": "spacings", "path": "track"}
+
+
+def same_step(refine: str) -> str:
+    """The refinement a plan made at level 0 is executed on: ``refine`` without the
+    insertion step (a plan's poses are per insertion step, so the finer model keeps it).
+
+    Args:
+        refine: a ``REFINEMENTS`` name.
+
+    Returns:
+        A ``REFINEMENTS`` name (``refine`` itself where it keeps the step).
+    """
+    return _WITHOUT_STEP.get(refine, refine)
+
+
+def check_refinement(refine: str, source: str = "refined") -> None:
+    """Refuse a name that is not a refinement.
+
+    Args:
+        refine: the name given.
+        source: the function or option it was given to (the error's source).
+
+    Raises:
+        InputError: ``refine`` is not a ``REFINEMENTS`` name.
+    """
+    if refine not in REFINEMENTS:
+        raise InputError(source, "refine",
+                         f"must be one of {', '.join(REFINEMENTS)}, got {refine!r}")
 
 
 def refined(scenario: Scenario, level: int, refine: str = "all") -> Scenario:
@@ -48,9 +79,7 @@ def refined(scenario: Scenario, level: int, refine: str = "all") -> Scenario:
         InputError: ``refine`` is not a ``REFINEMENTS`` name, or the refined scenario is
             not valid (e.g. too many particles).
     """
-    if refine not in REFINEMENTS:
-        raise InputError("refined", "refine",
-                         f"must be one of {', '.join(REFINEMENTS)}, got {refine!r}")
+    check_refinement(refine)
     if level == 0:
         return scenario
     values: dict[str, float] = {}

@@ -15,6 +15,7 @@ from stitchsim.errors import InputError
 # ---------------------------------------------------------------- plan-stitch
 def _setup_plan_stitch(p: argparse.ArgumentParser) -> None:
     from stitchsim.planning.names import STITCH_TOL_MM as DEFAULT_TOL_MM
+    from stitchsim.resolution import REFINEMENTS
 
     p.add_argument("scenario", help="scenario TOML file (with [grasp]: that grasp only)")
     p.add_argument("--no-grasp", action="store_true",
@@ -24,7 +25,7 @@ def _setup_plan_stitch(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-insertions", type=int, default=20,
                    help="insertions the whole-stitch optimiser may use per strategy "
                         "(default 20; 0: aim rule only)")
-    p.add_argument("--check", default="track", metavar="REFINEMENT",
+    p.add_argument("--check", default="track", choices=(*REFINEMENTS, "none"),
                    help="execute a plan that meets --tol-mm on the next finer model too, "
                         "at its own step, and count it as met only if it meets the "
                         "tolerance there: a refinement of 'converge --refine' (default "
@@ -40,11 +41,6 @@ def _setup_plan_stitch(p: argparse.ArgumentParser) -> None:
          _setup_plan_stitch)
 def cmd_plan_stitch(args: argparse.Namespace) -> int:
     """Plan the stitch (``plan_stitch``); exit 0 if the chosen plan meets --tol-mm, else 1."""
-    from stitchsim.resolution import REFINEMENTS
-
-    if args.check != "none" and args.check not in REFINEMENTS:
-        raise InputError(f"--check: must be none or one of {', '.join(REFINEMENTS)}, "
-                         f"got {args.check!r}")
     from stitchsim.planning.plan_stitch import plan_stitch
     from stitchsim.results import check_writable, save_result, write_json
     from stitchsim.scenario import load_scenario

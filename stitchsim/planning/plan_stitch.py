@@ -39,7 +39,7 @@ from stitchsim.insertion.result import over_force_limit
 from stitchsim.planning.names import STITCH_TOL_MM as DEFAULT_TOL_MM  # exit-error tolerance, mm
 from stitchsim.planning.planners import OpenLoopPlanner
 from stitchsim.planning.stitch_optimiser import OptimisationResult, optimise_stitch
-from stitchsim.resolution import SAME_STEP, refined
+from stitchsim.resolution import check_refinement, refined, same_step
 from stitchsim.scenario import DEFAULT_JAW_WIDTH_MM, GRASP_BITE_CLEARANCE_MM, GraspSpec, Scenario
 
 #: Gaps (mm) between the desired exit point and the jaws' near edge, candidates in order.
@@ -318,7 +318,7 @@ def plan_stitch(scenario: Scenario, *, tol_mm: float = DEFAULT_TOL_MM, grasp: bo
     say = log or (lambda _: None)
     tried: list[Outcome] = []
     if check is not None:
-        refined(scenario, 0, check)  # an unknown name is refused before any work
+        check_refinement(check, "plan_stitch")  # before any work
 
     def done(chosen: Outcome) -> StitchPlan:
         return StitchPlan(scenario, tol_mm, chosen, tried, check=check)
@@ -391,7 +391,7 @@ def check_on_finer(scenario: Scenario, outcome: Outcome, tol_mm: float = DEFAULT
                    refine: str = RESOLUTION_CHECK) -> Outcome:
     """The outcome with its plan (needle and grasp poses per step) executed on the next
     finer model: ``scenario`` (with the outcome's grasp) refined once by ``refine``, at the
-    plan's own insertion step (``resolution.SAME_STEP``).
+    plan's own insertion step (``resolution.same_step``).
 
     Args:
         scenario: the stitch the plan was made on.
@@ -408,7 +408,7 @@ def check_on_finer(scenario: Scenario, outcome: Outcome, tol_mm: float = DEFAULT
     assert outcome.result is not None
     held = dataclasses.replace(scenario, grasp=outcome.grasp)
     try:
-        finer = refined(held, 1, SAME_STEP.get(refine, refine))
+        finer = refined(held, 1, same_step(refine))
     except InputError as exc:
         return dataclasses.replace(outcome, finer_note=f"not checked: {exc}")
     try:

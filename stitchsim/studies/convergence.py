@@ -36,7 +36,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from stitchsim.errors import ConvergenceError, InputError
-from stitchsim.resolution import REFINEMENTS, SAME_STEP, refined
+from stitchsim.resolution import REFINEMENTS, refined, same_step
 from stitchsim.scenario import Scenario, estimated_particle_count
 
 #: A figure converges when its change under halving is at most max(this, ...) mm ...
@@ -319,7 +319,7 @@ def convergence_study(scenario: Scenario, levels: int = 3, plan: str = "none",
     transfer = None
     if plan in ("open-loop", "iterative") and runs[0].failure is None:
         # the plan's poses are per insertion step: the finer model keeps the step
-        finer = refined(scenario, 1, SAME_STEP.get(refine, refine))
+        finer = refined(scenario, 1, same_step(refine))
         ft = finer.tissue
         label = (f"the level-0 plan executed on the model at spacing {ft.spacing_mm:g} / "
                  f"{ft.needle_spacing_mm:g} / {min(ft.track_spacing_mm, ft.needle_spacing_mm):g}"

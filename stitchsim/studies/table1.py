@@ -35,7 +35,7 @@ from stitchsim.planning.plan_stitch import (
 )
 from stitchsim.planning.runner import run_plan
 from stitchsim.pool import map_ordered
-from stitchsim.resolution import SAME_STEP, refined
+from stitchsim.resolution import refined, same_step
 from stitchsim.scenario import GraspSpec, Scenario, load_scenario
 from stitchsim.studies.convergence import resolution_tolerance_mm
 from stitchsim.studies.verdict import CentreVerdict
@@ -261,8 +261,8 @@ def table1(scenarios: dict[str, Scenario], workers: int | None = None,
     """
     finer = {key: refined(s, 1, refine) for key, s in scenarios.items()} if refine else {}
     # the model the level-0 plans are executed on: the finer one, at the plan's own step
-    same_step = ({key: refined(s, 1, SAME_STEP[refine]) for key, s in scenarios.items()}
-                 if refine in SAME_STEP else finer)
+    plan_model = ({key: refined(s, 1, same_step(refine)) for key, s in scenarios.items()}
+                  if refine and same_step(refine) != refine else finer)
     # the longest first, so that no worker idles at the end: the finer models' plans, the
     # open-loop plans, the grasp candidates, the unplanned runs
     jobs: list[Job] = []
@@ -270,7 +270,7 @@ def table1(scenarios: dict[str, Scenario], workers: int | None = None,
         if key in finer:
             jobs += [Job(key, finer[key], "open-loop", "finer:planned"),
                      Job(key, scenario, "open-loop", "on-finer:planned",
-                         true_tissue=same_step[key])]
+                         true_tissue=plan_model[key])]
     jobs += [Job(key, scenario, "open-loop", "open-loop") for key, scenario in scenarios.items()]
     if countertraction:
         jobs += [Job(key, scenario, "grasp", "grasp", grasp=spec)
@@ -303,7 +303,7 @@ def table1(scenarios: dict[str, Scenario], workers: int | None = None,
               (best_outcome(grasped[key]) if grasped[key] else None) for key in scenarios}
     # the check's finer model is the table's (at the plan's step): its runs are the plans'
     checked_there = check is not None and refine is not None and (
-        SAME_STEP.get(check, check) == SAME_STEP.get(refine, refine))
+        same_step(check) == same_step(refine))
     second: list[Job] = []
     for key, outcome in chosen.items():
         if key in finer and outcome is not None and outcome.exit_error_mm is not None:

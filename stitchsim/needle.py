@@ -36,6 +36,7 @@ it exactly into the multiplier update. ``TrackState`` holds the a_i as the colum
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -111,6 +112,25 @@ def friction_magnitudes(track: NDArray[np.float64], friction_per_mm: float) -> n
         forces[:-1] += half
         forces[1:] += half
     return forces
+
+
+#: A bump's quadrature points lie at most this fraction of the particle spacing apart
+#: (``bump_points_per_radius``); coarser, they act as point loads on the particles between.
+BUMP_QUADRATURE_SPACING = 0.6
+
+
+def bump_points_per_radius(radius_mm: float, spacing_mm: float) -> int:
+    """Grid points per radius for ``tip_load_points``: at least 4, and at most
+    ``BUMP_QUADRATURE_SPACING`` * ``spacing_mm`` apart.
+
+    Args:
+        radius_mm: the bump's radius, mm.
+        spacing_mm: the smallest particle spacing of the model, mm (> 0).
+
+    Returns:
+        The count (4 at the default needle zone, 0.625 mm, with a 1.5 mm bump).
+    """
+    return max(4, math.ceil(radius_mm / (BUMP_QUADRATURE_SPACING * spacing_mm) - 1e-9))
 
 
 def tip_load_points(tip: NDArray[np.float64], radius_mm: float, width: float, height: float,

@@ -48,6 +48,9 @@ Layout (defaults in brackets; ``width_mm`` and ``height_mm`` are required)::
                                          # (0: a point load, spread by the shape functions)
     breakthrough_mm = 0.25               # [0.25] the tip tears through to the surface when
                                          # less material than this is left above it
+    entry_hold_radius_mm = 0.0           # [0: the paper's material point] the needle holds
+                                         # the entry's mean displacement over this radius
+                                         # (the wire's size; needs linear_solver "krylov")
 
     [bite]
     centre_x_mm = 25.0                   # [25] needle centre on the top edge
@@ -199,6 +202,10 @@ class NeedleSpec:
             radius of the tip, mm (0: a point load, spread by the shape functions).
         breakthrough_mm: the tip tears through to the surface when less material than
             this is left above it, mm.
+        entry_hold_radius_mm: the entry's track constraint holds the displacement averaged
+            over a bump of this radius around the entry (cut to the body), mm; 0 holds the
+            entry's material point (the paper's). A point constraint's reaction is a point
+            load, whose 2D displacement has no limit under refinement.
     """
 
     #: a name from ``stitchsim.needles.NEEDLE_PRESETS``; it sets radius_mm, arc_rad and
@@ -214,6 +221,7 @@ class NeedleSpec:
     cutting_force_N: float = setting(PAPER_CUTTING_FORCE_N, ge=0, le=MAX_FORCE_N)
     cutting_radius_mm: float = setting(1.5, ge=0, le=MAX_NEEDLE_RADIUS_MM)
     breakthrough_mm: float = setting(0.25, ge=0, le=MAX_BLOCK_MM)
+    entry_hold_radius_mm: float = setting(0.0, ge=0, le=MAX_NEEDLE_RADIUS_MM)
 
 
 @dataclass(frozen=True)
@@ -423,6 +431,8 @@ def _physics(s: Scenario) -> dict[str, Any]:
     data = s.to_dict()
     if track_levels(s.tissue) == 0:  # no track zone: its spacing changes nothing
         data["tissue"].pop("track_spacing_mm", None)
+    if not s.needle.entry_hold_radius_mm:  # the paper's point hold: digests from before it
+        data["needle"].pop("entry_hold_radius_mm", None)
     return {k: data.get(k) for k in PHYSICS_SECTIONS}
 
 
@@ -644,6 +654,13 @@ def validate(s: Scenario, source: str) -> None:
     if n.breakthrough_mm > n.radius_mm / 4:
         raise InputError(source, "needle.breakthrough_mm", "must be at most a quarter of the "
                          f"needle radius, got {n.breakthrough_mm}")
+    if n.entry_hold_radius_mm > n.radius_mm / 4:
+        raise InputError(source, "needle.entry_hold_radius_mm", "must be at most a quarter "
+                         f"of the needle radius, got {n.entry_hold_radius_mm}")
+    if n.entry_hold_radius_mm > 0 and s.solver.linear_solver != "krylov":
+        raise InputError(source, "needle.entry_hold_radius_mm", "needs solver.linear_solver "
+                         "= \"krylov\" (the direct path's tangent has the stiffness's "
+                         "pattern, narrower than an averaged entry's)")
     if n.cutting_radius_mm > n.radius_mm / 2:
         raise InputError(source, "needle.cutting_radius_mm", "must be at most half the "
                          f"needle radius, got {n.cutting_radius_mm}")

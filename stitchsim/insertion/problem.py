@@ -29,7 +29,7 @@ import scipy.sparse as sp
 
 from stitchsim.errors import InputError
 from stitchsim.insertion.state import InsertionState, TipLoad, Track
-from stitchsim.needle import TrackState, tip_load_points, track_state
+from stitchsim.needle import TrackState, bump_points_per_radius, tip_load_points, track_state
 from stitchsim.rkpm.discretization import Discretization
 from stitchsim.rkpm.linalg import SparseSolver
 from stitchsim.rkpm.model import (
@@ -202,6 +202,8 @@ class NeedleTissue:
             mm.
         theta0: the needle angle at step 0, rad (0 clockwise, pi counter-clockwise).
         entry: (2,) float, the entry point (reference), mm.
+        smallest_spacing: the model's smallest particle spacing, mm (the bumps' quadrature:
+            ``bump_points_per_radius``).
 
     Raises:
         InputError: the scenario's ``solver.backend`` is not available on this machine.
@@ -239,17 +241,24 @@ class NeedleTissue:
         self.centre0 = np.array([scenario.bite.centre_x_mm, t.height_mm])
         self.theta0 = 0.0 if self.turn < 0 else math.pi
         self.entry = np.array(scenario.entry_point_mm)
+        self.smallest_spacing = float(self.model.particle_spacing.min())
         self.tangent_product = self.timer.wrap("matvec", self.disc.tangent_product)
         self.timer.totals["setup"] += time.perf_counter() - started
 
     def initial_state(self) -> InsertionState:
-        """Step 0: the undeformed tissue, the entry point as the only track point.
+        """Step 0: the undeformed tissue, the entry point as the only track point (its
+        material point, or its mean over ``needle.entry_hold_radius_mm``).
 
         Returns:
             The ``InsertionState`` of step 0 (zero coefficients, needle at ``centre0`` and
             ``theta0``).
         """
-        track = Track.empty(self.disc).with_point(self.disc, self.entry)
+        hold = self.scenario.needle.entry_hold_radius_mm
+        t = self.scenario.tissue
+        average = None if hold <= 0 else tip_load_points(
+            self.entry, hold, t.width_mm, t.height_mm,
+            per_radius=bump_points_per_radius(hold, self.smallest_spacing))
+        track = Track.empty(self.disc).with_point(self.disc, self.entry, average)
         zero = np.zeros((self.disc.n_free, 2))
         return InsertionState(track=track, d_free=zero, multipliers=np.zeros(1),
                               centre=self.centre0.copy(), forces=np.zeros(1), tip_loads=(),
@@ -273,7 +282,7 @@ class NeedleTissue:
 
     def tip_load(self, tip: np.ndarray, index: int) -> TipLoad:
         """The cutting force at track point ``index`` (the tip ``tip``), spread over
-        ``needle.cutting_radius_mm`` of material.
+        ``needle.cutting_radius_mm`` of material (quadrature: ``bump_points_per_radius``).
 
         Args:
             tip: (2,) float, the tip's reference point, mm.
@@ -283,8 +292,10 @@ class NeedleTissue:
             The ``TipLoad`` of magnitude ``cutting`` (N per mm thickness).
         """
         t = self.scenario.tissue
-        pts, weights = tip_load_points(tip, self.scenario.needle.cutting_radius_mm, t.width_mm,
-                                       t.height_mm)
+        radius = self.scenario.needle.cutting_radius_mm
+        pts, weights = tip_load_points(tip, radius, t.width_mm, t.height_mm,
+                                       per_radius=bump_points_per_radius(
+                                           radius, self.smallest_spacing))
         spread_full = self.disc.shape.evaluate(pts).values.T @ weights
         spread = self.disc.reduce(np.column_stack([spread_full, spread_full]))[:, 0]
         return TipLoad(spread, spread_full, index, self.cutting)

@@ -77,25 +77,42 @@ class Track:
     def __len__(self) -> int:
         return len(self.points)
 
-    def with_point(self, disc: Discretization, point: np.ndarray) -> Track:
+    def with_point(self, disc: Discretization, point: np.ndarray,
+                   average: tuple[np.ndarray, np.ndarray] | None = None) -> Track:
         """The track with ``point`` added as its new tip.
 
         Args:
             disc: the discretisation.
             point: (2,) float, the new tip's reference point, mm.
+            average: None: the point's own shape-function row (the material point);
+                (points (p, 2) mm, weights (p,) summing to 1): the weighted mean of their
+                rows, so the constraint holds the mean displacement there. Its curvature
+                entries outside the stiffness's pattern are left out of ``add_curvature``
+                (the assembled tangent, a preconditioner on the Krylov path) and kept in
+                ``dof_columns`` (the exact product).
 
         Returns:
             A new ``Track`` (this one is unchanged).
         """
-        row = disc.reduce_rows(disc.shape.evaluate(point[None, :]).values)
+        if average is None:
+            row = disc.reduce_rows(disc.shape.evaluate(point[None, :]).values)
+        else:
+            points, weights = average
+            rows = disc.reduce_rows(disc.shape.evaluate(points).values)
+            row = sp.csr_matrix(sp.csr_matrix(weights[None, :]) @ rows)
+            row.sum_duplicates()
         dofs = (2 * row.indices[:, None] + np.arange(2)).ravel()
         p, q = np.meshgrid(dofs, dofs, indexing="ij")
+        p, q = p.ravel(), q.ravel()
+        if average is not None:
+            inside = disc.in_pattern(p, q)
+            p, q = p[inside], q[inside]
         i = len(self.points)
         return Track(np.vstack([self.points, point]), sp.vstack([self.rows, row]).tocsr(),
-                     np.concatenate([self.pair_pos, disc.locate(p.ravel(), q.ravel())]),
+                     np.concatenate([self.pair_pos, disc.locate(p, q)]),
                      np.concatenate([self.pair_i, np.full(p.size, i)]),
-                     np.concatenate([self.pair_p, p.ravel()]),
-                     np.concatenate([self.pair_q, q.ravel()]))
+                     np.concatenate([self.pair_p, p]),
+                     np.concatenate([self.pair_q, q]))
 
     @cached_property
     def coo(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

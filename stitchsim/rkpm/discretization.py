@@ -451,6 +451,21 @@ class Discretization:
             r2, c2 = np.meshgrid(nc_dof, nc_dof, indexing="ij")
             self._idx_z = locate(r2.ravel(), c2.ravel())
 
+    def in_pattern(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """Which dof entries (rows, cols) lie in the reduced stiffness's sparsity pattern.
+
+        Args:
+            rows: (m,) int, reduced dof rows (2 p + a).
+            cols: (m,) int, reduced dof columns.
+
+        Returns:
+            (m,) bool.
+        """
+        n_dof = 2 * self.n_free
+        keys = np.asarray(rows, dtype=np.int64) * n_dof + np.asarray(cols, dtype=np.int64)
+        pos = np.minimum(np.searchsorted(self._key_pattern, keys), len(self._key_pattern) - 1)
+        return self._key_pattern[pos] == keys
+
     def locate(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         """Positions in the reduced stiffness's data array of dof entries (rows, cols).
 

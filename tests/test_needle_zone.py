@@ -1,0 +1,120 @@
+"""The needle zone under refinement: the bumps' quadrature resolves the particle spacing, the
+track refinement of the default is within the tolerance, the entry held over the wire's
+size holds the mean displacement there on the needle, and Saint Venant-Kirchhoff's loss of
+ellipticity in compression (why the paper's material has no equilibrium at a finer zone)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from stitchsim.errors import InputError
+from stitchsim.needle import BUMP_QUADRATURE_SPACING, bump_points_per_radius, tip_load_points
+from stitchsim.scenario import load_scenario, physics_digest
+
+
+@pytest.mark.parametrize("spacing, expected", [(0.625, 4), (0.3125, 8), (0.15625, 16),
+                                               (2.5, 4)])
+def test_the_cutting_bump_quadrature_is_finer_than_the_particles(spacing, expected):
+    per_radius = bump_points_per_radius(1.5, spacing)
+    assert per_radius == expected
+    assert 1.5 / per_radius <= BUMP_QUADRATURE_SPACING * spacing + 1e-12
+    points, weights = tip_load_points(np.array([25.0, 5.0]), 1.5, 50.0, 10.0, per_radius)
+    assert weights.sum() == pytest.approx(1.0)
+    # the bump is symmetric about the tip away from the boundary: its centroid is the tip
+    assert weights @ points == pytest.approx([25.0, 5.0], abs=1e-12)
+
+
+def test_the_default_track_resolution_error_of_10x10_is_within_the_tolerance():
+    """The track zones halved move the 10x10 exit by under max(0.05 mm, 2 %); with the
+    cutting bump on 4 points per radius at every level it moved by 0.0507 mm."""
+    from stitchsim.resolution import refined
+    from stitchsim.studies.convergence import convergence_study, resolution_tolerance_mm
+
+    scenario = load_scenario("scenarios/block_10x10.toml")
+    assert refined(scenario, 1, "track").tissue.track_spacing_mm == 0.3125
+    study = convergence_study(scenario, 2, refine="track")
+    coarse, fine = (lv.exit_error_mm for lv in study.levels)
+    assert coarse == pytest.approx(1.8886, abs=5e-5)  # the default model is unchanged
+    assert abs(coarse - fine) <= resolution_tolerance_mm(fine), (coarse, fine)
+
+
+def test_the_default_model_keeps_its_physics_digest():
+    """The entry hold's default (the paper's point) leaves the digest, so the stored
+    centre-only verdict is still the one for today's scenarios."""
+    with open("docs/centre_only_verdict.json") as f:
+        stored = {o["object"]: o["key"]["scenario_sha256"] for o in json.load(f)["objects"]}
+    for name, digest in stored.items():
+        scenario = load_scenario(f"scenarios/block_{name}.toml")
+        assert physics_digest(scenario) == digest
+        held = scenario.with_values(**{"needle.entry_hold_radius_mm": 0.66})
+        assert physics_digest(held) != digest
+
+
+def test_the_entry_hold_is_checked_at_the_edge():
+    scenario = load_scenario("scenarios/block_10x10.toml")
+    with pytest.raises(InputError, match="entry_hold_radius_mm.*krylov"):
+        scenario.with_values(**{"needle.entry_hold_radius_mm": 0.66,
+                                "solver.linear_solver": "direct"})
+    with pytest.raises(InputError, match="entry_hold_radius_mm.*quarter"):
+        scenario.with_values(**{"needle.entry_hold_radius_mm": 3.0})
+
+
+def test_the_held_entry_keeps_its_mean_displacement_on_the_needle():
+    """After the first step the entry's mean position over the bump, evaluated from the
+    displacement field itself, lies on the needle's circle; the entry's own material point
+    need not."""
+    from stitchsim.insertion.problem import NeedleTissue
+    from stitchsim.insertion.stepwise import CommandedPose, StepwiseInsertion
+
+    scenario = load_scenario("scenarios/block_10x10.toml").with_values(
+        **{"tissue.material": "neo-hookean", "needle.entry_hold_radius_mm": 0.66})
+    tissue = NeedleTissue(scenario)
+    step = StepwiseInsertion(tissue, CommandedPose(tissue.centre0)).advance()
+    u = tissue.displacement_function(step.d_free)
+    t = scenario.tissue
+    points, weights = tip_load_points(tissue.entry, 0.66, t.width_mm, t.height_mm,
+                                      bump_points_per_radius(0.66, tissue.smallest_spacing))
+    assert np.all(points[:, 1] <= t.height_mm)  # cut to the body
+    mean = tissue.entry + weights @ u(points)
+    assert np.linalg.norm(mean - step.centre) - tissue.radius == pytest.approx(0, abs=1e-8)
+    own = tissue.entry + u(tissue.entry)[0]
+    assert abs(np.linalg.norm(own - step.centre) - tissue.radius) > 1e-4
+
+
+def _acoustic_min(material, stretch: float) -> float:
+    """min over unit n of the smallest eigenvalue of Q_ik(n) = A_iJkL n_J n_L, MPa, at a
+    uniaxial plane-strain stretch."""
+    grad_u = np.array([[[stretch - 1.0, 0.0], [0.0, 0.0]]])
+    F, S, _ = material.stress(grad_u)
+    A = material.tangent(F, S)[0]
+    angles = np.linspace(0.0, math.pi, 721)
+    n = np.column_stack([np.cos(angles), np.sin(angles)])
+    Q = np.einsum("iJkL,aJ,aL->aik", A, n, n)
+    return float(np.linalg.eigvalsh(Q)[:, 0].min())
+
+
+def test_svk_loses_ellipticity_in_compression_and_neo_hookean_does_not():
+    """Along the stretch the acoustic tensor of SVK is (lam + 2 mu) (3 l^2 - 1) / 2; over
+    all directions it turns negative already below l of about 0.69 with the paper's moduli.
+    Neo-Hookean stays elliptic. The finer needle zone resolves compressions beyond that
+    beside the entry, where SVK then has no equilibrium (bench/needle_zone.py --step1)."""
+    from stitchsim.rkpm.material import NeoHookean, SaintVenantKirchhoff
+
+    lam, mu = 0.189151, 0.147688
+    svk, neo = SaintVenantKirchhoff(lam, mu), NeoHookean(lam, mu)
+    assert _acoustic_min(svk, 1.0) == pytest.approx(mu)  # shear waves at rest
+    grad_u = np.array([[[0.6 - 1.0, 0.0], [0.0, 0.0]]])
+    F, S, _ = svk.stress(grad_u)
+    along = np.einsum("iJkL,J,L->ik", svk.tangent(F, S)[0], [1.0, 0.0], [1.0, 0.0])
+    assert along[0, 0] == pytest.approx((lam + 2 * mu) * (3 * 0.36 - 1) / 2)
+    lo, hi = 0.3, 1.0
+    for _ in range(50):  # the stretch where SVK stops being elliptic
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if _acoustic_min(svk, mid) < 0 else (lo, mid)
+    assert 0.65 < hi < 0.72
+    assert _acoustic_min(svk, hi + 1e-3) > 0 > _acoustic_min(svk, hi - 1e-3)
+    assert all(_acoustic_min(neo, stretch) > 0 for stretch in (0.2, 0.4, 0.6, 0.69, 0.8))

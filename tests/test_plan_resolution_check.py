@@ -156,3 +156,40 @@ def test_the_4x10_counter_traction_plan_holds_on_the_track_refined_model():
     nearest = next(o for o in plan.tried if o.grasp is not None)
     assert nearest.meets_tolerance
     assert check_on_finer(scenario, nearest).on_finer_mm > 0.05
+
+
+def test_a_centre_plan_that_misses_on_the_finer_model_is_made_again_there(monkeypatch):
+    """The aim rule meets the tolerance at the scenario's resolution but not on the finer
+    model: it is made again on the finer model, executed on the model finer again, and
+    taken where it holds there; the optimiser (which works at the scenario's resolution)
+    and the grasp candidates are not run."""
+    scenario = load_scenario(SCENARIO)
+    track = [refined(scenario, k, "track").tissue.track_spacing_mm for k in (0, 1, 2)]
+    made = {track[0]: 0.003, track[1]: 0.004}  # the aim rule's exit error per model
+    executed_on = {track[1]: 0.07, track[2]: 0.02}  # a plan executed on the finer models
+    calls: list[tuple[str, float]] = []
+
+    def simulate(s, planner=None, **kwargs):
+        assert s.grasp is None, "no grasp candidate is needed"
+        calls.append(("plan", s.tissue.track_spacing_mm))
+        return _insertion(made[s.tissue.track_spacing_mm], 0.0, "centre")
+
+    def execute(path, s, name="path", **kwargs):
+        calls.append(("execute", s.tissue.track_spacing_mm))
+        return _insertion(executed_on[s.tissue.track_spacing_mm], 0.0, "centre")
+
+    monkeypatch.setattr(plan_stitch_module, "simulate", simulate)
+    monkeypatch.setattr(plan_stitch_module, "execute", execute)
+    plan = plan_stitch(scenario)
+    assert calls == [("plan", track[0]), ("execute", track[1]), ("plan", track[1]),
+                     ("execute", track[2])]
+    assert plan.met and plan.chosen.grasp is None
+    assert plan.chosen.strategy == "centre only, aim rule on the finer model (track refined)"
+    assert plan.chosen.exit_error_mm == 0.004 and plan.chosen.on_finer_mm == 0.02
+    assert [o.holds_on_finer for o in plan.tried] == [False, True]
+    assert plan.insertions == 4
+
+    executed_on[track[2]] = 0.06  # the plan made on the finer model misses once more
+    calls.clear()
+    with pytest.raises(AssertionError, match="no grasp candidate"):
+        plan_stitch(scenario)  # so the counter-traction candidates come next

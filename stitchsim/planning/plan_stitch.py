@@ -18,9 +18,10 @@ tolerance is chosen:
 A plan that meets the tolerance is then executed on the next finer model
 (``RESOLUTION_CHECK``: the needle's path refined, at the plan's own step) and counts as met
 only if it meets the tolerance there too: a plan must not depend on the resolution it was
-made at. Among the grasp candidates the least invasive one that holds on the finer model is
-chosen; if none holds, the least invasive at the scenario's resolution, and the plan says
-it is not met.
+made at. A centre-only aim plan that meets it here but not there is made again on the finer
+model and executed on the model finer again (its resolution chosen by its error). Among the
+grasp candidates the least invasive one that holds on the finer model is chosen; if none
+holds, the least invasive at the scenario's resolution, and the plan says it is not met.
 
 Every outcome says what it does to the tissue (``TissueLoad``: peak displacement,
 largest principal stretch, smallest det F, peak needle and grasp forces).
@@ -268,6 +269,24 @@ def _aim(scenario: Scenario, strategy: str, tol_mm: float, grasp: GraspSpec | No
 
 
 
+def _aim_on_finer(scenario: Scenario, tol_mm: float, check: str, say: Log
+                  ) -> Outcome | None:
+    """The aim rule on ``scenario`` refined once by ``check``, executed on it refined twice
+    where it meets ``tol_mm``; None where that model is not a valid scenario."""
+    try:
+        fine = refined(scenario, 1, same_step(check))
+    except InputError as exc:
+        say(f"  no finer model to plan on: {exc}")
+        return None
+    say(f"centre only, aim rule on the finer model ({check} refined) ...")
+    outcome = _aim(fine, f"centre only, aim rule on the finer model ({check} refined)",
+                   tol_mm, None)
+    if not outcome.meets_tolerance:
+        return outcome
+    say(f"  checking it on the model finer again ({check} refined twice) ...")
+    return check_on_finer(fine, outcome, tol_mm, check)
+
+
 def _optimised(scenario: Scenario, base: Outcome, strategy: str, tol_mm: float,
                max_insertions: int, pull: bool, log: Log | None) -> Outcome:
     assert base.result is not None
@@ -338,7 +357,17 @@ def plan_stitch(scenario: Scenario, *, tol_mm: float = DEFAULT_TOL_MM, grasp: bo
         say("  " + aim.line())
         if aim.acceptable:
             return done(aim)
-        if aim.result is not None and centre_insertions > 0:
+        if aim.meets_tolerance and aim.holds_on_finer is False:
+            # the plan is as good as the model it was made on: make it on the finer one
+            assert check is not None
+            aim_fine = _aim_on_finer(centre_scenario, tol_mm, check, say)
+            if aim_fine is not None:
+                tried.append(aim_fine)
+                say("  " + aim_fine.line())
+                if aim_fine.acceptable:
+                    return done(aim_fine)
+        elif aim.result is not None and centre_insertions > 0:
+            # (an aim plan that meets the tolerance here leaves the optimiser nothing to do)
             say("centre only, whole-stitch optimiser ...")
             opt = checked(_optimised(centre_scenario, aim, "centre only, optimised", tol_mm,
                                      centre_insertions, False, log))

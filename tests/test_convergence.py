@@ -236,7 +236,9 @@ def test_the_exit_converges_under_track_refinement():
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="not solved: with the needle zone at 0.3125 mm the "
-                   "first insertion step finds no equilibrium (SVK inverted next to the entry)")
+                   "first insertion step finds no equilibrium: SVK, the paper's material, "
+                   "loses ellipticity beside the entry (docs/convergence.md); neo-Hookean "
+                   "solves it (tests/test_needle_zone.py)")
 def test_the_needle_zone_halved_is_solvable():
     from stitchsim.insertion import simulate
 

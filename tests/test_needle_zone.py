@@ -118,3 +118,24 @@ def test_svk_loses_ellipticity_in_compression_and_neo_hookean_does_not():
     assert 0.65 < hi < 0.72
     assert _acoustic_min(svk, hi + 1e-3) > 0 > _acoustic_min(svk, hi - 1e-3)
     assert all(_acoustic_min(neo, stretch) > 0 for stretch in (0.2, 0.4, 0.6, 0.69, 0.8))
+
+
+class _Enough(Exception):
+    pass
+
+
+@pytest.mark.parametrize("name", ["10x10", "3x10"])
+def test_the_needle_zone_halved_is_solvable_with_neo_hookean(name):
+    """What the strict xfail of the paper's SVK (``test_convergence``) lacks: the same
+    halved needle zone, neo-Hookean with the same moduli, gets through its first steps."""
+    from stitchsim.insertion import simulate
+
+    fine_zone = load_scenario(f"scenarios/block_{name}.toml").with_values(
+        **{"tissue.needle_spacing_mm": 0.3125, "tissue.material": "neo-hookean"})
+
+    def progress(done, total, message):
+        if done >= 3:
+            raise _Enough
+
+    with pytest.raises(_Enough):
+        simulate(fine_zone, progress=progress)

@@ -51,9 +51,10 @@ GRAZING_DEPTH_FRACTION = 0.25
 MAX_LEVELS = 5
 #: What a needle zone finer than the scenario's that fails at the first step means.
 NEEDLE_ZONE_FAILURE = ("a needle zone finer than the default has no equilibrium at the "
-                       "entry in this model (point-wise track constraints, SVK; "
-                       "docs/convergence.md): refine the track zones instead (--refine "
-                       "track)")
+                       "entry with SVK, which loses ellipticity under the compression the "
+                       "finer zone resolves beside the entry (tissue.material = "
+                       "\"neo-hookean\" solves there; docs/convergence.md): refine the track "
+                       "zones instead (--refine track)")
 
 Progress = Callable[[int, int, str], None]
 

@@ -100,3 +100,17 @@ def test_a_pose_step_whose_first_trial_fails_raises_the_failure_not_a_type_error
     monkeypatch.setattr(loop_module, "find_new_tip", failing)
     with pytest.raises(ConvergenceError, match="injected"):
         execute(path, scenario)
+
+
+@pytest.mark.parametrize("after", [2, 3])
+def test_a_failure_next_to_the_entry_is_raised_not_an_exit_at_the_entry(monkeypatch, after):
+    """A step that fails while the needle has not yet been deeper than the tear zone (the
+    entry's wound) raises: it used to end the insertion, with the entry as its "exit"
+    (2R = 17.76 mm off; the 3x10 object at half the step and track spacing did that)."""
+    _fail_near_surface(monkeypatch, 1.0, after=after)
+    from stitchsim.resolution import refined
+
+    half_step = refined(load_scenario("scenarios/block_3x10.toml"), 1, "path")
+    assert half_step.needle.step_rad == 0.04
+    with pytest.raises(ConvergenceError, match="injected"):
+        simulate(half_step)

@@ -12,9 +12,11 @@ Each cut step n = 1, 2, ...:
 
 The cut steps end when the next tip point would lie within ``needle.breakthrough_mm`` of
 the top edge. A step that fails with its tip that close to the surface (within
-``TEAR_DEPTH_FACTOR`` breakthrough depths) ends the cut steps: the result's ``end_reason``
-says "tear" where less than ``needle.breakthrough_mm`` of (deformed) material is left over
-the tip, else "numerical_failure" (the message kept); farther down the failure is raised.
+``TEAR_DEPTH_FACTOR`` breakthrough depths), after the track has been deeper than that, ends
+the cut steps: the result's ``end_reason`` says "tear" where less than
+``needle.breakthrough_mm`` of (deformed) material is left over the tip, else
+"numerical_failure" (the message kept). Otherwise, deeper or still next to the entry, the
+failure is raised.
 Then the tip creeps on in sub-steps (each replacing the last step) until it meets the
 surface, and the exit point is solved exactly as the crossing of the needle circle with the
 deformed top surface and held on the arc in a last equilibrium without the cutting force.
@@ -549,10 +551,12 @@ class InsertionLoop:
                 if target is not None:
                     tip = self.trial_tip
                 # near the surface the insertion ends here: a tear where the layer over the
-                # tip is thinner than the breakthrough depth, else a numerical failure (not at
-                # the entry, where the layer over the first tip points is the wound itself)
-                if n == 1 or tip is None or H - tip[1] > TEAR_DEPTH_FACTOR * max(
-                        sc.needle.breakthrough_mm, 0.05):
+                # tip is thinner than the breakthrough depth, else a numerical failure; not
+                # while the needle has not yet been deeper than that (the entry's wound: the
+                # tip has not come back up to the surface, and no exit lies there)
+                shallow = TEAR_DEPTH_FACTOR * max(sc.needle.breakthrough_mm, 0.05)
+                if (tip is None or H - tip[1] > shallow
+                        or H - float(state.track.points[:, 1].min()) <= shallow):
                     raise
                 self._ended(state, tip, exc)
                 break

@@ -137,7 +137,9 @@ def tip_load_points(tip: NDArray[np.float64], radius_mm: float, width: float, he
                     per_radius: int = 4) -> tuple[np.ndarray, np.ndarray]:
     """Quadrature points and weights (summing to 1) that spread the cutting force over the
     material around the tip: a cubic B-spline bump of radius ``radius_mm`` in the reference
-    configuration, cut to the body. Radius 0 gives the point load at the tip itself.
+    configuration, cut to the body (a tensor grid of spacing radius / per_radius, the
+    trapezoid rule's half weight on the body's edges). Radius 0 gives the point load at the
+    tip itself.
 
     A point force in 2D has a singular (log) displacement field: resolved finely enough it
     inverts the soft tissue next to the tip. A bump of fixed physical size converges under
@@ -163,6 +165,11 @@ def tip_load_points(tip: NDArray[np.float64], radius_mm: float, width: float, he
     pts = np.asarray(tip, dtype=float) + np.column_stack([gx.ravel(), gy.ravel()])
     w, _ = cubic_bspline(np.hypot(gx.ravel(), gy.ravel()) / radius_mm)
     inside = (pts[:, 0] >= 0) & (pts[:, 0] <= width) & (pts[:, 1] >= 0) & (pts[:, 1] <= height)
+    # the trapezoid rule where the body cuts the grid: half weight on an edge (a bump
+    # centred on the top surface, the entry's, is otherwise first order in the grid)
+    on_x = (pts[:, 0] == 0) | (pts[:, 0] == width)
+    on_y = (pts[:, 1] == 0) | (pts[:, 1] == height)
+    w = w * np.where(on_x, 0.5, 1.0) * np.where(on_y, 0.5, 1.0)
     keep = inside & (w > 0)
     return pts[keep], w[keep] / w[keep].sum()
 

@@ -28,6 +28,23 @@ def test_the_cutting_bump_quadrature_is_finer_than_the_particles(spacing, expect
     assert weights @ points == pytest.approx([25.0, 5.0], abs=1e-12)
 
 
+def test_a_bump_cut_by_the_surface_is_integrated_to_second_order():
+    """The entry's bump is centred on the top edge: its grid's row on the edge takes the
+    trapezoid rule's half weight, so the half bump's centroid depth converges at second
+    order in the grid (with full weight on the edge it was first order)."""
+    tip = np.array([25.0, 10.0])
+
+    def depth(per_radius):
+        points, weights = tip_load_points(tip, 0.66, 50.0, 10.0, per_radius)
+        assert np.all(points[:, 1] <= 10.0) and weights.sum() == pytest.approx(1.0)
+        return 10.0 - (weights @ points)[1]
+
+    exact = depth(256)
+    errors = [abs(depth(n) - exact) for n in (4, 8, 16)]
+    assert errors[0] < 0.015 * 0.66
+    assert errors[0] / errors[1] > 3.5 and errors[1] / errors[2] > 3.5, errors
+
+
 def test_the_default_track_resolution_error_of_10x10_is_within_the_tolerance():
     """The track zones halved move the 10x10 exit by under max(0.05 mm, 2 %); with the
     cutting bump on 4 points per radius at every level it moved by 0.0507 mm."""

@@ -156,3 +156,44 @@ def test_the_needle_zone_halved_is_solvable_with_neo_hookean(name):
 
     with pytest.raises(_Enough):
         simulate(fine_zone, progress=progress)
+
+
+def test_the_held_entry_tangent_matches_finite_differences():
+    """With the entry held on its mean over a bump the constraint rows span particles that
+    share no cell: the matrix-free tangent (what GMRES applies) is still the exact
+    derivative of the residual; the assembled one (the preconditioner) leaves out the
+    curvature entries outside the stiffness's pattern, a small part of it."""
+    from stitchsim.insertion import NeedleTissue
+    from stitchsim.insertion.loop import InsertionLoop, _FixedCentre
+    from stitchsim.insertion.problem import NeedleTrack, equilibrium_problem
+    from stitchsim.insertion.tip import find_new_tip
+    from stitchsim.scenario import scenario_from_dict
+
+    scenario = scenario_from_dict(
+        {"tissue": {"width_mm": 50.0, "height_mm": 25.0, "thickness_mm": 8.0,
+                    "needle_spacing_mm": 1.25, "material": "neo-hookean"},
+         "needle": {"step_rad": 0.16, "entry_hold_radius_mm": 1.0}}, "small")
+    tissue = NeedleTissue(scenario)
+    loop = InsertionLoop(tissue, _FixedCentre(scenario), None, 0.0)
+    state = tissue.initial_state()
+    for n in range(1, 7):
+        turn = state.turn_rad + tissue.turn * tissue.step_angle
+        state = loop.advance(state, n, find_new_tip(tissue, state, turn), turn).state
+    assert abs(state.multipliers[0]) > 1e-3  # the entry's curvature term is exercised
+    track = NeedleTrack(state.track, state.centre + np.array([0.3, -0.2]), tissue.radius,
+                        tissue.turn, state.forces, state.tip_loads)
+    problem = equilibrium_problem(tissue, (track,))
+    x, lam = state.d_free.ravel(), state.multipliers
+    lin = problem(x, lam, True)
+    K = lin.tangent_matrix()
+    rng = np.random.default_rng(0)
+    eps = 1e-6
+    for _ in range(3):
+        v = rng.standard_normal(x.shape) * 1e-2
+        product = lin.apply_stiffness(v)
+        fd = (problem(x + eps * v, lam, False).residual
+              - problem(x - eps * v, lam, False).residual) / (2 * eps)
+        tangent = product + lin.constraint_gradient @ (lin.coupling @ v)
+        tangent += lin.low_rank_columns @ (lin.low_rank_rows @ v)
+        assert np.linalg.norm(fd - tangent) <= 1e-6 * np.linalg.norm(fd)
+        assert np.linalg.norm(K @ v - product) <= 1e-6 * np.linalg.norm(product)

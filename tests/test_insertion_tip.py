@@ -1,4 +1,5 @@
-"""Eq. 10's new tip point is a root of it, never the starting guess."""
+"""Eq. 10's new tip point is a root of it ahead of the last tip: never the starting guess,
+never the root behind (the track point before the last tip)."""
 
 import numpy as np
 import pytest
@@ -39,3 +40,24 @@ def test_a_guess_outside_the_tissue_gives_a_root_not_the_guess():
     assert np.linalg.norm(tip + u - state.centre) == pytest.approx(tissue.radius, abs=1e-8)
     assert np.linalg.norm(tip - state.track.points[-1]) == pytest.approx(
         tissue.radius * 0.01, abs=1e-8)
+
+
+def test_the_tip_never_turns_back_onto_the_track():
+    """Eq. 10 has a root behind the last tip: the track point before it lies on the circle
+    at distance IS as well. On 3x10 at half the step, where the strip near the entry is
+    rotated and sunk by millimetres, the search used to return it at step 4 (the step-2
+    point again), and step 5 then failed on dependent track constraints."""
+    from stitchsim.insertion import simulate
+    from stitchsim.resolution import refined
+    from stitchsim.scenario import load_scenario
+
+    half_step = refined(load_scenario("scenarios/block_3x10.toml"), 1, "path")
+    result = simulate(half_step)
+    assert result.end_reason == "exit"
+    track = result.track_reference_mm
+    segments = np.diff(track, axis=0)
+    # every cut goes on: consecutive segments turn by much less than a right angle
+    turning = np.einsum("ij,ij->i", segments[1:], segments[:-1])
+    assert np.all(turning > 0)
+    gaps = np.linalg.norm(track[:, None] - track[None], axis=-1)
+    assert gaps[np.triu_indices(len(track), 1)].min() > 0.1

@@ -99,9 +99,20 @@ def find_new_tip(tissue: NeedleTissue, state: InsertionState, turn_new: float,
         return least_squares(residual, start, jac=jacobian, method="lm", xtol=1e-14,
                              ftol=1e-14, gtol=1e-14)
 
+    # the cut's direction: the last segment's (eq. 11's guess at the entry); a root more
+    # than 90 degrees from it turns the cut back (the track point before the last tip is on
+    # the circle at distance IS too)
+    points = state.track.points
+    forward = (prev_tip - points[-2] if base is None and len(points) > 1
+               else guess - prev_tip)
+
+    def is_root(sol) -> bool:
+        """A root of eq. 10 ahead of the last tip (not the one behind it)."""
+        return bool(np.max(np.abs(sol.fun)) <= 1e-8 and (sol.x - prev_tip) @ forward > 0)
+
     def search() -> np.ndarray:
         found = _newton_root(residual, jacobian, guess, segment)
-        if found is not None:
+        if found is not None and (found - prev_tip) @ forward > 0:
             return found
         refused.clear()
         try:
@@ -117,10 +128,11 @@ def find_new_tip(tissue: NeedleTissue, state: InsertionState, turn_new: float,
             raise ConvergenceError(
                 f"{tissue.scenario.source}: step {len(state.track)}: new tip point "
                 f"(eq. 10) not found by Levenberg-Marquardt ({exc})") from None
-        if np.max(np.abs(sol.fun)) > 1e-8:
+        if not is_root(sol):
             # LM stalled in a local minimum of C (a strongly distorted pull-back of the
-            # circle): start again from points at distance IS around the last tip, nearest
-            # the guess first
+            # circle), or found the root behind the last tip (the track point before it is
+            # on the circle at distance IS too): start again from points at distance IS
+            # around the last tip, nearest the guess first
             step = guess - prev_tip
             angles = [a for k in range(1, RESTARTS + 1) for a in (k, -k)]
             for angle in np.radians(RESTART_DEGREES) * np.array(angles, dtype=float):
@@ -132,7 +144,7 @@ def find_new_tip(tissue: NeedleTissue, state: InsertionState, turn_new: float,
                     retry = solve(start)
                 except ValueError:
                     continue
-                if np.max(np.abs(retry.fun)) <= 1e-8:
+                if is_root(retry):
                     sol = retry
                     break
         if np.max(np.abs(sol.fun)) > 1e-8:
@@ -140,6 +152,11 @@ def find_new_tip(tissue: NeedleTissue, state: InsertionState, turn_new: float,
                 f"{tissue.scenario.source}: step {len(state.track)}: new tip point "
                 f"(eq. 10) not found by Levenberg-Marquardt, residual "
                 f"{np.abs(sol.fun).max():.3e} mm")
+        if not is_root(sol):
+            raise ConvergenceError(
+                f"{tissue.scenario.source}: step {len(state.track)}: new tip point "
+                "(eq. 10): Levenberg-Marquardt finds only the root behind the last tip "
+                f"(at {np.round(sol.x, 4)} mm), none ahead of it")
         return sol.x
 
     t = time.perf_counter()

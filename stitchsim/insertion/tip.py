@@ -99,20 +99,22 @@ def find_new_tip(tissue: NeedleTissue, state: InsertionState, turn_new: float,
         return least_squares(residual, start, jac=jacobian, method="lm", xtol=1e-14,
                              ftol=1e-14, gtol=1e-14)
 
-    # the cut's direction: the last segment's (eq. 11's guess at the entry); a root more
-    # than 90 degrees from it turns the cut back (the track point before the last tip is on
-    # the circle at distance IS too)
+    # the track point before the last tip lies on the circle at distance IS from it: a root
+    # of eq. 10 that turns the cut back onto the track (the cut may turn sharply in the
+    # reference configuration where the tissue rotates, so only that root is excluded)
     points = state.track.points
-    forward = (prev_tip - points[-2] if base is None and len(points) > 1
-               else guess - prev_tip)
+    behind = points[-2] if base is None and len(points) > 1 else None
+
+    def ahead(x: np.ndarray) -> bool:
+        return behind is None or bool(np.linalg.norm(x - behind) > 0.5 * segment)
 
     def is_root(sol) -> bool:
-        """A root of eq. 10 ahead of the last tip (not the one behind it)."""
-        return bool(np.max(np.abs(sol.fun)) <= 1e-8 and (sol.x - prev_tip) @ forward > 0)
+        """A root of eq. 10 that does not go back to the track point behind the last tip."""
+        return bool(np.max(np.abs(sol.fun)) <= 1e-8 and ahead(sol.x))
 
     def search() -> np.ndarray:
         found = _newton_root(residual, jacobian, guess, segment)
-        if found is not None and (found - prev_tip) @ forward > 0:
+        if found is not None and ahead(found):
             return found
         refused.clear()
         try:
@@ -155,8 +157,8 @@ def find_new_tip(tissue: NeedleTissue, state: InsertionState, turn_new: float,
         if not is_root(sol):
             raise ConvergenceError(
                 f"{tissue.scenario.source}: step {len(state.track)}: new tip point "
-                "(eq. 10): Levenberg-Marquardt finds only the root behind the last tip "
-                f"(at {np.round(sol.x, 4)} mm), none ahead of it")
+                "(eq. 10): Levenberg-Marquardt finds only the track point behind the last "
+                f"tip (at {np.round(sol.x, 4)} mm), no root ahead of it")
         return sol.x
 
     t = time.perf_counter()

@@ -50,19 +50,16 @@ def step1_compression(scenario) -> tuple[float, float]:
     eigenvalue / mu there) after the first step."""
     from stitchsim.insertion.problem import NeedleTissue
     from stitchsim.insertion.stepwise import CommandedPose, StepwiseInsertion
-    from stitchsim.rkpm.material import SaintVenantKirchhoff
+    from stitchsim.rkpm.material import SaintVenantKirchhoff, smallest_acoustic_eigenvalue
 
     tissue = NeedleTissue(scenario)
     step = StepwiseInsertion(tissue, CommandedPose(tissue.centre0)).advance()
     grad_u = tissue.disc.displacement_gradient(tissue.disc.expand(step.d_free))
     near = np.linalg.norm(tissue.disc.particles - tissue.entry, axis=1) < 2.0
     svk = SaintVenantKirchhoff(scenario.tissue.lam_MPa, scenario.tissue.mu_MPa)
-    F, S, _ = svk.stress(grad_u[near])
-    A = svk.tangent(F, S)
-    angles = np.linspace(0.0, np.pi, 181)
-    n = np.column_stack([np.cos(angles), np.sin(angles)])
-    Q = np.einsum("ciJkL,aJ,aL->caik", A, n, n)
-    acoustic = float(np.linalg.eigvalsh(Q)[..., 0].min()) / scenario.tissue.mu_MPa
+    acoustic = float(smallest_acoustic_eigenvalue(svk, grad_u[near]).min()
+                     / scenario.tissue.mu_MPa)
+    F = grad_u[near] + np.eye(2)
     stretch = float(np.linalg.svd(F, compute_uv=False)[:, -1].min())
     return stretch, acoustic
 

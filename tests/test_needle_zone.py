@@ -6,7 +6,6 @@ ellipticity in compression (why the paper's material has no equilibrium at a fin
 from __future__ import annotations
 
 import json
-import math
 
 import numpy as np
 import pytest
@@ -103,15 +102,11 @@ def test_the_held_entry_keeps_its_mean_displacement_on_the_needle():
 
 
 def _acoustic_min(material, stretch: float) -> float:
-    """min over unit n of the smallest eigenvalue of Q_ik(n) = A_iJkL n_J n_L, MPa, at a
-    uniaxial plane-strain stretch."""
+    """The smallest acoustic eigenvalue (MPa) at a uniaxial plane-strain stretch."""
+    from stitchsim.rkpm.material import smallest_acoustic_eigenvalue
+
     grad_u = np.array([[[stretch - 1.0, 0.0], [0.0, 0.0]]])
-    F, S, _ = material.stress(grad_u)
-    A = material.tangent(F, S)[0]
-    angles = np.linspace(0.0, math.pi, 721)
-    n = np.column_stack([np.cos(angles), np.sin(angles)])
-    Q = np.einsum("iJkL,aJ,aL->aik", A, n, n)
-    return float(np.linalg.eigvalsh(Q)[:, 0].min())
+    return float(smallest_acoustic_eigenvalue(material, grad_u, directions=721)[0])
 
 
 def test_svk_loses_ellipticity_in_compression_and_neo_hookean_does_not():

@@ -98,9 +98,8 @@ class Track:
             row = disc.reduce_rows(disc.shape.evaluate(point[None, :]).values)
         else:
             points, weights = average
-            rows = disc.reduce_rows(disc.shape.evaluate(points).values)
-            row = sp.csr_matrix(sp.csr_matrix(weights[None, :]) @ rows)
-            row.sum_duplicates()
+            row = sp.csr_matrix(weights[None, :]) @ disc.reduce_rows(
+                disc.shape.evaluate(points).values)
         dofs = (2 * row.indices[:, None] + np.arange(2)).ravel()
         p, q = np.meshgrid(dofs, dofs, indexing="ij")
         p, q = p.ravel(), q.ravel()

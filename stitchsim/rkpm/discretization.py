@@ -451,6 +451,15 @@ class Discretization:
             r2, c2 = np.meshgrid(nc_dof, nc_dof, indexing="ij")
             self._idx_z = locate(r2.ravel(), c2.ravel())
 
+    def _search_pattern(self, rows: np.ndarray, cols: np.ndarray
+                        ) -> tuple[np.ndarray, np.ndarray]:
+        """(positions in the sorted pattern keys, whether each entry is there)."""
+        n_dof = 2 * self.n_free
+        # int64: with int32 index arrays row * n_dof overflows above 46 340 dofs
+        keys = np.asarray(rows, dtype=np.int64) * n_dof + np.asarray(cols, dtype=np.int64)
+        pos = np.minimum(np.searchsorted(self._key_pattern, keys), len(self._key_pattern) - 1)
+        return pos, self._key_pattern[pos] == keys
+
     def in_pattern(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         """Which dof entries (rows, cols) lie in the reduced stiffness's sparsity pattern.
 
@@ -461,10 +470,7 @@ class Discretization:
         Returns:
             (m,) bool.
         """
-        n_dof = 2 * self.n_free
-        keys = np.asarray(rows, dtype=np.int64) * n_dof + np.asarray(cols, dtype=np.int64)
-        pos = np.minimum(np.searchsorted(self._key_pattern, keys), len(self._key_pattern) - 1)
-        return self._key_pattern[pos] == keys
+        return self._search_pattern(rows, cols)[1]
 
     def locate(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         """Positions in the reduced stiffness's data array of dof entries (rows, cols).
@@ -479,12 +485,8 @@ class Discretization:
         Raises:
             ValueError: an entry lies outside the sparsity pattern.
         """
-        n_dof = 2 * self.n_free
-        # int64: with int32 index arrays row * n_dof overflows above 46 340 dofs
-        keys = np.asarray(rows, dtype=np.int64) * n_dof + np.asarray(cols, dtype=np.int64)
-        pos = np.searchsorted(self._key_pattern, keys)
-        if np.any(pos >= len(self._key_pattern)) or np.any(self._key_pattern[
-                np.minimum(pos, len(self._key_pattern) - 1)] != keys):
+        pos, found = self._search_pattern(rows, cols)
+        if not np.all(found):
             raise ValueError("entries outside the stiffness sparsity pattern")
         return pos
 

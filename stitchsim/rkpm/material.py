@@ -244,3 +244,25 @@ class NeoHookean:
 
 
 MATERIALS = {"svk": SaintVenantKirchhoff, "neo-hookean": NeoHookean}
+
+
+def smallest_acoustic_eigenvalue(material: SaintVenantKirchhoff | NeoHookean,
+                                 grad_u: NDArray[np.float64], directions: int = 181
+                                 ) -> np.ndarray:
+    """Per point, min over unit n of the smallest eigenvalue of the acoustic tensor
+    Q_ik(n) = A_iJkL n_J n_L (A: ``material.tangent``): below 0 the law has lost
+    ellipticity there (strong ellipticity, sampled over ``directions`` angles in [0, pi]).
+
+    Args:
+        material: a law of ``MATERIALS``.
+        grad_u: (n, 2, 2) float displacement gradients, dimensionless.
+        directions: angles sampled.
+
+    Returns:
+        (n,) float, MPa.
+    """
+    F, S, _ = material.stress(grad_u)
+    angles = np.linspace(0.0, np.pi, directions)
+    n = np.column_stack([np.cos(angles), np.sin(angles)])
+    Q = np.einsum("ciJkL,aJ,aL->caik", material.tangent(F, S), n, n)
+    return np.linalg.eigvalsh(Q)[..., 0].min(axis=1)

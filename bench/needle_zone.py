@@ -11,13 +11,14 @@ ellipticity there, which in uniaxial plane-strain compression happens at the str
 
 Variants (``--variant``, repeatable):
 
-- ``paper``: SVK, the entry held at its material point (the default model);
-- ``neo-hookean``: the same moduli, neo-Hookean;
+- ``svk``: Saint Venant-Kirchhoff (the default until neo-Hookean replaced it), the entry
+  held at its material point;
+- ``neo-hookean``: the same moduli, neo-Hookean (the default model);
 - ``held``: neo-Hookean, the entry held on its mean over ``needle.entry_hold_radius_mm``
   = the wire's diameter.
 
     python bench/needle_zone.py [--objects 10x10,5x10,4x10,3x10]
-        [--zones 0.625,0.3125,0.15625] [--variant paper --variant held] [--step1]
+        [--zones 0.625,0.3125,0.15625] [--variant svk --variant held] [--step1]
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ import time
 import numpy as np
 
 VARIANTS = {
-    "paper": {},
+    "svk": {"tissue.material": "svk"},
     "neo-hookean": {"tissue.material": "neo-hookean"},
     "held": {"tissue.material": "neo-hookean", "needle.entry_hold_radius_mm": "wire"},
 }
@@ -78,7 +79,7 @@ def main() -> None:
     zones = [float(z) for z in args.zones.split(",")]
     print("variant      object  zone     particles  exit error  steps   time"
           + ("   step 1: stretch  SVK acoustic/mu" if args.step1 else ""), flush=True)
-    for variant in args.variant or ["paper", "held"]:
+    for variant in args.variant or ["neo-hookean", "held"]:
         for obj in args.objects.split(","):
             for zone in zones:
                 scenario = variant_scenario(obj, zone, variant)

@@ -18,7 +18,7 @@ A dataclass declares its checks with ``setting``::
     @dataclass(frozen=True)
     class TissueSpec:
         width_mm: float = setting(gt=0)                 # required (no default), > 0
-        material: str = setting("svk", choices=MATERIALS)
+        material: str = setting("neo-hookean", choices=MATERIALS)
         dilation_factor: float = setting(1.5, gt=1.0, le=4.0)
 
 ``read_dataclass(TissueSpec, table, source, "tissue")`` builds one from a parsed TOML table;

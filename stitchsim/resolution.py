@@ -19,8 +19,8 @@ if TYPE_CHECKING:  # the command line reads REFINEMENTS without loading the mode
 
 #: What a level halves (``refined``): the resolution's lengths, all or some of them.
 #: ``track``: the track zones (``scenario.track_zones``), the needle zone but for the
-#: entry's neighbourhood, which refined has no equilibrium (docs/convergence.md); ``path``:
-#: the track zones and the insertion step together.
+#: entry's neighbourhood (where SVK refined has no equilibrium, docs/convergence.md);
+#: ``path``: the track zones and the insertion step together.
 REFINEMENTS: dict[str, tuple[str, ...]] = {
     "all": ("tissue.spacing_mm", "tissue.needle_spacing_mm", "tissue.track_spacing_mm",
             "needle.step_rad"),

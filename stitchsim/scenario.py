@@ -16,7 +16,7 @@ Layout (defaults in brackets; ``width_mm`` and ``height_mm`` are required)::
     [tissue]
     width_mm = 100.0                     # W: reference body [0, W] x [0, H]
     height_mm = 100.0                    # H
-    thickness_mm = 4.5808                # [DEFAULT_THICKNESS_MM, calibrated] depth
+    thickness_mm = 4.5883                # [DEFAULT_THICKNESS_MM, calibrated] depth
     lam_MPa = 0.189151                   # [paper] Lamé lambda
     mu_MPa = 0.147688                    # [paper] Lamé mu
     spacing_mm = 2.5                     # [2.5] particle spacing h away from the needle
@@ -25,8 +25,10 @@ Layout (defaults in brackets; ``width_mm`` and ``height_mm`` are required)::
                                          # within 3 mm of the entry (needle_spacing_mm /
                                          # 2^k; at or above it: no finer zone)
     dilation_factor = 1.5                # [DEFAULT_DILATION_FACTOR] kernel a = c h
-    material = "svk"                     # ["svk"] Saint Venant-Kirchhoff (the paper's) |
-                                         # neo-hookean (same moduli, stable in compression)
+    material = "neo-hookean"             # ["neo-hookean"] elliptic at every stretch |
+                                         # "svk": Saint Venant-Kirchhoff (softens and
+                                         # loses ellipticity in compression); the paper
+                                         # gives only the two Lamé parameters
     clamped_edge = "right"               # ["right"] left | right | bottom
     supported_edge = "none"              # ["none"] | bottom: a frictionless elastic
                                          # support (the table) under that edge; the
@@ -98,7 +100,7 @@ from stitchsim.config import (
 )
 from stitchsim.errors import InputError
 from stitchsim.needles import DEFAULT_NEEDLE, NEEDLE_PRESETS
-from stitchsim.rkpm.material import MATERIALS
+from stitchsim.rkpm.material import DEFAULT_MATERIAL, MATERIALS
 from stitchsim.rkpm.particles import DEFAULT_DILATION_FACTOR, graded_particle_count
 
 #: Paper values (Heydari Khabbaz & Patriciu 2011).
@@ -114,7 +116,7 @@ PAPER_CUTTING_FORCE_N = 0.7
 #: unplanned error (1.89 mm) by ``stitchsim calibrate`` (see README); the other
 #: objects are predictions. The paper scenario files carry the same calibrated value, so a
 #: scenario that leaves thickness_mm out gets the calibrated forces.
-DEFAULT_THICKNESS_MM = 4.5808
+DEFAULT_THICKNESS_MM = 4.5883
 
 #: Largest particle count a scenario may ask for, estimated from the block, the spacings and
 #: the refinement zones around the bite before anything is built: one run's assembly and
@@ -181,7 +183,7 @@ class TissueSpec:
     #: at or above needle_spacing_mm: no finer zone
     track_spacing_mm: float = setting(0.625, ge=MIN_LENGTH_MM, le=MAX_BLOCK_MM)
     dilation_factor: float = setting(DEFAULT_DILATION_FACTOR, gt=1.0, le=4.0)
-    material: str = setting("svk", choices=MATERIALS)
+    material: str = setting(DEFAULT_MATERIAL, choices=MATERIALS)
     clamped_edge: str = setting("right", choices=("left", "right", "bottom"))
     supported_edge: str = setting("none", choices=("none", "left", "right", "bottom"))
     support_stiffness_MPa_per_mm: float = setting(1.0, ge=MIN_MODULUS_MPA,

@@ -1,4 +1,5 @@
-"""Independent reference: the same SVK plane-strain problem with scikit-fem P2 triangles.
+"""Independent reference: the same hyperelastic plane-strain problem (SVK or neo-Hookean)
+with scikit-fem P2 triangles.
 
 Test-only. Total-Lagrangian Newton with load stepping on a structured triangle
 mesh; the RKPM answers are checked against it.
@@ -19,14 +20,16 @@ from skfem import (
     condense,
     solve,
 )
-from skfem.helpers import ddot, eye, grad, mul, trace, transpose
+from skfem.helpers import ddot, det, eye, grad, inv, mul, trace, transpose
 
 
-def svk_fem(width, height, lam, mu, tractions, clamp="right", spacing=1.25, load_steps=10,
-            tol=1e-10):
+def hyperelastic_fem(width, height, lam, mu, tractions, clamp="right", spacing=1.25,
+                     load_steps=10, tol=1e-10, material="svk"):
     """Solve and return a function u(points (n, 2)) -> (n, 2).
 
     tractions: list of (edge, interval or None, (tx, ty)) dead loads in MPa.
+    material: "svk" (S = lam tr(E) I + 2 mu E) or "neo-hookean"
+    (P = mu (F - F^-T) + lam ln(J) F^-T).
     """
     nx, ny = round(width / spacing) + 1, round(height / spacing) + 1
     mesh = MeshTri.init_tensor(np.linspace(0, width, nx), np.linspace(0, height, ny))
@@ -39,15 +42,29 @@ def svk_fem(width, height, lam, mu, tractions, clamp="right", spacing=1.25, load
         S = lam * eye(trace(E), 2) + 2 * mu * E
         return F, S
 
+    def neo_hookean(w):
+        F = grad(w["u"]) + eye(np.ones_like(w["u"].grad[0, 0]), 2)
+        FinvT = transpose(inv(F))
+        log_J = np.log(det(F))
+        return F, FinvT, log_J
+
     @LinearForm
     def internal(v, w):
+        if material == "neo-hookean":
+            F, FinvT, log_J = neo_hookean(w)
+            return ddot(mu * (F - FinvT) + lam * log_J * FinvT, grad(v))
         F, S = kinematics(w)
         return ddot(mul(F, S), grad(v))
 
     @BilinearForm
     def tangent(du, v, w):
-        F, S = kinematics(w)
         dF = grad(du)
+        if material == "neo-hookean":
+            F, FinvT, log_J = neo_hookean(w)
+            dP = (mu * dF + (mu - lam * log_J) * mul(FinvT, mul(transpose(dF), FinvT))
+                  + lam * trace(mul(transpose(FinvT), dF)) * FinvT)
+            return ddot(dP, grad(v))
+        F, S = kinematics(w)
         dE = 0.5 * (mul(transpose(dF), F) + mul(transpose(F), dF))
         dS = lam * eye(trace(dE), 2) + 2 * mu * dE
         return ddot(mul(dF, S) + mul(F, dS), grad(v))

@@ -16,7 +16,7 @@ name = "cheap"
 [tissue]
 width_mm = 50.0
 height_mm = 25.0
-thickness_mm = 8.0
+thickness_mm = 10.0
 needle_spacing_mm = 1.25
 [needle]
 step_rad = 0.16

@@ -124,15 +124,19 @@ def test_a_failed_level_is_not_converged_and_gives_no_estimate(block):
     assert study.verdict() == "not converged: level 1 failed: material inverted near X=(34,100)"
 
 
-def test_a_finer_needle_zone_failing_at_the_first_step_says_what_to_refine_instead(block):
+def test_a_finer_svk_needle_zone_failing_at_the_first_step_says_what_to_use_instead(block):
     why = "scenarios/block_10x10.toml: insertion step 1: load step 9: material inverted"
-    study = judge(block, "none", [level(0, 1.8886), level(1, None, None, why)],
+    svk = block.with_values(**{"tissue.material": "svk"})
+    study = judge(svk, "none", [level(0, 1.8886), level(1, None, None, why)],
                   refine="needle-zone")
     assert study.reason == f"level 1 failed: {why}; {NEEDLE_ZONE_FAILURE}"
-    assert "--refine track" in study.reason
-    later = judge(block, "none", [level(0, 1.8886), level(1, None, None, why.replace(
+    assert "neo-hookean" in study.reason and "--refine track" in study.reason
+    later = judge(svk, "none", [level(0, 1.8886), level(1, None, None, why.replace(
         "step 1:", "step 7:"))])
     assert NEEDLE_ZONE_FAILURE not in later.reason
+    neo = judge(block, "none", [level(0, 1.8886), level(1, None, None, why)],
+                refine="needle-zone")
+    assert neo.reason == f"level 1 failed: {why}"
 
 
 def test_refined_halves_exactly_the_named_lengths(block):
@@ -232,27 +236,6 @@ def test_the_exit_converges_under_track_refinement():
     assert [lv.track_spacing_mm for lv in study.levels] == [0.625, 0.3125, 0.15625]
     assert study.order is not None and study.order >= 1.0, values
     assert abs(values[2] - values[1]) <= resolution_tolerance_mm(values[2])
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="not solved: with the needle zone at 0.3125 mm the "
-                   "first insertion step finds no equilibrium: SVK, the paper's material, "
-                   "loses ellipticity beside the entry (docs/convergence.md); neo-Hookean "
-                   "solves it (tests/test_needle_zone.py)")
-def test_the_needle_zone_halved_is_solvable():
-    from stitchsim.insertion import simulate
-
-    fine_zone = load_scenario("scenarios/block_10x10.toml").with_values(
-        **{"tissue.needle_spacing_mm": 0.3125})
-    steps = []
-
-    def progress(done, total, message):
-        steps.append(done)
-        if done >= 3:
-            raise _Enough
-
-    with pytest.raises(_Enough):
-        simulate(fine_zone, progress=progress)
 
 
 def test_table1_rows_carry_the_resolution_error_and_the_range_where_not_converged():

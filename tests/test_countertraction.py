@@ -131,7 +131,7 @@ def test_bad_grasp_fields_give_one_line_and_exit_2(tmp_path, grasp, problem):
 
 def test_plan_stitch_json_and_exit_codes(tmp_path):
     sc = tmp_path / "small.toml"
-    sc.write_text('[tissue]\nwidth_mm = 50.0\nheight_mm = 25.0\nthickness_mm = 8.0\n'
+    sc.write_text('[tissue]\nwidth_mm = 50.0\nheight_mm = 25.0\nthickness_mm = 10.0\n'
                   'needle_spacing_mm = 1.25\n[needle]\nstep_rad = 0.16\n')
     out = tmp_path / "p.json"
     ok = subprocess.run([sys.executable, "-m", "stitchsim", "plan-stitch", str(sc), "--json",

@@ -183,7 +183,9 @@ def test_a_step_moves_the_centre_by_the_action_and_reward_is_the_aim_miss():
 
 
 def test_a_failed_solve_truncates_with_the_reason_and_the_last_state():
-    env = StitchEnv(max_steps=5)
+    # SVK, which softens in compression (neo-Hookean, the default, takes this jump)
+    svk = load_scenario("scenarios/block_10x10.toml").with_values(**{"tissue.material": "svk"})
+    env = StitchEnv(svk, max_steps=5)
     start, _ = env.reset(seed=0)
     # clipped to a 1 mm jump of the centre at the first step: the entry tears
     observation, reward, terminated, truncated, info = env.step(

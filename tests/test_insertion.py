@@ -82,18 +82,20 @@ def paper_results():
 
 
 def test_unplanned_error_grows_as_the_object_thins_as_in_the_paper(paper_results):
-    """The paper's order, the calibrated 10x10 on the paper's 1.89 mm; the thin objects'
-    results say that the material folds inside an integration cell at the entry (the tip's
-    load), the thick block's not."""
+    """The paper's order, the calibrated 10x10 on the paper's 1.89 mm; where the material
+    folds inside an integration cell (5x10: the tip's load at the entry) the result says so
+    and where."""
     errors = {name: r.exit_error_mm for name, r in paper_results.items()}
     ordered = [errors[n] for n in ("block_10x10", "block_5x10", "block_4x10", "block_3x10")]
     assert ordered == sorted(ordered), errors
     assert errors["block_10x10"] == pytest.approx(PAPER_UNPLANNED_MM["block_10x10"], rel=0.01)
-    assert not paper_results["block_10x10"].tissue_load.folds
-    for name in ("block_5x10", "block_4x10", "block_3x10"):
-        load, bite = paper_results[name].tissue_load, paper_results[name].scenario.bite
-        entry_x = bite.centre_x_mm + paper_results[name].scenario.needle.radius_mm
-        assert load.folds and abs(load.min_subcell_jacobian_at_mm[0] - entry_x) < 1.5, name
+    folds = {name: r.tissue_load.folds for name, r in paper_results.items()}
+    assert folds == {"block_10x10": False, "block_5x10": True, "block_4x10": False,
+                     "block_3x10": False}, folds
+    load, scenario = paper_results["block_5x10"].tissue_load, paper("block_5x10")
+    entry_x = scenario.bite.centre_x_mm + scenario.needle.radius_mm
+    assert load.min_subcell_jacobian < 0 < load.min_jacobian
+    assert abs(load.min_subcell_jacobian_at_mm[0] - entry_x) < 1.5
 
 
 @pytest.mark.xfail(strict=True, raises=AssertionError, reason="not matched: the thin "
@@ -123,14 +125,14 @@ def test_neo_hookean_matches_svk_on_the_thick_block_and_resists_compression_on_t
     """Same Lamé parameters: where strains stay small (10x10) the exit agrees within 1 %.
     Under the tip of the 3x10 strip the material is compressed hard: SVK, whose stress
     turns back in compression, lets it near collapse (smallest cell det F near 0, and the
-    material folds inside a cell), neo-Hookean (energy -> inf as det F -> 0) keeps it well
-    away. (Both strips' tracks graze the surface and break through near the bite centre,
-    10.4 and 10.8 mm short: the exit does not tell the laws apart there.)"""
+    material folds inside a cell), neo-Hookean (the default; energy -> inf as det F -> 0)
+    keeps it well away."""
     s = paper("block_10x10")
-    svk = simulate(s).exit_error_mm
-    neo = simulate(s.with_values(**{"tissue.material": "neo-hookean"})).exit_error_mm
+    neo = simulate(s).exit_error_mm
+    svk = simulate(s.with_values(**{"tissue.material": "svk"})).exit_error_mm
     assert abs(neo - svk) < 0.01 * svk, (svk, neo)
-    strip = simulate(paper("block_3x10").with_values(**{"tissue.material": "neo-hookean"}))
-    svk_load, neo_load = result_3x10.tissue_load, strip.tissue_load
+    strip = simulate(paper("block_3x10").with_values(**{"tissue.material": "svk"}))
+    svk_load, neo_load = strip.tissue_load, result_3x10.tissue_load
+    assert result_3x10.scenario.tissue.material == "neo-hookean"
     assert svk_load.min_jacobian < 0.2 and svk_load.folds, svk_load
     assert neo_load.min_jacobian > 0.5 and not neo_load.folds, neo_load

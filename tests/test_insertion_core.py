@@ -18,16 +18,15 @@ from stitchsim.results import load_result, save_result
 from stitchsim.scenario import scenario_from_dict
 
 
-def small_block(**needle):
+def small_block(material="neo-hookean", **needle):
     return scenario_from_dict({"tissue": {"width_mm": 50.0, "height_mm": 25.0,
-                                          "thickness_mm": 8.0, "needle_spacing_mm": 1.25},
+                                          "thickness_mm": 8.0, "needle_spacing_mm": 1.25,
+                                          "material": material},
                                "needle": {"step_rad": 0.16, **needle}}, "small")
 
 
-@pytest.fixture(scope="module")
-def mid_insertion():
-    """The tissue and its state after 6 unplanned steps of the small block."""
-    tissue = NeedleTissue(small_block())
+def _six_steps(scenario):
+    tissue = NeedleTissue(scenario)
     loop = InsertionLoop(tissue, _FixedCentre(tissue.scenario), None, 0.0)
     state = tissue.initial_state()
     for n in range(1, 7):
@@ -37,6 +36,18 @@ def mid_insertion():
         tip = find_new_tip(tissue, state, turn)
         state = loop.advance(state, n, tip, turn).state
     return tissue, state
+
+
+@pytest.fixture(scope="module")
+def mid_insertion():
+    """The tissue and its state after 6 unplanned steps of the small block."""
+    return _six_steps(small_block())
+
+
+@pytest.fixture(scope="module")
+def mid_insertion_svk():
+    """The same of SVK, which softens in compression: a large centre move inverts it."""
+    return _six_steps(small_block("svk"))
 
 
 def _fd_check(problem, x, lam, rng, eps=1e-6):
@@ -326,15 +337,16 @@ def test_insertions_of_one_tissue_share_its_model_and_give_the_same_result():
     assert tissue_model(softer).discretization.material.mu != model.discretization.material.mu
 
 
-def test_screened_line_search_trials_change_nothing_but_the_work(mid_insertion):
+def test_screened_line_search_trials_change_nothing_but_the_work(mid_insertion_svk):
     """The line search asks for its trial states with ``screen=True``: an inverted one comes
     back with only its reason (no material, constraints or tangent). Newton's iterates,
     histories and verdicts are bitwise those of unscreened trials, on a centre move (4 mm)
-    whose line searches halve through inverted states and finally fail on them."""
+    whose line searches halve through inverted states and finally fail on them (SVK:
+    neo-Hookean takes that move)."""
     from stitchsim.rkpm.linalg import SparseSolver
     from stitchsim.rkpm.solver import newton
 
-    tissue, state = mid_insertion
+    tissue, state = mid_insertion_svk
     track = NeedleTrack(state.track, state.centre + np.array([4.0, 0.0]), tissue.radius,
                         tissue.turn, state.forces, state.tip_loads)
     problem = equilibrium_problem(tissue, (track,))

@@ -54,7 +54,7 @@ def test_the_default_track_resolution_error_of_10x10_is_within_the_tolerance():
     assert refined(scenario, 1, "track").tissue.track_spacing_mm == 0.3125
     study = convergence_study(scenario, 2, refine="track")
     coarse, fine = (lv.exit_error_mm for lv in study.levels)
-    assert coarse == pytest.approx(1.8886, abs=5e-5)  # the default model is unchanged
+    assert coarse == pytest.approx(1.8893, abs=5e-5)  # the default model
     assert abs(coarse - fine) <= resolution_tolerance_mm(fine), (coarse, fine)
 
 
@@ -137,13 +137,14 @@ class _Enough(Exception):
 
 
 @pytest.mark.parametrize("name", ["10x10", "3x10"])
-def test_the_needle_zone_halved_is_solvable_with_neo_hookean(name):
-    """What the strict xfail of the paper's SVK (``test_convergence``) lacks: the same
-    halved needle zone, neo-Hookean with the same moduli, gets through its first steps."""
+def test_the_needle_zone_halved_is_solvable(name):
+    """The paper scenarios with the needle zone at 0.3125 mm get through their first steps
+    (with SVK, the material until the neo-Hookean default, step 1 had no equilibrium)."""
     from stitchsim.insertion import simulate
 
     fine_zone = load_scenario(f"scenarios/block_{name}.toml").with_values(
-        **{"tissue.needle_spacing_mm": 0.3125, "tissue.material": "neo-hookean"})
+        **{"tissue.needle_spacing_mm": 0.3125})
+    assert fine_zone.tissue.material == "neo-hookean"
 
     def progress(done, total, message):
         if done >= 3:

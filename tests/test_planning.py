@@ -27,13 +27,13 @@ def paper(name: str):
 def small_block():
     """A quick scenario for the planner-logic tests: a 50 x 25 mm block, 0.16 rad steps."""
     return scenario_from_dict({"tissue": {"width_mm": 50.0, "height_mm": 25.0,
-                                          "thickness_mm": 8.0, "needle_spacing_mm": 1.25},
+                                          "thickness_mm": 10.0, "needle_spacing_mm": 1.25},
                                "needle": {"step_rad": 0.16}}, "small")
 
 
 THIN_LIMIT = ("on the thin, cantilevered objects the strip sags under the needle and then "
               "moves with it, so moving the centre barely moves the needle through the tissue: "
-              "the aim rule leaves 0.8-3.2 mm "
+              "the aim rule leaves 1.5-4.4 mm "
               "(see README, Limitations)")
 
 
@@ -91,8 +91,10 @@ def test_closed_loop_with_a_perfect_model_is_the_open_loop_plan():
 
 
 def test_closed_loop_beats_open_loop_on_a_wrong_model():
+    """A stiffer true tissue (on a softer one the small block's coarse steps limit the aim
+    rule itself, open or closed loop)."""
     nominal = small_block()
-    true = perturbed(nominal, {"mu": -0.3, "friction": 0.3, "thickness": -0.2})
+    true = perturbed(nominal, {"mu": 0.3, "friction": -0.3, "thickness": 0.2})
     plan = simulate(nominal, OpenLoopPlanner())
     open_loop = execute(plan.path, true)
     closed = simulate(true, ClosedLoopPlanner())
@@ -325,7 +327,8 @@ def test_robustness_counts_exits_tears_left_tissue_and_numerical_failures_apart(
                     Done(9.0, "numerical_failure", "the final equilibrium failed")])
     monkeypatch.setattr(rb, "simulate", fake_simulate)
     monkeypatch.setattr(rb, "execute", lambda *a, **k: next(replays))
-    samples = [rb._run_sample((i, small_block(), None, {p: 0.0 for p in rb.PARAMETERS},
+    svk = small_block().with_values(**{"tissue.material": "svk"})
+    samples = [rb._run_sample((i, svk, None, {p: 0.0 for p in rb.PARAMETERS},
                                0.0, None)) for i in range(2)]
     assert samples[0].outcomes == {"none": "left_tissue", "open-loop": "tear",
                                    "closed-loop": "numerical_failure"}
@@ -359,15 +362,17 @@ def test_robustness_counts_exits_tears_left_tissue_and_numerical_failures_apart(
 ])
 def test_the_softest_robustness_samples_complete(changes):
     """SVK folds under the cutting load at the first step of these true tissues (a
-    numerical failure: no equilibrium); the study runs them neo-Hookean and gets an exit."""
+    numerical failure: no equilibrium); neo-Hookean, the default, solves them, and a study
+    of SVK tissues runs them neo-Hookean and gets an exit."""
     import stitchsim.studies.robustness as rb
     from stitchsim.errors import ConvergenceError
 
-    nominal = paper("block_10x10")
+    nominal = paper("block_10x10").with_values(**{"tissue.material": "svk"})
     with pytest.raises(ConvergenceError, match="insertion step 1"):
         simulate(perturbed(nominal, changes))
     path = simulate(nominal, OpenLoopPlanner()).path
     sample = rb._run_sample((0, nominal, path, changes, 0.0, None))
     assert sample.outcomes == {s: "exit" for s in rb.STRATEGIES}, sample.failures
     assert "none" in sample.fallbacks
+    assert simulate(perturbed(paper("block_10x10"), changes)).end_reason == "exit"
     assert all(0 <= sample.errors_mm[s] < 17.76 for s in rb.STRATEGIES)

@@ -53,12 +53,14 @@ def test_cantilever_tip_and_l2_convergence_rate():
     assert tip_errors[-1] < 0.01 and tip_errors[-2] < 0.01, tip_errors
 
 
-def test_large_deformation_matches_independent_fem():
-    """Stretches beyond 30 %: RKPM at h = 2.5 mm within 1 % of max |u| of P2 FEM."""
+@pytest.mark.parametrize("material", ["neo-hookean", "svk"])
+def test_large_deformation_matches_independent_fem(material):
+    """Stretches beyond 30 %: RKPM at h = 2.5 mm within 1 % of max |u| of P2 FEM, for
+    both laws."""
     fem_reference = pytest.importorskip("tests.fem_reference")
     W, H = 60.0, 30.0
     loads = [("left", None, (-0.09, 0.015)), ("top", (0.0, 20.0), (0.0, 0.02))]
-    m = RKPMModel(W, H, 2.5, LAM, MU)
+    m = RKPMModel(W, H, 2.5, LAM, MU, material=material)
     m.clamp_edge("right")
     m.add_edge_traction("left", traction=loads[0][2])
     m.add_edge_traction("top", x_range=loads[1][1], traction=loads[1][2])
@@ -69,8 +71,9 @@ def test_large_deformation_matches_independent_fem():
     assert stretches.max() > 1.3
     gx, gy = np.meshgrid(np.linspace(0, W, 25), np.linspace(0, H, 13))
     pts = np.column_stack([gx.ravel(), gy.ravel()])
-    fem_fine = fem_reference.svk_fem(W, H, LAM, MU, loads, spacing=1.25)(pts)
-    fem_coarse = fem_reference.svk_fem(W, H, LAM, MU, loads, spacing=2.5)(pts)
+    fem_fine, fem_coarse = (fem_reference.hyperelastic_fem(W, H, LAM, MU, loads, spacing=h,
+                                                           material=material)(pts)
+                            for h in (1.25, 2.5))
     u_max = np.linalg.norm(fem_fine, axis=1).max()
     # the reference is converged: halving its mesh moves it by < 0.1 % of max |u|
     assert np.abs(fem_coarse - fem_fine).max() < 1e-3 * u_max

@@ -17,7 +17,7 @@ from stitchsim.scenario import GraspSpec, scenario_from_dict
 
 def small_block():
     return scenario_from_dict({"tissue": {"width_mm": 50.0, "height_mm": 25.0,
-                                          "thickness_mm": 8.0, "needle_spacing_mm": 1.25},
+                                          "thickness_mm": 10.0, "needle_spacing_mm": 1.25},
                                "needle": {"step_rad": 0.16}}, "small")
 
 

@@ -1,4 +1,5 @@
-"""Meshless RKPM model of hyperelastic (Saint Venant-Kirchhoff) soft tissue, 2D plane strain.
+"""Meshless RKPM model of hyperelastic soft tissue (neo-Hookean by default, or Saint
+Venant-Kirchhoff), 2D plane strain.
 
 Linear-basis reproducing kernel shape functions on a tensor-product cubic
 B-spline kernel (``shape``, ``kernel``), stabilized conforming nodal

@@ -238,12 +238,25 @@ class NeoHookean:
             (F, S, P, W, A) as ``SaintVenantKirchhoff.evaluate`` (A None without
             ``tangent``).
         """
-        F, S, P = self.stress(grad_u)
-        W = self.energy_density(grad_u)
-        return F, S, P, W, self.tangent(F, S) if tangent else None
+        F, J, FinvT, logJ = self._invariants(grad_u)  # once, for all four
+        P = self.mu * (F - FinvT) + (self.lam * logJ)[:, None, None] * FinvT
+        S = np.einsum("nIi,niJ->nIJ", np.transpose(FinvT, (0, 2, 1)), P)
+        trC = np.einsum("nij,nij->n", F, F) + 1.0
+        W = np.where(J > 0, 0.5 * self.mu * (trC - 3.0) - self.mu * logJ
+                     + 0.5 * self.lam * logJ**2, np.inf)
+        if not tangent:
+            return F, S, P, W, None
+        A = self.lam * np.einsum("niJ,nkL->niJkL", FinvT, FinvT)
+        A += self.mu * np.einsum("ik,JL->iJkL", np.eye(2), np.eye(2))
+        A += (self.mu - self.lam * logJ)[:, None, None, None, None] * np.einsum(
+            "niL,nkJ->niJkL", FinvT, FinvT)
+        return F, S, P, W, A
 
 
 MATERIALS = {"svk": SaintVenantKirchhoff, "neo-hookean": NeoHookean}
+#: the default law: neo-Hookean, elliptic at every stretch (SVK has no equilibrium once the
+#: needle zone resolves the compression beside the entry)
+DEFAULT_MATERIAL = "neo-hookean"
 
 
 def smallest_acoustic_eigenvalue(material: SaintVenantKirchhoff | NeoHookean,

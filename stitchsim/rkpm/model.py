@@ -22,7 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 from stitchsim.rkpm.discretization import EDGES, Discretization
 from stitchsim.rkpm.integration import gauss_1d
 from stitchsim.rkpm.linalg import SparseSolver
-from stitchsim.rkpm.material import MATERIALS
+from stitchsim.rkpm.material import DEFAULT_MATERIAL, MATERIALS
 from stitchsim.rkpm.particles import (  # noqa: F401  (re-exported: the model's layouts)
     DEFAULT_DILATION_FACTOR,
     graded_particle_count,
@@ -162,7 +162,7 @@ class RKPMModel:
             ``dilation_factor`` times it.
         stabilization: alpha of the sub-cell stabilisation (``Discretization``),
             dimensionless, >= 0.
-        material: "svk" (Saint Venant-Kirchhoff, default) or "neo-hookean"
+        material: "neo-hookean" (default) or "svk" (Saint Venant-Kirchhoff)
             (``stitchsim.rkpm.material``).
 
     Raises:
@@ -175,7 +175,8 @@ class RKPMModel:
                  mu: float, *, dilation_factor: float = DEFAULT_DILATION_FACTOR,
                  particles: ArrayLike | None = None,
                  particle_spacing: ArrayLike | None = None,
-                 stabilization: float = DEFAULT_STABILIZATION, material: str = "svk"):
+                 stabilization: float = DEFAULT_STABILIZATION,
+                 material: str = DEFAULT_MATERIAL):
         self.width = _finite_positive("width_mm", width_mm)
         self.height = _finite_positive("height_mm", height_mm)
         self.spacing = _finite_positive("spacing_mm", spacing_mm)

@@ -49,12 +49,13 @@ MIN_ORDER = 0.5
 GRAZING_DEPTH_FRACTION = 0.25
 #: Most refinement levels ``convergence_study`` runs (level 0 included).
 MAX_LEVELS = 5
-#: What a needle zone finer than the scenario's that fails at the first step means.
+#: What a needle zone finer than the scenario's that fails at the first step means when
+#: the tissue is SVK.
 NEEDLE_ZONE_FAILURE = ("a needle zone finer than the default has no equilibrium at the "
                        "entry with SVK, which loses ellipticity under the compression the "
-                       "finer zone resolves beside the entry (tissue.material = "
-                       "\"neo-hookean\" solves there; docs/convergence.md): refine the track "
-                       "zones instead (--refine track)")
+                       "finer zone resolves beside the entry: use tissue.material = "
+                       "\"neo-hookean\" (the default), or refine the track zones only "
+                       "(--refine track; docs/convergence.md)")
 
 Progress = Callable[[int, int, str], None]
 
@@ -372,7 +373,7 @@ def judge(scenario: Scenario, plan: str, runs: list[ConvergenceLevel],
         first = failed[0]
         reason = f"level {first.level} failed: {first.failure}"
         if (first.needle_spacing_mm < runs[0].needle_spacing_mm
-                and "insertion step 1:" in first.failure):
+                and "insertion step 1:" in first.failure and scenario.tissue.material == "svk"):
             reason += f"; {NEEDLE_ZONE_FAILURE}"
         return ConvergenceStudy(converged=False, estimate_mm=None, error_mm=None, order=None,
                                 reason=reason, **common)

@@ -117,3 +117,23 @@ def test_the_stored_verdict_file_is_what_centre_verdict_computes_today(objects):
         assert verdict.best_mm == pytest.approx(stored.best_mm, rel=1e-9, abs=1e-12)
         assert (verdict.strategy, verdict.reachable, verdict.insertions) == (
             stored.strategy, stored.reachable, stored.insertions)
+
+
+def test_the_verdict_says_whether_the_search_ended_or_ran_out_and_what_the_plan_costs():
+    load = {"peak_displacement_mm": 40.46, "max_principal_stretch": 3.3,
+            "peak_needle_force_N": 11.05}
+    sens = {"centre_x_at_0.33": 0.19}
+    out = vd.CentreVerdict("4x10", 1.45, 0.13, "centre only, optimised", 25,
+                           "the budget of 24 insertions is used", sens, False, 0.05,
+                           tissue_load=load)
+    assert out.text() == ("not reached by centre motion in 25 insertions: best 0.13 mm "
+                          "(|d exit / d centre| <= 0.19, peak displacement 40 mm, needle "
+                          "force 11.1 N)")
+    ended = dataclasses.replace(out, stopped="no step longer than 0.05 mm reduces it")
+    assert ended.text().startswith("not reachable by centre motion: best 0.13 mm")
+    met = dataclasses.replace(out, best_mm=0.0365, reachable=True)
+    assert met.text() == ("reachable by centre motion (centre only, optimised: 0.036 mm, "
+                          "peak displacement 40 mm, needle force 11.1 N)")
+    assert vd.CentreVerdict.from_dict(json.loads(json.dumps(met.to_dict()))) == met
+    with pytest.raises(ValueError, match="tissue_load"):
+        vd.CentreVerdict.from_dict({**met.to_dict(), "tissue_load": {"peak": 1.0}})

@@ -30,7 +30,9 @@ from stitchsim.scenario import Scenario, physics_digest
 
 VERDICT_FILE = Path(__file__).resolve().parents[2] / "docs" / "centre_only_verdict.json"
 #: Insertions the optimiser may use per object.
-VERDICT_INSERTIONS = 24
+VERDICT_INSERTIONS = 48
+#: What a verdict keeps of its best plan's ``TissueLoad``.
+TISSUE_LOAD_FIELDS = ("peak_displacement_mm", "max_principal_stretch", "peak_needle_force_N")
 #: Bumped whenever a change of the code moves the model's numbers (a stored verdict of an
 #: older revision is refused; a change of a scenario field, its default included, changes
 #: ``physics_digest`` instead): 2 = the consistent RK basis, eq. 10's root never the
@@ -112,6 +114,9 @@ class CentreVerdict:
             without the optimiser).
         reachable: ``best_mm`` meets ``tol_mm``.
         tol_mm: the exit error that counts as reached, mm.
+        tissue_load: what the best plan does to the tissue (``TISSUE_LOAD_FIELDS``: peak
+            displacement mm, largest principal stretch, peak needle force N); None in files
+            written before it.
     """
 
     object: str
@@ -125,6 +130,7 @@ class CentreVerdict:
     tol_mm: float
     #: what it was computed on (``verdict_key``); None in files written before the key
     key: dict[str, Any] | None = None
+    tissue_load: dict[str, float] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The verdict's fields, key included, as a dict (``from_dict`` reads it)."""
@@ -145,24 +151,36 @@ class CentreVerdict:
             KeyError: a field is missing.
             ValueError: a field's value is not of its type.
         """
-        values = {k: data[k] for k in cls.__dataclass_fields__ if k != "key"}
+        values = {k: data[k] for k in cls.__dataclass_fields__
+                  if k not in ("key", "tissue_load")}
         for name, value in values.items():
             if not _VERDICT_TYPES[name](value):
                 raise ValueError(f"{values.get('object', '?')}: {name}: {value!r}")
-        key = data.get("key")
+        key, load = data.get("key"), data.get("tissue_load")
         if key is not None and not isinstance(key, dict):
             raise ValueError(f"{values['object']}: key: {key!r}")
-        return cls(**values, key=key)
+        if load is not None and not (isinstance(load, dict) and set(load) == set(
+                TISSUE_LOAD_FIELDS) and all(_finite(x) for x in load.values())):
+            raise ValueError(f"{values['object']}: tissue_load: {load!r}")
+        return cls(**values, key=key, tissue_load=load)
 
     def text(self) -> str:
         """One line: reachable or not by centre motion, with the best error (mm)."""
         if self.best_mm is None:
             return "centre only: failed"
+        drag = ""
+        if self.tissue_load is not None and self.strategy != "centre only, aim rule":
+            drag = (f", peak displacement {self.tissue_load['peak_displacement_mm']:.0f} mm, "
+                    f"needle force {self.tissue_load['peak_needle_force_N']:.1f} N")
         if self.reachable:
-            return f"reachable by centre motion ({self.strategy}: {self.best_mm:.2g} mm)"
+            return (f"reachable by centre motion ({self.strategy}: {self.best_mm:.2g} mm"
+                    f"{drag})")
         top = max((abs(v) for v in self.sensitivity.values()), default=0.0)
+        if "budget" in self.stopped:  # the optimiser was still improving
+            return (f"not reached by centre motion in {self.insertions} insertions: best "
+                    f"{self.best_mm:.2f} mm (|d exit / d centre| <= {top:.2f}{drag})")
         return (f"not reachable by centre motion: best {self.best_mm:.2f} mm "
-                f"(|d exit / d centre| <= {top:.2f})")
+                f"(|d exit / d centre| <= {top:.2f}{drag})")
 
 
 def _verdict_job(job: tuple[str, Scenario, float]) -> CentreVerdict:
@@ -179,7 +197,14 @@ def _verdict_job(job: tuple[str, Scenario, float]) -> CentreVerdict:
         sensitivity={} if opt is None else dict(zip(opt.optimisation.parameter_names,
                                                     opt.optimisation.sensitivity,
                                                     strict=True)),
-        reachable=plan.met, tol_mm=tol, key=verdict_key(scenario))
+        reachable=plan.met, tol_mm=tol, key=verdict_key(scenario),
+        tissue_load=_load_of(plan.chosen.result))
+
+
+def _load_of(result) -> dict[str, float] | None:
+    load = None if result is None else result.tissue_load
+    return None if load is None else {name: float(getattr(load, name))
+                                      for name in TISSUE_LOAD_FIELDS}
 
 
 def centre_verdicts(scenarios: dict[str, Scenario], tol_mm: float = DEFAULT_TOL_MM,

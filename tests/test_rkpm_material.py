@@ -32,6 +32,23 @@ def test_stress_is_energy_gradient_and_tangent_is_stress_gradient(rng, name):
     np.testing.assert_allclose(A, np.transpose(A, (0, 3, 4, 1, 2)), atol=1e-12)  # major sym.
 
 
+@pytest.mark.parametrize("name", sorted(MATERIALS))
+def test_evaluate_in_one_pass_equals_the_separate_calls(rng, name):
+    """What the assembly calls (entry by entry) against stress, energy_density and
+    tangent; an inverted point has no stress and infinite energy under neo-Hookean."""
+    law = MATERIALS[name](LAM, MU)
+    grad_u = _gradients(rng, n=50)
+    grad_u[0] = [[-2.0, 0.0], [0.0, 0.0]]  # det F = -1
+    F, S, P, W, A = law.evaluate(grad_u)
+    F1, S1, P1 = law.stress(grad_u)
+    for one, separate in ((F, F1), (S, S1), (P, P1), (W, law.energy_density(grad_u)),
+                          (A, law.tangent(F1, S1))):
+        np.testing.assert_allclose(one[1:], separate[1:], rtol=1e-12, atol=1e-14)
+    assert law.evaluate(grad_u, tangent=False)[4] is None
+    if name == "neo-hookean":
+        assert np.isnan(S[0]).all() and np.isnan(P[0]).all() and W[0] == np.inf
+
+
 def test_same_small_strain_moduli(rng):
     grad_u = 1e-7 * rng.normal(size=(4, 2, 2))
     p_svk = SaintVenantKirchhoff(LAM, MU).stress(grad_u)[2]

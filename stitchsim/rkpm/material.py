@@ -228,7 +228,8 @@ class NeoHookean:
 
     def evaluate(self, grad_u: NDArray[np.float64], tangent: bool = True
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
-        """``stress``, ``energy_density`` and ``tangent`` at once.
+        """``stress``, ``energy_density`` and ``tangent`` at once, entry by entry from the
+        components of F (as ``SaintVenantKirchhoff.evaluate``); equal to them to round-off.
 
         Args:
             grad_u: (n, 2, 2) float displacement gradients, dimensionless.
@@ -236,20 +237,41 @@ class NeoHookean:
 
         Returns:
             (F, S, P, W, A) as ``SaintVenantKirchhoff.evaluate`` (A None without
-            ``tangent``).
+            ``tangent``; S and P NaN and W +inf where det F <= 0).
         """
-        F, J, FinvT, logJ = self._invariants(grad_u)  # once, for all four
-        P = self.mu * (F - FinvT) + (self.lam * logJ)[:, None, None] * FinvT
-        S = np.einsum("nIi,niJ->nIJ", np.transpose(FinvT, (0, 2, 1)), P)
-        trC = np.einsum("nij,nij->n", F, F) + 1.0
-        W = np.where(J > 0, 0.5 * self.mu * (trC - 3.0) - self.mu * logJ
-                     + 0.5 * self.lam * logJ**2, np.inf)
+        n = len(grad_u)
+        f = [[grad_u[:, 0, 0] + 1.0, grad_u[:, 0, 1]], [grad_u[:, 1, 0], grad_u[:, 1, 1] + 1.0]]
+        J = f[0][0] * f[1][1] - f[0][1] * f[1][0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv_J = 1.0 / J
+            log_J = np.log(np.where(J > 0, J, np.nan))
+        g = [[f[1][1] * inv_J, -f[1][0] * inv_J], [-f[0][1] * inv_J, f[0][0] * inv_J]]  # F^-T
+        c = self.lam * log_J
+        p = [[self.mu * (f[i][j] - g[i][j]) + c * g[i][j] for j in range(2)] for i in range(2)]
+        F = np.empty((n, 2, 2))
+        S = np.empty((n, 2, 2))
+        P = np.empty((n, 2, 2))
+        for i in range(2):
+            for j in range(2):
+                F[:, i, j] = f[i][j]
+                P[:, i, j] = p[i][j]
+                S[:, i, j] = g[0][i] * p[0][j] + g[1][i] * p[1][j]  # S = F^-1 P
+        tr_C = f[0][0] ** 2 + f[0][1] ** 2 + f[1][0] ** 2 + f[1][1] ** 2 + 1.0
+        W = np.where(J > 0, 0.5 * self.mu * (tr_C - 3.0) - self.mu * log_J
+                     + 0.5 * self.lam * log_J**2, np.inf)
         if not tangent:
             return F, S, P, W, None
-        A = self.lam * np.einsum("niJ,nkL->niJkL", FinvT, FinvT)
-        A += self.mu * np.einsum("ik,JL->iJkL", np.eye(2), np.eye(2))
-        A += (self.mu - self.lam * logJ)[:, None, None, None, None] * np.einsum(
-            "niL,nkJ->niJkL", FinvT, FinvT)
+        # A_iJkL = mu delta_ik delta_JL + lam g_iJ g_kL + (mu - lam ln J) g_iL g_kJ
+        m = self.mu - c
+        A = np.empty((n, 2, 2, 2, 2))
+        for i in range(2):
+            for J_ in range(2):
+                for k in range(2):
+                    for L in range(2):
+                        a = self.lam * (g[i][J_] * g[k][L]) + m * (g[i][L] * g[k][J_])
+                        if i == k and J_ == L:
+                            a = a + self.mu
+                        A[:, i, J_, k, L] = a
         return F, S, P, W, A
 
 

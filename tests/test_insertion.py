@@ -99,8 +99,8 @@ def test_unplanned_error_grows_as_the_object_thins_as_in_the_paper(paper_results
 
 
 @pytest.mark.xfail(strict=True, raises=AssertionError, reason="not matched: the thin "
-                   "objects' converged exits are 2.3-2.5 times the paper's (their tracks run "
-                   "2.5-1.1 mm under the surface and break through near the bite centre)")
+                   "objects' converged exits are 2.5-2.6 times the paper's (their tracks run "
+                   "2.3-1.1 mm under the surface and break through near the bite centre)")
 def test_the_thin_objects_match_the_paper_within_a_factor_2(paper_results):
     for name, r in paper_results.items():
         ratio = r.exit_error_mm / PAPER_UNPLANNED_MM[name]

@@ -25,6 +25,20 @@ import numpy as np
 from numpy.typing import NDArray
 
 
+def _components(grad_u: NDArray[np.float64]) -> list[list[NDArray[np.float64]]]:
+    """F = I + grad u as its four (n,) components, f[i][J]."""
+    return [[grad_u[:, 0, 0] + 1.0, grad_u[:, 0, 1]], [grad_u[:, 1, 0], grad_u[:, 1, 1] + 1.0]]
+
+
+def _tensor(c: list[list[NDArray[np.float64]]]) -> NDArray[np.float64]:
+    """(n, 2, 2) from the four (n,) components c[i][j]."""
+    out = np.empty((len(c[0][0]), 2, 2))
+    for i in range(2):
+        for j in range(2):
+            out[:, i, j] = c[i][j]
+    return out
+
+
 @dataclass(frozen=True)
 class SaintVenantKirchhoff:
     """The Saint Venant-Kirchhoff law of the module docstring.
@@ -86,7 +100,7 @@ class SaintVenantKirchhoff:
             ``tangent``).
         """
         n = len(grad_u)
-        f = [[grad_u[:, 0, 0] + 1.0, grad_u[:, 0, 1]], [grad_u[:, 1, 0], grad_u[:, 1, 1] + 1.0]]
+        f = _components(grad_u)
         # E = (F^T F - I) / 2
         e00 = 0.5 * (f[0][0] * f[0][0] + f[1][0] * f[1][0] - 1.0)
         e01 = 0.5 * (f[0][0] * f[0][1] + f[1][0] * f[1][1])
@@ -94,14 +108,8 @@ class SaintVenantKirchhoff:
         tr = e00 + e11
         s = [[2.0 * self.mu * e00 + self.lam * tr, 2.0 * self.mu * e01],
              [2.0 * self.mu * e01, 2.0 * self.mu * e11 + self.lam * tr]]
-        F = np.empty((n, 2, 2))
-        S = np.empty((n, 2, 2))
-        P = np.empty((n, 2, 2))
-        for i in range(2):
-            for j in range(2):
-                F[:, i, j] = f[i][j]
-                S[:, i, j] = s[i][j]
-                P[:, i, j] = f[i][0] * s[0][j] + f[i][1] * s[1][j]
+        F, S = _tensor(f), _tensor(s)
+        P = _tensor([[f[i][0] * s[0][j] + f[i][1] * s[1][j] for j in range(2)] for i in range(2)])
         W = 0.5 * self.lam * tr**2 + self.mu * (e00 * e00 + 2.0 * e01 * e01 + e11 * e11)
         if not tangent:
             return F, S, P, W, None
@@ -240,7 +248,7 @@ class NeoHookean:
             ``tangent``; S and P NaN and W +inf where det F <= 0).
         """
         n = len(grad_u)
-        f = [[grad_u[:, 0, 0] + 1.0, grad_u[:, 0, 1]], [grad_u[:, 1, 0], grad_u[:, 1, 1] + 1.0]]
+        f = _components(grad_u)
         J = f[0][0] * f[1][1] - f[0][1] * f[1][0]
         with np.errstate(divide="ignore", invalid="ignore"):
             inv_J = 1.0 / J
@@ -248,14 +256,9 @@ class NeoHookean:
         g = [[f[1][1] * inv_J, -f[1][0] * inv_J], [-f[0][1] * inv_J, f[0][0] * inv_J]]  # F^-T
         c = self.lam * log_J
         p = [[self.mu * (f[i][j] - g[i][j]) + c * g[i][j] for j in range(2)] for i in range(2)]
-        F = np.empty((n, 2, 2))
-        S = np.empty((n, 2, 2))
-        P = np.empty((n, 2, 2))
-        for i in range(2):
-            for j in range(2):
-                F[:, i, j] = f[i][j]
-                P[:, i, j] = p[i][j]
-                S[:, i, j] = g[0][i] * p[0][j] + g[1][i] * p[1][j]  # S = F^-1 P
+        F, P = _tensor(f), _tensor(p)
+        S = _tensor([[g[0][i] * p[0][j] + g[1][i] * p[1][j] for j in range(2)]
+                     for i in range(2)])  # S = F^-1 P
         tr_C = f[0][0] ** 2 + f[0][1] ** 2 + f[1][0] ** 2 + f[1][1] ** 2 + 1.0
         W = np.where(J > 0, 0.5 * self.mu * (tr_C - 3.0) - self.mu * log_J
                      + 0.5 * self.lam * log_J**2, np.inf)

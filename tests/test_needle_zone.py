@@ -1,7 +1,8 @@
 """The needle zone under refinement: the bumps' quadrature resolves the particle spacing, the
 track refinement of the default is within the tolerance, the entry held over the wire's
 size holds the mean displacement there on the needle, and Saint Venant-Kirchhoff's loss of
-ellipticity in compression (why the paper's material has no equilibrium at a finer zone)."""
+ellipticity in compression (why SVK has no equilibrium at a finer zone, and neo-Hookean is
+the default)."""
 
 from __future__ import annotations
 

@@ -36,14 +36,17 @@ def hyperelastic_fem(width, height, lam, mu, tractions, clamp="right", spacing=1
     element = ElementVector(ElementTriP2())
     basis = Basis(mesh, element, intorder=4)
 
+    def deformation_gradient(w):
+        return grad(w["u"]) + eye(np.ones_like(w["u"].grad[0, 0]), 2)
+
     def kinematics(w):
-        F = grad(w["u"]) + eye(np.ones_like(w["u"].grad[0, 0]), 2)
+        F = deformation_gradient(w)
         E = 0.5 * (mul(transpose(F), F) - eye(np.ones_like(F[0, 0]), 2))
         S = lam * eye(trace(E), 2) + 2 * mu * E
         return F, S
 
     def neo_hookean(w):
-        F = grad(w["u"]) + eye(np.ones_like(w["u"].grad[0, 0]), 2)
+        F = deformation_gradient(w)
         FinvT = transpose(inv(F))
         log_J = np.log(det(F))
         return F, FinvT, log_J

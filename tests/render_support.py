@@ -19,10 +19,15 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIO_3X10 = ROOT / "scenarios" / "block_3x10.toml"
 
 
-@functools.lru_cache(maxsize=1)
+@functools.lru_cache(maxsize=2)
+def unplanned(name: str):
+    """The unplanned stitch of scenarios/block_NAME.toml (simulated once per session)."""
+    return run_plan(load_scenario(ROOT / "scenarios" / f"block_{name}.toml"), "none")
+
+
 def unplanned_3x10():
     """The unplanned stitch of block_3x10 (simulated once per session)."""
-    return run_plan(load_scenario(SCENARIO_3X10), "none")
+    return unplanned("3x10")
 
 
 @functools.lru_cache(maxsize=1)

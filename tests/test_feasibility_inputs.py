@@ -2,7 +2,6 @@
 the robot check replays the executed path (the creep poses a later step replaced
 included), not only the step records."""
 
-import functools
 import json
 from pathlib import Path
 
@@ -11,10 +10,8 @@ import pytest
 
 import stitchsim.robot.feasibility as feasibility
 from stitchsim.cli import main
-from stitchsim.planning.runner import run_plan
 from stitchsim.robot.stitch import along_path, stitch_from_result
-from stitchsim.scenario import load_scenario
-from tests.render_support import stored_3x10, unplanned_3x10
+from tests.render_support import stored_3x10, unplanned, unplanned_3x10
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -45,14 +42,8 @@ def test_a_json_result_of_the_same_name_but_other_physics_is_refused(tmp_path, c
     assert rc == 2 and len(err) == 1 and "other physics" in err[0] and str(path) in err[0]
 
 
-@functools.lru_cache(maxsize=1)
-def unplanned_4x10():
-    """The unplanned stitch of block_4x10, whose path has creep poses a later step replaced."""
-    return run_plan(load_scenario(ROOT / "scenarios/block_4x10.toml"), "none")
-
-
 def test_the_executed_path_is_replayed_creep_poses_included(monkeypatch):
-    result = unplanned_4x10()
+    result = unplanned("4x10")  # its path has creep poses a later step replaced
     records = stitch_from_result(result, with_loads=True)
     executed = along_path(records, result.path)
     path = result.path

@@ -47,6 +47,17 @@ from stitchsim.insertion import InsertionResult, PlannerContext, PlanReport, sim
 from stitchsim.needle_path import NeedlePath
 from stitchsim.scenario import Scenario
 
+#: ``OptimisationResult.stopped`` when the search ran out of insertions (still improving).
+BUDGET_USED = "the budget of {} insertions is used"
+
+
+def ran_out_of_budget(stopped: str) -> bool:
+    """Whether a search that stopped for ``stopped`` (``OptimisationResult.stopped``) ended
+    on its budget of insertions rather than on a finding."""
+    prefix, suffix = BUDGET_USED.split("{}")
+    return stopped.startswith(prefix) and stopped.endswith(suffix)
+
+
 #: det F below this anywhere in the tissue is taken as a fold: the trial is invalid (unless
 #: the base plan is already below it: then its own value is the floor). It rejects what is
 #: close to inverting (a 20x compression of a cell).
@@ -267,7 +278,7 @@ def optimise_stitch(scenario: Scenario, base: InsertionResult, *, tol_mm: float 
             stopped = f"the exit error is within the tolerance {tol_mm} mm"
             break
         if count >= max_insertions:
-            stopped = f"the budget of {max_insertions} insertions is used"
+            stopped = BUDGET_USED.format(max_insertions)
             break
         if gradient is None:  # finite differences about the current point
             gradient = np.zeros(n)

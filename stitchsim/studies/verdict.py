@@ -24,7 +24,9 @@ from typing import Any
 
 from stitchsim import __version__
 from stitchsim.errors import InputError
+from stitchsim.insertion import InsertionResult
 from stitchsim.planning.plan_stitch import DEFAULT_TOL_MM, plan_stitch
+from stitchsim.planning.stitch_optimiser import ran_out_of_budget
 from stitchsim.pool import map_ordered
 from stitchsim.scenario import Scenario, physics_digest
 
@@ -176,7 +178,7 @@ class CentreVerdict:
             return (f"reachable by centre motion ({self.strategy}: {self.best_mm:.2g} mm"
                     f"{drag})")
         top = max((abs(v) for v in self.sensitivity.values()), default=0.0)
-        if "budget" in self.stopped:  # the optimiser was still improving
+        if ran_out_of_budget(self.stopped):  # the optimiser was still improving
             return (f"not reached by centre motion in {self.insertions} insertions: best "
                     f"{self.best_mm:.2f} mm (|d exit / d centre| <= {top:.2f}{drag})")
         return (f"not reachable by centre motion: best {self.best_mm:.2f} mm "
@@ -201,10 +203,9 @@ def _verdict_job(job: tuple[str, Scenario, float]) -> CentreVerdict:
         tissue_load=_load_of(plan.chosen.result))
 
 
-def _load_of(result) -> dict[str, float] | None:
+def _load_of(result: InsertionResult | None) -> dict[str, float] | None:
     load = None if result is None else result.tissue_load
-    return None if load is None else {name: float(getattr(load, name))
-                                      for name in TISSUE_LOAD_FIELDS}
+    return None if load is None else {name: load.to_dict()[name] for name in TISSUE_LOAD_FIELDS}
 
 
 def centre_verdicts(scenarios: dict[str, Scenario], tol_mm: float = DEFAULT_TOL_MM,

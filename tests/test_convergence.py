@@ -115,6 +115,28 @@ def test_differences_that_do_not_shrink_are_named(block):
     assert "(0.554, 0.264 mm) do not shrink monotonically" in study.reason
 
 
+def test_an_entry_that_does_not_settle_is_named_only_for_the_point_entry(block):
+    import dataclasses
+
+    def entry(lv, u_mm):
+        return dataclasses.replace(lv, entry_displacement_mm=u_mm)
+
+    # 10x10 under needle-zone halving (measured): the exit and the entry's displacement
+    levels = [entry(level(0, 1.8893), 3.0016), entry(level(1, 1.8323), 2.9014),
+              entry(level(2, 1.9341), 3.2275)]
+    study = judge(block, "none", levels, refine="needle-zone")
+    assert not study.converged
+    assert "does not settle either: it moves 3.002 / 2.901 / 3.228 mm" in study.reason
+    assert "point constraint" in study.reason
+    held = block.with_values(**{"needle.entry_hold_radius_mm": 0.66})
+    assert "entry" not in judge(held, "none", levels, refine="needle-zone").reason
+    # an entry that settles (its last change within 0.05 mm) is not a reason
+    settled = [entry(level(0, 1.8893), 3.0016), entry(level(1, 1.8323), 2.9314),
+               entry(level(2, 1.9341), 2.9100)]
+    assert "entry" not in judge(block, "none", settled).reason
+    assert judge(block, "none", levels).to_dict()["levels"][2]["entry_displacement_mm"] == 3.2275
+
+
 def test_a_failed_level_is_not_converged_and_gives_no_estimate(block):
     study = judge(block, "none", [level(0, 1.9), level(1, None, None,
                                                         "material inverted near X=(34,100)")])
@@ -256,14 +278,54 @@ def test_table1_rows_carry_the_resolution_error_and_the_range_where_not_converge
     t = thin.to_dict()
     assert t["unplanned_range_mm"] == [4.9099, 10.4087]
     assert t["planned_resolution_error_mm"] is None and t["finer_failure"]
+    assert t["unplanned_range_reason"] == "it moves 5.499 mm under the halving"
+    assert "unplanned_range_reason" not in d
     text, md = format_table([thick, thin]), format_markdown([thick, thin])
     for out in (text, md):
-        assert "1.889 \u00b1 0.001" in out and "10.409 \u00b1 5.499" in out
+        # a figure that is not converged is its range, never the figure to 0.001 mm
+        assert "1.889 \u00b1 0.001" in out and "4.91\u201310.41 \u2020" in out
+        thin_line = out.split("\n")[3]
+        assert thin_line.lstrip("| ").startswith("3x10") and "10.409" not in thin_line
+        assert ("\u2020 3x10 unplanned: not converged, 4.910\u201310.409 mm with both "
+                "levels: it moves 5.499 mm under the halving") in out
         assert "3.2000 \u00b1 ?" in out
     assert "planned 0.0012 mm" in md
     json.dumps(t, allow_nan=False)
     plain = Table1Row("10x10", 1.8886, 0.0001, 1.89, 0.01).to_dict()
     assert not any("resolution" in key for key in plain)
+
+
+def _run(depth_mm=6.0, subcell=0.5, entry_mm=3.0, hold_mm=0.0):
+    """What ``Table1Row.range_reason`` reads of an insertion."""
+    from types import SimpleNamespace
+
+    needle = SimpleNamespace(radius_mm=8.88, entry_hold_radius_mm=hold_mm)
+    return SimpleNamespace(scenario=SimpleNamespace(needle=needle), track_depth_mm=depth_mm,
+                           tissue_load=SimpleNamespace(min_subcell_jacobian=subcell),
+                           entry_displacement_mm=entry_mm)
+
+
+def test_table1_says_why_a_figure_is_not_converged_from_its_two_runs():
+    from stitchsim.studies.table1 import Table1Row
+
+    def row(here, there, planned=(3.0, 3.5)):
+        return Table1Row("4x10", 9.35, planned[0], 3.58, 0.02, unplanned=here, planned=here,
+                         finer_mm={"unplanned": 9.90, "planned": planned[1],
+                                   "countertraction": None},
+                         finer_runs={"unplanned": there, "planned": there})
+
+    grazing = row(_run(depth_mm=1.5), _run(depth_mm=1.1)).range_reason("unplanned")
+    assert grazing == "a grazing exit (the track runs 1.10 mm under the surface)"
+    folded = row(_run(), _run(subcell=-0.26)).range_reason("unplanned")
+    assert folded == "the material folds inside cells (sub-cell det F -0.26)"
+    entry = row(_run(entry_mm=3.0016), _run(entry_mm=2.9014)).range_reason("unplanned")
+    assert entry.startswith("the entry's material point moves 3.002 / 2.901 mm")
+    held = row(_run(entry_mm=3.0, hold_mm=0.66), _run(entry_mm=2.9, hold_mm=0.66))
+    assert held.range_reason("unplanned") == "it moves 0.550 mm under the halving"
+    missed = row(_run(), _run()).range_reason("planned")
+    assert missed.startswith("the plan misses 0.05 mm at both resolutions")
+    assert "misses" not in row(_run(), _run(), planned=(0.01, 0.2)).range_reason("planned")
+    assert row(_run(), _run(), planned=(3.0, 3.01)).range_reason("planned") is None
 
 
 class _Enough(Exception):

@@ -39,6 +39,16 @@ def test_force_balance_clamp_vs_needle(result_3x10):
     assert np.linalg.norm(r.clamp_reaction_N + r.needle_force_on_tissue_N) < 1e-6 * scale
 
 
+def test_the_entry_displacement_is_the_fields_at_the_entry_and_in_the_json(result_3x10):
+    r = result_3x10
+    entry = np.array(r.scenario.entry_point_mm)
+    assert np.allclose(r.track_reference_mm[0], entry)
+    u = r.displacement(entry)[0]
+    assert r.entry_displacement_mm == pytest.approx(np.linalg.norm(u), abs=1e-9)
+    assert r.entry_displacement_mm > 1.0  # the cutting load drags the entry into the strip
+    assert r.to_dict()["entry_displacement_mm"] == r.entry_displacement_mm
+
+
 def test_exit_point_is_on_the_arc_and_the_surface(result_3x10):
     r = result_3x10
     assert r.exit_point_mm[1] == r.scenario.tissue.height_mm

@@ -245,6 +245,91 @@ def test_table2_scan_rows_and_bad_errors():
     assert main(["scenarios/block_10x10.toml", "--errors", "-1"]) == 2
 
 
+@pytest.mark.slow  # about 15 s
+def test_table2_refined_gives_each_figure_its_difference_on_the_finer_model(tmp_path):
+    spec = tmp_path / "small.toml"
+    spec.write_text('[tissue]\nwidth_mm = 50.0\nheight_mm = 25.0\nthickness_mm = 10.0\n'
+                    'needle_spacing_mm = 1.25\n[needle]\nstep_rad = 0.16\n')
+    out = tmp_path / "t2.json"
+    run = subprocess.run([sys.executable, "-m", "stitchsim.cli", "table2", str(spec),
+                          "--errors", "0.4", "--refine", "spacings", "--json", str(out)],
+                         capture_output=True, text=True, cwd=ROOT)
+    assert run.returncode == 0, run.stderr
+    data = json.loads(out.read_text())
+    (row,), (finer,) = data["rows"], data["finer"]["rows"]
+    assert data["refine"] == "spacings"
+    for name in ("unplanned", "open_loop", "closed_loop"):
+        assert row[f"{name}_resolution_error_mm"] == pytest.approx(
+            abs(row[f"{name}_mm"] - finer[f"{name}_mm"]), abs=1e-12)
+    assert row["unplanned_resolution_error_mm"] > 0  # the finer model is another model
+    assert f"unplanned {row['unplanned_mm']:.3f} \u00b1 " \
+           f"{row['unplanned_resolution_error_mm']:.3f} mm" in run.stdout
+
+
+@pytest.mark.slow  # about 30 s
+def test_robustness_refined_gives_each_statistic_its_difference_on_the_finer_model(tmp_path):
+    spec = tmp_path / "small.toml"
+    spec.write_text('[tissue]\nwidth_mm = 50.0\nheight_mm = 25.0\nthickness_mm = 10.0\n'
+                    'needle_spacing_mm = 1.25\n[needle]\nstep_rad = 0.16\n')
+    out = tmp_path / "rob.json"
+    run = subprocess.run([sys.executable, "-m", "stitchsim.cli", "robustness", str(spec),
+                          "--samples", "2", "--spread", "0.2", "--refine", "spacings",
+                          "--json", str(out), "--quiet"], capture_output=True, text=True,
+                         cwd=ROOT)
+    assert run.returncode == 0, run.stderr
+    data = json.loads(out.read_text())
+    assert data["refine"] == "spacings" and len(data["finer"]["samples"]) == 2
+    for name, here in data["summary"].items():
+        there = data["finer"]["summary"][name]
+        for stat in ("median", "p90", "worst"):
+            assert here[f"{stat}_resolution_error_mm"] == pytest.approx(
+                abs(here[f"{stat}_mm"] - there[f"{stat}_mm"]), abs=1e-12)
+    median = data["summary"]["none"]
+    assert f"{median['median_mm']:.4f} \u00b1 {median['median_resolution_error_mm']:.4f}" \
+        in run.stdout
+    assert "the same on the finer model" in run.stdout
+
+
+def test_a_refinement_past_the_particle_limit_is_bad_input_before_any_work(tmp_path):
+    uniform = tmp_path / "uniform.toml"
+    uniform.write_text('[tissue]\nwidth_mm = 100.0\nheight_mm = 100.0\nthickness_mm = 4.5\n'
+                       'spacing_mm = 0.625\nneedle_spacing_mm = 0.625\n')
+    for command in ("table2", "robustness"):
+        too_fine = subprocess.run([sys.executable, "-m", "stitchsim.cli", command,
+                                   str(uniform), "--refine", "spacings"],
+                                  capture_output=True, text=True, cwd=ROOT, timeout=60)
+        lines = too_fine.stderr.strip().splitlines()
+        assert too_fine.returncode == 2 and len(lines) == 1, too_fine.stderr
+        assert "--refine spacings: the finer model is not valid" in lines[0]
+
+
+def test_robustness_resolution_errors_are_the_statistics_differences():
+    from stitchsim.studies.robustness import (
+        RobustnessStudy,
+        SampleResult,
+        resolution_errors,
+    )
+
+    def study(errors):
+        samples = [SampleResult(i, {}, {"none": e, "open-loop": e / 10, "closed-loop": None},
+                                outcomes={"none": "exit", "open-loop": "exit",
+                                          "closed-loop": "numerical_failure"})
+                   for i, e in enumerate(errors)]
+        return RobustnessStudy("x", 0.3, 0, 0.0, 0.0, samples)
+
+    here, finer = study([1.0, 2.0, 3.0]), study([1.5, 2.0, 2.0])
+    e = resolution_errors(here, finer)
+    assert e["none"]["median_resolution_error_mm"] == pytest.approx(0.0)
+    assert e["none"]["worst_resolution_error_mm"] == pytest.approx(1.0)
+    assert e["none"]["p90_resolution_error_mm"] == pytest.approx(abs(2.8 - 2.0))
+    assert e["open-loop"]["worst_resolution_error_mm"] == pytest.approx(0.1)
+    assert e["closed-loop"] == {"median_resolution_error_mm": None,
+                                "p90_resolution_error_mm": None,
+                                "worst_resolution_error_mm": None}
+    with pytest.raises(ValueError, match="same true tissues"):
+        resolution_errors(here, study([1.0, 2.0]))
+
+
 def test_table2_runs_each_strategy_apart_and_counts_how_each_ended(monkeypatch):
     """One run of a row that left the tissue or failed does not take the others with it;
     every way a run ends is counted apart (a tear still reports its exit error)."""

@@ -162,13 +162,14 @@ def cmd_converge(args: argparse.Namespace) -> int:
     print(f"{scenario.name} [{args.plan}]: exit error (mm) per resolution (halving: "
           f"{args.refine})")
     print(f"  {'level':>5}  {'spacing':>8}  {'needle':>7}  {'track':>7}  {'step':>6}  "
-          f"{'particles':>9}  {'exit error':>10}  {'depth':>6}  {'time':>7}")
+          f"{'particles':>9}  {'exit error':>10}  {'depth':>6}  {'entry u':>7}  {'time':>7}")
     for lv in study.levels:
         value = "failed" if lv.exit_error_mm is None else f"{lv.exit_error_mm:.4f}"
         depth = "" if lv.track_depth_mm is None else f"{lv.track_depth_mm:.2f}"
+        entry = "" if lv.entry_displacement_mm is None else f"{lv.entry_displacement_mm:.3f}"
         print(f"  {lv.level:>5}  {lv.spacing_mm:>8.4g}  {lv.needle_spacing_mm:>7.4g}  "
               f"{lv.track_spacing_mm:>7.4g}  {lv.step_rad:>6.4g}  {lv.particles:>9}  "
-              f"{value:>10}  {depth:>6}  {lv.wall_time_s:>6.1f}s")
+              f"{value:>10}  {depth:>6}  {entry:>7}  {lv.wall_time_s:>6.1f}s")
     if study.order is not None:
         print(f"  observed order {study.order:.2f}, Richardson estimate "
               f"{study.estimate_mm:.4f} mm")
@@ -192,37 +193,81 @@ def _stderr(bars: _Bars, line: str) -> None:
 
 
 # --------------------------------------------------------------------- table2
+def _refine_argument(p: argparse.ArgumentParser) -> None:
+    """``--refine NAME``: the study again on the next finer model, each figure +- its
+    difference there."""
+    from stitchsim.resolution import REFINEMENTS
+
+    p.add_argument("--refine", default=None, choices=REFINEMENTS,
+                   help="also the same study on the next finer model (spacings: both "
+                        "particle spacings halved), each figure shown +- its difference "
+                        "there")
+
+
+def _finer(scenario, refine: str | None):
+    """The next finer model of ``refine`` (checked before any work), or None."""
+    if refine is None:
+        return None
+    from stitchsim.resolution import refined
+
+    try:
+        return refined(scenario, 1, refine)
+    except InputError as exc:
+        raise InputError(f"--refine {refine}: the finer model is not valid: {exc}") from None
+
+
+def _finer_label(s) -> str:
+    t = s.tissue
+    return (f"spacing {t.spacing_mm:g} / {t.needle_spacing_mm:g} / "
+            f"{min(t.track_spacing_mm, t.needle_spacing_mm):g} mm, step {s.needle.step_rad:g} rad")
+
+
 def _setup_table2(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", nargs="?", default=str(SCENARIOS_DIR / "block_10x10.toml"),
                    help="nominal scenario (default: the paper's block_10x10.toml, shipped "
                         "with stitchsim)")
     p.add_argument("--errors", default="0.3,0.45,0.6,0.8",
                    help="stiffness errors s of the true tissue, comma-separated (each > -1)")
+    _refine_argument(p)
     p.add_argument("--json", metavar="OUT.json")
 
 
 @command("table2", "the shape of the paper's Table 2: open-loop reduction vs model error",
          _setup_table2)
 def cmd_table2(args: argparse.Namespace) -> int:
-    """The mismatch scan of Table 2's shape; exit 0."""
+    """The mismatch scan of Table 2's shape (with --refine, again on the finer model);
+    exit 0."""
     from stitchsim.results import check_writable, write_json
     from stitchsim.scenario import load_scenario
     from stitchsim.studies.table2 import (
         PAPER_TABLE2_MM,
         count_row_ends,
+        format_resolution_row,
         mismatch_scan,
         parse_errors,
+        resolution_errors,
     )
 
     errors = parse_errors(args.errors)
     scenario = load_scenario(args.scenario)
+    finer_scenario = _finer(scenario, args.refine)
     if args.json:
         check_writable(args.json)
     rows = mismatch_scan(scenario, errors)
+    data = {"scenario": scenario.name, "paper_table2_mm": PAPER_TABLE2_MM,
+            "rows": [r.to_dict() for r in rows], "ends": count_row_ends(rows)}
+    if finer_scenario is not None:
+        print(f"the same on the finer model ({_finer_label(finer_scenario)}):")
+        finer = mismatch_scan(finer_scenario, errors)
+        res = resolution_errors(rows, finer)
+        print("exit error \u00b1 the difference to the finer model:")
+        for row, e in zip(rows, res, strict=True):
+            print(format_resolution_row(row, e))
+        data["refine"] = args.refine
+        data["rows"] = [r.to_dict() | e for r, e in zip(rows, res, strict=True)]
+        data["finer"] = {"rows": [r.to_dict() for r in finer], "ends": count_row_ends(finer)}
     if args.json:
-        write_json(args.json, {"scenario": scenario.name, "paper_table2_mm": PAPER_TABLE2_MM,
-                               "rows": [r.to_dict() for r in rows],
-                               "ends": count_row_ends(rows)})
+        write_json(args.json, data)
     return 0
 
 
@@ -242,6 +287,7 @@ def _setup_robustness(p: argparse.ArgumentParser) -> None:
                    help="counter-traction: the planned strategies with forceps holding the "
                         "top surface at x = X mm (jaws 3 mm; default: the scenario's "
                         "[grasp], else none)")
+    _refine_argument(p)
     p.add_argument("--quiet", action="store_true")
 
 
@@ -251,7 +297,12 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     """The robustness study, printed per strategy; exit 0."""
     from stitchsim.results import check_writable, write_json
     from stitchsim.scenario import load_scenario
-    from stitchsim.studies.robustness import plot_robustness, robustness, sample_perturbations
+    from stitchsim.studies.robustness import (
+        plot_robustness,
+        resolution_errors,
+        robustness,
+        sample_perturbations,
+    )
 
     scenario = load_scenario(args.scenario)
     grasp = None
@@ -269,9 +320,16 @@ def cmd_robustness(args: argparse.Namespace) -> int:
             import matplotlib  # noqa: F401
         except ImportError:
             raise InputError("--plot needs matplotlib: pip install 'stitchsim[plot]'") from None
+    finer_scenario = _finer(scenario, args.refine)
     with _bar(f"{scenario.name} robustness", args.quiet) as bar:
         study = robustness(scenario, args.samples, args.spread, args.seed, args.noise_mm,
                            args.workers, progress=bar, grasp=grasp)
+    finer = errors = None
+    if finer_scenario is not None:
+        with _bar(f"{scenario.name} robustness, finer model", args.quiet) as bar:
+            finer = robustness(finer_scenario, args.samples, args.spread, args.seed,
+                               args.noise_mm, args.workers, progress=bar, grasp=grasp)
+        errors = resolution_errors(study, finer)
     print(f"{scenario.name}: {args.samples} true tissues, parameters off by up to "
           f"+-{100 * args.spread:.0f} % (nominal plan {study.nominal_plan_error_mm:.4f} mm)")
     if study.grasp is not None:
@@ -279,20 +337,47 @@ def cmd_robustness(args: argparse.Namespace) -> int:
               f"{study.grasp.position_mm:.2f} mm (none: the needle alone)")
     if study.nominal_plan_over_limit:
         print(f"  the nominal plan does not meet its limits: {study.nominal_plan_over_limit}")
-    print(f"{'strategy':>12} | {'median mm':>9} {'90th mm':>9} {'worst mm':>9} | "
-          f"{format_ends_header()}")
-    for name, s in study.summary().items():
-        stats = (f"{s['median_mm']:9.4f} {s['p90_mm']:9.4f} {s['worst_mm']:9.4f}"
-                 if s["runs"] else f"{'-':>9} {'-':>9} {'-':>9}")
-        print(f"{name:>12} | {stats} | {format_ends(s['ends'])}")
-        if s["over_force_limit"]:
-            print(f"{'':>12}   {s['over_force_limit']} runs over the grasp force limit "
-                  f"{study.grasp.force_limit_N:g} N")
+    _print_robustness(study, errors)
+    if finer is not None:
+        print(f"the same on the finer model ({_finer_label(finer_scenario)}; nominal plan "
+              f"{finer.nominal_plan_error_mm:.4f} mm):")
+        _print_robustness(finer, None)
     if args.json:
-        write_json(args.json, study.to_dict())
+        data = study.to_dict()
+        if finer is not None:
+            data["refine"] = args.refine
+            for name, e in errors.items():
+                data["summary"][name].update(e)
+            data["finer"] = finer.to_dict()
+        write_json(args.json, data)
     if args.plot:
         plot_robustness(study, args.plot)
     return 0
+
+
+def _print_robustness(study, errors: dict | None) -> None:
+    """The strategies' median / 90th / worst (mm), each +- its resolution error where
+    ``errors`` (``robustness.resolution_errors``) is given, and their ends."""
+    from stitchsim.studies.robustness import STATISTICS
+
+    width = 9 if errors is None else 18
+    print(f"{'strategy':>12} | {'median mm':>{width}} {'90th mm':>{width}} "
+          f"{'worst mm':>{width}} | {format_ends_header()}")
+    for name, s in study.summary().items():
+        cells = []
+        for stat in STATISTICS:
+            if not s["runs"]:
+                cells.append(f"{'-':>{width}}")
+                continue
+            text = f"{s[stat]:.4f}"
+            if errors is not None:
+                e = errors[name][f"{stat.removesuffix('_mm')}_resolution_error_mm"]
+                text += f" \u00b1 {'?' if e is None else f'{e:.4f}'}"
+            cells.append(f"{text:>{width}}")
+        print(f"{name:>12} | {' '.join(cells)} | {format_ends(s['ends'])}")
+        if s["over_force_limit"]:
+            print(f"{'':>12}   {s['over_force_limit']} runs over the grasp force limit "
+                  f"{study.grasp.force_limit_N:g} N")
 
 
 # ------------------------------------------------------------- centre-verdict

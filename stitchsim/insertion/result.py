@@ -419,6 +419,15 @@ class InsertionResult:
         height = self.scenario.tissue.height_mm
         return float(np.max(height - self.track_reference_mm[:, 1], initial=0.0))
 
+    @property
+    def entry_displacement_mm(self) -> float:
+        """|u(q_0)| at the end: how far the entry's material point (the track's first
+        point, held on the needle's arc) has moved, mm. The entry is one material point, a
+        point constraint, which has no limit as the particles refine in 2D: its
+        displacement is the model's sign that a finer needle zone changes the state next to
+        it (``stitchsim converge --refine needle-zone``)."""
+        return float(np.linalg.norm(self.track_deformed_mm[0] - self.track_reference_mm[0]))
+
     def to_dict(self) -> dict[str, Any]:
         """The result as JSON values (the displacement field is not among them), with the
         plan report's keys."""
@@ -436,6 +445,7 @@ class InsertionResult:
             "desired_exit_deformed_mm": self.desired_exit_deformed_mm.tolist(),
             "exit_theta_rad": self.exit_theta_rad,
             "track_depth_mm": self.track_depth_mm,
+            "entry_displacement_mm": self.entry_displacement_mm,
             "n_steps": len(self.steps),
             "newton_iterations": int(sum(s.newton_iterations for s in self.steps)),
             "centre_trajectory_mm": self.centre_trajectory_mm.tolist(),

@@ -21,9 +21,11 @@ max(0.05 mm, 2 %). One that is not gets its range across the levels and the meas
 reason: a level that failed, differences that do not shrink, or a track that runs so
 close under the surface (``InsertionResult.track_depth_mm`` below ``GRAZING_DEPTH_FRACTION``
 of the needle radius) that the needle meets the surface at a grazing angle, where a
-small change of depth moves the exit point by millimetres, or material that folds inside
+small change of depth moves the exit point by millimetres, material that folds inside
 an integration cell (``TissueLoad.min_subcell_jacobian`` <= 0), which the cell's own
-det F does not show.
+det F does not show, or an entry held at one material point whose displacement
+(``InsertionResult.entry_displacement_mm``) does not settle either: a point constraint,
+which in 2D has no limit as the particles refine.
 """
 
 from __future__ import annotations
@@ -89,6 +91,11 @@ class ConvergenceLevel:
             None if it failed.
         wall_time_s: the run's wall time, s.
         failure: why the run failed; None if it did not.
+        min_subcell_jacobian: the smallest det F over the integration's sub-cells and
+            steps (``TissueLoad``); None if the run failed.
+        track_spacing_mm: the track zones' spacing, mm.
+        entry_displacement_mm: how far the entry's material point moved, mm; None if the
+            run failed.
     """
 
     level: int
@@ -100,10 +107,9 @@ class ConvergenceLevel:
     track_depth_mm: float | None
     wall_time_s: float
     failure: str | None = None
-    #: the smallest det F over the integration's sub-cells and steps (``TissueLoad``)
     min_subcell_jacobian: float | None = None
-    #: the track zones' spacing (mm; ``needle_spacing_mm`` where there are none)
-    track_spacing_mm: float | None = None
+    track_spacing_mm: float | None = None  # needle_spacing_mm where there are no track zones
+    entry_displacement_mm: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The level's fields as a dict."""
@@ -228,6 +234,15 @@ class ConvergenceStudy:
                 "verdict": self.verdict()}
 
 
+def _settles(values_mm: list[float]) -> bool:
+    """Whether a quantity's changes under halving shrink: its last change is within
+    ``RESOLUTION_TOL_MM``, or (three levels or more) the changes shrink monotonically."""
+    last = abs(values_mm[-1] - values_mm[-2])
+    if last <= RESOLUTION_TOL_MM:
+        return True
+    return len(values_mm) >= 3 and richardson(values_mm).order is not None
+
+
 def check_levels(scenario: Scenario, levels: int, refine: str = "all") -> None:
     """InputError unless 2 <= levels <= MAX_LEVELS and every level is a valid scenario
     (within ``MAX_PARTICLES``, needle zone within the track's segment; checked before any
@@ -311,7 +326,8 @@ def convergence_study(scenario: Scenario, levels: int = 3, plan: str = "none",
                                          result.track_depth_mm, result.wall_time_s,
                                          min_subcell_jacobian=None if result.tissue_load is None
                                          else result.tissue_load.min_subcell_jacobian,
-                                         track_spacing_mm=track))
+                                         track_spacing_mm=track,
+                                         entry_displacement_mm=result.entry_displacement_mm))
         if log:
             lv = runs[-1]
             what = (f"exit error {lv.exit_error_mm:.4f} mm, track depth "
@@ -391,6 +407,13 @@ def judge(scenario: Scenario, plan: str, runs: list[ConvergenceLevel],
                            "depth moves by millimetres")
         if fold:
             reasons.append(fold)
+        entry = [lv.entry_displacement_mm for lv in runs]
+        if (not scenario.needle.entry_hold_radius_mm and all(e is not None for e in entry)
+                and not _settles(entry)):
+            reasons.append("the entry's material point, held on the needle (a point "
+                           "constraint, which has no limit as the particles refine), does "
+                           "not settle either: it moves " + " / ".join(
+                               f"{e:.3f}" for e in entry) + " mm")
         if len(values) >= 3 and fit.order is None:
             changes = ", ".join(f"{abs(b - a):.3f}" for a, b in zip(values, values[1:],
                                                                       strict=False))

@@ -8,6 +8,8 @@ exit marker). With a ``grasp`` (counter-traction) the open-loop plan is made wit
 executed with its grasp poses, and the closed loop servos with the grasp holding the true
 tissue; ``none`` stays the needle alone (the baseline).
 Runs are independent and go to the process pool (``stitchsim.pool``) on the local cores.
+A figure's resolution error is its difference to the same study on the next finer model
+(``resolution_errors``; ``stitchsim robustness --refine spacings``).
 """
 
 from __future__ import annotations
@@ -241,6 +243,35 @@ def robustness(scenario: Scenario, samples: int = 16, spread: float = 0.3, seed:
     results = list(map_ordered(_run_sample, jobs, workers, progress))
     return RobustnessStudy(scenario.name, spread, seed, noise_mm, plan.exit_error_mm, results,
                            grasp, plan.force_limit_exceeded)
+
+
+#: The statistics of ``RobustnessStudy.summary`` that carry a resolution error.
+STATISTICS = ("median_mm", "p90_mm", "worst_mm")
+
+
+def resolution_errors(study: RobustnessStudy, finer: RobustnessStudy
+                      ) -> dict[str, dict[str, float | None]]:
+    """Per strategy, each statistic's |value - the same on the next finer model| (mm).
+
+    Args:
+        study: the study at the scenario's resolution.
+        finer: the same study (samples, spread, seed, noise, grasp) on the finer model.
+
+    Returns:
+        strategy -> ``<statistic>_resolution_error_mm`` for each of ``STATISTICS`` (mm;
+        None where either study has no run to take it from).
+
+    Raises:
+        ValueError: the two studies are not of the same true tissues.
+    """
+    if (study.spread, study.seed, len(study.samples)) != (finer.spread, finer.seed,
+                                                          len(finer.samples)):
+        raise ValueError("the finer study is not of the same true tissues")
+    here, there = study.summary(), finer.summary()
+    return {s: {f"{stat.removesuffix('_mm')}_resolution_error_mm":
+                None if stat not in here[s] or stat not in there[s]
+                else abs(here[s][stat] - there[s][stat]) for stat in STATISTICS}
+            for s in STRATEGIES}
 
 
 def plot_robustness(study: RobustnessStudy, path: str) -> None:

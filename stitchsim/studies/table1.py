@@ -7,8 +7,10 @@ invasive grasp candidate that meets the tolerance), each with what it does to th
 With a refinement (``table1(..., refine="background")``) every column is also computed at
 the next finer level (``convergence.refined``, level 1): its resolution error is the
 difference to that level, and where that exceeds ``resolution_tolerance_mm`` the column
-gets its range [min, max] over the two levels; the planned and counter-traction plans made
-at the scenario's resolution are also executed on the finer model (``*_on_finer_mm``).
+gets its range [min, max] over the two levels and the measured reason
+(``Table1Row.range_reason``), and the tables show the range, not the figure; the planned
+and counter-traction plans made at the scenario's resolution are also executed on the
+finer model (``*_on_finer_mm``).
 
 The counter-traction plan is ``plan-stitch``'s: the least invasive grasp candidate that
 meets the tolerance, at the scenario's resolution and on the finer model of its check
@@ -24,6 +26,7 @@ from pathlib import Path
 from stitchsim.errors import ConvergenceError, outcome_of
 from stitchsim.insertion import InsertionResult
 from stitchsim.insertion.result import count_ends, over_force_limit
+from stitchsim.planning.names import STITCH_TOL_MM
 from stitchsim.planning.plan_stitch import (
     RESOLUTION_CHECK,
     Outcome,
@@ -37,7 +40,11 @@ from stitchsim.planning.runner import run_plan
 from stitchsim.pool import map_ordered
 from stitchsim.resolution import refined, same_step
 from stitchsim.scenario import GraspSpec, Scenario, load_scenario
-from stitchsim.studies.convergence import resolution_tolerance_mm
+from stitchsim.studies.convergence import (
+    GRAZING_DEPTH_FRACTION,
+    RESOLUTION_TOL_MM,
+    resolution_tolerance_mm,
+)
 from stitchsim.studies.verdict import CentreVerdict
 
 #: Table 1 of Heydari Khabbaz & Patriciu (2011): (unplanned, planned) exit error, mm.
@@ -85,6 +92,9 @@ class Table1Row:
     on_finer_mm: dict[str, float | None] = field(default_factory=dict)
     #: why a run at the finer level failed (its columns then have no resolution error)
     finer_failure: str = ""
+    #: column -> its insertion at the next finer level (None: failed); empty without a
+    #: refinement
+    finer_runs: dict[str, InsertionResult | None] = field(default_factory=dict)
 
     def value_mm(self, column: str) -> float | None:
         """The exit error (mm) of ``column`` (``COLUMNS``) at the scenario's resolution."""
@@ -104,6 +114,49 @@ class Table1Row:
         if error is None or error <= resolution_tolerance_mm(finer):
             return None
         return (min(here, finer), max(here, finer))
+    def run(self, column: str) -> InsertionResult | None:
+        """The insertion of ``column`` (``COLUMNS``) at the scenario's resolution."""
+        c = self.countertraction
+        return {"unplanned": self.unplanned, "planned": self.planned,
+                "countertraction": None if c is None else c.result}[column]
+
+    def range_reason(self, column: str) -> str | None:
+        """Why ``column`` is not converged (None where it is, or has no finer level),
+        measured on its two insertions: a grazing exit (the track's depth under
+        ``GRAZING_DEPTH_FRACTION`` of the needle radius), material folded inside cells
+        (sub-cell det F <= 0), a plan that misses its tolerance at both levels, the entry's
+        material point moving more than ``RESOLUTION_TOL_MM`` between them (a point
+        constraint: no limit as the particles refine), else the change itself."""
+        span = self.range_mm(column)
+        if span is None:
+            return None
+        runs = [r for r in (self.run(column), self.finer_runs.get(column)) if r is not None]
+        reasons = []
+        if runs:
+            radius = runs[0].scenario.needle.radius_mm
+            depth = min(r.track_depth_mm for r in runs)
+            if depth < GRAZING_DEPTH_FRACTION * radius:
+                reasons.append(f"a grazing exit (the track runs {depth:.2f} mm under the "
+                               "surface)")
+            folds = [r.tissue_load.min_subcell_jacobian for r in runs
+                     if r.tissue_load is not None
+                     and r.tissue_load.min_subcell_jacobian is not None]
+            if folds and min(folds) <= 0.0:
+                reasons.append(f"the material folds inside cells (sub-cell det F "
+                               f"{min(folds):.3g})")
+        if column != "unplanned" and span[0] > STITCH_TOL_MM:
+            reasons.append(f"the plan misses {STITCH_TOL_MM:g} mm at both resolutions, by "
+                           "an amount that depends on the resolution")
+        if len(runs) == 2 and not runs[0].scenario.needle.entry_hold_radius_mm:
+            moved = [r.entry_displacement_mm for r in runs]
+            if abs(moved[1] - moved[0]) > RESOLUTION_TOL_MM:
+                reasons.append(f"the entry's material point moves {moved[0]:.3f} / "
+                               f"{moved[1]:.3f} mm (a point constraint, which has no limit "
+                               "as the particles refine)")
+        if not reasons:
+            reasons.append(f"it moves {span[1] - span[0]:.3f} mm under the halving")
+        return "; ".join(reasons)
+
     #: what ended the unplanned and planned insertions that raised (``END_REASONS``;
     #: those with a result say it in their ``end_reason``)
     unplanned_end: str | None = None
@@ -169,6 +222,7 @@ class Table1Row:
                 span = self.range_mm(column)
                 if span is not None:
                     out[f"{column}_range_mm"] = list(span)
+                    out[f"{column}_range_reason"] = self.range_reason(column)
             for column, value in self.on_finer_mm.items():
                 out[f"{column}_on_finer_mm"] = value
             if self.finer_failure:
@@ -324,10 +378,12 @@ def table1(scenarios: dict[str, Scenario], workers: int | None = None,
         failure = "; ".join(f for f in (fail_u, fail_p) if f)
         finer_mm: dict[str, float | None] = {}
         on_finer_mm: dict[str, float | None] = {}
+        finer_runs: dict[str, InsertionResult | None] = {}
         whys = []
         if key in finer:
             for column in COLUMNS:
                 got = results.get((key, f"finer:{column}"))
+                finer_runs[column] = None if got is None else got[0]
                 finer_mm[column] = None if got is None or got[0] is None \
                     else got[0].exit_error_mm
             got = results.get((key, "on-finer:planned"))
@@ -346,7 +402,8 @@ def table1(scenarios: dict[str, Scenario], workers: int | None = None,
         rows.append(Table1Row(key, u.exit_error_mm if u else None,
                               p.exit_error_mm if p else None, paper_u, paper_p, failure, u, p,
                               (verdicts or {}).get(key), chosen[key], finer_mm, on_finer_mm,
-                              finer_failure, unplanned_end=end_u, planned_end=end_p))
+                              finer_failure, finer_runs, unplanned_end=end_u,
+                              planned_end=end_p))
     return rows
 
 
@@ -386,15 +443,40 @@ def _fmt(value: float | None, digits: int = 3) -> str:
     return "failed" if value is None else f"{value:.{digits}f}"
 
 
+#: Marks a figure that is not converged: the tables show its range, the notes its reason.
+NOT_CONVERGED = "\u2020"
+#: Digits of a range: a figure that is not converged is never quoted to 0.0001 mm.
+RANGE_DIGITS = 2
+
+
 def _with_error(r: Table1Row, column: str, digits: int) -> str:
     """The column's figure, "± its resolution error" where the table has a finer level
-    ("± ?" where that level failed)."""
+    ("± ?" where that level failed); where it is not converged, its range over the two
+    levels (``RANGE_DIGITS``) and ``NOT_CONVERGED``."""
     value = r.value_mm(column)
     text = _fmt(value, digits)
     if not r.finer_mm or value is None:
         return text
+    span = r.range_mm(column)
+    if span is not None:
+        return f"{span[0]:.{RANGE_DIGITS}f}\u2013{span[1]:.{RANGE_DIGITS}f} {NOT_CONVERGED}"
     error = r.resolution_error_mm(column)
     return f"{text} \u00b1 {'?' if error is None else f'{error:.{digits}f}'}"
+
+
+def _range_lines(rows: list[Table1Row]) -> list[str]:
+    """One line per figure that is not converged: its range and the measured reason."""
+    names = {"unplanned": "unplanned", "planned": "planned",
+             "countertraction": "counter-traction"}
+    out = []
+    for r in rows:
+        for column in COLUMNS:
+            span = r.range_mm(column)
+            if span is not None:
+                out.append(f"{NOT_CONVERGED} {r.object} {names[column]}: not converged, "
+                           f"{span[0]:.3f}\u2013{span[1]:.3f} mm with both levels: "
+                           f"{r.range_reason(column)}")
+    return out
 
 
 def _opt(value: float | None, digits: int = 4) -> str:
@@ -424,7 +506,7 @@ def _verdict_lines(rows: list[Table1Row]) -> list[str]:
 def format_table(rows: list[Table1Row]) -> str:
     """Plain-text table, ours beside the paper's, then the centre-only best, counter-traction
     (error, grasp position and force) and the peak displacement of each plan."""
-    head = (f"{'object':>7} | {'unplanned mm':>12} {'paper':>6} | {'planned mm':>10} "
+    head = (f"{'object':>7} | {'unplanned mm':>12} {'paper':>6} | {'planned mm':>16} "
             f"{'paper':>6} | {'reduction':>9} | {'centre best':>11} | {'c-t mm':>7} "
             f"{'grasp mm':>8} {'N':>6} | peak u mm (unpl / plan / c-t)")
     lines = [head, "-" * len(head)]
@@ -433,10 +515,10 @@ def format_table(rows: list[Table1Row]) -> str:
         ct, at, force = _grasp(r)
         lines.append(f"{r.object:>7} | {_with_error(r, 'unplanned', 3):>12} "
                      f"{r.paper_unplanned_mm:>6.2f} | "
-                     f"{_with_error(r, 'planned', 4):>10} {r.paper_planned_mm:>6.2f} | {red:>9} | "
+                     f"{_with_error(r, 'planned', 4):>16} {r.paper_planned_mm:>6.2f} | {red:>9} | "
                      f"{_opt(r.centre_only_best_mm):>11} | {ct:>7} {at:>8} {force:>6} | "
                      f"{_loads(r, 'peak_displacement_mm', 1)}")
-    notes = _limit_lines(rows) + _ends_lines(rows) + _verdict_lines(rows)
+    notes = _range_lines(rows) + _limit_lines(rows) + _ends_lines(rows) + _verdict_lines(rows)
     return "\n".join(lines + [f"  {line}" for line in notes])
 
 
@@ -467,6 +549,7 @@ def format_markdown(rows: list[Table1Row]) -> str:
                       f"{r.object} " + ", ".join(
                           f"{c} {_opt(v)} mm" for c, v in r.on_finer_mm.items())
                       for r in rows if r.on_finer_mm)]
+        notes += [f"- {line}" for line in _range_lines(rows)]
     if verdicts:
         notes += ["", "Centre-only verdicts (stored; `stitchsim centre-verdict` regenerates "
                   "them):"] + [f"- {line}" for line in verdicts]

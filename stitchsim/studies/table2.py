@@ -8,7 +8,12 @@ per s the unplanned error on the true tissue, the nominal open-loop plan's needl
 executed on it, and the closed-loop servo on it, and the open-loop reduction
 1 - planned / unplanned.
 
-    stitchsim table2 [SCENARIO.toml] [--errors 0.3,0.45,0.6,0.8] [--json OUT]
+    stitchsim table2 [SCENARIO.toml] [--errors 0.3,0.45,0.6,0.8] [--refine spacings]
+        [--json OUT]
+
+With ``--refine`` the scan runs again on the next finer model (``stitchsim.resolution``:
+the plan made on the finer nominal model, the true tissues finer too), and each figure's
+resolution error is its difference to that run (``resolution_errors``).
 """
 
 from __future__ import annotations
@@ -142,6 +147,53 @@ def format_row(row: MismatchRow) -> str:
             f"open-loop {mm(row.open_loop_mm, 3)}{reduction}, closed-loop "
             f"{mm(row.closed_loop_mm, 4)}")
     return f"{line}; {row.failure}" if row.failure else line
+
+
+def resolution_errors(rows: list[MismatchRow], finer: list[MismatchRow]
+                      ) -> list[dict[str, float | None]]:
+    """Per row, each strategy's |exit error - the same at the next finer level| (mm).
+
+    Args:
+        rows: the scan at the scenario's resolution.
+        finer: the same scan (the same stiffness errors, in order) on the finer model.
+
+    Returns:
+        One dict per row: ``unplanned_resolution_error_mm``,
+        ``open_loop_resolution_error_mm`` and ``closed_loop_resolution_error_mm`` (mm; None
+        where either run gave no exit error).
+
+    Raises:
+        ValueError: the two scans are not of the same stiffness errors.
+    """
+    if [r.stiffness_error for r in rows] != [r.stiffness_error for r in finer]:
+        raise ValueError("the finer scan is not of the same stiffness errors")
+    out = []
+    for here, there in zip(rows, finer, strict=True):
+        errors: dict[str, float | None] = {}
+        for attr in _FIGURES:
+            a, b = getattr(here, attr), getattr(there, attr)
+            errors[f"{attr.removesuffix('_mm')}_resolution_error_mm"] = (
+                None if a is None or b is None else abs(a - b))
+        out.append(errors)
+    return out
+
+
+#: the ``MismatchRow`` fields of the strategies' exit errors, in ``STRATEGIES`` order
+_FIGURES = ("unplanned_mm", "open_loop_mm", "closed_loop_mm")
+
+
+def format_resolution_row(row: MismatchRow, errors: dict[str, float | None]) -> str:
+    """One line: s and each exit error +- its resolution error (mm)."""
+
+    def mm(attr: str, digits: int) -> str:
+        value = getattr(row, attr)
+        error = errors[f"{attr.removesuffix('_mm')}_resolution_error_mm"]
+        if value is None:
+            return "-"
+        return f"{value:.{digits}f} \u00b1 {'?' if error is None else f'{error:.{digits}f}'} mm"
+
+    return (f"  s = {row.stiffness_error:+.2f}: unplanned {mm('unplanned_mm', 3)}, "
+            f"open-loop {mm('open_loop_mm', 3)}, closed-loop {mm('closed_loop_mm', 4)}")
 
 
 def parse_errors(text: str) -> list[float]:

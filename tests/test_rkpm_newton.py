@@ -107,3 +107,45 @@ def test_bad_boundary_and_load_arguments():
         m.add_point_force((50, 5), (0, 1))
     with pytest.raises(ValueError, match="load_steps"):
         m.solve(load_steps=0)
+
+
+def test_a_krylov_solve_whose_line_search_fails_is_solved_again_with_exact_steps(
+        monkeypatch):
+    """Steps solved to the Eisenstat-Walker tolerance need not descend the merit; the line
+    search then fails at a small residual (the 5x10 strip with its entry held, needle zone
+    0.15625 mm: 8.7e-6 N at step 1). Newton then solves again from the start with every
+    step to ``EXACT_FORCING``."""
+    import scipy.sparse as sp
+
+    import stitchsim.rkpm.solver as solver_mod
+    from stitchsim.rkpm.linalg import SparseSolver
+    from stitchsim.rkpm.solver import EXACT_FORCING, Linearization, NewtonSettings, newton
+
+    b = np.array([2.0, -1.0, 0.5])
+
+    def problem(x, lam, tangent, screen=False):
+        return Linearization(residual=x**3 + x - b,
+                             stiffness=sp.csr_matrix(sp.diags(3 * x**2 + 1)))
+
+    exact_step = solver_mod._krylov_step
+    etas = []
+
+    def inexact(lin, solver, settings, length_scale, eta):
+        etas.append(eta)
+        dx, dlam = exact_step(lin, solver, settings, length_scale, eta)
+        return (dx, dlam) if eta <= EXACT_FORCING else (-dx, dlam)  # uphill unless exact
+
+    monkeypatch.setattr(solver_mod, "_krylov_step", inexact)
+    settings = NewtonSettings(linear_solver="krylov", backend="superlu")
+    result = newton(problem, np.zeros(3), settings=settings, solver=SparseSolver())
+    assert result.converged, result.message
+    assert np.abs(result.x**3 + result.x - b).max() < 1e-9
+    assert etas[0] > EXACT_FORCING and set(etas[1:]) == {EXACT_FORCING}
+    assert result.iterations == len(etas) - 1  # the failed first step accepted nothing
+    # where exact steps fail as well, the message says both were tried
+    monkeypatch.setattr(solver_mod, "_krylov_step",
+                        lambda *a: tuple(-v for v in exact_step(*a)))
+    failed = newton(problem, np.zeros(3), settings=settings, solver=SparseSolver())
+    assert not failed.converged
+    assert failed.message.startswith("line search failed")
+    assert failed.message.endswith("(also with exact Krylov steps)")

@@ -322,10 +322,21 @@ def test_robustness_resolution_errors_are_the_statistics_differences():
     assert e["none"]["median_resolution_error_mm"] == pytest.approx(0.0)
     assert e["none"]["worst_resolution_error_mm"] == pytest.approx(1.0)
     assert e["none"]["p90_resolution_error_mm"] == pytest.approx(abs(2.8 - 2.0))
+    assert e["none"]["paired_runs"] == 3
+    assert e["none"]["sample_resolution_error_median_mm"] == pytest.approx(0.5)
+    assert e["none"]["sample_resolution_error_max_mm"] == pytest.approx(1.0)
     assert e["open-loop"]["worst_resolution_error_mm"] == pytest.approx(0.1)
     assert e["closed-loop"] == {"median_resolution_error_mm": None,
                                 "p90_resolution_error_mm": None,
-                                "worst_resolution_error_mm": None}
+                                "worst_resolution_error_mm": None, "paired_runs": 0,
+                                "sample_resolution_error_median_mm": None,
+                                "sample_resolution_error_max_mm": None}
+    # a run that fails on the finer model only: no statistic's error, the pairs still
+    failed = study([1.5, 2.0, 2.0])
+    failed.samples[0].outcomes["none"] = "numerical_failure"
+    e = resolution_errors(here, failed)["none"]
+    assert e["median_resolution_error_mm"] is None and e["paired_runs"] == 2
+    assert e["sample_resolution_error_max_mm"] == pytest.approx(1.0)
     with pytest.raises(ValueError, match="same true tissues"):
         resolution_errors(here, study([1.0, 2.0]))
 

@@ -357,7 +357,8 @@ def cmd_robustness(args: argparse.Namespace) -> int:
 
 def _print_robustness(study, errors: dict | None) -> None:
     """The strategies' median / 90th / worst (mm), each +- its resolution error where
-    ``errors`` (``robustness.resolution_errors``) is given, and their ends."""
+    ``errors`` (``robustness.resolution_errors``) is given ("+- ?" where the two models'
+    statistics are not over the same true tissues), and their ends."""
     from stitchsim.studies.robustness import STATISTICS
 
     width = 9 if errors is None else 18
@@ -375,6 +376,12 @@ def _print_robustness(study, errors: dict | None) -> None:
                 text += f" \u00b1 {'?' if e is None else f'{e:.4f}'}"
             cells.append(f"{text:>{width}}")
         print(f"{name:>12} | {' '.join(cells)} | {format_ends(s['ends'])}")
+        if errors is not None and errors[name]["paired_runs"]:
+            e = errors[name]
+            print(f"{'':>12}   each true tissue's own exit error moves by "
+                  f"{e['sample_resolution_error_median_mm']:.4f} mm (median), at most "
+                  f"{e['sample_resolution_error_max_mm']:.4f} mm, over the "
+                  f"{e['paired_runs']} that count on both models")
         if s["over_force_limit"]:
             print(f"{'':>12}   {s['over_force_limit']} runs over the grasp force limit "
                   f"{study.grasp.force_limit_N:g} N")

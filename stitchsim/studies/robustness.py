@@ -249,17 +249,32 @@ def robustness(scenario: Scenario, samples: int = 16, spread: float = 0.3, seed:
 STATISTICS = ("median_mm", "p90_mm", "worst_mm")
 
 
+def _reached(study: RobustnessStudy, strategy: str) -> dict[int, float]:
+    """Sample index -> exit error (mm) of the runs that count in ``summary`` (an exit or a
+    tear with an exit error)."""
+    return {r.index: r.errors_mm[strategy] for r in study.samples
+            if r.outcomes.get(strategy) in ("exit", "tear")
+            and r.errors_mm.get(strategy) is not None}
+
+
 def resolution_errors(study: RobustnessStudy, finer: RobustnessStudy
-                      ) -> dict[str, dict[str, float | None]]:
-    """Per strategy, each statistic's |value - the same on the next finer model| (mm).
+                      ) -> dict[str, dict[str, float | int | None]]:
+    """Per strategy, each statistic's |value - the same on the next finer model| (mm), and
+    the change of each true tissue's own exit error.
+
+    A statistic's resolution error is taken only where the same true tissues count at both
+    resolutions (else None: a run that failed on one model only changes the sample the
+    statistic is over, not just its resolution).
 
     Args:
         study: the study at the scenario's resolution.
         finer: the same study (samples, spread, seed, noise, grasp) on the finer model.
 
     Returns:
-        strategy -> ``<statistic>_resolution_error_mm`` for each of ``STATISTICS`` (mm;
-        None where either study has no run to take it from).
+        strategy -> ``<statistic>_resolution_error_mm`` for each of ``STATISTICS`` (mm or
+        None), ``paired_runs`` (the true tissues that count at both resolutions) and
+        ``sample_resolution_error_median_mm`` / ``sample_resolution_error_max_mm`` (the
+        median and largest |e_i - e_i'| over them, mm; None without any).
 
     Raises:
         ValueError: the two studies are not of the same true tissues.
@@ -268,10 +283,21 @@ def resolution_errors(study: RobustnessStudy, finer: RobustnessStudy
                                                           len(finer.samples)):
         raise ValueError("the finer study is not of the same true tissues")
     here, there = study.summary(), finer.summary()
-    return {s: {f"{stat.removesuffix('_mm')}_resolution_error_mm":
-                None if stat not in here[s] or stat not in there[s]
-                else abs(here[s][stat] - there[s][stat]) for stat in STATISTICS}
-            for s in STRATEGIES}
+    out: dict[str, dict[str, float | int | None]] = {}
+    for s in STRATEGIES:
+        a, b = _reached(study, s), _reached(finer, s)
+        same = a.keys() == b.keys() and bool(a)
+        errors: dict[str, float | int | None] = {
+            f"{stat.removesuffix('_mm')}_resolution_error_mm":
+                abs(here[s][stat] - there[s][stat]) if same else None for stat in STATISTICS}
+        paired = np.array([abs(a[i] - b[i]) for i in sorted(a.keys() & b.keys())])
+        errors["paired_runs"] = len(paired)
+        errors["sample_resolution_error_median_mm"] = (float(np.median(paired))
+                                                       if len(paired) else None)
+        errors["sample_resolution_error_max_mm"] = (float(paired.max())
+                                                    if len(paired) else None)
+        out[s] = errors
+    return out
 
 
 def plot_robustness(study: RobustnessStudy, path: str) -> None:

@@ -245,11 +245,17 @@ def test_table2_scan_rows_and_bad_errors():
     assert main(["scenarios/block_10x10.toml", "--errors", "-1"]) == 2
 
 
-@pytest.mark.slow  # about 15 s
-def test_table2_refined_gives_each_figure_its_difference_on_the_finer_model(tmp_path):
-    spec = tmp_path / "small.toml"
+def small_block_file(folder) -> Path:
+    """``small_block()`` as a scenario file in ``folder``, for the command line."""
+    spec = folder / "small.toml"
     spec.write_text('[tissue]\nwidth_mm = 50.0\nheight_mm = 25.0\nthickness_mm = 10.0\n'
                     'needle_spacing_mm = 1.25\n[needle]\nstep_rad = 0.16\n')
+    return spec
+
+
+@pytest.mark.slow  # about 15 s
+def test_table2_refined_gives_each_figure_its_difference_on_the_finer_model(tmp_path):
+    spec = small_block_file(tmp_path)
     out = tmp_path / "t2.json"
     run = subprocess.run([sys.executable, "-m", "stitchsim.cli", "table2", str(spec),
                           "--errors", "0.4", "--refine", "spacings", "--json", str(out)],
@@ -268,9 +274,7 @@ def test_table2_refined_gives_each_figure_its_difference_on_the_finer_model(tmp_
 
 @pytest.mark.slow  # about 30 s
 def test_robustness_refined_gives_each_statistic_its_difference_on_the_finer_model(tmp_path):
-    spec = tmp_path / "small.toml"
-    spec.write_text('[tissue]\nwidth_mm = 50.0\nheight_mm = 25.0\nthickness_mm = 10.0\n'
-                    'needle_spacing_mm = 1.25\n[needle]\nstep_rad = 0.16\n')
+    spec = small_block_file(tmp_path)
     out = tmp_path / "rob.json"
     run = subprocess.run([sys.executable, "-m", "stitchsim.cli", "robustness", str(spec),
                           "--samples", "2", "--spread", "0.2", "--refine", "spacings",

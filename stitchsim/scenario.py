@@ -69,6 +69,8 @@ Layout (defaults in brackets; ``width_mm`` and ``height_mm`` are required)::
                                          # SuperLU; or "pardiso", "superlu"
     single_precision_preconditioner = true  # [true] krylov: the preconditioner's factors
                                          # in single precision (PARDISO)
+    exact_krylov_steps = false           # [false] krylov: every Newton step solved to
+                                         # round-off (slower; where line searches stall)
 
     [grasp]                              # [none] counter-traction: forceps hold the
                                          # top surface next to the bite
@@ -258,6 +260,8 @@ class SolverSpec:
             "superlu".
         single_precision_preconditioner: krylov: the preconditioner's factors in single
             precision (PARDISO).
+        exact_krylov_steps: krylov: every Newton step solved to round-off instead of the
+            Eisenstat-Walker tolerance (``NewtonSettings.exact_krylov_steps``).
     """
 
     max_newton_iterations: int = setting(30, ge=1, le=MAX_NEWTON_ITERATIONS)
@@ -265,6 +269,7 @@ class SolverSpec:
     linear_solver: str = setting("krylov", choices=("krylov", "direct"))
     backend: str = setting("auto", choices=("auto", "pardiso", "superlu"))
     single_precision_preconditioner: bool = setting(True)
+    exact_krylov_steps: bool = setting(False)
 
 
 #: The grasp force a forceps holds without slipping (N): at a 5 N pull, profiled jaws held
@@ -435,6 +440,8 @@ def _physics(s: Scenario) -> dict[str, Any]:
         data["tissue"].pop("track_spacing_mm", None)
     if not s.needle.entry_hold_radius_mm:  # the paper's point hold: digests from before it
         data["needle"].pop("entry_hold_radius_mm", None)
+    if not s.solver.exact_krylov_steps:  # the default steps: digests from before the option
+        data["solver"].pop("exact_krylov_steps", None)
     return {k: data.get(k) for k in PHYSICS_SECTIONS}
 
 

@@ -155,19 +155,27 @@ def test_the_needle_zone_halved_is_solvable(name):
         simulate(fine_zone, progress=progress)
 
 
-@pytest.mark.slow  # about 25 s
-def test_the_held_entry_at_the_finest_needle_zone_gets_through_its_first_step():
+@pytest.mark.slow  # about 50 s
+def test_the_held_entry_at_the_finest_needle_zone_needs_exact_krylov_steps():
     """5x10 with the entry held over the wire, needle zone 0.15625 mm: the first step's
-    load stepping stalled at load 0.8066 with a line search at 8.7e-6 N along Krylov steps
-    solved to the Eisenstat-Walker tolerance; solved again with exact steps it passes."""
+    load stepping stalls at load 0.8066 with a line search at 8.7e-6 N along Krylov steps
+    solved to the Eisenstat-Walker tolerance; with every step solved to round-off
+    (``solver.exact_krylov_steps``) it passes. The solver, not the tissue."""
+    from stitchsim.errors import ConvergenceError
     from stitchsim.insertion.problem import NeedleTissue
     from stitchsim.insertion.stepwise import CommandedPose, StepwiseInsertion
 
-    scenario = load_scenario("scenarios/block_5x10.toml").with_values(
+    held = load_scenario("scenarios/block_5x10.toml").with_values(
         **{"tissue.needle_spacing_mm": 0.15625, "tissue.track_spacing_mm": 0.15625,
            "needle.entry_hold_radius_mm": 0.66})
-    tissue = NeedleTissue(scenario)
-    step = StepwiseInsertion(tissue, CommandedPose(tissue.centre0)).advance()
+
+    def first_step(scenario):
+        tissue = NeedleTissue(scenario)
+        return StepwiseInsertion(tissue, CommandedPose(tissue.centre0)).advance()
+
+    with pytest.raises(ConvergenceError, match="step 1: .*line search failed"):
+        first_step(held)
+    step = first_step(held.with_values(**{"solver.exact_krylov_steps": True}))
     assert step.records[-1].constraint_violation_mm < 1e-8
 
 

@@ -109,12 +109,13 @@ def test_bad_boundary_and_load_arguments():
         m.solve(load_steps=0)
 
 
-def test_a_krylov_solve_whose_line_search_fails_is_solved_again_with_exact_steps(
-        monkeypatch):
-    """Steps solved to the Eisenstat-Walker tolerance need not descend the merit; the line
-    search then fails at a small residual (the 5x10 strip with its entry held, needle zone
-    0.15625 mm: 8.7e-6 N at step 1). Newton then solves again from the start with every
-    step to ``EXACT_FORCING``."""
+def test_exact_krylov_steps_descend_where_inexact_ones_need_not(monkeypatch):
+    """A Newton step solved by GMRES to the Eisenstat-Walker tolerance need not descend
+    the merit; the line search then fails at a small residual (the 5x10 strip with its
+    entry held, needle zone 0.15625 mm: 8.7e-6 N at step 1). With
+    ``exact_krylov_steps`` every step is solved to ``EXACT_FORCING``."""
+    import dataclasses
+
     import scipy.sparse as sp
 
     import stitchsim.rkpm.solver as solver_mod
@@ -137,15 +138,23 @@ def test_a_krylov_solve_whose_line_search_fails_is_solved_again_with_exact_steps
 
     monkeypatch.setattr(solver_mod, "_krylov_step", inexact)
     settings = NewtonSettings(linear_solver="krylov", backend="superlu")
-    result = newton(problem, np.zeros(3), settings=settings, solver=SparseSolver())
+    failed = newton(problem, np.zeros(3), settings=settings, solver=SparseSolver())
+    assert not failed.converged and failed.message.startswith("line search failed")
+    assert etas == [settings.krylov_rtol]
+    etas.clear()
+    exact = dataclasses.replace(settings, exact_krylov_steps=True)
+    result = newton(problem, np.zeros(3), settings=exact, solver=SparseSolver())
     assert result.converged, result.message
     assert np.abs(result.x**3 + result.x - b).max() < 1e-9
-    assert etas[0] > EXACT_FORCING and set(etas[1:]) == {EXACT_FORCING}
-    assert result.iterations == len(etas) - 1  # the failed first step accepted nothing
-    # where exact steps fail as well, the message says both were tried
-    monkeypatch.setattr(solver_mod, "_krylov_step",
-                        lambda *a: tuple(-v for v in exact_step(*a)))
-    failed = newton(problem, np.zeros(3), settings=settings, solver=SparseSolver())
-    assert not failed.converged
-    assert failed.message.startswith("line search failed")
-    assert failed.message.endswith("(also with exact Krylov steps)")
+    assert set(etas) == {EXACT_FORCING} and result.iterations == len(etas)
+
+
+def test_the_scenario_sets_exact_krylov_steps():
+    from stitchsim.insertion.problem import newton_settings
+    from stitchsim.scenario import load_scenario, physics_digest
+
+    scenario = load_scenario("scenarios/block_10x10.toml")
+    assert newton_settings(scenario).exact_krylov_steps is False
+    exact = scenario.with_values(**{"solver.exact_krylov_steps": True})
+    assert newton_settings(exact).exact_krylov_steps is True
+    assert physics_digest(exact) != physics_digest(scenario)

@@ -171,7 +171,8 @@ def newton_settings(scenario: Scenario) -> NewtonSettings:
                           constraint_tol=spec.constraint_tol_mm,
                           linear_solver=spec.linear_solver,
                           backend=None if spec.backend == "auto" else spec.backend,
-                          single_precision_preconditioner=spec.single_precision_preconditioner)
+                          single_precision_preconditioner=spec.single_precision_preconditioner,
+                          exact_krylov_steps=spec.exact_krylov_steps)
 
 
 class NeedleTissue:

@@ -56,10 +56,7 @@ Globalisation: a backtracking line search on the merit ||R||^2 + (f / h)^2 ||g||
 ``max_halvings`` times). Its trial states are linearised with
 ``screen=True``: a problem may then return, for an inadmissible state (inverted
 material), a Linearization with only ``invalid`` set (residual NaN, never read) without
-the rest of the work; the step is halved as before. On the Krylov path a solve whose
-line search fails is started again with every step solved to ``EXACT_FORCING``: steps
-solved only to the Eisenstat-Walker tolerance need not descend the merit, and can lead to
-an iterate from which no step does. ``continuation`` adds load
+the rest of the work; the step is halved as before. ``continuation`` adds load
 stepping: the problem is parametrised by s in [0, 1]; a failed increment is
 halved down to ``min_increment``. Failures raise ``ConvergenceError`` naming
 the load step, the iteration and the residual; a result never contains NaN.
@@ -159,6 +156,9 @@ class NewtonSettings:
             the solve repeated.
         krylov_refactor_iterations: a solve that needed more GMRES iterations than this
             refactors before the next solve.
+        exact_krylov_steps: every Krylov step solved to ``EXACT_FORCING`` instead of the
+            Eisenstat-Walker tolerance (slower; for solves whose line search stalls along
+            inexact steps, which need not descend the merit).
 
     Raises:
         ValueError: ``linear_solver`` or ``backend`` is not one of the names above.
@@ -178,6 +178,7 @@ class NewtonSettings:
     krylov_rtol: float = 1e-2
     krylov_max_iterations: int = 30  # then refactor and solve again
     krylov_refactor_iterations: int = 8  # a solve that needed more: refactor before the next
+    exact_krylov_steps: bool = False
 
     def __post_init__(self) -> None:
         if self.linear_solver not in ("direct", "krylov"):
@@ -262,23 +263,6 @@ def newton(
         whether it converged.
     """
     solver = solver or SparseSolver(symmetric=False)
-    result = _attempt(problem, x0, lam0, settings, solver, length_scale, exact=False)
-    if (not result.converged and settings.linear_solver == "krylov"
-            and result.message.startswith("line search failed")):
-        # steps solved to the Eisenstat-Walker tolerance need not descend the merit and can
-        # lead where no step does: the same solve with every step solved to round-off
-        again = _attempt(problem, x0, lam0, settings, solver, length_scale, exact=True)
-        again.iterations += result.iterations
-        if not again.converged:
-            again.message += " (also with exact Krylov steps)"
-        return again
-    return result
-
-
-def _attempt(problem: Problem, x0: np.ndarray, lam0: np.ndarray | None,
-             settings: NewtonSettings, solver: SparseSolver, length_scale: float,
-             exact: bool) -> NewtonResult:
-    """One Newton solve (``newton``); ``exact``: every Krylov step to ``EXACT_FORCING``."""
     x = np.array(x0, dtype=float)
     lam = np.zeros(0) if lam0 is None else np.array(lam0, dtype=float)
     lin = problem(x, lam, True)
@@ -299,7 +283,8 @@ def _attempt(problem: Problem, x0: np.ndarray, lam0: np.ndarray | None,
         merits.append(float(np.sqrt(merit0)))
         try:
             if settings.linear_solver == "krylov":
-                eta = EXACT_FORCING if exact else _forcing(settings, merits, eta)
+                eta = (EXACT_FORCING if settings.exact_krylov_steps
+                       else _forcing(settings, merits, eta))
                 dx, dlam = _krylov_step(lin, solver, settings, length_scale, eta)
             else:
                 dx, dlam = _kkt_step(lin, solver)
@@ -307,9 +292,15 @@ def _attempt(problem: Problem, x0: np.ndarray, lam0: np.ndarray | None,
             return NewtonResult(x, lam, iteration, history, False, f"linear solve failed: {exc}")
         if not (np.all(np.isfinite(dx)) and np.all(np.isfinite(dlam))):
             return NewtonResult(x, lam, iteration, history, False, "non-finite Newton step")
-        alpha, trial = _line_search(problem, x, lam, dx, dlam, merit0, settings,
-                                    length_scale)
-        if not alpha:
+        alpha = 1.0
+        for _ in range(settings.max_halvings + 1):
+            trial = problem(x + alpha * dx, lam + alpha * dlam, True, screen=True)
+            ok = not trial.invalid and np.all(np.isfinite(trial.residual))
+            if ok and (not settings.line_search or _merit(trial, length_scale)
+                       <= (1.0 - 1e-4 * alpha) * merit0 or _converged(trial, settings)):
+                break
+            alpha *= 0.5
+        else:
             why = trial.invalid or f"residual {history[-1]:.3e}"
             return NewtonResult(x, lam, iteration, history, False, f"line search failed ({why})")
         x = x + alpha * dx
@@ -321,26 +312,8 @@ def _attempt(problem: Problem, x0: np.ndarray, lam0: np.ndarray | None,
                         f"(residual {history[-1]:.3e})")
 
 
-#: The GMRES tolerance of every step of a Newton solve started again because a line search
-#: failed along steps solved to the Eisenstat-Walker tolerance (``newton``).
+#: The GMRES tolerance of every Newton step with ``NewtonSettings.exact_krylov_steps``.
 EXACT_FORCING = 1e-10
-
-
-def _line_search(problem: Problem, x: np.ndarray, lam: np.ndarray, dx: np.ndarray,
-                 dlam: np.ndarray, merit0: float, settings: NewtonSettings,
-                 length_scale: float) -> tuple[float, Linearization]:
-    """Backtracking along (dx, dlam) from (x, lam): (the step length alpha, the trial's
-    linearisation), alpha = 0 where ``max_halvings`` halvings found no admissible trial
-    that decreases the merit by the Armijo fraction 1e-4 alpha (then the last trial)."""
-    alpha = 1.0
-    for _ in range(settings.max_halvings + 1):
-        trial = problem(x + alpha * dx, lam + alpha * dlam, True, screen=True)
-        ok = not trial.invalid and np.all(np.isfinite(trial.residual))
-        if ok and (not settings.line_search or _merit(trial, length_scale)
-                   <= (1.0 - 1e-4 * alpha) * merit0 or _converged(trial, settings)):
-            return alpha, trial
-        alpha *= 0.5
-    return 0.0, trial
 
 
 def _kkt_step(lin: Linearization, solver: SparseSolver) -> tuple[np.ndarray, np.ndarray]:

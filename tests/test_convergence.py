@@ -324,6 +324,10 @@ def test_table1_says_why_a_figure_is_not_converged_from_its_two_runs():
     assert held.range_reason("unplanned") == "it moves 0.550 mm under the halving"
     missed = row(_run(), _run()).range_reason("planned")
     assert missed.startswith("the plan misses 0.05 mm at both resolutions")
+    # the entry is named only where nothing else explains the change (a dragged strip
+    # moves its entry with it)
+    dragged = row(_run(entry_mm=25.0), _run(entry_mm=25.9)).range_reason("planned")
+    assert dragged.startswith("the plan misses") and "entry" not in dragged
     assert "misses" not in row(_run(), _run(), planned=(0.01, 0.2)).range_reason("planned")
     assert row(_run(), _run(), planned=(3.0, 3.01)).range_reason("planned") is None
 

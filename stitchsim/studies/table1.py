@@ -124,9 +124,10 @@ class Table1Row:
         """Why ``column`` is not converged (None where it is, or has no finer level),
         measured on its two insertions: a grazing exit (the track's depth under
         ``GRAZING_DEPTH_FRACTION`` of the needle radius), material folded inside cells
-        (sub-cell det F <= 0), a plan that misses its tolerance at both levels, the entry's
-        material point moving more than ``RESOLUTION_TOL_MM`` between them (a point
-        constraint: no limit as the particles refine), else the change itself."""
+        (sub-cell det F <= 0), a plan that misses its tolerance at both levels; where none
+        of those, the entry's material point moving more than ``RESOLUTION_TOL_MM`` between
+        them (a point constraint: no limit as the particles refine), else the change
+        itself."""
         span = self.range_mm(column)
         if span is None:
             return None
@@ -147,7 +148,8 @@ class Table1Row:
         if column != "unplanned" and span[0] > STITCH_TOL_MM:
             reasons.append(f"the plan misses {STITCH_TOL_MM:g} mm at both resolutions, by "
                            "an amount that depends on the resolution")
-        if len(runs) == 2 and not runs[0].scenario.needle.entry_hold_radius_mm:
+        if (not reasons and len(runs) == 2
+                and not runs[0].scenario.needle.entry_hold_radius_mm):
             moved = [r.entry_displacement_mm for r in runs]
             if abs(moved[1] - moved[0]) > RESOLUTION_TOL_MM:
                 reasons.append(f"the entry's material point moves {moved[0]:.3f} / "

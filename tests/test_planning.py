@@ -294,16 +294,16 @@ def test_robustness_refined_gives_each_statistic_its_difference_on_the_finer_mod
     assert "the same on the finer model" in run.stdout
 
 
-def test_a_refinement_past_the_particle_limit_is_bad_input_before_any_work(tmp_path):
+def test_a_refinement_past_the_particle_limit_is_bad_input_before_any_work(tmp_path, capsys):
+    from stitchsim.cli import main as cli_main
+
     uniform = tmp_path / "uniform.toml"
     uniform.write_text('[tissue]\nwidth_mm = 100.0\nheight_mm = 100.0\nthickness_mm = 4.5\n'
                        'spacing_mm = 0.625\nneedle_spacing_mm = 0.625\n')
     for command in ("table2", "robustness"):
-        too_fine = subprocess.run([sys.executable, "-m", "stitchsim.cli", command,
-                                   str(uniform), "--refine", "spacings"],
-                                  capture_output=True, text=True, cwd=ROOT, timeout=60)
-        lines = too_fine.stderr.strip().splitlines()
-        assert too_fine.returncode == 2 and len(lines) == 1, too_fine.stderr
+        assert cli_main([command, str(uniform), "--refine", "spacings"]) == 2
+        lines = capsys.readouterr().err.strip().splitlines()
+        assert len(lines) == 1, lines
         assert "--refine spacings: the finer model is not valid" in lines[0]
 
 

@@ -114,6 +114,7 @@ class Table1Row:
         if error is None or error <= resolution_tolerance_mm(finer):
             return None
         return (min(here, finer), max(here, finer))
+
     def run(self, column: str) -> InsertionResult | None:
         """The insertion of ``column`` (``COLUMNS``) at the scenario's resolution."""
         c = self.countertraction

@@ -87,3 +87,26 @@ def refined(scenario: Scenario, level: int, refine: str = "all") -> Scenario:
         section, name = dotted.split(".")
         values[dotted] = getattr(getattr(scenario, section), name) * 2.0**-level
     return scenario.with_values(**values)
+
+
+def resolution_error_mm(here_mm: float | None, finer_mm: float | None) -> float | None:
+    """A figure's resolution error: |its value - its value on the next finer model| (mm);
+    None where either is missing (a run that failed).
+
+    Args:
+        here_mm: the figure at the scenario's resolution, mm.
+        finer_mm: the same figure on the finer model, mm.
+
+    Returns:
+        The difference, mm, or None.
+    """
+    return None if here_mm is None or finer_mm is None else abs(here_mm - finer_mm)
+
+
+def resolution_label(scenario: Scenario, step: bool = True) -> str:
+    """The scenario's resolution in one phrase: "spacing 2.5 / 0.625 / 0.625 mm, step 0.08
+    rad" (background / needle zone / track zones; without ``step`` the spacings only)."""
+    t = scenario.tissue
+    text = (f"spacing {t.spacing_mm:g} / {t.needle_spacing_mm:g} / "
+            f"{min(t.track_spacing_mm, t.needle_spacing_mm):g} mm")
+    return f"{text}, step {scenario.needle.step_rad:g} rad" if step else text

@@ -216,12 +216,6 @@ def _finer(scenario, refine: str | None):
         raise InputError(f"--refine {refine}: the finer model is not valid: {exc}") from None
 
 
-def _finer_label(s) -> str:
-    t = s.tissue
-    return (f"spacing {t.spacing_mm:g} / {t.needle_spacing_mm:g} / "
-            f"{min(t.track_spacing_mm, t.needle_spacing_mm):g} mm, step {s.needle.step_rad:g} rad")
-
-
 def _setup_table2(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", nargs="?", default=str(SCENARIOS_DIR / "block_10x10.toml"),
                    help="nominal scenario (default: the paper's block_10x10.toml, shipped "
@@ -237,6 +231,7 @@ def _setup_table2(p: argparse.ArgumentParser) -> None:
 def cmd_table2(args: argparse.Namespace) -> int:
     """The mismatch scan of Table 2's shape (with --refine, again on the finer model);
     exit 0."""
+    from stitchsim.resolution import resolution_label
     from stitchsim.results import check_writable, write_json
     from stitchsim.scenario import load_scenario
     from stitchsim.studies.table2 import (
@@ -257,7 +252,7 @@ def cmd_table2(args: argparse.Namespace) -> int:
     data = {"scenario": scenario.name, "paper_table2_mm": PAPER_TABLE2_MM,
             "rows": [r.to_dict() for r in rows], "ends": count_row_ends(rows)}
     if finer_scenario is not None:
-        print(f"the same on the finer model ({_finer_label(finer_scenario)}):")
+        print(f"the same on the finer model ({resolution_label(finer_scenario)}):")
         finer = mismatch_scan(finer_scenario, errors)
         res = resolution_errors(rows, finer)
         print("exit error \u00b1 the difference to the finer model:")
@@ -295,6 +290,7 @@ def _setup_robustness(p: argparse.ArgumentParser) -> None:
          _setup_robustness)
 def cmd_robustness(args: argparse.Namespace) -> int:
     """The robustness study, printed per strategy; exit 0."""
+    from stitchsim.resolution import resolution_label
     from stitchsim.results import check_writable, write_json
     from stitchsim.scenario import load_scenario
     from stitchsim.studies.robustness import (
@@ -339,7 +335,7 @@ def cmd_robustness(args: argparse.Namespace) -> int:
         print(f"  the nominal plan does not meet its limits: {study.nominal_plan_over_limit}")
     _print_robustness(study, errors)
     if finer is not None:
-        print(f"the same on the finer model ({_finer_label(finer_scenario)}; nominal plan "
+        print(f"the same on the finer model ({resolution_label(finer_scenario)}; nominal plan "
               f"{finer.nominal_plan_error_mm:.4f} mm):")
         _print_robustness(finer, None)
     if args.json:

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from stitchsim.errors import ConvergenceError, InputError
-from stitchsim.resolution import REFINEMENTS, refined, same_step
+from stitchsim.resolution import REFINEMENTS, refined, resolution_label, same_step
 from stitchsim.scenario import Scenario, estimated_particle_count
 
 #: A figure converges when its change under halving is at most max(this, ...) mm ...
@@ -234,7 +234,13 @@ class ConvergenceStudy:
                 "verdict": self.verdict()}
 
 
-def _settles(values_mm: list[float]) -> bool:
+def is_grazing(track_depth_mm: float, radius_mm: float) -> bool:
+    """Whether a track this deep under the surface (mm) meets it at a grazing angle for a
+    needle of this radius (mm): shallower than ``GRAZING_DEPTH_FRACTION`` of it."""
+    return track_depth_mm < GRAZING_DEPTH_FRACTION * radius_mm
+
+
+def settles(values_mm: list[float]) -> bool:
     """Whether a quantity's changes under halving shrink: its last change is within
     ``RESOLUTION_TOL_MM``, or (three levels or more) the changes shrink monotonically."""
     last = abs(values_mm[-1] - values_mm[-2])
@@ -309,8 +315,7 @@ def convergence_study(scenario: Scenario, levels: int = 3, plan: str = "none",
         s = refined(scenario, level, refine)
         t = s.tissue
         track = min(t.track_spacing_mm, t.needle_spacing_mm)
-        label = (f"level {level} of 0-{levels - 1}: spacing {t.spacing_mm:g} / "
-                 f"{t.needle_spacing_mm:g} / {track:g} mm, step {s.needle.step_rad:g} rad")
+        label = f"level {level} of 0-{levels - 1}: {resolution_label(s)}"
         started = time.perf_counter()
         particles = int(estimated_particle_count(s))
         try:
@@ -338,10 +343,7 @@ def convergence_study(scenario: Scenario, levels: int = 3, plan: str = "none",
     if plan in ("open-loop", "iterative") and runs[0].failure is None:
         # the plan's poses are per insertion step: the finer model keeps the step
         finer = refined(scenario, 1, same_step(refine))
-        ft = finer.tissue
-        label = (f"the level-0 plan executed on the model at spacing {ft.spacing_mm:g} / "
-                 f"{ft.needle_spacing_mm:g} / {min(ft.track_spacing_mm, ft.needle_spacing_mm):g}"
-                 " mm")
+        label = f"the level-0 plan executed on the model at {resolution_label(finer, step=False)}"
         try:
             transfer = run_plan(scenario, plan, true_tissue=finer,
                                 progress=progress(label) if progress else None).exit_error_mm
@@ -401,7 +403,7 @@ def judge(scenario: Scenario, plan: str, runs: list[ConvergenceLevel],
         radius = scenario.needle.radius_mm
         depth = min(lv.track_depth_mm for lv in runs)
         reasons = []
-        if depth < GRAZING_DEPTH_FRACTION * radius:
+        if is_grazing(depth, radius):
             reasons.append(f"the track runs only {depth:.2f} mm under the surface (needle "
                            f"radius {radius:g} mm): a grazing exit, which a small change of "
                            "depth moves by millimetres")
@@ -409,7 +411,7 @@ def judge(scenario: Scenario, plan: str, runs: list[ConvergenceLevel],
             reasons.append(fold)
         entry = [lv.entry_displacement_mm for lv in runs]
         if (not scenario.needle.entry_hold_radius_mm and all(e is not None for e in entry)
-                and not _settles(entry)):
+                and not settles(entry)):
             reasons.append("the entry's material point, held on the needle (a point "
                            "constraint, which has no limit as the particles refine), does "
                            "not settle either: it moves " + " / ".join(

@@ -28,6 +28,7 @@ from stitchsim.needle_path import NeedlePath
 from stitchsim.planning.planners import ClosedLoopPlanner, OpenLoopPlanner
 from stitchsim.planning.runner import PERTURBABLE, perturbed
 from stitchsim.pool import map_ordered
+from stitchsim.resolution import resolution_error_mm
 from stitchsim.scenario import GraspSpec, Scenario
 
 STRATEGIES = ("none", "open-loop", "closed-loop")
@@ -170,9 +171,7 @@ class RobustnessStudy:
         equilibrium, run again neo-Hookean; their errors are among the runs')."""
         out = {}
         for s in STRATEGIES:
-            values = np.array([r.errors_mm[s] for r in self.samples
-                               if r.outcomes.get(s) in ("exit", "tear")
-                               and r.errors_mm.get(s) is not None])
+            values = np.array(list(self.counted(s).values()))
             ends = count_ends(r.outcomes.get(s, "numerical_failure") for r in self.samples)
             counts: dict[str, float | int | dict[str, int]] = {
                 "runs": len(values), "ends": ends, "failed": ends["numerical_failure"],
@@ -184,6 +183,13 @@ class RobustnessStudy:
                           "worst_mm": float(values.max()), **counts}
             out[s] = counts
         return out
+
+    def counted(self, strategy: str) -> dict[int, float]:
+        """Sample index -> exit error (mm) of ``strategy``'s runs that count in ``summary``
+        (an exit or a tear with an exit error), in draw order."""
+        return {r.index: r.errors_mm[strategy] for r in self.samples
+                if r.outcomes.get(strategy) in ("exit", "tear")
+                and r.errors_mm.get(strategy) is not None}
 
     def to_dict(self) -> dict:
         """The study as JSON-ready data: parameters, ``summary()`` and every sample."""
@@ -249,14 +255,6 @@ def robustness(scenario: Scenario, samples: int = 16, spread: float = 0.3, seed:
 STATISTICS = ("median_mm", "p90_mm", "worst_mm")
 
 
-def _reached(study: RobustnessStudy, strategy: str) -> dict[int, float]:
-    """Sample index -> exit error (mm) of the runs that count in ``summary`` (an exit or a
-    tear with an exit error)."""
-    return {r.index: r.errors_mm[strategy] for r in study.samples
-            if r.outcomes.get(strategy) in ("exit", "tear")
-            and r.errors_mm.get(strategy) is not None}
-
-
 def resolution_errors(study: RobustnessStudy, finer: RobustnessStudy
                       ) -> dict[str, dict[str, float | int | None]]:
     """Per strategy, each statistic's |value - the same on the next finer model| (mm), and
@@ -285,11 +283,12 @@ def resolution_errors(study: RobustnessStudy, finer: RobustnessStudy
     here, there = study.summary(), finer.summary()
     out: dict[str, dict[str, float | int | None]] = {}
     for s in STRATEGIES:
-        a, b = _reached(study, s), _reached(finer, s)
+        a, b = study.counted(s), finer.counted(s)
         same = a.keys() == b.keys() and bool(a)
         errors: dict[str, float | int | None] = {
             f"{stat.removesuffix('_mm')}_resolution_error_mm":
-                abs(here[s][stat] - there[s][stat]) if same else None for stat in STATISTICS}
+                resolution_error_mm(here[s][stat], there[s][stat]) if same else None
+            for stat in STATISTICS}
         paired = np.array([abs(a[i] - b[i]) for i in sorted(a.keys() & b.keys())])
         errors["paired_runs"] = len(paired)
         errors["sample_resolution_error_median_mm"] = (float(np.median(paired))

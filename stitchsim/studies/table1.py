@@ -38,13 +38,9 @@ from stitchsim.planning.plan_stitch import (
 )
 from stitchsim.planning.runner import run_plan
 from stitchsim.pool import map_ordered
-from stitchsim.resolution import refined, same_step
+from stitchsim.resolution import refined, resolution_error_mm, same_step
 from stitchsim.scenario import GraspSpec, Scenario, load_scenario
-from stitchsim.studies.convergence import (
-    GRAZING_DEPTH_FRACTION,
-    RESOLUTION_TOL_MM,
-    resolution_tolerance_mm,
-)
+from stitchsim.studies.convergence import is_grazing, resolution_tolerance_mm, settles
 from stitchsim.studies.verdict import CentreVerdict
 
 #: Table 1 of Heydari Khabbaz & Patriciu (2011): (unplanned, planned) exit error, mm.
@@ -103,8 +99,7 @@ class Table1Row:
 
     def resolution_error_mm(self, column: str) -> float | None:
         """|value - value at the next finer level| (mm); None without both."""
-        here, finer = self.value_mm(column), self.finer_mm.get(column)
-        return None if here is None or finer is None else abs(here - finer)
+        return resolution_error_mm(self.value_mm(column), self.finer_mm.get(column))
 
     def range_mm(self, column: str) -> tuple[float, float] | None:
         """[min, max] over the two levels where the resolution error exceeds
@@ -123,12 +118,11 @@ class Table1Row:
 
     def range_reason(self, column: str) -> str | None:
         """Why ``column`` is not converged (None where it is, or has no finer level),
-        measured on its two insertions: a grazing exit (the track's depth under
-        ``GRAZING_DEPTH_FRACTION`` of the needle radius), material folded inside cells
-        (sub-cell det F <= 0), a plan that misses its tolerance at both levels; where none
-        of those, the entry's material point moving more than ``RESOLUTION_TOL_MM`` between
-        them (a point constraint: no limit as the particles refine), else the change
-        itself."""
+        measured on its two insertions: a grazing exit (``convergence.is_grazing``),
+        material folded inside cells (sub-cell det F <= 0), a plan that misses its
+        tolerance at both levels; where none of those, the entry's material point that
+        does not settle between them (``convergence.settles``: a point constraint, no limit
+        as the particles refine), else the change itself."""
         span = self.range_mm(column)
         if span is None:
             return None
@@ -137,7 +131,7 @@ class Table1Row:
         if runs:
             radius = runs[0].scenario.needle.radius_mm
             depth = min(r.track_depth_mm for r in runs)
-            if depth < GRAZING_DEPTH_FRACTION * radius:
+            if is_grazing(depth, radius):
                 reasons.append(f"a grazing exit (the track runs {depth:.2f} mm under the "
                                "surface)")
             folds = [r.tissue_load.min_subcell_jacobian for r in runs
@@ -152,7 +146,7 @@ class Table1Row:
         if (not reasons and len(runs) == 2
                 and not runs[0].scenario.needle.entry_hold_radius_mm):
             moved = [r.entry_displacement_mm for r in runs]
-            if abs(moved[1] - moved[0]) > RESOLUTION_TOL_MM:
+            if not settles(moved):
                 reasons.append(f"the entry's material point moves {moved[0]:.3f} / "
                                f"{moved[1]:.3f} mm (a point constraint, which has no limit "
                                "as the particles refine)")

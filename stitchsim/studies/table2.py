@@ -29,6 +29,7 @@ from stitchsim.needle_path import NeedlePath
 from stitchsim.planning.planners import ClosedLoopPlanner, OpenLoopPlanner
 from stitchsim.planning.runner import perturbed
 from stitchsim.pool import map_ordered
+from stitchsim.resolution import resolution_error_mm
 from stitchsim.scenario import Scenario
 
 #: the three runs of a row, in order
@@ -171,9 +172,8 @@ def resolution_errors(rows: list[MismatchRow], finer: list[MismatchRow]
     for here, there in zip(rows, finer, strict=True):
         errors: dict[str, float | None] = {}
         for attr in _FIGURES:
-            a, b = getattr(here, attr), getattr(there, attr)
-            errors[f"{attr.removesuffix('_mm')}_resolution_error_mm"] = (
-                None if a is None or b is None else abs(a - b))
+            errors[f"{attr.removesuffix('_mm')}_resolution_error_mm"] = resolution_error_mm(
+                getattr(here, attr), getattr(there, attr))
         out.append(errors)
     return out
 

@@ -204,8 +204,8 @@ def _verdict_job(job: tuple[str, Scenario, float]) -> CentreVerdict:
 
 
 def _load_of(result: InsertionResult | None) -> dict[str, float] | None:
-    load = None if result is None else result.tissue_load
-    return None if load is None else {name: load.to_dict()[name] for name in TISSUE_LOAD_FIELDS}
+    load = None if result is None or result.tissue_load is None else result.tissue_load.to_dict()
+    return None if load is None else {name: load[name] for name in TISSUE_LOAD_FIELDS}
 
 
 def centre_verdicts(scenarios: dict[str, Scenario], tol_mm: float = DEFAULT_TOL_MM,

@@ -50,9 +50,13 @@ Layout (defaults in brackets; ``width_mm`` and ``height_mm`` are required)::
                                          # (0: a point load, spread by the shape functions)
     breakthrough_mm = 0.25               # [0.25] the tip tears through to the surface when
                                          # less material than this is left above it
-    entry_hold_radius_mm = 0.0           # [0: the paper's material point] the needle holds
-                                         # the entry's mean displacement over this radius
-                                         # (the wire's size; needs linear_solver "krylov")
+    track_hold = "point"                 # ["point": the paper's material points] | "wire":
+                                         # each track point holds the mean displacement
+                                         # over the wire's radius (needs linear_solver
+                                         # "krylov")
+    entry_hold_radius_mm = 0.0           # [0: as the track] the needle holds the entry's
+                                         # mean displacement over this radius (needs
+                                         # linear_solver "krylov")
 
     [bite]
     centre_x_mm = 25.0                   # [25] needle centre on the top edge
@@ -151,6 +155,8 @@ MIN_JAW_WIDTH_MM = 0.1
 
 #: Needle fields that ``needle.preset`` sets unless they are given explicitly.
 PRESET_FIELDS = ("radius_mm", "arc_rad", "wire_diameter_mm")
+#: ``needle.track_hold``: a track point holds its material point, or its mean over the wire
+TRACK_HOLDS = ("point", "wire")
 
 
 @dataclass(frozen=True)
@@ -206,10 +212,14 @@ class NeedleSpec:
             radius of the tip, mm (0: a point load, spread by the shape functions).
         breakthrough_mm: the tip tears through to the surface when less material than
             this is left above it, mm.
+        track_hold: how a track constraint holds the material: "point", its material
+            point (the paper's); "wire", the displacement averaged over a bump of the
+            wire's radius (``wire_diameter_mm`` / 2) around it, cut to the body. A point
+            constraint's reaction is a point load: in 2D the strain beside it has no limit
+            under refinement, and the finest needle zones fold there.
         entry_hold_radius_mm: the entry's track constraint holds the displacement averaged
-            over a bump of this radius around the entry (cut to the body), mm; 0 holds the
-            entry's material point (the paper's). A point constraint's reaction is a point
-            load, whose 2D displacement has no limit under refinement.
+            over a bump of this radius around the entry (cut to the body), mm; 0 holds it
+            as ``track_hold`` holds every track point.
     """
 
     #: a name from ``stitchsim.needles.NEEDLE_PRESETS``; it sets radius_mm, arc_rad and
@@ -225,7 +235,19 @@ class NeedleSpec:
     cutting_force_N: float = setting(PAPER_CUTTING_FORCE_N, ge=0, le=MAX_FORCE_N)
     cutting_radius_mm: float = setting(1.5, ge=0, le=MAX_NEEDLE_RADIUS_MM)
     breakthrough_mm: float = setting(0.25, ge=0, le=MAX_BLOCK_MM)
+    track_hold: str = setting("point", choices=TRACK_HOLDS)
     entry_hold_radius_mm: float = setting(0.0, ge=0, le=MAX_NEEDLE_RADIUS_MM)
+
+    @property
+    def track_hold_radius_mm(self) -> float:
+        """The radius each track point after the entry is held over, mm (0: its
+        material point)."""
+        return self.wire_diameter_mm / 2 if self.track_hold == "wire" else 0.0
+
+    @property
+    def entry_radius_mm(self) -> float:
+        """The radius the entry is held over, mm (0: its material point)."""
+        return self.entry_hold_radius_mm or self.track_hold_radius_mm
 
 
 @dataclass(frozen=True)
@@ -440,6 +462,8 @@ def _physics(s: Scenario) -> dict[str, Any]:
         data["tissue"].pop("track_spacing_mm", None)
     if not s.needle.entry_hold_radius_mm:  # the paper's point hold: digests from before it
         data["needle"].pop("entry_hold_radius_mm", None)
+    if s.needle.track_hold == "point":
+        data["needle"].pop("track_hold", None)
     if not s.solver.exact_krylov_steps:  # the default steps: digests from before the option
         data["solver"].pop("exact_krylov_steps", None)
     return {k: data.get(k) for k in PHYSICS_SECTIONS}
@@ -666,10 +690,12 @@ def validate(s: Scenario, source: str) -> None:
     if n.entry_hold_radius_mm > n.radius_mm / 4:
         raise InputError(source, "needle.entry_hold_radius_mm", "must be at most a quarter "
                          f"of the needle radius, got {n.entry_hold_radius_mm}")
-    if n.entry_hold_radius_mm > 0 and s.solver.linear_solver != "krylov":
-        raise InputError(source, "needle.entry_hold_radius_mm", "needs solver.linear_solver "
-                         "= \"krylov\" (the direct path's tangent has the stiffness's "
-                         "pattern, narrower than an averaged entry's)")
+    for name, held in (("entry_hold_radius_mm", n.entry_hold_radius_mm > 0),
+                       ("track_hold", n.track_hold != "point")):
+        if held and s.solver.linear_solver != "krylov":
+            raise InputError(source, f"needle.{name}", "needs solver.linear_solver = "
+                             "\"krylov\" (the direct path's tangent has the stiffness's "
+                             "pattern, narrower than a held track point's)")
     if n.cutting_radius_mm > n.radius_mm / 2:
         raise InputError(source, "needle.cutting_radius_mm", "must be at most half the "
                          f"needle radius, got {n.cutting_radius_mm}")

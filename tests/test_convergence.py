@@ -299,7 +299,7 @@ def _run(depth_mm=6.0, subcell=0.5, entry_mm=3.0, hold_mm=0.0):
     """What ``Table1Row.range_reason`` reads of an insertion."""
     from types import SimpleNamespace
 
-    needle = SimpleNamespace(radius_mm=8.88, entry_hold_radius_mm=hold_mm)
+    needle = SimpleNamespace(radius_mm=8.88, entry_radius_mm=hold_mm)
     return SimpleNamespace(scenario=SimpleNamespace(needle=needle), track_depth_mm=depth_mm,
                            tissue_load=SimpleNamespace(min_subcell_jacobian=subcell),
                            entry_displacement_mm=entry_mm)

@@ -80,6 +80,47 @@ def test_the_entry_hold_is_checked_at_the_edge():
         scenario.with_values(**{"needle.entry_hold_radius_mm": 3.0})
 
 
+def test_the_wire_hold_is_checked_at_the_edge_and_changes_the_digest():
+    scenario = load_scenario("scenarios/block_10x10.toml")
+    assert scenario.needle.track_hold == "point" and scenario.needle.entry_radius_mm == 0
+    with pytest.raises(InputError, match="track_hold.*krylov"):
+        scenario.with_values(**{"needle.track_hold": "wire", "solver.linear_solver": "direct"})
+    with pytest.raises(InputError, match="track_hold"):
+        scenario.with_values(**{"needle.track_hold": "line"})
+    wire = scenario.with_values(**{"needle.track_hold": "wire"})
+    assert wire.needle.track_hold_radius_mm == wire.needle.entry_radius_mm == 0.33
+    assert physics_digest(wire) != physics_digest(scenario)
+    # an entry radius of its own overrides the wire's for the entry only
+    wide = wire.with_values(**{"needle.entry_hold_radius_mm": 1.0})
+    assert wide.needle.entry_radius_mm == 1.0 and wide.needle.track_hold_radius_mm == 0.33
+
+
+def test_the_wire_hold_keeps_every_track_points_mean_on_the_needle():
+    """Held over the wire, every track point's mean position over its bump (cut to the
+    body), evaluated from the displacement field itself, lies on the needle's circle after
+    a few steps; their own material points need not."""
+    from stitchsim.insertion.problem import NeedleTissue
+    from stitchsim.insertion.stepwise import CommandedPose, StepwiseInsertion
+
+    scenario = load_scenario("scenarios/block_10x10.toml").with_values(
+        **{"needle.track_hold": "wire"})
+    tissue = NeedleTissue(scenario)
+    insertion = StepwiseInsertion(tissue, CommandedPose(tissue.centre0))
+    for _ in range(4):
+        step = insertion.advance()
+    u = tissue.displacement_function(step.d_free)
+    track = step.track.points
+    assert len(track) == 5
+    off = []
+    for point in track:
+        points, weights = tissue.held_over(point, 0.33)
+        assert np.all(points[:, 1] <= scenario.tissue.height_mm)
+        mean = point + weights @ u(points)
+        assert np.linalg.norm(mean - step.centre) - tissue.radius == pytest.approx(0, abs=1e-8)
+        off.append(abs(np.linalg.norm(point + u(point)[0] - step.centre) - tissue.radius))
+    assert max(off) > 1e-4
+
+
 def test_the_held_entry_keeps_its_mean_displacement_on_the_needle():
     """After the first step the entry's mean position over the bump, evaluated from the
     displacement field itself, lies on the needle's circle; the entry's own material point
@@ -137,14 +178,16 @@ class _Enough(Exception):
     pass
 
 
+@pytest.mark.parametrize("hold", ["point", "wire"])
 @pytest.mark.parametrize("name", ["10x10", "3x10"])
-def test_the_needle_zone_halved_is_solvable(name):
-    """The paper scenarios with the needle zone at 0.3125 mm get through their first steps
-    (with SVK, the material until the neo-Hookean default, step 1 had no equilibrium)."""
+def test_the_needle_zone_halved_is_solvable(name, hold):
+    """The paper scenarios with the needle zone at 0.3125 mm get through their first steps,
+    the track held at its material points or over the wire (with SVK, the material until
+    the neo-Hookean default, step 1 had no equilibrium)."""
     from stitchsim.insertion import simulate
 
     fine_zone = load_scenario(f"scenarios/block_{name}.toml").with_values(
-        **{"tissue.needle_spacing_mm": 0.3125})
+        **{"tissue.needle_spacing_mm": 0.3125, "needle.track_hold": hold})
     assert fine_zone.tissue.material == "neo-hookean"
 
     def progress(done, total, message):
@@ -179,11 +222,14 @@ def test_the_held_entry_at_the_finest_needle_zone_needs_exact_krylov_steps():
     assert step.records[-1].constraint_violation_mm < 1e-8
 
 
-def test_the_held_entry_tangent_matches_finite_differences():
-    """With the entry held on its mean over a bump the constraint rows span particles that
-    share no cell: the matrix-free tangent (what GMRES applies) is still the exact
-    derivative of the residual; the assembled one (the preconditioner) leaves out the
-    curvature entries outside the stiffness's pattern, a small part of it."""
+@pytest.mark.parametrize("hold", [{"entry_hold_radius_mm": 1.0},
+                                  {"track_hold": "wire", "wire_diameter_mm": 2.0}],
+                         ids=["entry", "wire"])
+def test_the_held_track_tangent_matches_finite_differences(hold):
+    """With the entry (or every track point) held on its mean over a bump the constraint
+    rows span particles that share no cell: the matrix-free tangent (what GMRES applies) is
+    still the exact derivative of the residual; the assembled one (the preconditioner)
+    leaves out the curvature entries outside the stiffness's pattern, a small part of it."""
     from stitchsim.insertion import NeedleTissue
     from stitchsim.insertion.loop import InsertionLoop, _FixedCentre
     from stitchsim.insertion.problem import NeedleTrack, equilibrium_problem
@@ -193,7 +239,7 @@ def test_the_held_entry_tangent_matches_finite_differences():
     scenario = scenario_from_dict(
         {"tissue": {"width_mm": 50.0, "height_mm": 25.0, "thickness_mm": 8.0,
                     "needle_spacing_mm": 1.25, "material": "neo-hookean"},
-         "needle": {"step_rad": 0.16, "entry_hold_radius_mm": 1.0}}, "small")
+         "needle": {"step_rad": 0.16, **hold}}, "small")
     tissue = NeedleTissue(scenario)
     loop = InsertionLoop(tissue, _FixedCentre(scenario), None, 0.0)
     state = tissue.initial_state()
@@ -218,3 +264,20 @@ def test_the_held_entry_tangent_matches_finite_differences():
         tangent += lin.low_rank_columns @ (lin.low_rank_rows @ v)
         assert np.linalg.norm(fd - tangent) <= 1e-6 * np.linalg.norm(fd)
         assert np.linalg.norm(K @ v - product) <= 1e-6 * np.linalg.norm(product)
+
+
+@pytest.mark.slow  # about 90 s
+def test_the_5x10_open_loop_plan_holds_on_the_finer_model_with_the_track_held_over_the_wire():
+    """The aim rule's plan for 5x10, made at the default resolution and executed with both
+    spacings halved: with the paper's point track it misses by 0.119 mm (more than the
+    0.05 mm a plan is asked to meet), held over the wire it meets it (0.0028 mm)."""
+    from stitchsim.planning.runner import run_plan
+    from stitchsim.resolution import refined
+
+    def on_finer(scenario):
+        return run_plan(scenario, "open-loop",
+                        true_tissue=refined(scenario, 1, "spacings")).exit_error_mm
+
+    point = load_scenario("scenarios/block_5x10.toml")
+    assert on_finer(point) > 0.1
+    assert on_finer(point.with_values(**{"needle.track_hold": "wire"})) < 0.01

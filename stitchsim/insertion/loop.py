@@ -307,7 +307,8 @@ class InsertionLoop:
                 invalid centre.
         """
         tissue, sc = self.tissue, self.tissue.scenario
-        track = state.track.with_point(tissue.disc, tip)
+        track = state.track.with_point(tissue.disc, tip,
+                                       tissue.held_over(tip, sc.needle.track_hold_radius_mm))
         forces = friction_magnitudes(track.points, tissue.friction)
         tip_load = tissue.tip_load(tip, len(track) - 1)
         if kind == "exit":

@@ -248,22 +248,38 @@ class NeedleTissue:
 
     def initial_state(self) -> InsertionState:
         """Step 0: the undeformed tissue, the entry point as the only track point (its
-        material point, or its mean over ``needle.entry_hold_radius_mm``).
+        material point, or its mean over ``NeedleSpec.entry_radius_mm``).
 
         Returns:
             The ``InsertionState`` of step 0 (zero coefficients, needle at ``centre0`` and
             ``theta0``).
         """
-        hold = self.scenario.needle.entry_hold_radius_mm
-        t = self.scenario.tissue
-        average = None if hold <= 0 else tip_load_points(
-            self.entry, hold, t.width_mm, t.height_mm,
-            per_radius=bump_points_per_radius(hold, self.smallest_spacing))
-        track = Track.empty(self.disc).with_point(self.disc, self.entry, average)
+        track = Track.empty(self.disc).with_point(
+            self.disc, self.entry, self.held_over(self.entry,
+                                                  self.scenario.needle.entry_radius_mm))
         zero = np.zeros((self.disc.n_free, 2))
         return InsertionState(track=track, d_free=zero, multipliers=np.zeros(1),
                               centre=self.centre0.copy(), forces=np.zeros(1), tip_loads=(),
                               turn_rad=self.theta0, theta_rad=self.theta0, history=(zero,))
+
+    def held_over(self, point: np.ndarray, radius_mm: float
+                  ) -> tuple[np.ndarray, np.ndarray] | None:
+        """The quadrature of a track point held over ``radius_mm`` (``Track.with_point``'s
+        ``average``: a cubic B-spline bump cut to the body, ``tip_load_points``).
+
+        Args:
+            point: (2,) float, the track point's reference point, mm.
+            radius_mm: the bump's radius, mm (<= 0: the material point itself).
+
+        Returns:
+            (points (p, 2) mm, weights (p,) summing to 1), or None for the material point.
+        """
+        if radius_mm <= 0:
+            return None
+        t = self.scenario.tissue
+        return tip_load_points(point, radius_mm, t.width_mm, t.height_mm,
+                               per_radius=bump_points_per_radius(radius_mm,
+                                                                 self.smallest_spacing))
 
     def displacement_function(self, d_free: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
         """The displacement field of free coefficients ``d_free``.

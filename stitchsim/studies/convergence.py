@@ -410,7 +410,7 @@ def judge(scenario: Scenario, plan: str, runs: list[ConvergenceLevel],
         if fold:
             reasons.append(fold)
         entry = [lv.entry_displacement_mm for lv in runs]
-        if (not scenario.needle.entry_hold_radius_mm and all(e is not None for e in entry)
+        if (not scenario.needle.entry_radius_mm and all(e is not None for e in entry)
                 and not settles(entry)):
             reasons.append("the entry's material point, held on the needle (a point "
                            "constraint, which has no limit as the particles refine), does "

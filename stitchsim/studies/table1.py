@@ -144,7 +144,7 @@ class Table1Row:
             reasons.append(f"the plan misses {STITCH_TOL_MM:g} mm at both resolutions, by "
                            "an amount that depends on the resolution")
         if (not reasons and len(runs) == 2
-                and not runs[0].scenario.needle.entry_hold_radius_mm):
+                and not runs[0].scenario.needle.entry_radius_mm):
             moved = [r.entry_displacement_mm for r in runs]
             if not settles(moved):
                 reasons.append(f"the entry's material point moves {moved[0]:.3f} / "

@@ -9,7 +9,8 @@ unplanned <= 2.0 s, the 3x10 open-loop plan <= 6 s, half the spacing <= 4x the t
 
 ``--baseline`` runs the same scenario with the old solver settings (a factorisation at
 every Newton iteration: ``[solver] linear_solver = "direct"``) in the same process,
-alternating with the new ones, and prints the ratio of the medians. ``--against DIR``
+alternating with the new ones, and prints the ratio of the medians; both hold the track at
+points (``needle.track_hold = "point"``), which the direct path needs. ``--against DIR``
 does the same with another checkout of stitchsim (e.g. ``git worktree add /tmp/old
 HEAD~5``), each of its runs in a subprocess: the old code, not only its settings.
 Each run builds the tissue model anew; ``--warm`` reuses it after the first (the
@@ -223,6 +224,12 @@ def main() -> None:
 
         linalg.PARDISO_THREADS = args.threads
     scenario = _scenario(args.scenario, args.spacing)
+    if args.baseline and scenario.needle.track_hold != "point":
+        # the direct path's tangent has the stiffness's pattern: both at points
+        print("--baseline: both runs hold the track at points (needle.track_hold = "
+              "\"point\"), which the direct path needs")
+        scenario = dataclasses.replace(scenario, needle=dataclasses.replace(
+            scenario.needle, track_hold="point"))
     old = dataclasses.replace(scenario, solver=dataclasses.replace(scenario.solver,
                                                                    linear_solver="direct"))
     new_runs, base_runs, other_runs = [], [], []

@@ -16,7 +16,7 @@ Layout (defaults in brackets; ``width_mm`` and ``height_mm`` are required)::
     [tissue]
     width_mm = 100.0                     # W: reference body [0, W] x [0, H]
     height_mm = 100.0                    # H
-    thickness_mm = 4.5883                # [DEFAULT_THICKNESS_MM, calibrated] depth
+    thickness_mm = 4.5512                # [DEFAULT_THICKNESS_MM, calibrated] depth
     lam_MPa = 0.189151                   # [paper] Lamé lambda
     mu_MPa = 0.147688                    # [paper] Lamé mu
     spacing_mm = 2.5                     # [2.5] particle spacing h away from the needle
@@ -50,10 +50,10 @@ Layout (defaults in brackets; ``width_mm`` and ``height_mm`` are required)::
                                          # (0: a point load, spread by the shape functions)
     breakthrough_mm = 0.25               # [0.25] the tip tears through to the surface when
                                          # less material than this is left above it
-    track_hold = "point"                 # ["point": the paper's material points] | "wire":
-                                         # each track point holds the mean displacement
-                                         # over the wire's radius (needs linear_solver
-                                         # "krylov")
+    track_hold = "wire"                  # ["wire"]: each track point holds the mean
+                                         # displacement over the wire's radius (needs
+                                         # linear_solver "krylov") | "point": the paper's
+                                         # material points
     entry_hold_radius_mm = 0.0           # [0: as the track] the needle holds the entry's
                                          # mean displacement over this radius (needs
                                          # linear_solver "krylov")
@@ -122,7 +122,7 @@ PAPER_CUTTING_FORCE_N = 0.7
 #: unplanned error (1.89 mm) by ``stitchsim calibrate`` (see README); the other
 #: objects are predictions. The paper scenario files carry the same calibrated value, so a
 #: scenario that leaves thickness_mm out gets the calibrated forces.
-DEFAULT_THICKNESS_MM = 4.5883
+DEFAULT_THICKNESS_MM = 4.5512
 
 #: Largest particle count a scenario may ask for, estimated from the block, the spacings and
 #: the refinement zones around the bite before anything is built: one run's assembly and
@@ -235,7 +235,7 @@ class NeedleSpec:
     cutting_force_N: float = setting(PAPER_CUTTING_FORCE_N, ge=0, le=MAX_FORCE_N)
     cutting_radius_mm: float = setting(1.5, ge=0, le=MAX_NEEDLE_RADIUS_MM)
     breakthrough_mm: float = setting(0.25, ge=0, le=MAX_BLOCK_MM)
-    track_hold: str = setting("point", choices=TRACK_HOLDS)
+    track_hold: str = setting("wire", choices=TRACK_HOLDS)
     entry_hold_radius_mm: float = setting(0.0, ge=0, le=MAX_NEEDLE_RADIUS_MM)
 
     @property

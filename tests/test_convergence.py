@@ -115,21 +115,29 @@ def test_differences_that_do_not_shrink_are_named(block):
     assert "(0.554, 0.264 mm) do not shrink monotonically" in study.reason
 
 
-def test_an_entry_that_does_not_settle_is_named_only_for_the_point_entry(block):
+def test_an_entry_that_does_not_settle_is_named_as_it_is_held(block):
     import dataclasses
 
     def entry(lv, u_mm):
         return dataclasses.replace(lv, entry_displacement_mm=u_mm)
 
-    # 10x10 under needle-zone halving (measured): the exit and the entry's displacement
+    # 10x10 under needle-zone halving with the point track (measured): the exit and the
+    # entry's displacement
     levels = [entry(level(0, 1.8893), 3.0016), entry(level(1, 1.8323), 2.9014),
               entry(level(2, 1.9341), 3.2275)]
-    study = judge(block, "none", levels, refine="needle-zone")
+    point = block.with_values(**{"needle.track_hold": "point"})
+    study = judge(point, "none", levels, refine="needle-zone")
     assert not study.converged
     assert "does not settle either: it moves 3.002 / 2.901 / 3.228 mm" in study.reason
     assert "point constraint" in study.reason
+    # held over the wire's radius (the default), finer than the default's particles there
+    wire = judge(block, "none", levels, refine="needle-zone").reason
+    assert ("the entry, held over a 0.33 mm radius, finer than the needle zone's 0.625 mm "
+            "particles, does not settle either: it moves 3.002 / 2.901 / 3.228 mm") in wire
     held = block.with_values(**{"needle.entry_hold_radius_mm": 0.66})
-    assert "entry" not in judge(held, "none", levels, refine="needle-zone").reason
+    wide = judge(held, "none", levels, refine="needle-zone").reason
+    assert "held over a 0.66 mm radius, does not settle" in wide
+    assert "point constraint" not in wide and "finer than" not in wide
     # an entry that settles (its last change within 0.05 mm) is not a reason
     settled = [entry(level(0, 1.8893), 3.0016), entry(level(1, 1.8323), 2.9314),
                entry(level(2, 1.9341), 2.9100)]
@@ -300,7 +308,9 @@ def _run(depth_mm=6.0, subcell=0.5, entry_mm=3.0, hold_mm=0.0):
     from types import SimpleNamespace
 
     needle = SimpleNamespace(radius_mm=8.88, entry_radius_mm=hold_mm)
-    return SimpleNamespace(scenario=SimpleNamespace(needle=needle), track_depth_mm=depth_mm,
+    tissue = SimpleNamespace(needle_spacing_mm=0.625)
+    return SimpleNamespace(scenario=SimpleNamespace(needle=needle, tissue=tissue),
+                           track_depth_mm=depth_mm,
                            tissue_load=SimpleNamespace(min_subcell_jacobian=subcell),
                            entry_displacement_mm=entry_mm)
 
@@ -319,9 +329,13 @@ def test_table1_says_why_a_figure_is_not_converged_from_its_two_runs():
     folded = row(_run(), _run(subcell=-0.26)).range_reason("unplanned")
     assert folded == "the material folds inside cells (sub-cell det F -0.26)"
     entry = row(_run(entry_mm=3.0016), _run(entry_mm=2.9014)).range_reason("unplanned")
-    assert entry.startswith("the entry's material point moves 3.002 / 2.901 mm")
-    held = row(_run(entry_mm=3.0, hold_mm=0.66), _run(entry_mm=2.9, hold_mm=0.66))
-    assert held.range_reason("unplanned") == "it moves 0.550 mm under the halving"
+    assert "point constraint" in entry and entry.endswith("it moves 3.002 / 2.901 mm")
+    wire = row(_run(entry_mm=3.0, hold_mm=0.33), _run(entry_mm=2.9, hold_mm=0.33))
+    assert wire.range_reason("unplanned") == (
+        "the entry, held over a 0.33 mm radius, finer than the needle zone's 0.625 mm "
+        "particles, does not settle either: it moves 3.000 / 2.900 mm")
+    settled = row(_run(entry_mm=3.0, hold_mm=0.33), _run(entry_mm=2.98, hold_mm=0.33))
+    assert settled.range_reason("unplanned") == "it moves 0.550 mm under the halving"
     missed = row(_run(), _run()).range_reason("planned")
     assert missed.startswith("the plan misses 0.05 mm at both resolutions")
     # the entry is named only where nothing else explains the change (a dragged strip

@@ -318,7 +318,7 @@ def test_aim_policy_meets_the_open_loop_plans_tolerance():
 @pytest.mark.xfail(strict=True, reason="issue 26 asks the aim policy to end at the open-loop "
                    "plan's exit error to 1e-6 mm; a float32 observation resolves a 100 mm "
                    "coordinate to 8e-6 mm, and a policy sees the marker only after each "
-                   "step: it ends at 0.041 mm on 10x10")
+                   "step: it ends at 0.028 mm on 10x10")
 def test_aim_policy_reproduces_the_open_loop_plan_to_1e_6_mm():
     scenario = load_scenario(BLOCK_10X10)
     planned = simulate(scenario, OpenLoopPlanner()).exit_error_mm

@@ -11,9 +11,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.mark.parametrize("script, says", [
-    ("run_scenario.py", "block_10x10: unplanned 1.8893 mm, planned 0.0044 mm"),
+    ("run_scenario.py", "block_10x10: unplanned 1.8910 mm, planned 0.0040 mm"),
     pytest.param("plan_on_perturbed_tissue.py",
-                 "executed on the stiffer one: exit error 0.252 mm",
+                 "executed on the stiffer one: exit error 0.240 mm",
                  marks=pytest.mark.slow),  # 16 s: the two others keep the default run short
     pytest.param("feasibility_check.py", "verdict feasible", marks=pytest.mark.slow),  # 8 s
 ])

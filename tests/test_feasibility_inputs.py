@@ -36,7 +36,7 @@ def test_a_json_result_of_the_same_name_but_other_physics_is_refused(tmp_path, c
     path.write_text(json.dumps(result.to_dict()))
     changed = tmp_path / "block_3x10.toml"
     changed.write_text((ROOT / "scenarios/block_3x10.toml").read_text().replace(
-        "thickness_mm = 4.5883", "thickness_mm = 4.0"))
+        "thickness_mm = 4.5512", "thickness_mm = 4.0"))
     rc = main(["feasibility", str(changed), "--from-result", str(path), "--quiet"])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "other physics" in err[0] and str(path) in err[0]

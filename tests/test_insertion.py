@@ -26,10 +26,19 @@ def test_every_track_point_on_the_arc_after_every_step(result_3x10):
     r = result_3x10
     assert len(r.steps) >= 10  # the grazing 3x10 bite breaks through at step 11-12
     assert max(s.constraint_violation_mm for s in r.steps) < 1e-6
-    # and at the end, recomputed independently from the field
-    R = r.scenario.needle.radius_mm
-    x = r.track_reference_mm + r.displacement(r.track_reference_mm)
-    assert np.abs(np.linalg.norm(x - r.steps[-1].centre_mm, axis=1) - R).max() < 1e-6
+    # and at the end, recomputed independently from the field: each track point's mean
+    # position over the wire's radius (the default hold) lies on the needle's circle
+    from stitchsim.insertion.problem import NeedleTissue
+
+    needle = r.scenario.needle
+    assert needle.track_hold == "wire" and needle.entry_radius_mm == needle.track_hold_radius_mm
+    tissue = NeedleTissue(r.scenario)
+    held = []
+    for point in r.track_reference_mm:
+        points, weights = tissue.held_over(point, needle.track_hold_radius_mm)
+        held.append(point + weights @ r.displacement(points))
+    off = np.linalg.norm(np.array(held) - r.steps[-1].centre_mm, axis=1) - needle.radius_mm
+    assert np.abs(off).max() < 1e-6
 
 
 def test_force_balance_clamp_vs_needle(result_3x10):
@@ -41,10 +50,15 @@ def test_force_balance_clamp_vs_needle(result_3x10):
 
 def test_the_entry_displacement_is_the_fields_at_the_entry_and_in_the_json(result_3x10):
     r = result_3x10
+    from stitchsim.insertion.problem import NeedleTissue
+
     entry = np.array(r.scenario.entry_point_mm)
     assert np.allclose(r.track_reference_mm[0], entry)
-    u = r.displacement(entry)[0]
+    # held over the wire (the default): the field's mean over the entry's bump
+    points, weights = NeedleTissue(r.scenario).held_over(entry, r.scenario.needle.entry_radius_mm)
+    u = weights @ r.displacement(points)
     assert r.entry_displacement_mm == pytest.approx(np.linalg.norm(u), abs=1e-9)
+    assert abs(np.linalg.norm(r.displacement(entry)[0]) - r.entry_displacement_mm) > 1e-4
     assert r.entry_displacement_mm > 1.0  # the cutting load drags the entry into the strip
     assert r.to_dict()["entry_displacement_mm"] == r.entry_displacement_mm
 
@@ -93,23 +107,24 @@ def paper_results():
 
 def test_unplanned_error_grows_as_the_object_thins_as_in_the_paper(paper_results):
     """The paper's order, the calibrated 10x10 on the paper's 1.89 mm; where the material
-    folds inside an integration cell (5x10: the tip's load at the entry) the result says so
-    and where."""
+    folds inside an integration cell (5x10 and 4x10: the tip's load at the entry) the
+    result says so and where."""
     errors = {name: r.exit_error_mm for name, r in paper_results.items()}
     ordered = [errors[n] for n in ("block_10x10", "block_5x10", "block_4x10", "block_3x10")]
     assert ordered == sorted(ordered), errors
     assert errors["block_10x10"] == pytest.approx(PAPER_UNPLANNED_MM["block_10x10"], rel=0.01)
     folds = {name: r.tissue_load.folds for name, r in paper_results.items()}
-    assert folds == {"block_10x10": False, "block_5x10": True, "block_4x10": False,
+    assert folds == {"block_10x10": False, "block_5x10": True, "block_4x10": True,
                      "block_3x10": False}, folds
-    load, scenario = paper_results["block_5x10"].tissue_load, paper("block_5x10")
-    entry_x = scenario.bite.centre_x_mm + scenario.needle.radius_mm
-    assert load.min_subcell_jacobian < 0 < load.min_jacobian
-    assert abs(load.min_subcell_jacobian_at_mm[0] - entry_x) < 1.5
+    for name in ("block_5x10", "block_4x10"):
+        load, scenario = paper_results[name].tissue_load, paper(name)
+        entry_x = scenario.bite.centre_x_mm + scenario.needle.radius_mm
+        assert load.min_subcell_jacobian < 0 < load.min_jacobian
+        assert abs(load.min_subcell_jacobian_at_mm[0] - entry_x) < 1.5
 
 
 @pytest.mark.xfail(strict=True, raises=AssertionError, reason="not matched: the thin "
-                   "objects' converged exits are 2.5-2.6 times the paper's (their tracks run "
+                   "objects' converged exits are 2.4-2.6 times the paper's (their tracks run "
                    "2.3-1.1 mm under the surface and break through near the bite centre)")
 def test_the_thin_objects_match_the_paper_within_a_factor_2(paper_results):
     for name, r in paper_results.items():
@@ -137,11 +152,13 @@ def test_neo_hookean_matches_svk_on_the_thick_block_and_resists_compression_on_t
     turns back in compression, lets it near collapse (smallest cell det F near 0, and the
     material folds inside a cell), neo-Hookean (the default; energy -> inf as det F -> 0)
     keeps it well away."""
-    s = paper("block_10x10")
+    point = {"needle.track_hold": "point"}  # SVK's model: with the track held over the
+    # wire its 3x10 strip inverts beside the entry at step 2
+    s = paper("block_10x10").with_values(**point)
     neo = simulate(s).exit_error_mm
     svk = simulate(s.with_values(**{"tissue.material": "svk"})).exit_error_mm
     assert abs(neo - svk) < 0.01 * svk, (svk, neo)
-    strip = simulate(paper("block_3x10").with_values(**{"tissue.material": "svk"}))
+    strip = simulate(paper("block_3x10").with_values(**point, **{"tissue.material": "svk"}))
     svk_load, neo_load = strip.tissue_load, result_3x10.tissue_load
     assert result_3x10.scenario.tissue.material == "neo-hookean"
     assert svk_load.min_jacobian < 0.2 and svk_load.folds, svk_load

@@ -45,6 +45,12 @@ def mid_insertion():
 
 
 @pytest.fixture(scope="module")
+def mid_insertion_point():
+    """The same with the paper's point-held track, which the direct path can solve."""
+    return _six_steps(small_block(track_hold="point"))
+
+
+@pytest.fixture(scope="module")
 def mid_insertion_svk():
     """The same of SVK, which softens in compression: a large centre move inverts it."""
     return _six_steps(small_block("svk"))
@@ -78,11 +84,13 @@ def _fd_check(problem, x, lam, rng, eps=1e-6):
     return lin
 
 
-def test_needle_track_tangent_matches_finite_differences(mid_insertion):
+def test_needle_track_tangent_matches_finite_differences(mid_insertion_point):
     """Material + geometric stiffness, the constraint curvature lam_i / rho_i v v^T, the
     follower friction (into C) and the follower cutting load (low rank P Q) together are
-    the exact derivative of the residual: Newton on the coupled problem is quadratic."""
-    tissue, state = mid_insertion
+    the exact derivative of the residual: Newton on the coupled problem is quadratic. (The
+    track held at points, where the assembled tangent is the whole one; held over the
+    wire: ``tests/test_needle_zone.py``.)"""
+    tissue, state = mid_insertion_point
     track = NeedleTrack(state.track, state.centre + np.array([0.3, -0.2]), tissue.radius,
                         tissue.turn, state.forces, state.tip_loads)
     problem = equilibrium_problem(tissue, (track,))
@@ -92,12 +100,12 @@ def test_needle_track_tangent_matches_finite_differences(mid_insertion):
     assert lin.low_rank_columns is not None and np.abs(lin.coupling).max() > 0
 
 
-def test_point_hold_composes_with_the_track_and_holds_its_points(mid_insertion):
+def test_point_hold_composes_with_the_track_and_holds_its_points(mid_insertion_point):
     """A second constraint set (material points held by a grasper) stacks its multipliers
     after the track's; its tangent is exact and the equilibrium holds the points there."""
     from stitchsim.insertion.problem import solve_equilibrium
 
-    tissue, state = mid_insertion
+    tissue, state = mid_insertion_point
     H = tissue.scenario.tissue.height_mm
     points = np.array([[5.0, H], [6.0, H], [7.0, H]])
     hold = PointHold.of(tissue.disc, points, points + np.array([-0.5, 0.2]))
@@ -206,7 +214,9 @@ def test_the_library_front_door():
 
 
 def _direct(scenario):
-    """The scenario with the old linear solver: a factorisation per Newton iteration."""
+    """The scenario with the old linear solver: a factorisation per Newton iteration (its
+    tangent has the stiffness's pattern, so the track is held at points)."""
+    assert scenario.needle.track_hold == "point"
     return dataclasses.replace(scenario, solver=dataclasses.replace(scenario.solver,
                                                                     linear_solver="direct"))
 
@@ -215,7 +225,7 @@ def test_the_krylov_path_gives_the_direct_paths_insertion():
     """GMRES on the exact tangent with a reused factorisation (the default) and the old
     direct path reach the same equilibria: the same exit error to 1e-6 mm, the same
     Newton iterations, every track point on the arc to the same tolerance."""
-    s = small_block()
+    s = small_block(track_hold="point")
     fast, old = simulate(s), simulate(_direct(s))
     assert s.solver.linear_solver == "krylov"
     assert abs(fast.exit_error_mm - old.exit_error_mm) < 1e-6
@@ -228,13 +238,13 @@ def test_the_krylov_path_gives_the_direct_paths_insertion():
             <= sum(st.newton_iterations for st in old.steps) + len(old.steps))
 
 
-def test_krylov_newton_meets_the_direct_tolerances(mid_insertion):
+def test_krylov_newton_meets_the_direct_tolerances(mid_insertion_point):
     """One equilibrium both ways from the same start: both converge to the unchanged test
     (||R|| <= rtol * force scale, max |g| <= constraint_tol) and to the same solution."""
     from stitchsim.rkpm.linalg import SparseSolver
     from stitchsim.rkpm.solver import _converged, newton
 
-    tissue, state = mid_insertion
+    tissue, state = mid_insertion_point
     track = NeedleTrack(state.track, state.centre + np.array([0.3, -0.2]), tissue.radius,
                         tissue.turn, state.forces, state.tip_loads)
     problem = equilibrium_problem(tissue, (track,))

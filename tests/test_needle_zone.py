@@ -55,13 +55,13 @@ def test_the_default_track_resolution_error_of_10x10_is_within_the_tolerance():
     assert refined(scenario, 1, "track").tissue.track_spacing_mm == 0.3125
     study = convergence_study(scenario, 2, refine="track")
     coarse, fine = (lv.exit_error_mm for lv in study.levels)
-    assert coarse == pytest.approx(1.8893, abs=5e-5)  # the default model
+    assert coarse == pytest.approx(1.8910, abs=5e-5)  # the default model
     assert abs(coarse - fine) <= resolution_tolerance_mm(fine), (coarse, fine)
 
 
 def test_the_default_model_keeps_its_physics_digest():
-    """The entry hold's default (the paper's point) leaves the digest, so the stored
-    centre-only verdict is still the one for today's scenarios."""
+    """The stored centre-only verdict is the one for today's scenarios; an entry held over
+    a radius of its own is another model."""
     with open("docs/centre_only_verdict.json") as f:
         stored = {o["object"]: o["key"]["scenario_sha256"] for o in json.load(f)["objects"]}
     for name, digest in stored.items():
@@ -80,16 +80,17 @@ def test_the_entry_hold_is_checked_at_the_edge():
         scenario.with_values(**{"needle.entry_hold_radius_mm": 3.0})
 
 
-def test_the_wire_hold_is_checked_at_the_edge_and_changes_the_digest():
-    scenario = load_scenario("scenarios/block_10x10.toml")
-    assert scenario.needle.track_hold == "point" and scenario.needle.entry_radius_mm == 0
-    with pytest.raises(InputError, match="track_hold.*krylov"):
-        scenario.with_values(**{"needle.track_hold": "wire", "solver.linear_solver": "direct"})
-    with pytest.raises(InputError, match="track_hold"):
-        scenario.with_values(**{"needle.track_hold": "line"})
-    wire = scenario.with_values(**{"needle.track_hold": "wire"})
+def test_the_wire_hold_is_the_default_checked_at_the_edge_and_in_the_digest():
+    wire = load_scenario("scenarios/block_10x10.toml")
+    assert wire.needle.track_hold == "wire"
     assert wire.needle.track_hold_radius_mm == wire.needle.entry_radius_mm == 0.33
-    assert physics_digest(wire) != physics_digest(scenario)
+    with pytest.raises(InputError, match="track_hold.*krylov"):
+        wire.with_values(**{"solver.linear_solver": "direct"})
+    with pytest.raises(InputError, match="track_hold"):
+        wire.with_values(**{"needle.track_hold": "line"})
+    point = wire.with_values(**{"needle.track_hold": "point", "solver.linear_solver": "direct"})
+    assert point.needle.track_hold_radius_mm == point.needle.entry_radius_mm == 0
+    assert physics_digest(point) != physics_digest(wire)
     # an entry radius of its own overrides the wire's for the entry only
     wide = wire.with_values(**{"needle.entry_hold_radius_mm": 1.0})
     assert wide.needle.entry_radius_mm == 1.0 and wide.needle.track_hold_radius_mm == 0.33
@@ -200,7 +201,7 @@ def test_the_needle_zone_halved_is_solvable(name, hold):
 
 @pytest.mark.slow  # about 50 s
 def test_the_held_entry_at_the_finest_needle_zone_needs_exact_krylov_steps():
-    """5x10 with the entry held over the wire, needle zone 0.15625 mm: the first step's
+    """5x10 with only the entry held over the wire, needle zone 0.15625 mm: the first step's
     load stepping stalls at load 0.8066 with a line search at 8.7e-6 N along Krylov steps
     solved to the Eisenstat-Walker tolerance; with every step solved to round-off
     (``solver.exact_krylov_steps``) it passes. The solver, not the tissue."""
@@ -210,7 +211,7 @@ def test_the_held_entry_at_the_finest_needle_zone_needs_exact_krylov_steps():
 
     held = load_scenario("scenarios/block_5x10.toml").with_values(
         **{"tissue.needle_spacing_mm": 0.15625, "tissue.track_spacing_mm": 0.15625,
-           "needle.entry_hold_radius_mm": 0.66})
+           "needle.track_hold": "point", "needle.entry_hold_radius_mm": 0.66})
 
     def first_step(scenario):
         tissue = NeedleTissue(scenario)
@@ -269,8 +270,8 @@ def test_the_held_track_tangent_matches_finite_differences(hold):
 @pytest.mark.slow  # about 90 s
 def test_the_5x10_open_loop_plan_holds_on_the_finer_model_with_the_track_held_over_the_wire():
     """The aim rule's plan for 5x10, made at the default resolution and executed with both
-    spacings halved: with the paper's point track it misses by 0.119 mm (more than the
-    0.05 mm a plan is asked to meet), held over the wire it meets it (0.0028 mm)."""
+    spacings halved: held over the wire (the default) it meets the 0.05 mm a plan is asked
+    to meet (0.0048 mm); with the paper's point track it misses by 0.12 mm."""
     from stitchsim.planning.runner import run_plan
     from stitchsim.resolution import refined
 
@@ -278,6 +279,20 @@ def test_the_5x10_open_loop_plan_holds_on_the_finer_model_with_the_track_held_ov
         return run_plan(scenario, "open-loop",
                         true_tissue=refined(scenario, 1, "spacings")).exit_error_mm
 
-    point = load_scenario("scenarios/block_5x10.toml")
-    assert on_finer(point) > 0.1
-    assert on_finer(point.with_values(**{"needle.track_hold": "wire"})) < 0.01
+    wire = load_scenario("scenarios/block_5x10.toml")
+    assert on_finer(wire) < 0.01
+    assert on_finer(wire.with_values(**{"needle.track_hold": "point"})) > 0.1
+
+
+@pytest.mark.slow  # about 8 s
+def test_the_aim_rule_aims_the_exit_as_the_needle_holds_it():
+    """Held over the wire, the exit is where the mean over the wire's radius meets the arc;
+    the aim rule aims that mean, so with forceps on 10x10 its plan exits within 1e-4 mm
+    (aiming the desired exit's material point it left 0.0067 mm)."""
+    from stitchsim.insertion import simulate
+    from stitchsim.planning.planners import OpenLoopPlanner
+
+    held = load_scenario("scenarios/block_10x10.toml").with_values(
+        **{"grasp.position_mm": 13.62})
+    assert held.needle.track_hold == "wire"
+    assert simulate(held, OpenLoopPlanner()).exit_error_mm < 1e-4

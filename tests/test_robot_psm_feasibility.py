@@ -28,7 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from test_robot_two_arms import grasped  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-BLOCK_3X10 = TissueBlock(100.0, 30.0, 4.5883)
+BLOCK_3X10 = TissueBlock(100.0, 30.0, 4.5512)
 PSM = RobotConfig(kind="psm")
 DVRK_NAMES = ("outer_yaw", "outer_pitch", "outer_insertion", "outer_roll",
               "outer_wrist_pitch", "outer_wrist_yaw", "jaw")

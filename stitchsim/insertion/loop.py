@@ -77,7 +77,8 @@ class PlannerContext:
         desired_exit_mm: (2,) float, the desired exit point (reference), mm.
         tip_reference_mm: (2,) float, the new tip's reference point, mm.
         displacement: u(points), (n, 2) reference points mm -> (n, 2) mm, in the current
-            state (the last equilibrium).
+            state (the last equilibrium), as the needle holds the material there
+            (``NeedleTissue.held_displacement``: the point a planner aims is held so).
         solve_with_centre: solve this step's equilibrium with a trial centre ((2,) mm);
             returns its u(points) function; raises ``ConvergenceError`` where the tissue
             cannot take the centre.
@@ -338,8 +339,8 @@ class InsertionLoop:
             previous_theta_rad=state.theta_rad,
             initial_centre_mm=tissue.centre0.copy(), previous_centre_mm=state.centre.copy(),
             desired_exit_mm=np.array(sc.desired_exit_mm), tip_reference_mm=tip.copy(),
-            displacement=tissue.displacement_function(state.d_free),
-            solve_with_centre=lambda c: tissue.displacement_function(
+            displacement=tissue.held_displacement(state.d_free),
+            solve_with_centre=lambda c: tissue.held_displacement(
                 solve_with_centre(c, trial=True).d_free))
         centre = np.asarray(self.driver.next_centre(ctx), dtype=float)
         if centre.shape != (2,) or not np.all(np.isfinite(centre)):
@@ -618,7 +619,7 @@ class InsertionLoop:
             raise InsertionEnded("left_tissue",
                                  f"{sc.source}: the needle reaches the top edge outside the "
                                  f"block at X = {exit_point[0]:.3f} mm")
-        rel = exit_point + tissue.displacement_function(state.d_free)(
+        rel = exit_point + tissue.held_displacement(state.d_free)(
             exit_point[None, :])[0] - state.centre
         exit_theta = float(math.atan2(rel[1], rel[0]))
         base_state = state

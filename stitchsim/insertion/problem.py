@@ -297,6 +297,31 @@ class NeedleTissue:
             return u
         return displacement
 
+    def held_displacement(self, d_free: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+        """The displacement the needle holds at each point: the field's mean over a bump of
+        ``NeedleSpec.track_hold_radius_mm`` around it (``held_over``), or the field itself
+        where the track is held at material points. The exit is found and reported on it,
+        so that the exit's track constraint starts satisfied.
+
+        Args:
+            d_free: (n_free, 2) float, mm.
+
+        Returns:
+            u_held(points): (n, 2) reference points, mm -> (n, 2) float displacements, mm.
+        """
+        displacement = self.displacement_function(d_free)
+        radius = self.scenario.needle.track_hold_radius_mm
+        if radius <= 0:
+            return displacement
+
+        def held(points: np.ndarray) -> np.ndarray:
+            bumps = [self.held_over(p, radius) for p in np.atleast_2d(points)]
+            weights = np.concatenate([w for _, w in bumps])
+            starts = np.cumsum([0] + [len(w) for _, w in bumps[:-1]])
+            u = displacement(np.vstack([q for q, _ in bumps])) * weights[:, None]
+            return np.add.reduceat(u, starts, axis=0)
+        return held
+
     def tip_load(self, tip: np.ndarray, index: int) -> TipLoad:
         """The cutting force at track point ``index`` (the tip ``tip``), spread over
         ``needle.cutting_radius_mm`` of material (quadrature: ``bump_points_per_radius``).

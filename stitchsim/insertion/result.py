@@ -336,7 +336,8 @@ class InsertionResult:
         scenario: the scenario the insertion ran on.
         plan: the driver's name ("none", a planner's, "path", ...).
         steps: one ``StepRecord`` per accepted step, in order.
-        exit_point_deformed_mm: (2,) float, the exit point's deformed position, mm.
+        exit_point_deformed_mm: (2,) float, the exit point's deformed position as the
+            needle holds it (on its arc; ``NeedleTissue.held_displacement``), mm.
         desired_exit_mm: (2,) float, the desired exit point (reference, on the top
             surface), mm.
         desired_exit_deformed_mm: (2,) float, its deformed position at the end, mm.
@@ -421,11 +422,13 @@ class InsertionResult:
 
     @property
     def entry_displacement_mm(self) -> float:
-        """|u(q_0)| at the end: how far the entry's material point (the track's first
-        point, held on the needle's arc) has moved, mm. The entry is one material point, a
-        point constraint, which has no limit as the particles refine in 2D: its
-        displacement is the model's sign that a finer needle zone changes the state next to
-        it (``stitchsim converge --refine needle-zone``)."""
+        """How far the entry (the track's first point) has moved as the needle holds it,
+        mm: |u(q_0)| of its material point, or of its mean over the hold's bump
+        (``NeedleSpec.entry_radius_mm``). Held at one material point, the entry is a point
+        constraint, which has no limit as the particles refine in 2D; held over a radius
+        the particles do not resolve, it moves with them too: its displacement is the
+        model's sign that a finer needle zone changes the state next to it (``stitchsim
+        converge --refine needle-zone``)."""
         return float(np.linalg.norm(self.track_deformed_mm[0] - self.track_reference_mm[0]))
 
     def to_dict(self) -> dict[str, Any]:

@@ -27,7 +27,9 @@ def needle_track(tissue: NeedleTissue, state: InsertionState) -> NeedleTrack:
 def exit_crossing(tissue: NeedleTissue, state: InsertionState, near: float | None = None,
                   window: float | None = None) -> tuple[float, np.ndarray] | None:
     """Reference abscissa s* of a top-edge point where the needle circle crosses the
-    deformed surface of ``state``, and its deformed position.
+    deformed surface of ``state``, and its deformed position: the surface as the needle
+    holds it (``NeedleTissue.held_displacement``: over the wire's radius, or at material
+    points).
 
     Args:
         tissue: the tissue and needle.
@@ -47,7 +49,7 @@ def exit_crossing(tissue: NeedleTissue, state: InsertionState, near: float | Non
     sc = tissue.scenario
     H, W = sc.tissue.height_mm, sc.tissue.width_mm
     centre = state.centre
-    disp = tissue.displacement_function(state.d_free)
+    disp = tissue.held_displacement(state.d_free)
 
     def gap(s):
         p = np.column_stack([np.atleast_1d(s), np.full(np.size(s), H)])
@@ -141,7 +143,7 @@ def summarise(tissue: NeedleTissue, state: InsertionState, exit_point: np.ndarra
     check = exit_crossing(tissue, state, near=s_star, window=2 * tissue.segment)
     s_check = check[0] if check is not None else math.nan
     disp = tissue.displacement_function(state.d_free)
-    exit_deformed = exit_ref + disp(exit_ref[None, :])[0]
+    exit_deformed = exit_ref + tissue.held_displacement(state.d_free)(exit_ref[None, :])[0]
     desired = np.array(sc.desired_exit_mm)
     desired_def = desired + disp(desired[None, :])[0]
     entry_side = -tissue.turn  # +1: entry lies at larger x than the exit
@@ -154,9 +156,16 @@ def summarise(tissue: NeedleTissue, state: InsertionState, exit_point: np.ndarra
     disc = tissue.disc
     d_full = disc.expand(state.d_free)
     f_int = disc.internal_force_full(d_full)
-    # full-space external force of the needle, for the clamp reaction
-    full_rows = disc.shape.evaluate(state.track.points).values
-    f_needle = full_rows.T @ on_track
+    # full-space external force of the needle, for the clamp reaction: each track force
+    # acts where its point is held (its material point, or its bump over the wire)
+    full_rows = disc.shape.evaluate(state.track.points).values.tolil()
+    for i, point in enumerate(state.track.points):
+        held = tissue.held_over(point, sc.needle.entry_radius_mm if i == 0
+                                else sc.needle.track_hold_radius_mm)
+        if held is not None:
+            points, weights = held
+            full_rows[i] = weights[None, :] @ disc.shape.evaluate(points).values
+    f_needle = full_rows.tocsr().T @ on_track
     for tl in state.tip_loads:
         f_needle += np.outer(tl.spread_full, tl.magnitude * tissue.turn * ts.tangent[tl.point])
     grasp_force = np.zeros(2)

@@ -23,9 +23,10 @@ close under the surface (``InsertionResult.track_depth_mm`` below ``GRAZING_DEPT
 of the needle radius) that the needle meets the surface at a grazing angle, where a
 small change of depth moves the exit point by millimetres, material that folds inside
 an integration cell (``TissueLoad.min_subcell_jacobian`` <= 0), which the cell's own
-det F does not show, or an entry held at one material point whose displacement
-(``InsertionResult.entry_displacement_mm``) does not settle either: a point constraint,
-which in 2D has no limit as the particles refine.
+det F does not show, or an entry whose displacement
+(``InsertionResult.entry_displacement_mm``) does not settle either (``unsettled_entry``:
+held at one material point, a point constraint, which in 2D has no limit as the particles
+refine; held over a radius the coarse particles do not resolve).
 """
 
 from __future__ import annotations
@@ -249,6 +250,26 @@ def settles(values_mm: list[float]) -> bool:
     return len(values_mm) >= 3 and richardson(values_mm).order is not None
 
 
+def unsettled_entry(scenario: Scenario, entry_mm: list[float | None]) -> str | None:
+    """Why the entry makes a figure move, where its displacement
+    (``InsertionResult.entry_displacement_mm``, one per level) does not ``settle`` either;
+    None where it does. Held at its material point it is a point constraint, which in 2D
+    has no limit as the particles refine; held over a radius finer than the needle zone's
+    particles, the coarse levels do not resolve its hold."""
+    if any(e is None for e in entry_mm) or settles(entry_mm):  # type: ignore[arg-type]
+        return None
+    moved = " / ".join(f"{e:.3f}" for e in entry_mm)
+    radius, spacing = scenario.needle.entry_radius_mm, scenario.tissue.needle_spacing_mm
+    if not radius:
+        return ("the entry's material point, held on the needle (a point constraint, which "
+                f"has no limit as the particles refine), does not settle either: it moves "
+                f"{moved} mm")
+    unresolved = (f", finer than the needle zone's {spacing:g} mm particles"
+                  if radius < spacing else "")
+    return (f"the entry, held over a {radius:g} mm radius{unresolved}, does not settle "
+            f"either: it moves {moved} mm")
+
+
 def check_levels(scenario: Scenario, levels: int, refine: str = "all") -> None:
     """InputError unless 2 <= levels <= MAX_LEVELS and every level is a valid scenario
     (within ``MAX_PARTICLES``, needle zone within the track's segment; checked before any
@@ -409,13 +430,9 @@ def judge(scenario: Scenario, plan: str, runs: list[ConvergenceLevel],
                            "depth moves by millimetres")
         if fold:
             reasons.append(fold)
-        entry = [lv.entry_displacement_mm for lv in runs]
-        if (not scenario.needle.entry_radius_mm and all(e is not None for e in entry)
-                and not settles(entry)):
-            reasons.append("the entry's material point, held on the needle (a point "
-                           "constraint, which has no limit as the particles refine), does "
-                           "not settle either: it moves " + " / ".join(
-                               f"{e:.3f}" for e in entry) + " mm")
+        entry = unsettled_entry(scenario, [lv.entry_displacement_mm for lv in runs])
+        if entry:
+            reasons.append(entry)
         if len(values) >= 3 and fit.order is None:
             changes = ", ".join(f"{abs(b - a):.3f}" for a, b in zip(values, values[1:],
                                                                       strict=False))

@@ -13,8 +13,9 @@ and counter-traction plans made at the scenario's resolution are also executed o
 finer model (``*_on_finer_mm``).
 
 The counter-traction plan is ``plan-stitch``'s: the least invasive grasp candidate that
-meets the tolerance, at the scenario's resolution and on the finer model of its check
-(``plan_stitch.RESOLUTION_CHECK``, whatever the table's refinement)."""
+meets the tolerance, at the scenario's resolution and on the finer model of its check: the
+table's refinement where it has one (so the column's plan holds on the finer model it is
+shown on), else ``plan_stitch.RESOLUTION_CHECK``."""
 
 from __future__ import annotations
 
@@ -40,7 +41,7 @@ from stitchsim.planning.runner import run_plan
 from stitchsim.pool import map_ordered
 from stitchsim.resolution import refined, resolution_error_mm, same_step
 from stitchsim.scenario import GraspSpec, Scenario, load_scenario
-from stitchsim.studies.convergence import is_grazing, resolution_tolerance_mm, settles
+from stitchsim.studies.convergence import is_grazing, resolution_tolerance_mm, unsettled_entry
 from stitchsim.studies.verdict import CentreVerdict
 
 #: Table 1 of Heydari Khabbaz & Patriciu (2011): (unplanned, planned) exit error, mm.
@@ -51,6 +52,8 @@ PAPER_TABLE1_MM = {
     "3x10": (4.35, 0.01),
 }
 SCENARIO_FILES = {key: f"block_{key}.toml" for key in PAPER_TABLE1_MM}
+#: ``table1``'s default check: the table's own refinement, else ``RESOLUTION_CHECK``
+TABLE_CHECK = "table"
 
 
 @dataclass
@@ -120,9 +123,8 @@ class Table1Row:
         """Why ``column`` is not converged (None where it is, or has no finer level),
         measured on its two insertions: a grazing exit (``convergence.is_grazing``),
         material folded inside cells (sub-cell det F <= 0), a plan that misses its
-        tolerance at both levels; where none of those, the entry's material point that
-        does not settle between them (``convergence.settles``: a point constraint, no limit
-        as the particles refine), else the change itself."""
+        tolerance at both levels; where none of those, the entry that does not settle
+        between them (``convergence.unsettled_entry``), else the change itself."""
         span = self.range_mm(column)
         if span is None:
             return None
@@ -143,13 +145,10 @@ class Table1Row:
         if column != "unplanned" and span[0] > STITCH_TOL_MM:
             reasons.append(f"the plan misses {STITCH_TOL_MM:g} mm at both resolutions, by "
                            "an amount that depends on the resolution")
-        if (not reasons and len(runs) == 2
-                and not runs[0].scenario.needle.entry_radius_mm):
-            moved = [r.entry_displacement_mm for r in runs]
-            if not settles(moved):
-                reasons.append(f"the entry's material point moves {moved[0]:.3f} / "
-                               f"{moved[1]:.3f} mm (a point constraint, which has no limit "
-                               "as the particles refine)")
+        if not reasons and len(runs) == 2:
+            entry = unsettled_entry(runs[0].scenario, [r.entry_displacement_mm for r in runs])
+            if entry:
+                reasons.append(entry)
         if not reasons:
             reasons.append(f"it moves {span[1] - span[0]:.3f} mm under the halving")
         return "; ".join(reasons)
@@ -285,7 +284,7 @@ def table1(scenarios: dict[str, Scenario], workers: int | None = None,
            progress: Callable[[int, int, str], None] | None = None,
            verdicts: dict[str, CentreVerdict] | None = None,
            countertraction: bool = True, refine: str | None = None,
-           check: str | None = RESOLUTION_CHECK) -> list[Table1Row]:
+           check: str | None = TABLE_CHECK) -> list[Table1Row]:
     """Table 1: unplanned and open-loop planned insertions of each object and, with
     counter-traction, each grasp candidate of ``plan_stitch.grasp_candidates``, the
     longest runs first; the candidates that meet the tolerance are then executed on the
@@ -303,13 +302,16 @@ def table1(scenarios: dict[str, Scenario], workers: int | None = None,
             level and the plans executed on the finer model (module docstring); then the
             chosen counter-traction plan is planned at the finer level too.
         check: the refinement (``resolution.REFINEMENTS``) the counter-traction
-            candidates are checked on (``plan_stitch.check_on_finer``); None: no check,
+            candidates are checked on (``plan_stitch.check_on_finer``); ``TABLE_CHECK``:
+            ``refine`` where given, else ``plan_stitch.RESOLUTION_CHECK``; None: no check,
             the least invasive at the scenario's resolution.
 
     Returns:
         One ``Table1Row`` per object: exit errors (mm), ends, tissue loads, and with
         ``refine`` the resolution errors and the plans on the finer model.
     """
+    if check == TABLE_CHECK:
+        check = refine or RESOLUTION_CHECK
     finer = {key: refined(s, 1, refine) for key, s in scenarios.items()} if refine else {}
     # the model the level-0 plans are executed on: the finer one, at the plan's own step
     plan_model = ({key: refined(s, 1, same_step(refine)) for key, s in scenarios.items()}

@@ -143,15 +143,15 @@
       </body>
     </body>
     <body name="bench" pos="0.0 0.0 0.75" quat="0.7071067811865476 0.7071067811865476 0.0 0.0">
-      <geom name="tissue" class="environment" size="0.05 0.05 0.00229415" pos="0.05 0.05 0.0" type="box" material="tissue_mat" />
-      <geom name="clamp" class="environment" size="0.0075 0.052500000000000005 0.00729415" pos="0.10750000000000001 0.052500000000000005 0.0" type="box" material="clamp_mat" />
-      <geom name="table" class="environment" size="0.4 0.02 0.3" pos="0.05 -0.02 0.29270585" type="box" material="table_mat" />
-      <geom name="table_leg_0" class="environment" size="0.025 0.355 0.025" pos="-0.30000000000000004 -0.395 0.042705850000000004" type="box" material="table_mat" />
-      <geom name="table_leg_1" class="environment" size="0.025 0.355 0.025" pos="0.4 -0.395 0.042705850000000004" type="box" material="table_mat" />
-      <geom name="table_leg_2" class="environment" size="0.025 0.355 0.025" pos="-0.30000000000000004 -0.395 0.5427058499999999" type="box" material="table_mat" />
-      <geom name="table_leg_3" class="environment" size="0.025 0.355 0.025" pos="0.4 -0.395 0.5427058499999999" type="box" material="table_mat" />
+      <geom name="tissue" class="environment" size="0.05 0.05 0.0022756" pos="0.05 0.05 0.0" type="box" material="tissue_mat" />
+      <geom name="clamp" class="environment" size="0.0075 0.052500000000000005 0.0072756" pos="0.10750000000000001 0.052500000000000005 0.0" type="box" material="clamp_mat" />
+      <geom name="table" class="environment" size="0.4 0.02 0.3" pos="0.05 -0.02 0.2927244" type="box" material="table_mat" />
+      <geom name="table_leg_0" class="environment" size="0.025 0.355 0.025" pos="-0.30000000000000004 -0.395 0.0427244" type="box" material="table_mat" />
+      <geom name="table_leg_1" class="environment" size="0.025 0.355 0.025" pos="0.4 -0.395 0.0427244" type="box" material="table_mat" />
+      <geom name="table_leg_2" class="environment" size="0.025 0.355 0.025" pos="-0.30000000000000004 -0.395 0.5427243999999999" type="box" material="table_mat" />
+      <geom name="table_leg_3" class="environment" size="0.025 0.355 0.025" pos="0.4 -0.395 0.5427243999999999" type="box" material="table_mat" />
       <site name="tissue_origin" size="0.003" rgba="0 0 1 1" />
-      <camera name="closeup" pos="0.025 0.1 0.10229415" fovy="25" />
+      <camera name="closeup" pos="0.025 0.1 0.1022756" fovy="25" />
     </body>
     <body name="pedestal">
       <geom name="pedestal" class="environment" size="0.12 0.12 0.22499999999999998" pos="-0.5500000000000002 0.4500000000000001 0.22499999999999998" quat="0.9455185755993168 0.0 0.0 -0.3255681544571567" type="box" rgba="0.2 0.2 0.22 1" />

@@ -43,7 +43,7 @@ def test_a_json_result_of_the_same_name_but_other_physics_is_refused(tmp_path, c
 
 
 def test_the_executed_path_is_replayed_creep_poses_included(monkeypatch):
-    result = unplanned("4x10")  # its path has creep poses a later step replaced
+    result = unplanned("3x10")  # its path has creep poses a later step replaced
     records = stitch_from_result(result, with_loads=True)
     executed = along_path(records, result.path)
     path = result.path

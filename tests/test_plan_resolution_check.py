@@ -95,7 +95,8 @@ def test_an_unknown_check_is_refused_before_any_insertion(stand_ins):
 
 def test_table1_takes_the_counter_traction_plan_plan_stitch_would(monkeypatch):
     """Table 1's counter-traction column: the least invasive candidate that holds on the
-    finer model of the check, whatever the table's refinement (stand-in insertions)."""
+    finer model of the check: the table's own refinement where it has one, else
+    plan-stitch's (stand-in insertions)."""
     import dataclasses
 
     import stitchsim.studies.table1 as table1_module
@@ -126,10 +127,17 @@ def test_table1_takes_the_counter_traction_plan_plan_stitch_would(monkeypatch):
     checked.clear()
     (row,) = table1({"3x10": scenario}, workers=1, check=None)
     assert row.countertraction.grasp.position_mm == positions[0] and checked == []
-    # a refinement other than the check's: the chosen plan is also run on the table's own
-    # finer model, and that is its on-finer figure
+    # with a refinement the candidates are checked on the table's own finer model, so the
+    # chosen plan's on-finer figure is its check's (no run apart)
     checked.clear()
     (row,) = table1({"3x10": scenario}, workers=1, refine="background")
+    assert row.countertraction.grasp.position_mm == positions[1]
+    assert checked == [(positions[0], "background"), (positions[1], "background")]
+    assert row.on_finer_mm["countertraction"] == 0.01
+    # a check named apart from the refinement: the chosen plan is also run on the table's
+    # own finer model, and that is its on-finer figure
+    checked.clear()
+    (row,) = table1({"3x10": scenario}, workers=1, refine="background", check="track")
     assert row.countertraction.grasp.position_mm == positions[1]
     assert checked == [(positions[0], "track"), (positions[1], "track"),
                        (positions[1], "background")]

@@ -11,7 +11,7 @@ from stitchsim.errors import InputError
 from stitchsim.render.camera import CameraView
 from stitchsim.render.colormap import colours, nice_upper_bound, texture_coordinate, texture_rgb
 from stitchsim.render.exit_estimate import exit_crossing_mm, exit_side_samples
-from stitchsim.render.field import FieldHistory, displacement_history
+from stitchsim.render.field import FieldHistory, displacement_history, held_history
 from stitchsim.render.settings import RenderSettings, parse_size
 from stitchsim.render.timeline import Timeline
 from stitchsim.render.tissue_mesh import TissueMesh, tissue_grid
@@ -101,12 +101,22 @@ def test_field_history_interpolates_linearly(result):
 
 
 def test_exit_estimate_reproduces_the_result(result):
+    """On the surface as the needle holds it (over the wire, the default), as the insertion
+    finds the exit; the material points' crossing lies 0.1 mm away on the grazing 3x10."""
     sc = result.scenario
     samples = exit_side_samples(sc.bite.centre_x_mm, sc.needle.radius_mm, sc.bite.turn_sign,
                                 sc.tissue.width_mm, sc.tissue.height_mm)
-    u = result.displacement(samples, step=len(result.steps))
+    radius = sc.needle.track_hold_radius_mm
+    assert radius > 0
+    u = held_history(result, samples, radius)[len(result.steps)]
     s_star = exit_crossing_mm(samples, u, result.steps[-1].centre_mm, sc.needle.radius_mm)
     assert s_star == pytest.approx(result.exit_point_mm[0], abs=2e-3)
+    held = FieldHistory(result, samples, hold_radius_mm=radius)
+    assert np.array_equal(held.at(len(result.steps)), u)
+    at_points = result.displacement(samples, step=len(result.steps))
+    other = exit_crossing_mm(samples, at_points, result.steps[-1].centre_mm,
+                             sc.needle.radius_mm)
+    assert abs(other - result.exit_point_mm[0]) > 0.05
     assert abs(s_star - result.desired_exit_mm[0]) == pytest.approx(result.exit_error_mm,
                                                                     abs=2e-3)
     # undeformed: the circle leaves the surface exactly at the desired exit

@@ -4,8 +4,9 @@ The needle circle (centre O, radius R) leaves the deformed top surface where
 |X + u(X) - O| = R for a top-edge point X = (s, H), scanning from the entry (R from the bite
 centre on the entry side) toward the exit side: a shallow track (a sagging strip) leaves
 the surface between the entry and the bite centre. Here u is
-the frame's (interpolated) field sampled at fixed top-edge points and the crossing is
-interpolated linearly between samples, so after the last step the estimate is the
+the frame's (interpolated) field sampled at fixed top-edge points, as the needle holds the
+material there (``render.field.held_history``), and the crossing is the root of the
+quadratic through the three samples around it, so after the last step the estimate is the
 result's exit point to within the sampling error.
 """
 
@@ -45,7 +46,9 @@ def exit_side_samples(centre_x_mm: float, radius_mm: float, turn_sign: int, widt
 def exit_crossing_mm(samples_mm: NDArray[np.float64], displacement_mm: NDArray[np.float64],
                      centre_mm: NDArray[np.float64], radius_mm: float) -> float | None:
     """Reference abscissa s* (mm) where the needle circle crosses the deformed top surface,
-    from samples ordered from the entry toward the exit side; None if it does not cross there.
+    from samples ordered from the entry toward the exit side (the root of the quadratic
+    through the three samples around the first crossing, the chord's where it has none
+    between them); None if it does not cross there.
 
     Args:
         samples_mm: (n, 2) float, reference top-edge points (``exit_side_samples``), mm.
@@ -63,5 +66,16 @@ def exit_crossing_mm(samples_mm: NDArray[np.float64], displacement_mm: NDArray[n
     if len(crossings) == 0:
         return None
     k = int(crossings[0])
+    x = samples_mm[:, 0]
     w = gap[k] / (gap[k] - gap[k + 1])
-    return float(samples_mm[k, 0] + w * (samples_mm[k + 1, 0] - samples_mm[k, 0]))
+    linear = float(x[k] + w * (x[k + 1] - x[k]))
+    # the gap through three samples around the crossing: a grazing exit crosses at a small
+    # slope, where the chord's error is largest
+    near = slice(k - 1, k + 2) if k > 0 else slice(k, k + 3)
+    if len(x[near]) < 3:
+        return linear
+    origin = x[k]
+    roots = np.roots(np.polyfit(x[near] - origin, gap[near], 2)) + origin
+    lo, hi = sorted((x[k], x[k + 1]))
+    inside = [float(r.real) for r in roots if abs(r.imag) < 1e-12 and lo <= r.real <= hi]
+    return min(inside, key=lambda r: abs(r - linear)) if inside else linear

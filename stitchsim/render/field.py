@@ -30,17 +30,47 @@ def displacement_history(result, points_mm: ArrayLike) -> NDArray[np.float64]:
     return result.displacement_field.displacement_all_steps(points_mm)
 
 
+def held_history(result, points_mm: ArrayLike, radius_mm: float) -> NDArray[np.float64]:
+    """u (N+1, n, 2) mm as the needle holds it at each point: its mean over a bump of
+    ``radius_mm`` cut to the body (``needle.tip_load_points``, the insertion's quadrature at
+    the model's smallest spacing), as ``NeedleTissue.held_displacement``.
+
+    Args:
+        result: an ``InsertionResult`` (its displacement field and scenario).
+        points_mm: (n, 2) float, reference points, tissue plane, mm.
+        radius_mm: the bump's radius, mm (> 0).
+
+    Returns:
+        (N+1, n, 2) float, u, tissue plane, mm.
+    """
+    from stitchsim.needle import bump_points_per_radius, tip_load_points
+
+    t = result.scenario.tissue
+    per_radius = bump_points_per_radius(
+        radius_mm, min(t.spacing_mm, t.needle_spacing_mm, t.track_spacing_mm))
+    bumps = [tip_load_points(p, radius_mm, t.width_mm, t.height_mm, per_radius)
+             for p in np.atleast_2d(np.asarray(points_mm, dtype=float))]
+    weights = np.concatenate([w for _, w in bumps])
+    starts = np.cumsum([0] + [len(w) for _, w in bumps[:-1]])
+    u = displacement_history(result, np.vstack([q for q, _ in bumps])) * weights[:, None]
+    return np.add.reduceat(u, starts, axis=1)
+
+
 class FieldHistory:
     """u at fixed reference points after every step, and between steps.
 
     Args:
         result: an InsertionResult (its displacement field).
         points_mm: (n, 2) reference points, mm.
+        hold_radius_mm: > 0: u as the needle holds it there, its mean over a bump of this
+            radius (``held_history``); 0: u at the points.
     """
 
-    def __init__(self, result, points_mm: ArrayLike) -> None:
+    def __init__(self, result, points_mm: ArrayLike, hold_radius_mm: float = 0.0) -> None:
         self.points_mm = np.atleast_2d(np.asarray(points_mm, dtype=float)).copy()
-        self.history_mm = displacement_history(result, self.points_mm)
+        self.history_mm = (held_history(result, self.points_mm, hold_radius_mm)
+                           if hold_radius_mm > 0 else
+                           displacement_history(result, self.points_mm))
 
     @property
     def n_steps(self) -> int:

@@ -143,7 +143,9 @@ class StitchView:
         self.top_samples_mm = exit_side_samples(sc.bite.centre_x_mm, self.radius_mm,
                                                 sc.bite.turn_sign, sc.tissue.width_mm,
                                                 sc.tissue.height_mm)
-        self.top_field = FieldHistory(result, self.top_samples_mm)
+        # the exit as the insertion finds it: on the surface as the needle holds it
+        self.top_field = FieldHistory(result, self.top_samples_mm,
+                                      hold_radius_mm=sc.needle.track_hold_radius_mm)
         self.desired_exit_x_mm = float(result.desired_exit_mm[0])
         self.ik_misses = int(np.count_nonzero(~arm.trajectory.converged))
         W, H = sc.tissue.width_mm, sc.tissue.height_mm

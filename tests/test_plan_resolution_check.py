@@ -151,8 +151,7 @@ def test_table1_takes_the_counter_traction_plan_plan_stitch_would(monkeypatch):
 def test_the_4x10_counter_traction_plan_holds_on_the_track_refined_model():
     """The plan the product gives for 4x10 (plan-stitch's and Table 1's: the least invasive
     grasp that holds), made at the default resolution and executed on the track zones
-    halved, meets 0.05 mm there too; the nearest grasp, which meets it at the default as
-    well, does not (0.0639 mm measured): the check is not a formality."""
+    halved, meets 0.05 mm there too, and Table 1 with that refinement takes the same."""
     scenario = load_scenario("scenarios/block_4x10.toml")
     plan = plan_stitch(scenario, centre_insertions=0, grasp_insertions=0)
     assert plan.met and plan.chosen.grasp is not None
@@ -161,9 +160,22 @@ def test_the_4x10_counter_traction_plan_holds_on_the_track_refined_model():
     assert row.countertraction.grasp.position_mm == plan.chosen.grasp.position_mm
     assert row.on_finer_mm["countertraction"] == pytest.approx(plan.chosen.on_finer_mm,
                                                                abs=1e-12)
-    nearest = next(o for o in plan.tried if o.grasp is not None)
-    assert nearest.meets_tolerance
-    assert check_on_finer(scenario, nearest).on_finer_mm > 0.05
+
+
+@pytest.mark.slow  # 40 s
+def test_a_grasp_that_holds_with_the_path_refined_can_miss_with_both_spacings_halved():
+    """The check's model matters, so ``table1 --refine spacings`` checks on its own finer
+    model: 5x10's grasp 6 mm outside the exit meets 0.05 mm at the default (0.0027 mm
+    measured) and with the needle's path refined (0.0005 mm), not with both spacings
+    halved (0.0600 mm)."""
+    scenario = load_scenario("scenarios/block_5x10.toml")
+    far = grasp_candidates(scenario)[-1]
+    assert far.position_mm == pytest.approx(8.62)
+    outcome = plan_stitch_module.grasp_outcome(scenario, far)
+    assert outcome.meets_tolerance
+    assert check_on_finer(scenario, outcome, refine="track").holds_on_finer
+    halved = check_on_finer(scenario, outcome, refine="spacings")
+    assert not halved.holds_on_finer and halved.on_finer_mm > 0.05
 
 
 def test_a_centre_plan_that_misses_on_the_finer_model_is_made_again_there(monkeypatch):

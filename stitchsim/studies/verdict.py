@@ -38,8 +38,9 @@ TISSUE_LOAD_FIELDS = ("peak_displacement_mm", "max_principal_stretch", "peak_nee
 #: Bumped whenever a change of the code moves the model's numbers (a stored verdict of an
 #: older revision is refused; a change of a scenario field, its default included, changes
 #: ``physics_digest`` instead): 2 = the consistent RK basis, eq. 10's root never the
-#: starting guess.
-MODEL_REVISION = 2
+#: starting guess; 3 = a track held over the wire finds, reports and aims the exit on the
+#: surface as the needle holds it.
+MODEL_REVISION = 3
 
 
 def verdict_key(scenario: Scenario) -> dict[str, Any]:

@@ -133,6 +133,46 @@ def bump_points_per_radius(radius_mm: float, spacing_mm: float) -> int:
     return max(4, math.ceil(radius_mm / (BUMP_QUADRATURE_SPACING * spacing_mm) - 1e-9))
 
 
+@dataclass(frozen=True)
+class BumpMeans:
+    """Each of n points' mean over its own bump (``tip_load_points``): the bumps' quadrature
+    points stacked, their weights, and where each point's run starts.
+
+    Attributes:
+        points: (q, 2) float, every bump's quadrature points, reference, mm.
+        weights: (q,) float, their weights (each point's summing to 1).
+        starts: (n,) int, the index in ``points`` where each point's bump starts.
+    """
+
+    points: np.ndarray
+    weights: np.ndarray
+    starts: np.ndarray
+
+    @classmethod
+    def of(cls, points: NDArray[np.float64], radius_mm: float, width: float, height: float,
+           per_radius: int) -> BumpMeans:
+        """The bumps of radius ``radius_mm`` around ``points`` ((n, 2) mm), cut to the body
+        [0, width] x [0, height] mm (``tip_load_points``)."""
+        bumps = [tip_load_points(p, radius_mm, width, height, per_radius)
+                 for p in np.atleast_2d(np.asarray(points, dtype=float))]
+        counts = [len(w) for _, w in bumps]
+        return cls(np.vstack([q for q, _ in bumps]), np.concatenate([w for _, w in bumps]),
+                   np.cumsum([0] + counts[:-1]))
+
+    def mean(self, values: np.ndarray, axis: int = 0) -> np.ndarray:
+        """Each point's weighted mean of ``values`` given at ``points`` along ``axis``."""
+        shape = [1] * values.ndim
+        shape[axis] = -1
+        return np.add.reduceat(values * self.weights.reshape(shape), self.starts, axis=axis)
+
+    def matrix(self) -> sp.csr_matrix:
+        """The (n, q) sparse matrix of the means: row i averages over point i's bump."""
+        rows = np.repeat(np.arange(len(self.starts)),
+                         np.diff(np.append(self.starts, len(self.weights))))
+        return sp.csr_matrix((self.weights, (rows, np.arange(len(self.weights)))),
+                             shape=(len(self.starts), len(self.weights)))
+
+
 def tip_load_points(tip: NDArray[np.float64], radius_mm: float, width: float, height: float,
                     per_radius: int = 4) -> tuple[np.ndarray, np.ndarray]:
     """Quadrature points and weights (summing to 1) that spread the cutting force over the

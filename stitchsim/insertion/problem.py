@@ -29,7 +29,13 @@ import scipy.sparse as sp
 
 from stitchsim.errors import InputError
 from stitchsim.insertion.state import InsertionState, TipLoad, Track
-from stitchsim.needle import TrackState, bump_points_per_radius, tip_load_points, track_state
+from stitchsim.needle import (
+    BumpMeans,
+    TrackState,
+    bump_points_per_radius,
+    tip_load_points,
+    track_state,
+)
 from stitchsim.rkpm.discretization import Discretization
 from stitchsim.rkpm.linalg import SparseSolver
 from stitchsim.rkpm.model import (
@@ -276,10 +282,15 @@ class NeedleTissue:
         """
         if radius_mm <= 0:
             return None
+        bumps = self.bump_means(point, radius_mm)
+        return bumps.points, bumps.weights
+
+    def bump_means(self, points: np.ndarray, radius_mm: float) -> BumpMeans:
+        """The means over bumps of ``radius_mm`` (> 0) around ``points`` ((n, 2) mm), cut to
+        the body, on the quadrature of the model's smallest spacing (``held_over``'s)."""
         t = self.scenario.tissue
-        return tip_load_points(point, radius_mm, t.width_mm, t.height_mm,
-                               per_radius=bump_points_per_radius(radius_mm,
-                                                                 self.smallest_spacing))
+        return BumpMeans.of(points, radius_mm, t.width_mm, t.height_mm,
+                            bump_points_per_radius(radius_mm, self.smallest_spacing))
 
     def displacement_function(self, d_free: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
         """The displacement field of free coefficients ``d_free``.
@@ -315,11 +326,8 @@ class NeedleTissue:
             return displacement
 
         def held(points: np.ndarray) -> np.ndarray:
-            bumps = [self.held_over(p, radius) for p in np.atleast_2d(points)]
-            weights = np.concatenate([w for _, w in bumps])
-            starts = np.cumsum([0] + [len(w) for _, w in bumps[:-1]])
-            u = displacement(np.vstack([q for q, _ in bumps])) * weights[:, None]
-            return np.add.reduceat(u, starts, axis=0)
+            bumps = self.bump_means(points, radius)
+            return bumps.mean(displacement(bumps.points))
         return held
 
     def tip_load(self, tip: np.ndarray, index: int) -> TipLoad:

@@ -7,6 +7,7 @@ import math
 import time
 
 import numpy as np
+import scipy.sparse as sp
 from scipy.optimize import brentq
 
 from stitchsim.errors import ConvergenceError
@@ -110,6 +111,15 @@ def tissue_load(tissue: NeedleTissue, state: InsertionState) -> TissueLoad:
                       (float(at[0]), float(at[1])), step)
 
 
+def _held_rows(tissue: NeedleTissue, points: np.ndarray, radius_mm: float) -> sp.csr_matrix:
+    """The full-space shape-function rows of track points as the needle holds them: their
+    own rows, or the means of the rows over their bumps of ``radius_mm``."""
+    if radius_mm <= 0:
+        return tissue.disc.shape.evaluate(points).values
+    bumps = tissue.bump_means(points, radius_mm)
+    return bumps.matrix() @ tissue.disc.shape.evaluate(bumps.points).values
+
+
 def summarise(tissue: NeedleTissue, state: InsertionState, exit_point: np.ndarray,
               constrained: bool, path: NeedlePath, plan: str, started: float,
               report: PlanReport | None = None, pose_miss_max_rad: float = 0.0,
@@ -157,15 +167,13 @@ def summarise(tissue: NeedleTissue, state: InsertionState, exit_point: np.ndarra
     d_full = disc.expand(state.d_free)
     f_int = disc.internal_force_full(d_full)
     # full-space external force of the needle, for the clamp reaction: each track force
-    # acts where its point is held (its material point, or its bump over the wire)
-    full_rows = disc.shape.evaluate(state.track.points).values.tolil()
-    for i, point in enumerate(state.track.points):
-        held = tissue.held_over(point, sc.needle.entry_radius_mm if i == 0
-                                else sc.needle.track_hold_radius_mm)
-        if held is not None:
-            points, weights = held
-            full_rows[i] = weights[None, :] @ disc.shape.evaluate(points).values
-    f_needle = full_rows.tocsr().T @ on_track
+    # acts where its point is held (the entry, then the rest: their material points, or
+    # their bumps over the wire)
+    points = state.track.points
+    full_rows = sp.vstack([_held_rows(tissue, part, radius) for part, radius in
+                           ((points[:1], sc.needle.entry_radius_mm),
+                            (points[1:], sc.needle.track_hold_radius_mm)) if len(part)])
+    f_needle = full_rows.T @ on_track
     for tl in state.tip_loads:
         f_needle += np.outer(tl.spread_full, tl.magnitude * tissue.turn * ts.tangent[tl.point])
     grasp_force = np.zeros(2)

@@ -32,8 +32,8 @@ def displacement_history(result, points_mm: ArrayLike) -> NDArray[np.float64]:
 
 def held_history(result, points_mm: ArrayLike, radius_mm: float) -> NDArray[np.float64]:
     """u (N+1, n, 2) mm as the needle holds it at each point: its mean over a bump of
-    ``radius_mm`` cut to the body (``needle.tip_load_points``, the insertion's quadrature at
-    the model's smallest spacing), as ``NeedleTissue.held_displacement``.
+    ``radius_mm`` cut to the body (``needle.BumpMeans``, the insertion's quadrature at the
+    model's smallest spacing), as ``NeedleTissue.held_displacement``.
 
     Args:
         result: an ``InsertionResult`` (its displacement field and scenario).
@@ -43,17 +43,13 @@ def held_history(result, points_mm: ArrayLike, radius_mm: float) -> NDArray[np.f
     Returns:
         (N+1, n, 2) float, u, tissue plane, mm.
     """
-    from stitchsim.needle import bump_points_per_radius, tip_load_points
+    from stitchsim.needle import BumpMeans, bump_points_per_radius
 
     t = result.scenario.tissue
     per_radius = bump_points_per_radius(
         radius_mm, min(t.spacing_mm, t.needle_spacing_mm, t.track_spacing_mm))
-    bumps = [tip_load_points(p, radius_mm, t.width_mm, t.height_mm, per_radius)
-             for p in np.atleast_2d(np.asarray(points_mm, dtype=float))]
-    weights = np.concatenate([w for _, w in bumps])
-    starts = np.cumsum([0] + [len(w) for _, w in bumps[:-1]])
-    u = displacement_history(result, np.vstack([q for q, _ in bumps])) * weights[:, None]
-    return np.add.reduceat(u, starts, axis=1)
+    bumps = BumpMeans.of(points_mm, radius_mm, t.width_mm, t.height_mm, per_radius)
+    return bumps.mean(displacement_history(result, bumps.points), axis=1)
 
 
 class FieldHistory:
